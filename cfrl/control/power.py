@@ -1,0 +1,53 @@
+"""Legacy quadrotor power distribution and the PWM to rotor-speed map.
+
+``power_distribution`` follows ``power_distribution_quadrotor.c``: r = roll/2 and
+p = pitch/2 truncated to int16, per-motor sums truncated to int32, then all four reduced by
+the excess over 65535 and floored at the idle thrust (0 on a CF2.x without arming).
+
+The firmware compensates the PWM for battery voltage between those two steps; the PWM to
+RPM map below is the one fitted to compensated motors, so the simulation applies no
+separate compensation (the battery's sag shows in ``pm.vbat`` only).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from cfrl.control.ops import SCALAR, ScalarOps
+from cfrl.model import CF2X
+
+PWM_MAX = 65535
+
+
+def power_distribution(
+    thrust: Any, roll: Any, pitch: Any, yaw: Any, idle: float = 0.0, ops: ScalarOps | Any = SCALAR
+) -> tuple[Any, Any, Any, Any]:
+    """Motor PWM commands m1..m4 (0–65535) from legacy control outputs."""
+    r = ops.trunc(roll / 2.0)
+    p = ops.trunc(pitch / 2.0)
+    m1 = ops.trunc(thrust - r + p + yaw)
+    m2 = ops.trunc(thrust - r - p - yaw)
+    m3 = ops.trunc(thrust + r - p + yaw)
+    m4 = ops.trunc(thrust + r + p - yaw)
+    highest = ops.maximum(ops.maximum(m1, m2), ops.maximum(m3, m4))
+    reduction = ops.maximum(highest - PWM_MAX, 0.0)
+    return (
+        ops.maximum(m1 - reduction, idle),
+        ops.maximum(m2 - reduction, idle),
+        ops.maximum(m3 - reduction, idle),
+        ops.maximum(m4 - reduction, idle),
+    )
+
+
+def pwm_to_rpm(pwm: np.ndarray, model: CF2X) -> np.ndarray:
+    """Rotor speed, RPM, for PWM counts; a motor at 0 PWM is stopped."""
+    pwm = np.clip(np.asarray(pwm, dtype=float), 0.0, PWM_MAX)
+    return np.where(pwm > 0.0, model.pwm2rpm_scale * pwm + model.pwm2rpm_const, 0.0)
+
+
+def thrust_to_pwm(thrust_n: float, model: CF2X) -> float:
+    """PWM that makes one motor give ``thrust_n`` newtons (inverse of the map), counts."""
+    rpm = float(np.sqrt(max(thrust_n, 0.0) / model.kf))
+    return float(np.clip((rpm - model.pwm2rpm_const) / model.pwm2rpm_scale, 0.0, PWM_MAX))

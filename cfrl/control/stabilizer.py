@@ -1,0 +1,108 @@
+"""The firmware's stabilizer chain: gyro filter → controller → power distribution.
+
+``stabilizer.c`` runs at 1 kHz: each tick the gyro sample is low-pass filtered, the selected
+controller runs when its rate divides the tick (Mellinger 500 Hz; PID attitude 500 Hz and
+position 100 Hz), and the power distribution turns the last control output into motor PWM.
+:class:`Stabilizer` does the same on the simulation clock, for one drone on floats or for a
+batch on arrays.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from cfrl.control.filters import Lpf2p
+from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
+from cfrl.control.mellinger import ControlOutput, MellingerState, mellinger_step
+from cfrl.control.ops import SCALAR, ScalarOps
+from cfrl.control.power import power_distribution
+from cfrl.control.setpoint import Mode, Setpoint
+from cfrl.errors import ConfigError
+
+MAIN_LOOP_HZ = 1000
+CONTROLLERS = {"pid": 1, "mellinger": 2}
+"""Controller names and their ``stabilizer.controller`` values."""
+
+
+class Stabilizer:
+    """One firmware stabilizer (or a batch of them when ``ops`` is BATCH).
+
+    Call :meth:`tick` once per millisecond with the raw gyro (deg/s) and the state estimate;
+    it returns motor PWM (m1, m2, m3, m4).  :meth:`step_500hz` is the fast path that advances
+    two ticks at once for simulations whose physics runs at 500 Hz.
+    """
+
+    def __init__(self, controller: str = "mellinger", gains: MellingerGains | Any = FIRMWARE_DEFAULTS,
+                 ops: ScalarOps | Any = SCALAR) -> None:
+        self.ops = ops
+        self.gains = gains
+        self.gyro_lpf = [Lpf2p(), Lpf2p(), Lpf2p()]
+        self.gyro_dps: list[Any] = [0.0, 0.0, 0.0]
+        self.mel = MellingerState()
+        self._pid: Any = None
+        self.tick_count = 0
+        self.last: ControlOutput = ControlOutput(0.0, 0.0, 0.0, 0.0)
+        self.controller = ""
+        self.select(controller)
+
+    def select(self, controller: str) -> None:
+        """Switch controller by name (``pid`` or ``mellinger``), as ``stabilizer.controller``."""
+        if controller not in CONTROLLERS:
+            raise ConfigError(f"unknown controller {controller!r}; choose pid or mellinger")
+        if controller == self.controller:
+            return
+        self.controller = controller
+        if controller == "pid" and self._pid is None:
+            from cfrl.control.pid import PidController
+
+            self._pid = PidController()
+        self.reset()
+
+    @property
+    def pid(self) -> Any:
+        """The PID controller (its parameters are the firmware's pid_* groups)."""
+        if self._pid is None:
+            from cfrl.control.pid import PidController
+
+            self._pid = PidController()
+        return self._pid
+
+    def reset(self) -> None:
+        """Controller memory back to power-on (integrators, previous rates)."""
+        self.mel = MellingerState()
+        if self._pid is not None:
+            self._pid.reset()
+        self.last = ControlOutput(0.0, 0.0, 0.0, 0.0)
+
+    def imu(self, gyro_dps: Any) -> None:
+        """Filter one 1 kHz gyro sample (deg/s, body x, y, z)."""
+        c = self.ops.col
+        self.gyro_dps = [self.gyro_lpf[i].apply(c(gyro_dps, i)) for i in range(3)]
+
+    def _control(self, sp: Setpoint, pos: Any, vel: Any, quat: Any) -> None:
+        if sp.mode == Mode.STOP:
+            self.last = ControlOutput(0.0, 0.0, 0.0, 0.0)
+            self.mel.reset_integrators()
+            return
+        if self.controller == "mellinger":
+            if self.tick_count % 2 == 0:
+                self.last = mellinger_step(self.gains, self.mel, sp, pos, vel, quat,
+                                           self.gyro_dps, self.ops)
+        else:
+            self.last = self._pid.update(sp, pos, vel, quat, self.gyro_dps, self.tick_count)
+
+    def tick(self, sp: Setpoint, pos: Any, vel: Any, quat: Any, gyro_dps: Any) -> tuple:
+        """One 1 kHz stabilizer tick; returns motor PWM (m1, m2, m3, m4)."""
+        self.imu(gyro_dps)
+        self._control(sp, pos, vel, quat)
+        self.tick_count += 1
+        o = self.last
+        return power_distribution(o.thrust, o.roll, o.pitch, o.yaw, ops=self.ops)
+
+    def step_500hz(self, sp: Setpoint, pos: Any, vel: Any, quat: Any, gyro_dps: Any) -> tuple:
+        """Two ticks with one state sample (physics at 500 Hz); returns motor PWM."""
+        pwm = self.tick(sp, pos, vel, quat, gyro_dps)
+        # the odd tick: its gyro sample is filtered, no controller runs, the PWM holds
+        self.imu(gyro_dps)
+        self.tick_count += 1
+        return pwm

@@ -1,0 +1,64 @@
+"""The exception tree.  The CLI catches :class:`CfrlError` once and prints one line.
+
+Each subclass carries an ``exit_code`` so a script can tell failures apart.
+"""
+
+from __future__ import annotations
+
+
+class CfrlError(Exception):
+    """Base of every error cfrl raises on purpose."""
+
+    exit_code: int = 1
+
+
+class ConfigError(CfrlError):
+    """Bad input: a value out of range, an unknown name, a malformed file."""
+
+    exit_code = 2
+
+
+class GainError(ConfigError):
+    """A gain set that must not be flown (unknown name, NaN, out of bounds)."""
+
+
+class ArtifactError(CfrlError):
+    """A gain set or policy on disk is missing, incomplete or fails its sha256 check."""
+
+    exit_code = 2
+
+
+class LogFileError(CfrlError):
+    """A flight log that is not MCAP or holds no flight."""
+
+    exit_code = 2
+
+
+class LogTruncatedError(CfrlError):
+    """A flight log that is truncated or corrupt but partly readable."""
+
+    exit_code = 3
+
+
+class LinkError(CfrlError):
+    """The drone could not be reached, or the link was lost."""
+
+    exit_code = 4
+
+
+class PreflightError(CfrlError):
+    """A preflight check refused to fly (battery, deck, estimator, controller)."""
+
+    exit_code = 5
+
+
+class SafetyAbort(CfrlError):
+    """A flight was ended by a safety rule (geofence, tilt, operator interrupt)."""
+
+    exit_code = 6
+
+
+class FlightError(CfrlError):
+    """A flight failed for another reason (timeout, verification)."""
+
+    exit_code = 7
