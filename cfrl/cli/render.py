@@ -1,0 +1,56 @@
+"""Shared rendering for the CLI: JSON for scripts, rich tables for people."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+console = Console()
+err_console = Console(stderr=True)
+
+
+def _clean(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return _clean(obj.item())
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def print_json(obj: Any) -> None:
+    """One JSON object on stdout (NaN and inf become null)."""
+    print(json.dumps(_clean(obj), indent=2, sort_keys=False))
+
+
+def xyz_table(title: str, rows: Sequence[tuple[str, Mapping[str, float]]], unit: str = "m",
+              digits: int = 4) -> Table:
+    """A table with one row per metric and columns x, y, z."""
+    table = Table(title=title)
+    table.add_column("metric")
+    for axis in "xyz":
+        table.add_column(f"{axis} [{unit}]", justify="right")
+    for name, vals in rows:
+        table.add_row(name, *(f"{vals[a]:.{digits}f}" for a in "xyz"))
+    return table
+
+
+def kv_table(title: str, items: Mapping[str, Any]) -> Table:
+    """A two-column key/value table."""
+    table = Table(title=title, show_header=False)
+    table.add_column("key", style="bold")
+    table.add_column("value")
+    for k, v in items.items():
+        table.add_row(str(k), f"{v:.4g}" if isinstance(v, float) else str(v))
+    return table
