@@ -9,7 +9,6 @@ from __future__ import annotations
 import importlib
 import sys
 
-import click
 import typer
 
 from cfrl import __version__
@@ -58,19 +57,17 @@ for _mod, _name in _SUBAPPS:
 def run(argv: list[str] | None = None) -> int:
     """Run the CLI with ``argv``; return the exit code (used by ``main`` and by tests)."""
     try:
-        rv = app(args=argv, prog_name="cfrl", standalone_mode=False)
+        app(args=argv, prog_name="cfrl")
+    except SystemExit as exc:  # typer's standalone mode always ends this way
+        code = exc.code
+        return code if isinstance(code, int) else (0 if code is None else 1)
     except CfrlError as exc:
         err_console.print(f"[bold red]error:[/] {exc}", highlight=False)
         return exc.exit_code
-    except click.exceptions.Exit as exc:
-        return exc.exit_code
-    except click.ClickException as exc:
-        exc.show()
-        return exc.exit_code
-    except (click.Abort, KeyboardInterrupt):
+    except KeyboardInterrupt:
         err_console.print("[bold red]interrupted[/]")
         return 130
-    return rv if isinstance(rv, int) else 0
+    return 0
 
 
 def main() -> None:

@@ -11,7 +11,11 @@ from __future__ import annotations
 import os
 
 import numpy as np
-import pybullet as pb
+
+from cfrl.sim._quiet import quiet_stdout
+
+with quiet_stdout():  # pybullet prints its build time on stdout, which would spoil --json
+    import pybullet as pb
 
 from cfrl.control.power import pwm_to_rpm
 from cfrl.errors import ConfigError

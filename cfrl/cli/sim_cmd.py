@@ -1,0 +1,73 @@
+"""``cfrl sim …``: closed-loop simulation without a link (and the CRTP simulator server)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from cfrl.cli.render import console, kv_table, print_json, xyz_table
+
+app = typer.Typer(help="Fly tests in simulation (no link) and serve a simulated Crazyflie.",
+                  no_args_is_help=True)
+fly_app = typer.Typer(help="Fly a test trajectory in the closed-loop simulation.",
+                      no_args_is_help=True)
+app.add_typer(fly_app, name="fly")
+
+GAINS_HELP = "Gain set: firmware, report-default, report-tuned, a version (v1, latest) or a file."
+BACKEND_HELP = "Physics backend: pybullet (reference) or numpy (fast)."
+
+
+@fly_app.command("helix")
+def helix(
+    gains: str = typer.Option("firmware", "--gains", help=GAINS_HELP),
+    backend: str = typer.Option("pybullet", "--backend", help=BACKEND_HELP),
+    height: float = typer.Option(0.5, help="Rise of the helix, m."),
+    radius: float = typer.Option(0.3, help="Radius, m."),
+    turns: float = typer.Option(1.0, help="Number of turns."),
+    duration: float = typer.Option(10.0, help="Flight time along the helix, s."),
+    plot: Path | None = typer.Option(None, "--plot", help="Write X/Y/Z-vs-time and 3D plot (PNG)."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Fly the report's helix (0.5 m rise, 0.3 m radius, one turn) and report tracking error.
+
+    Example: cfrl sim fly helix --gains report-tuned --plot helix.png
+    """
+    from cfrl.services.sim_runs import sim_helix
+
+    res = sim_helix(gains=gains, backend=backend, height=height, radius=radius, turns=turns,
+                    duration=duration, plot=plot)
+    s = res.summary
+    if json_out:
+        print_json(s)
+        return
+    console.print(xyz_table(f"helix tracking ({s['gains']}, {backend})",
+                            [("RMSE", s["rmse_m"]), ("max error", s["max_error_m"])]))
+    if plot:
+        console.print(f"plot: {plot}")
+
+
+@app.command("step")
+def step(
+    axis: str = typer.Option("z", help="Axis of the step: x, y or z."),
+    size: float = typer.Option(0.5, help="Step size, m."),
+    gains: str = typer.Option("firmware", "--gains", help=GAINS_HELP),
+    backend: str = typer.Option("pybullet", "--backend", help=BACKEND_HELP),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """The report's step test: rise time, settling time, overshoot, peak (python-control).
+
+    Example: cfrl sim step --axis z --size 0.5 --json
+    """
+    from cfrl.services.sim_runs import sim_step
+
+    s = sim_step(gains=gains, axis=axis, size=size, backend=backend).summary
+    if json_out:
+        print_json(s)
+        return
+    console.print(kv_table(f"step {size:+g} m along {axis} ({s['gains']})", {
+        "rise time [s]": s["rise_time_s"], "settling time [s]": s["settling_time_s"],
+        "overshoot [%]": 100 * s["overshoot"], "peak": s["peak"]}))
+
+
+# The CRTP simulator server registers itself here (cfrl.cli.sim_serve_cmd).

@@ -1,0 +1,93 @@
+"""``cfrl sim fly helix`` and ``cfrl sim step``: fast closed-loop simulation jobs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cfrl.analysis.metrics import step_response, tracking
+from cfrl.control.gains import MellingerGains
+from cfrl.control.trajectories import AXES, Helix, Step
+from cfrl.errors import ConfigError
+from cfrl.model import CF2X, DEFAULT_MODEL
+from cfrl.rl.registry import resolve_gains
+from cfrl.sim.aero import AeroOptions
+from cfrl.sim.closed_loop import FlightTrace, fly
+
+
+@dataclass
+class SimResult:
+    """What a simulated test reports; ``summary`` is the ``--json`` object."""
+
+    summary: dict[str, Any]
+    trace: FlightTrace
+
+
+def _gains(spec: str | MellingerGains | None) -> tuple[str, MellingerGains, str]:
+    if isinstance(spec, MellingerGains):
+        return "custom", spec, spec.sha256()
+    return resolve_gains(spec)
+
+
+def sim_helix(
+    gains: str | MellingerGains | None = None,
+    backend: str = "pybullet",
+    height: float = 0.5,
+    radius: float = 0.3,
+    turns: float = 1.0,
+    duration: float = 10.0,
+    model: CF2X = DEFAULT_MODEL,
+    aero: AeroOptions | None = None,
+    plot: Path | None = None,
+) -> SimResult:
+    """Fly the report's helix in simulation; per-axis RMSE and max error against it."""
+    if duration <= 0 or radius < 0 or turns <= 0:
+        raise ConfigError("helix needs duration > 0, radius >= 0, turns > 0")
+    gid, g, sha = _gains(gains)
+    traj = Helix(radius=radius, height=height, turns=turns, duration=duration)
+    trace = fly(traj, gains=g, backend=backend, model=model, aero=aero)
+    m = tracking(trace.pos, trace.ref)
+    summary = {"command": "sim fly helix", "backend": backend, "gains": gid, "gains_sha256": sha,
+               "model": model.name, **m.to_dict(), "duration_s": duration,
+               "speed_m_s": traj.speed}
+    if plot is not None:
+        from cfrl.analysis.plots import plot_tracking
+
+        plot_tracking({gid: trace}, Path(plot), title=f"helix, {backend}")
+        summary["plot"] = str(plot)
+    return SimResult(summary=summary, trace=trace)
+
+
+def sim_step(
+    gains: str | MellingerGains | None = None,
+    axis: str = "z",
+    size: float = 0.5,
+    backend: str = "pybullet",
+    start: tuple[float, float, float] = (0.0, 0.0, 0.5),
+    settle_s: float = 1.0,
+    duration: float = 5.0,
+    model: CF2X = DEFAULT_MODEL,
+) -> SimResult:
+    """The report's step test: step ``size`` m along ``axis``; python-control's step_info."""
+    if axis not in AXES:
+        raise ConfigError(f"axis must be x, y or z, got {axis!r}")
+    if size == 0 or abs(size) > 2.0:
+        raise ConfigError("step size must be non-zero and at most 2 m")
+    gid, g, sha = _gains(gains)
+    a = AXES[axis]
+    traj = Step(start=start, axis=a, size=size, t_step=settle_s, duration=settle_s + duration)
+    trace = fly(traj, gains=g, backend=backend, model=model)
+    k = trace.t >= settle_s
+    y0 = start[a]
+    sm = step_response(trace.t[k] - settle_s, trace.pos[k, a], y0, y0 + size)
+    summary = {"command": "sim step", "backend": backend, "gains": gid, "gains_sha256": sha,
+               "axis": axis, "size_m": size, **sm.to_dict()}
+    return SimResult(summary=summary, trace=trace)
+
+
+def rmse_vs(trace_a: FlightTrace, trace_b: FlightTrace) -> float:
+    """RMS distance between two traces sampled at the same times, m."""
+    return float(np.sqrt(np.mean(np.sum((trace_a.pos - trace_b.pos) ** 2, axis=1))))
