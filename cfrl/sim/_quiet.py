@@ -1,4 +1,4 @@
-"""Silence C-level writes to stdout (pybullet's banner) while keeping Python's stdout."""
+"""Silence C-level writes to stderr (pybullet's banner on import) for a tidy terminal."""
 
 from __future__ import annotations
 
@@ -10,13 +10,13 @@ from collections.abc import Iterator
 
 
 @contextlib.contextmanager
-def quiet_stdout() -> Iterator[None]:
+def quiet_stderr() -> Iterator[None]:
     try:
-        fd = sys.stdout.fileno()
+        fd = sys.stderr.fileno()
     except (AttributeError, OSError, ValueError):  # pytest capture, no real fd
         yield
         return
-    sys.stdout.flush()
+    sys.stderr.flush()
     saved = os.dup(fd)
     try:
         with open(os.devnull, "w") as null:
@@ -24,7 +24,7 @@ def quiet_stdout() -> Iterator[None]:
             try:
                 yield
             finally:
-                # C stdio buffers a piped stdout: flush it while it still points at devnull
+                # flush C stdio while the descriptor still points at devnull
                 with contextlib.suppress(Exception):
                     ctypes.CDLL(None).fflush(None)
                 os.dup2(saved, fd)

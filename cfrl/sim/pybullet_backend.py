@@ -12,9 +12,9 @@ import os
 
 import numpy as np
 
-from cfrl.sim._quiet import quiet_stdout
+from cfrl.sim._quiet import quiet_stderr
 
-with quiet_stdout():  # pybullet prints its build time on stdout, which would spoil --json
+with quiet_stderr():  # pybullet prints a build-time banner on import
     import pybullet as pb
 
 from cfrl.control.power import pwm_to_rpm
@@ -38,7 +38,8 @@ class PybulletPhysics:
         self.aero = aero or AeroOptions()
         self.time = 0.0
         self.external_force = np.zeros((1, 3))
-        self._cid = pb.connect(pb.GUI if gui else pb.DIRECT)
+        with quiet_stderr():
+            self._cid = pb.connect(pb.GUI if gui else pb.DIRECT)
         pb.setGravity(0, 0, -GRAVITY, physicsClientId=self._cid)
         pb.setTimeStep(dt, physicsClientId=self._cid)
         plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=self._cid)
