@@ -20,7 +20,7 @@ with quiet_stderr():  # pybullet prints a build-time banner on import
 from cfrl.control.power import pwm_to_rpm
 from cfrl.errors import ConfigError
 from cfrl.model import CF2X, DEFAULT_MODEL, GRAVITY
-from cfrl.sim.aero import ROTOR_XY, AeroOptions, body_torques, drag_body, motor_step, rotor_thrusts
+from cfrl.sim.aero import ROTOR_XY, YAW_SIGN, AeroOptions, drag_body, motor_step, rotor_thrusts
 from cfrl.sim.state import DroneState, rotation_matrices
 
 
@@ -69,44 +69,48 @@ class PybulletPhysics:
         self._rpm = state.rpm.copy()
         self.time = 0.0
 
+    def _rot(self, quat: tuple) -> tuple:
+        """Row-major body-to-world rotation (9 floats) from pybullet's quaternion."""
+        return pb.getMatrixFromQuaternion(quat, physicsClientId=self._cid)
+
     def state(self) -> DroneState:
         c = self._cid
         pos, quat = pb.getBasePositionAndOrientation(self._body, physicsClientId=c)
-        vel, omega_w = pb.getBaseVelocity(self._body, physicsClientId=c)
-        q = np.array([quat])
-        rot = rotation_matrices(q)[0]
-        return DroneState(pos=np.array([pos]), vel=np.array([vel]), quat=q,
-                          omega=(rot.T @ np.array(omega_w))[None, :], rpm=self._rpm.copy())
+        vel, w = pb.getBaseVelocity(self._body, physicsClientId=c)
+        r = self._rot(quat)
+        # body rates = Rᵀ ω_world
+        omega = [r[0] * w[0] + r[3] * w[1] + r[6] * w[2],
+                 r[1] * w[0] + r[4] * w[1] + r[7] * w[2],
+                 r[2] * w[0] + r[5] * w[1] + r[8] * w[2]]
+        return DroneState(pos=np.array([pos]), vel=np.array([vel]), quat=np.array([quat]),
+                          omega=np.array([omega]), rpm=self._rpm.copy())
 
     def step(self, pwm: np.ndarray) -> None:
         c, b, m = self._cid, self._body, self.model
         self._rpm = motor_step(self._rpm, pwm_to_rpm(pwm, m), m, self.dt)
-        needs_state = self.aero.ground_effect or self.aero.drag
-        if needs_state:
-            st = self.state()
-            rot = rotation_matrices(st.quat)
-            f = rotor_thrusts(self._rpm, st.pos, rot, m, self.aero)
-        else:
-            rot = None
-            f = m.kf * self._rpm * self._rpm
-        for i in range(4):
-            pb.applyExternalForce(b, -1, [0.0, 0.0, float(f[0, i])], self._rotor_pos[i],
-                                  pb.LINK_FRAME, physicsClientId=c)
-        tau_z = float(body_torques(f, self._rpm, m)[0, 2])
-        if rot is None:
-            _, quat = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+        pos, quat = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+        if self.aero.ground_effect or self.aero.drag:
             rot = rotation_matrices(np.array([quat]))
+            f = rotor_thrusts(self._rpm, np.array([pos]), rot, m, self.aero)[0].tolist()
+        else:
+            f = (m.kf * self._rpm[0] * self._rpm[0]).tolist()
+        for i in range(4):
+            pb.applyExternalForce(b, -1, [0.0, 0.0, f[i]], self._rotor_pos[i], pb.LINK_FRAME,
+                                  physicsClientId=c)
+        rpm2 = (self._rpm[0] * self._rpm[0]).tolist()
+        tau_z = m.km * float(sum(s * r for s, r in zip(YAW_SIGN.tolist(), rpm2, strict=True)))
+        r = self._rot(quat)
         # Torques are given in the world frame: pybullet's LINK_FRAME torque on a base is
         # not reliable across versions.
-        pb.applyExternalTorque(b, -1, (rot[0][:, 2] * tau_z).tolist(), pb.WORLD_FRAME,
+        pb.applyExternalTorque(b, -1, [r[2] * tau_z, r[5] * tau_z, r[8] * tau_z], pb.WORLD_FRAME,
                                physicsClientId=c)
         if self.aero.drag:
-            vel_body = rot[0].T @ st.vel[0]
-            d = drag_body(vel_body[None, :], self._rpm, m)[0]
+            vel, _ = pb.getBaseVelocity(b, physicsClientId=c)
+            rm = np.array(r).reshape(3, 3)
+            d = drag_body((rm.T @ np.array(vel))[None, :], self._rpm, m)[0]
             pb.applyExternalForce(b, -1, d.tolist(), [0.0, 0.0, 0.0], pb.LINK_FRAME,
                                   physicsClientId=c)
         if np.any(self.external_force):
-            pos, _ = pb.getBasePositionAndOrientation(b, physicsClientId=c)
             pb.applyExternalForce(b, -1, self.external_force[0].tolist(), pos, pb.WORLD_FRAME,
                                   physicsClientId=c)
         pb.stepSimulation(physicsClientId=c)

@@ -1,0 +1,32 @@
+import json
+
+from cfrl.cli.main import run
+
+
+def test_sim_fly_helix_json(capsys):
+    assert run(["sim", "fly", "helix", "--backend", "numpy", "--duration", "4", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["rmse_m"]) == {"x", "y", "z"} and out["gains"] == "firmware"
+    assert "max_error_m" in out
+
+
+def test_sim_step_json(capsys):
+    assert run(["sim", "step", "--axis", "z", "--size", "0.3", "--backend", "numpy", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("rise_time_s", "settling_time_s", "overshoot", "peak"):
+        assert key in out
+
+
+def test_bad_gain_file_is_one_clear_line_and_nonzero(tmp_path, capsys):
+    bad = tmp_path / "g.json"
+    bad.write_text('{"ctrlMel.kp_xy": NaN}')
+    assert run(["sim", "fly", "helix", "--gains", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "ctrlMel.kp_xy is nan; allowed range [0, 5]" in err[0]
+
+
+def test_version_and_help(capsys):
+    assert run(["--version"]) == 0
+    assert "cfrl" in capsys.readouterr().out
+    assert run(["sim", "fly", "helix", "--help"]) == 0
+    assert "Example" in capsys.readouterr().out

@@ -1,0 +1,82 @@
+import json
+import math
+
+import pytest
+
+from cfrl.control import gains as g
+from cfrl.control.cfclient_yaml import gains_from_cfclient, gains_to_cfclient
+from cfrl.errors import GainError
+
+
+def test_firmware_defaults_match_the_firmware():
+    d = g.FIRMWARE_DEFAULTS
+    assert (d.kp_xy, d.kd_xy, d.ki_xy, d.i_range_xy) == (0.4, 0.2, 0.05, 2.0)
+    assert (d.kp_z, d.kd_z, d.ki_z, d.i_range_z) == (1.25, 0.4, 0.05, 0.4)
+    assert (d.kR_xy, d.kw_xy, d.ki_m_xy, d.i_range_m_xy) == (70000, 20000, 0.0, 1.0)
+    assert (d.kR_z, d.kw_z, d.ki_m_z, d.i_range_m_z) == (60000, 12000, 500, 1500)
+    assert (d.kd_omega_rp, d.mass, d.massThrust) == (200, 0.029, 132000)
+    assert g.REPORT_DEFAULTS.kd_z == 0.5
+    assert len(g.REPORT_GAIN_NAMES) == 12
+    assert set(g.REPORT_GAIN_NAMES) <= set(g.GAIN_NAMES)
+
+
+def test_params_use_firmware_names():
+    p = g.FIRMWARE_DEFAULTS.to_params()
+    assert p["ctrlMel.kp_xy"] == 0.4 and p["ctrlMel.massThrust"] == 132000
+    assert len(p) == 19
+
+
+@pytest.mark.parametrize(
+    ("values", "fragment"),
+    [
+        ({"kp_foo": 1.0}, "unknown gain 'kp_foo'"),
+        ({"ctrlMel.kp_xy": float("nan")}, "ctrlMel.kp_xy is nan; allowed range [0, 5]"),
+        ({"kd_xy": -0.1}, "ctrlMel.kd_xy = -0.1 is out of bounds; allowed range [0, 5]"),
+        ({"kR_xy": 7e6}, "ctrlMel.kR_xy = 7e+06 is out of bounds; allowed range [0, 500000]"),
+        ({"kp_z": "fast"}, "ctrlMel.kp_z must be a number"),
+    ],
+)
+def test_bad_gains_are_refused_naming_field_and_range(values, fragment):
+    with pytest.raises(GainError) as exc:
+        g.from_mapping(values)
+    assert fragment in str(exc.value)
+
+
+def test_load_file_json_and_nested(tmp_path):
+    f = tmp_path / "set.json"
+    f.write_text(json.dumps({"gains": {"ctrlMel.kp_xy": 0.5, "kd_z": 0.45}}))
+    gs = g.load_file(f)
+    assert gs.kp_xy == 0.5 and gs.kd_z == 0.45 and gs.kp_z == 1.25
+
+
+def test_load_file_refuses_broken_json(tmp_path):
+    f = tmp_path / "bad.json"
+    f.write_text("{kp_xy: 1")
+    with pytest.raises(GainError, match="not valid JSON"):
+        g.load_file(f)
+
+
+def test_resolve_named_and_unknown():
+    assert g.resolve("report-tuned")[1] == g.REPORT_TUNED
+    with pytest.raises(GainError, match="unknown gain set 'nope'"):
+        g.resolve("nope")
+
+
+def test_cfclient_yaml_round_trip(tmp_path):
+    import yaml
+
+    doc = gains_to_cfclient(g.REPORT_TUNED)
+    assert doc["type"] == "persistent_param_state" and doc["version"] == "1"
+    entry = doc["params"]["ctrlMel.kR_xy"]
+    assert entry == {"is_stored": True, "default_value": 70000.0, "stored_value": 64786.842}
+    f = tmp_path / "set.yaml"
+    f.write_text(yaml.safe_dump(doc))
+    assert g.load_file(f) == g.REPORT_TUNED
+    assert gains_from_cfclient(doc) == g.REPORT_TUNED
+
+
+def test_sha256_depends_on_values_only():
+    a = g.FIRMWARE_DEFAULTS.sha256()
+    assert a == g.MellingerGains().sha256()
+    assert a != g.FIRMWARE_DEFAULTS.replace(kp_xy=0.41).sha256()
+    assert math.isfinite(g.FIRMWARE_DEFAULTS.kp_xy)
