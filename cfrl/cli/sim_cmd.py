@@ -27,6 +27,9 @@ def helix(
     turns: float = typer.Option(1.0, help="Number of turns."),
     duration: float = typer.Option(10.0, help="Flight time along the helix, s."),
     plot: Path | None = typer.Option(None, "--plot", help="Write X/Y/Z-vs-time and 3D plot (PNG)."),
+    ground_effect: bool = typer.Option(False, "--ground-effect", help="Simulate ground effect."),
+    drag: bool = typer.Option(False, "--drag", help="Simulate rotor drag."),
+    gui: bool = typer.Option(False, "--gui", help="Show the pybullet window (needs a display)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly the report's helix (0.5 m rise, 0.3 m radius, one turn) and report tracking error.
@@ -36,7 +39,7 @@ def helix(
     from cfrl.services.sim_runs import sim_helix
 
     res = sim_helix(gains=gains, backend=backend, height=height, radius=radius, turns=turns,
-                    duration=duration, plot=plot)
+                    duration=duration, plot=plot, ground_effect=ground_effect, drag=drag, gui=gui)
     s = res.summary
     if json_out:
         print_json(s)

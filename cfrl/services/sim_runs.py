@@ -15,6 +15,7 @@ from cfrl.errors import ConfigError
 from cfrl.model import CF2X, DEFAULT_MODEL
 from cfrl.rl.registry import resolve_gains
 from cfrl.sim.aero import AeroOptions
+from cfrl.sim.backend import Physics, make_physics
 from cfrl.sim.closed_loop import FlightTrace, fly
 
 
@@ -40,19 +41,31 @@ def sim_helix(
     turns: float = 1.0,
     duration: float = 10.0,
     model: CF2X = DEFAULT_MODEL,
-    aero: AeroOptions | None = None,
     plot: Path | None = None,
+    ground_effect: bool = False,
+    drag: bool = False,
+    gui: bool = False,
 ) -> SimResult:
     """Fly the report's helix in simulation; per-axis RMSE and max error against it."""
     if duration <= 0 or radius < 0 or turns <= 0:
         raise ConfigError("helix needs duration > 0, radius >= 0, turns > 0")
     gid, g, sha = _gains(gains)
     traj = Helix(radius=radius, height=height, turns=turns, duration=duration)
-    trace = fly(traj, gains=g, backend=backend, model=model, aero=aero)
+    aero = AeroOptions(ground_effect=ground_effect, drag=drag)
+    phys: str | Physics = backend
+    if gui:
+        if backend != "pybullet":
+            raise ConfigError("--gui needs --backend pybullet")
+        phys = make_physics("pybullet", model=model, aero=aero, gui=True)
+    try:
+        trace = fly(traj, gains=g, backend=phys, model=model, aero=aero, realtime=gui)
+    finally:
+        if gui:
+            phys.close()
     m = tracking(trace.pos, trace.ref)
     summary = {"command": "sim fly helix", "backend": backend, "gains": gid, "gains_sha256": sha,
-               "model": model.name, **m.to_dict(), "duration_s": duration,
-               "speed_m_s": traj.speed}
+               "model": model.name, "ground_effect": ground_effect, "drag": drag, **m.to_dict(),
+               "duration_s": duration, "speed_m_s": traj.speed}
     if plot is not None:
         from cfrl.analysis.plots import plot_tracking
 

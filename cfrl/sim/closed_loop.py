@@ -7,6 +7,7 @@ simulated firmware behind CRTP runs the same controller code on the same physics
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -69,8 +70,16 @@ def fly(
     model: CF2X = DEFAULT_MODEL,
     aero: AeroOptions | None = None,
     start: np.ndarray | None = None,
+    controller: str = "mellinger",
+    realtime: bool = False,
 ) -> FlightTrace:
-    """Fly one drone along ``trajectory`` from hover at its start; return the trace."""
+    """Fly one drone along ``trajectory`` from hover at its start; return the trace.
+
+    ``realtime`` paces the loop to the wall clock (for watching it in the pybullet GUI).
+
+    ``controller`` selects the firmware controller, ``mellinger`` (with ``gains``) or ``pid``
+    (the firmware's cascaded PID at its defaults; ``gains`` then has no effect).
+    """
     duration = trajectory.duration if duration is None else duration
     phys = backend if not isinstance(backend, str) else make_physics(
         backend, n=1, dt=DT, model=model, aero=aero)
@@ -79,14 +88,19 @@ def fly(
     steps = int(round(duration / DT))
     times = np.arange(steps) * DT
     ref_p, ref_v, ref_a = trajectory.sample(times)
-    stab = Stabilizer("mellinger", gains)
+    stab = Stabilizer(controller, gains)
     pos = np.empty((steps, 3))
     vel = np.empty((steps, 3))
     quat = np.empty((steps, 4))
     pwm_log = np.empty((steps, 4))
     rp, rv, ra = ref_p.tolist(), ref_v.tolist(), ref_a.tolist()
+    t_wall0 = time.perf_counter()
     try:
         for k in range(steps):
+            if realtime:
+                lag = k * DT - (time.perf_counter() - t_wall0)
+                if lag > 0:
+                    time.sleep(lag)
             s = phys.state()
             p, v, q, w = s.pos[0], s.vel[0], s.quat[0], s.omega[0]
             pos[k], vel[k], quat[k] = p, v, q
@@ -100,7 +114,8 @@ def fly(
             phys.close()
     return FlightTrace(t=times, pos=pos, vel=vel, ref=ref_p, quat=quat, pwm=pwm_log,
                        meta={"backend": backend if isinstance(backend, str) else "custom",
-                             "trajectory": trajectory.name, "model": model.name})
+                             "trajectory": trajectory.name, "model": model.name,
+                             "controller": controller})
 
 
 def fly_batch(

@@ -75,3 +75,16 @@ def test_drone_rests_on_the_floor_with_motors_off():
         z = phys.state().pos[0, 2]
         assert z == pytest.approx(DEFAULT_MODEL.collision_half_height, abs=2e-3), backend
         phys.close()
+
+
+def test_backends_agree_with_ground_effect_and_drag_near_the_floor():
+    from cfrl.sim.aero import AeroOptions
+
+    aero = AeroOptions(ground_effect=True, drag=True)
+    low = Helix(z0=0.1, duration=4.0)
+    a = fly(low, backend="numpy", aero=aero)
+    b = fly(low, backend="pybullet", aero=aero)
+    assert np.sqrt(np.mean(np.sum((a.pos - b.pos) ** 2, axis=1))) < 0.005
+    plain = fly(low, backend="numpy")
+    # near the floor the ground effect pushes the drone up before the integrator adapts
+    assert (a.pos[:, 2] - plain.pos[:, 2]).max() > 1e-3
