@@ -1,0 +1,410 @@
+"""The flight recorder: one MCAP file per flight, crash-safe to within half a second.
+
+See the package docstring (:mod:`cfrl.telemetry`) for the API in brief.  Design notes:
+
+- Chunked MCAP with zstd, and the chunk in progress is closed and flushed to the OS at least
+  every ``flush_period_s`` (0.5 s): by a check on every write and by a small background thread
+  for the quiet moments.  A killed process therefore loses at most the last 0.5 s; a linear
+  read of the file recovers everything before it (see :func:`cfrl.telemetry.reader.read_flight`).
+  Measured alternative: the mcap default (1 MiB chunks, no flush) loses everything not yet in a
+  finished chunk, which for a flight is usually the whole flight.
+- Metadata and attachments are written outside chunks as soon as they are given, so even a
+  file killed in its first second says what flight it was.
+- Every method is thread-safe (cflib calls log callbacks from its own thread) and takes host
+  time ``host_t`` in seconds since the UNIX epoch (default: now) and, where the drone gave one,
+  its ``onboard_ms`` timestamp.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from datetime import UTC, datetime
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType, Writer
+
+from cfrl import __version__
+from cfrl.errors import ConfigError, LogFileError
+from cfrl.telemetry import schemas as S
+from cfrl.telemetry.geometry import euler_from_quat, quat_from_euler
+
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+
+_MEDIA_TYPES = {".json": "application/json", ".yaml": "application/yaml", ".yml": "application/yaml",
+                ".txt": "text/plain", ".csv": "text/csv", ".png": "image/png"}
+
+
+def _package_version(name: str) -> str:
+    # Read from the installed metadata: telemetry must not import cflib itself.
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "not installed"
+
+
+def _scalar(value: Any) -> int | float | str | None:
+    """A parameter or log value for JSON: ints stay ints, NaN/inf become null."""
+    if isinstance(value, bool | np.bool_):
+        return int(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return S.num(value)
+    if isinstance(value, str):
+        return value
+    raise ConfigError(f"cannot record value {value!r} of type {type(value).__name__}")
+
+
+def _three(name: str, v: Sequence[float] | np.ndarray) -> np.ndarray:
+    arr = np.asarray(v, dtype=float).reshape(-1)
+    if arr.size != 3:
+        raise ConfigError(f"{name} needs three components, got {arr.size}")
+    return arr
+
+
+class FlightRecorder:
+    """Record one flight to ``path`` (an ``.mcap`` file, parent folders created).
+
+    ``metadata`` (strings) is the flight's provenance, stored as the ``cfrl.flight`` metadata
+    record together with the cfrl and cflib versions, the UTC start time and the log format
+    version; use the keys of :data:`cfrl.telemetry.schemas.META_KEYS` where they apply.
+    ``attachments`` maps a file name to its bytes (the gain set, a policy manifest); the media
+    type is guessed from the extension.
+
+    ``flush_period_s`` bounds what a crash loses; ``chunk_size`` (bytes) bounds memory between
+    flushes; ``compression`` is ``zstd``, ``lz4`` or ``none``; ``clock`` gives host time in s.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        metadata: Mapping[str, Any] | None = None,
+        attachments: Mapping[str, bytes] | None = None,
+        *,
+        flush_period_s: float = 0.5,
+        chunk_size: int = 128 * 1024,
+        compression: str = "zstd",
+        clock: Callable[[], float] = time.time,
+    ) -> None:
+        if not 0 < flush_period_s <= 1.0:
+            raise ConfigError("flush_period_s must be in (0, 1] s so a crash loses at most a second")
+        if compression not in _COMPRESSION:
+            raise ConfigError(f"compression must be one of {', '.join(_COMPRESSION)}, got {compression!r}")
+        self.path = Path(path)
+        self._clock = clock
+        self._period = float(flush_period_s)
+        self._lock = threading.RLock()
+        self._channels: dict[str, int] = {}
+        self._counts: dict[str, int] = {}
+        self._block_vars: dict[str, tuple[str, ...]] = {}
+        self._closed = False
+        self._dirty = False
+        self.dropped_after_close = 0
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        except OSError as exc:
+            raise LogFileError(f"cannot create flight log {self.path}: {exc.strerror or exc}") from exc
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression])
+        self._last_flush = time.monotonic()
+        self._stop = threading.Event()
+        try:
+            self._io(lambda: self._writer.start(profile="", library=f"cfrl {__version__}"))
+            info = {k: str(v) for k, v in (metadata or {}).items() if v is not None}
+            info.setdefault("cfrl_version", __version__)
+            info.setdefault("cflib_version", _package_version("cflib"))
+            info.setdefault("start_utc", datetime.fromtimestamp(self._clock(), UTC).isoformat())
+            info["log_format_version"] = S.LOG_FORMAT_VERSION
+            self.add_metadata(S.METADATA_NAME, info)
+            for name, data in (attachments or {}).items():
+                self.attach(name, data)
+        except BaseException:
+            self._closed = True
+            self._file.close()
+            raise
+        self._flusher = threading.Thread(target=self._flush_loop, name="cfrl-flight-recorder",
+                                         daemon=True)
+        self._flusher.start()
+
+    # -- lifecycle ---------------------------------------------------------------------------
+
+    def __enter__(self) -> FlightRecorder:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        if exc is not None and not self._closed:
+            # Leave the reason in the log itself; the caller still sees the exception.
+            text = str(exc).splitlines()[0] if str(exc) else ""
+            self.message("error", f"recording ended by {exc_type.__name__ if exc_type else 'error'}"
+                         + (f": {text}" if text else ""))
+        self.close()
+
+    def close(self) -> None:
+        """Write the summary and index and close the file (idempotent)."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        self._stop.set()
+        if self._flusher.is_alive() and threading.current_thread() is not self._flusher:
+            self._flusher.join(timeout=2.0)
+        with self._lock:
+            try:
+                self._io(self._writer.finish)
+            finally:
+                self._file.close()
+
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` ran."""
+        return self._closed
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written so far, by topic."""
+        with self._lock:
+            return dict(self._counts)
+
+    def flush(self) -> None:
+        """Close the chunk in progress and hand everything to the OS now."""
+        with self._lock:
+            if not self._closed:
+                self._flush_locked()
+
+    # -- provenance --------------------------------------------------------------------------
+
+    def add_metadata(self, name: str, data: Mapping[str, Any]) -> None:
+        """A named metadata record of string values (e.g. a result summary at the end)."""
+        record = {str(k): str(v) for k, v in data.items() if v is not None}
+        with self._lock:
+            self._check_open()
+            self._io(lambda: self._writer.add_metadata(name, record))
+            self._io(self._file.flush)
+
+    def attach(self, name: str, data: bytes, media_type: str | None = None) -> None:
+        """Attach a file's bytes (media type guessed from ``name`` when not given)."""
+        if not isinstance(data, bytes | bytearray):
+            raise ConfigError(f"attachment {name!r} must be bytes, got {type(data).__name__}")
+        mt = media_type or _MEDIA_TYPES.get(Path(name).suffix.lower(), "application/octet-stream")
+        now = S.seconds_to_ns(self._clock())
+        with self._lock:
+            self._check_open()
+            self._io(lambda: self._writer.add_attachment(create_time=now, log_time=now, name=name,
+                                                         media_type=mt, data=bytes(data)))
+            self._io(self._file.flush)
+
+    # -- measurements ------------------------------------------------------------------------
+
+    def state(
+        self,
+        position: Sequence[float] | np.ndarray,
+        velocity: Sequence[float] | np.ndarray,
+        attitude: Sequence[float] | np.ndarray | None = None,
+        quaternion: Sequence[float] | np.ndarray | None = None,
+        *,
+        host_t: float | None = None,
+        onboard_ms: int | None = None,
+    ) -> None:
+        """One state estimate: ``position`` m and ``velocity`` m/s in the world frame,
+        ``attitude`` (roll, pitch, yaw) rad as ZYX Euler angles (right-handed: positive pitch
+        is nose down, so negate the firmware's legacy ``stateEstimate.pitch``), and
+        ``quaternion`` (x, y, z, w) body to world.  Give either or both of the last two; the
+        missing one is computed.  Writes ``cfrl.State``, ``foxglove.PoseInFrame`` and the
+        world→cf ``foxglove.FrameTransform``."""
+        p, v = _three("position", position), _three("velocity", velocity)
+        if attitude is None and quaternion is None:
+            raise ConfigError("state needs an attitude or a quaternion")
+        q = (np.asarray(quaternion, dtype=float).reshape(4) if quaternion is not None
+             else quat_from_euler(_three("attitude", attitude)))  # type: ignore[arg-type]
+        rpy = _three("attitude", attitude) if attitude is not None else euler_from_quat(q)
+        t = self._now(host_t)
+        ts = S.stamp(t)
+        pos, qq = S.vec3(p), S.quat(q)
+        self._write(S.TOPIC_STATE, S.SCHEMA_STATE, t, {
+            "timestamp": ts, "onboard_ms": onboard_ms, "position": pos, "velocity": S.vec3(v),
+            "attitude": {"roll": S.num(rpy[0]), "pitch": S.num(rpy[1]), "yaw": S.num(rpy[2])},
+            "orientation": qq})
+        if all(c is not None for c in (*pos.values(), *qq.values())):
+            # Foxglove cannot draw a pose with a null in it; the cfrl.State record keeps the gap.
+            self._write(S.TOPIC_POSE, S.SCHEMA_POSE, t, {
+                "timestamp": ts, "frame_id": S.WORLD_FRAME,
+                "pose": {"position": pos, "orientation": qq}})
+            self._write(S.TOPIC_TF, S.SCHEMA_TF, t, {
+                "timestamp": ts, "parent_frame_id": S.WORLD_FRAME, "child_frame_id": S.BODY_FRAME,
+                "translation": pos, "rotation": qq})
+
+    def gyro(self, rates: Sequence[float] | np.ndarray, *, host_t: float | None = None,
+             onboard_ms: int | None = None) -> None:
+        """Body rates (x, y, z) in rad/s (the firmware's ``gyro.*`` are deg/s: convert)."""
+        w = _three("gyro", rates)
+        t = self._now(host_t)
+        self._write(S.TOPIC_GYRO, S.SCHEMA_GYRO, t, {
+            "timestamp": S.stamp(t), "onboard_ms": onboard_ms, **S.vec3(w)})
+
+    def battery(self, voltage: float, *, state: int | None = None, host_t: float | None = None,
+                onboard_ms: int | None = None) -> None:
+        """Battery ``voltage`` V and the firmware's ``pm.state`` when known."""
+        t = self._now(host_t)
+        self._write(S.TOPIC_BATTERY, S.SCHEMA_BATTERY, t, {
+            "timestamp": S.stamp(t), "onboard_ms": onboard_ms, "voltage": S.num(voltage),
+            "state": None if state is None else int(state)})
+
+    def log_block(self, name: str, values: Mapping[str, Any], *, host_t: float | None = None,
+                  onboard_ms: int | None = None) -> None:
+        """One packet of the raw cflib log block ``name``: ``values`` keyed ``group.var`` in
+        firmware units, as cflib's data callback gives them (``onboard_ms`` is its timestamp).
+        A block's variables are fixed by its first packet."""
+        if not name or "/" in name:
+            raise ConfigError(f"log block name must be non-empty and have no '/', got {name!r}")
+        keys = tuple(values)
+        with self._lock:
+            known = self._block_vars.setdefault(name, keys)
+        if keys != known:
+            raise ConfigError(f"log block {name!r} changed its variables: {list(known)} -> {list(keys)}")
+        t = self._now(host_t)
+        self._write(S.block_topic(name), S.SCHEMA_LOG_BLOCK, t, {
+            "timestamp": S.stamp(t), "onboard_ms": onboard_ms, "block": name,
+            "values": {k: _scalar(v) for k, v in values.items()}}, S.log_block_schema(list(keys)))
+
+    # -- commands and context ----------------------------------------------------------------
+
+    def setpoint(self, kind: str, values: Mapping[str, float], *, host_t: float | None = None) -> None:
+        """A streamed setpoint as sent (``position`` x, y, z m and yaw rad; ``velocity_world``;
+        ``hover`` …), values in SI units."""
+        t = self._now(host_t)
+        self._write(S.TOPIC_SETPOINT, S.SCHEMA_SETPOINT, t, {
+            "timestamp": S.stamp(t), "kind": str(kind),
+            "values": {str(k): S.num(v) for k, v in values.items()}})
+
+    def hl_command(self, kind: str, args: Mapping[str, Any], *, host_t: float | None = None) -> None:
+        """A high-level commander call as sent (``takeoff``, ``land``, ``go_to``, ``stop``)."""
+        t = self._now(host_t)
+        self._write(S.TOPIC_HL_COMMAND, S.SCHEMA_HL_COMMAND, t, {
+            "timestamp": S.stamp(t), "kind": str(kind),
+            "args": {str(k): _scalar(v) for k, v in args.items()}})
+
+    def reference(self, t: float, position: Sequence[float] | np.ndarray,
+                  velocity: Sequence[float] | np.ndarray, *, host_t: float | None = None) -> None:
+        """The reference sample the flight is judged against: ``t`` s since trajectory start,
+        ``position`` m, ``velocity`` m/s.  Record it at the host time the setpoint was sent
+        (compare-logs interpolates it at the state's host times)."""
+        ht = self._now(host_t)
+        self._write(S.TOPIC_REFERENCE, S.SCHEMA_REFERENCE, ht, {
+            "timestamp": S.stamp(ht), "t": float(t), "position": S.vec3(_three("position", position)),
+            "velocity": S.vec3(_three("velocity", velocity))})
+
+    def reference_path(self, points: Sequence[Sequence[float]] | np.ndarray, *,
+                       host_t: float | None = None) -> None:
+        """The whole reference path (N, 3) m as a ``foxglove.SceneUpdate`` line, once per flight."""
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2:
+            raise ConfigError("reference_path needs an (N, 3) array with N >= 2")
+        t = self._now(host_t)
+        ident = {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
+                 "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
+        line = {"type": 0, "pose": ident, "thickness": 0.005, "scale_invariant": False,
+                "points": [S.vec3(p) for p in pts], "color": {"r": 0.1, "g": 0.6, "b": 1.0, "a": 0.8},
+                "colors": [], "indices": []}
+        entity = {"timestamp": S.stamp(t), "frame_id": S.WORLD_FRAME, "id": "reference",
+                  "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False, "metadata": [],
+                  "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "lines": [line],
+                  "triangles": [], "texts": [], "models": []}
+        self._write(S.TOPIC_REFERENCE_PATH, S.SCHEMA_SCENE, t, {"deletions": [], "entities": [entity]})
+
+    def event(self, phase: str, detail: str = "", *, host_t: float | None = None) -> None:
+        """A flight-phase event; ``phase`` is snake_case, the shared ones are
+        :data:`cfrl.telemetry.schemas.PHASES` (compare-logs aligns on ``trajectory_start`` and
+        judges up to ``trajectory_end``)."""
+        if not S.PHASE_RE.match(phase):
+            raise ConfigError(f"event phase must be snake_case, got {phase!r}")
+        t = self._now(host_t)
+        self._write(S.TOPIC_EVENTS, S.SCHEMA_EVENT, t, {
+            "timestamp": S.stamp(t), "phase": phase, "detail": str(detail)})
+
+    def params(self, snapshot: Mapping[str, Any], *, host_t: float | None = None) -> None:
+        """A snapshot of drone parameters keyed ``group.name``."""
+        t = self._now(host_t)
+        self._write(S.TOPIC_PARAMS, S.SCHEMA_PARAMS, t, {
+            "timestamp": S.stamp(t), "params": {str(k): _scalar(v) for k, v in snapshot.items()}})
+
+    def message(self, level: str, text: str, *, host_t: float | None = None) -> None:
+        """A human-readable line as ``foxglove.Log`` (level debug, info, warning, error, fatal)."""
+        if level not in S.LOG_LEVELS:
+            raise ConfigError(f"log level must be one of {', '.join(S.LOG_LEVELS)}, got {level!r}")
+        t = self._now(host_t)
+        self._write(S.TOPIC_LOG, S.SCHEMA_LOG, t, {
+            "timestamp": S.stamp(t), "level": S.LOG_LEVELS[level], "message": str(text),
+            "name": "cfrl", "file": "", "line": 0})
+
+    # -- internals ---------------------------------------------------------------------------
+
+    def _now(self, host_t: float | None) -> float:
+        t = self._clock() if host_t is None else float(host_t)
+        if not math.isfinite(t) or t < 0:
+            raise ConfigError(f"host_t must be seconds since the UNIX epoch, got {host_t!r}")
+        return t
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise LogFileError(f"flight log {self.path} is already closed")
+
+    def _io(self, fn: Callable[[], Any]) -> Any:
+        try:
+            return fn()
+        except OSError as exc:
+            raise LogFileError(f"writing flight log {self.path} failed: {exc.strerror or exc}") from exc
+
+    def _write(self, topic: str, schema_name: str, host_t: float, payload: dict[str, Any],
+               schema: dict[str, Any] | None = None) -> None:
+        data = json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+        ns = S.seconds_to_ns(host_t)
+        with self._lock:
+            if self._closed:
+                # A late cflib callback after landing is harmless; count it rather than raise
+                # in cflib's thread.
+                self.dropped_after_close += 1
+                return
+            ch = self._channels.get(topic)
+            if ch is None:
+                body = S.schema_bytes(schema if schema is not None else S.SCHEMAS[schema_name])
+                sid = self._io(lambda: self._writer.register_schema(
+                    name=schema_name, encoding=SchemaEncoding.JSONSchema, data=body))
+                ch = self._io(lambda: self._writer.register_channel(
+                    topic=topic, message_encoding=MessageEncoding.JSON, schema_id=sid))
+                self._channels[topic] = ch
+            n = self._counts.get(topic, 0)
+            self._io(lambda: self._writer.add_message(channel_id=ch, log_time=ns, data=data,
+                                                      publish_time=ns, sequence=n))
+            self._counts[topic] = n + 1
+            self._dirty = True
+            if time.monotonic() - self._last_flush >= self._period:
+                self._flush_locked()
+
+    def _flush_locked(self) -> None:
+        if self._dirty:
+            self._io(self._writer.flush)
+            self._dirty = False
+        self._last_flush = time.monotonic()
+
+    def _flush_loop(self) -> None:
+        # Covers the quiet moments (waiting for a takeoff, a blocking cflib call) when no write
+        # comes along to trigger the flush.
+        while not self._stop.wait(self._period / 2):
+            with self._lock:
+                if self._closed:
+                    return
+                if self._dirty and time.monotonic() - self._last_flush >= self._period / 2:
+                    try:
+                        self._flush_locked()
+                    except LogFileError:
+                        return  # the next write on the caller's thread raises it again
