@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +33,38 @@ def plot_tracking(traces: Mapping[str, Any], out: Path, title: str = "") -> Path
         ax.set_ylabel(f"{'xyz'[i]} [m]")
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
+    ax3.set_xlabel("x [m]")
+    ax3.set_ylabel("y [m]")
+    ax3.set_zlabel("z [m]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def plot_compare(results: Sequence[Any], out: Path, title: str = "") -> Path:
+    """Overlay flights aligned on their trajectory start: X, Y, Z against time and the 3D
+    paths.  ``results`` have ``label``, ``t`` (s from trajectory start), ``pos`` and ``ref``
+    (K, 3) m, e.g. :class:`cfrl.analysis.compare.FlightResult`.  Each flight's own reference
+    is drawn dashed in its colour, since flights need not share one.  Written as PNG."""
+    fig = plt.figure(figsize=(12, 8))
+    axes = [fig.add_subplot(2, 2, i + 1) for i in range(3)]
+    ax3 = fig.add_subplot(2, 2, 4, projection="3d")
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for n, r in enumerate(results):
+        c = colors[n % len(colors)]
+        for i, ax in enumerate(axes):
+            ax.plot(r.t, r.pos[:, i], color=c, label=r.label)
+            ax.plot(r.t, r.ref[:, i], "--", color=c, lw=1, alpha=0.6)
+        ax3.plot(r.pos[:, 0], r.pos[:, 1], r.pos[:, 2], color=c, label=r.label)
+        ax3.plot(r.ref[:, 0], r.ref[:, 1], r.ref[:, 2], "--", color=c, lw=1, alpha=0.6)
+    for i, ax in enumerate(axes):
+        ax.set_xlabel("t from trajectory start [s]")
+        ax.set_ylabel(f"{'xyz'[i]} [m]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8, title="dashed: each flight's reference", title_fontsize=7)
     ax3.set_xlabel("x [m]")
     ax3.set_ylabel("y [m]")
     ax3.set_zlabel("z [m]")

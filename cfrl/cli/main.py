@@ -29,6 +29,8 @@ app = typer.Typer(
 # the module's ``register(app)``)
 _SUBAPPS: list[tuple[str, str | None]] = [
     ("sim_cmd", "sim"),
+    ("logs_cmd", "logs"),
+    ("compare_cmd", None),
 ]
 
 

@@ -202,6 +202,9 @@ def read_flight(path: str | Path) -> FlightLog:
     if not p.is_file():
         raise LogFileError(f"{p}: no such file")
     size = p.stat().st_size
+    if size == 0:
+        raise LogFileError(f"{p} is empty (not an MCAP file; a writer that died before its first "
+                           "flush leaves this)")
     col = _Collector()
     try:
         with open(p, "rb") as f:
@@ -231,7 +234,8 @@ def read_flight(path: str | Path) -> FlightLog:
         messages=col.rows["log"])
     if not complete:
         pct = 100.0 * good / size if size else 0.0
-        what = f"truncated at byte {good:,} of {size:,} ({pct:.0f} % read)" if good < size else "damaged"
+        what = (f"truncated at byte {good:,} of {size:,} ({pct:.0f} % read)" if good < size else
+                "ends without its summary (the writer stopped before closing it)")
         log.warnings.append(
             f"{p.name}: {what}; recovered {log.duration_s:.1f} s of flight ({len(log.state)} state "
             f"samples, {log.message_count} messages)" + (f"; {damage}" if damage else ""))

@@ -1,0 +1,129 @@
+"""Flight-log jobs: ``cfrl logs info|check|export`` and ``cfrl compare-logs``.
+
+Each function reads logs through :mod:`cfrl.telemetry`, hands arrays to :mod:`cfrl.analysis`
+and returns a report whose ``summary`` is the ``--json`` object.  A truncated log is still
+used; the report's :meth:`problem` then returns the :class:`~cfrl.errors.LogTruncatedError`
+the command ends with (exit 3) after it has shown what it could.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cfrl.analysis.compare import Comparison, FlightSeries, compare
+from cfrl.errors import ConfigError, LogTruncatedError
+from cfrl.telemetry.export import export_csv
+from cfrl.telemetry.flightlog import FlightLog
+from cfrl.telemetry.reader import read_flight
+
+# Metadata keys that identify a flight in a comparison, as the --json keys they become.
+IDENTITY = {"command": "command", "gains": "gains_id", "gains_sha256": "gains_sha256",
+            "policy": "policy_id", "policy_sha256": "policy_sha256", "deck": "deck", "uri": "uri",
+            "source": "source", "trajectory": "trajectory"}
+
+
+@dataclass
+class LogsReport:
+    """What a logs command shows: the JSON ``summary``, the logs read, their warnings."""
+
+    summary: dict[str, Any]
+    logs: list[FlightLog]
+    warnings: list[str] = field(default_factory=list)
+    comparison: Comparison | None = None
+
+    def problem(self) -> LogTruncatedError | None:
+        """The error to end with when a log was truncated or corrupt (exit 3), else None."""
+        bad = [lg.path for lg in self.logs if not lg.complete]
+        if not bad:
+            return None
+        return LogTruncatedError(f"{', '.join(bad)}: truncated or corrupt; results cover the "
+                                 "recovered part only")
+
+
+def _identity(log: FlightLog) -> dict[str, str | None]:
+    return {k: (log.info.get(m) or None) for k, m in IDENTITY.items()}
+
+
+def _series(log: FlightLog, label: str) -> FlightSeries:
+    return FlightSeries(label=label, t=log.state.t, pos=log.state.pos, ref_t=log.reference.t,
+                        ref_pos=log.reference.pos, events=[(e.t, e.phase) for e in log.events],
+                        kind_hint=log.info.get("trajectory") or None)
+
+
+def _labels(paths: list[Path]) -> list[str]:
+    stems = [p.stem for p in paths]
+    return stems if len(set(stems)) == len(stems) else [str(p) for p in paths]
+
+
+def log_info(path: str | Path) -> LogsReport:
+    """Summary of one log: duration, channels and counts, metadata, attachments, events."""
+    log = read_flight(path)
+    t0 = log.time_range[0]
+    summary = {
+        "path": log.path, "complete": log.complete, "file_size": log.file_size,
+        "bytes_read": log.bytes_read, "duration_s": log.duration_s, "messages": log.message_count,
+        "channels": [{"topic": c.topic, "schema": c.schema, "count": c.count} for c in log.channels],
+        "metadata": log.metadata,
+        "attachments": [{"name": n, "size": len(d)} for n, d in log.attachments.items()],
+        "events": [{"t_s": e.t - t0, "phase": e.phase, "detail": e.detail} for e in log.events],
+        "log_blocks": {n: list(b.columns) for n, b in log.log_blocks.items()},
+        "warnings": log.warnings}
+    return LogsReport(summary=summary, logs=[log], warnings=log.warnings)
+
+
+def log_check(path: str | Path) -> LogsReport:
+    """Integrity of one log: complete, or how much of it was recovered."""
+    log = read_flight(path)
+    summary = {"path": log.path, "ok": log.complete, "complete": log.complete,
+               "file_size": log.file_size, "bytes_read": log.bytes_read,
+               "corrupt_chunks": log.corrupt_chunks, "messages": log.message_count,
+               "state_samples": len(log.state), "duration_s": log.duration_s,
+               "warnings": log.warnings}
+    return LogsReport(summary=summary, logs=[log], warnings=log.warnings)
+
+
+def log_export_csv(path: str | Path, out_dir: str | Path | None = None) -> LogsReport:
+    """One cfclient-style CSV per raw log block, into ``out_dir`` (default: beside the log)."""
+    log = read_flight(path)
+    out = Path(out_dir) if out_dir is not None else Path(log.path).parent
+    files = export_csv(log, out)
+    summary = {"path": log.path, "complete": log.complete,
+               "files": [{"block": n, "path": str(f), "rows": len(log.log_blocks[n]),
+                          "columns": list(log.log_blocks[n].columns)}
+                         for n, f in zip(log.log_blocks, files, strict=True)],
+               "warnings": log.warnings}
+    return LogsReport(summary=summary, logs=[log], warnings=log.warnings)
+
+
+def compare_logs(paths: list[str | Path], reference: str = "auto",
+                 plot: str | Path | None = None) -> LogsReport:
+    """Judge each flight against its own recorded reference, side by side, best first."""
+    if len(paths) < 2:
+        raise ConfigError("compare-logs needs at least two log files")
+    ps = [Path(p) for p in paths]
+    logs = [read_flight(p) for p in ps]
+    labels = _labels(ps)
+    comp = compare([_series(lg, lb) for lg, lb in zip(logs, labels, strict=True)], reference)
+    warnings = [w for lg in logs for w in lg.warnings] + [w for r in comp.results for w in r.warnings]
+    rank = {i: n + 1 for n, i in enumerate(comp.ranking)}
+    entries = []
+    for i, (lg, r) in enumerate(zip(logs, comp.results, strict=True)):
+        e: dict[str, Any] = {"path": lg.path, "label": r.label, "rank": rank[i], "kind": r.kind,
+                             "complete": lg.complete, **r.tracking.to_dict(),
+                             "judged_s": r.duration_s, "samples": len(r.t), **_identity(lg)}
+        if r.step is not None or r.step_axis is not None:
+            e["step"] = {"axis": r.step_axis, "size_m": r.step_size_m,
+                         **(r.step.to_dict() if r.step else {})}
+        if r.hold is not None:
+            e["hold_error_m"] = {"mean": r.hold.mean_m, "max": r.hold.max_m}
+        entries.append(e)
+    summary: dict[str, Any] = {"reference": reference, "logs": entries,
+                               "best": logs[comp.ranking[0]].path, "warnings": warnings}
+    if plot is not None:
+        from cfrl.analysis.plots import plot_compare
+
+        plot_compare(comp.results, Path(plot), title="compare-logs: " + " vs ".join(labels))
+        summary["plot"] = str(plot)
+    return LogsReport(summary=summary, logs=logs, warnings=warnings, comparison=comp)
