@@ -45,3 +45,8 @@ class Setpoint:
     """x, y given as velocities (velocity_world / hover setpoints); the PID honours it."""
     z_velocity_mode: bool = False
     """z given as a velocity (velocity_world); the PID honours it."""
+    velocity_body: bool = False
+    """vx, vy are in the body-yaw frame, not the world (hover setpoints); the PID honours it."""
+    rp_rate_mode: bool = False
+    """Roll and pitch given as rates (roll_rate_deg, pitch_rate_deg), the legacy commander's
+    rate mode (``modeVelocity``); the PID honours it."""

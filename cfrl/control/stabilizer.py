@@ -81,6 +81,9 @@ class Stabilizer:
 
     def _control(self, sp: Setpoint, pos: Any, vel: Any, quat: Any) -> None:
         if sp.mode == Mode.STOP:
+            if self.controller == "pid":
+                # the firmware runs the PID on the zero setpoint too, which re-initialises it
+                self._pid.update(sp, pos, vel, quat, self.gyro_dps, self.tick_count)
             self.last = ControlOutput(0.0, 0.0, 0.0, 0.0)
             self.mel.reset_integrators()
             return

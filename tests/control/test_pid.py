@@ -1,0 +1,308 @@
+"""The firmware PID port: pid.c arithmetic by hand, the cascade's conventions, and flights."""
+
+import math
+
+import numpy as np
+import pytest
+
+from cfrl.analysis.metrics import step_response, tracking
+from cfrl.control.pid import PidController, cap_angle, legacy_attitude_deg
+from cfrl.control.pid_core import PidGains, PidObject
+from cfrl.control.pid_params import PARAM_TABLE
+from cfrl.control.power import thrust_to_pwm
+from cfrl.control.setpoint import Mode, Setpoint
+from cfrl.control.stabilizer import Stabilizer
+from cfrl.control.trajectories import Helix, Hover, Step
+from cfrl.errors import ConfigError
+from cfrl.model import DEFAULT_MODEL, GRAVITY
+from cfrl.sim.closed_loop import fly
+
+LEVEL = (0.0, 0.0, 0.0, 1.0)
+ZERO = (0.0, 0.0, 0.0)
+
+
+def _yawed(deg: float) -> tuple[float, float, float, float]:
+    h = math.radians(deg) / 2
+    return (0.0, 0.0, math.sin(h), math.cos(h))
+
+
+# --- pid.c -------------------------------------------------------------------------------
+
+
+def test_one_pid_update_by_hand():
+    pid = PidObject(PidGains(kp=2.0, ki=0.5, kd=0.1, kff=0.3), dt=0.01)
+    pid.init(0.0, 0.01, 100.0, 20.0, False)
+    pid.reset(1.0)
+    pid.desired = 1.5
+    out = pid.update(1.2)
+    # P = 2·0.3; D on the measurement = 0.1·(−(1.2 − 1.0)/0.01); I = 0.5·(0.3·0.01); FF = 0.3·1.5
+    assert pid.out_p == pytest.approx(0.6)
+    assert pid.out_d == pytest.approx(-2.0)
+    assert pid.out_i == pytest.approx(0.0015)
+    assert pid.out_ff == pytest.approx(0.45)
+    assert out == pytest.approx(0.6 - 2.0 + 0.0015 + 0.45)
+    # the next D uses this measurement; the integral is updated before use and clamped
+    pid.i_limit = 0.004
+    pid.output_limit = 0.5
+    out = pid.update(1.2)
+    assert pid.out_d == 0.0
+    assert pid.integ == pytest.approx(0.004)  # 0.003 + 0.003 clamped to the limit
+    assert out == 0.5  # 0.6 + 0.002 + 0.45 clamped to the output limit
+
+
+def test_yaw_pid_wraps_error_and_measurement_change():
+    pid = PidObject(PidGains(kp=1.0, ki=0.0, kd=1.0), dt=1.0)
+    pid.init(0.0, 1.0, 500.0, 15.0, False)
+    pid.reset(-179.0)
+    pid.desired = 175.0
+    out = pid.update(179.0, is_yaw_angle=True)
+    # error 175 − 179 = −4; the measurement moved −179 → 179, i.e. −2° across the seam
+    assert pid.error == pytest.approx(-4.0)
+    assert pid.deriv == pytest.approx(2.0)
+    assert out == pytest.approx(-4.0 + 2.0)
+
+
+def test_d_term_goes_through_the_lpf2p_filter():
+    pid = PidObject(PidGains(kp=0.0, ki=0.0, kd=1.0), dt=0.01)
+    pid.init(0.0, 0.01, 100.0, 20.0, True)
+    pid.update(0.1)
+    # first sample from a zero state: out = b0 · x; for 20 Hz at 100 Hz,
+    # ohm = tan(π/5) = 0.7265425, b0 = ohm² / (1 + √2·ohm + ohm²) = 0.2065720
+    assert pid.deriv == pytest.approx(0.2065720 * (-0.1 / 0.01), rel=1e-6)
+
+
+# --- the cascade, number by number ---------------------------------------------------------
+
+
+def test_z_error_thrust_by_hand():
+    c = PidController()
+    out = c.update(Setpoint(pos=(0.0, 0.0, 1.1)), (0.0, 0.0, 1.0), ZERO, LEVEL, ZERO, tick=0)
+    # position z: 2·0.1 + 0.5·(0.1·0.01) = 0.2005 m/s; velocity z: 25·0.2005 + 15·(0.2005·0.01)
+    # = 5.042575; thrust = 1000 · 5.042575 + thrustBase 36000
+    assert out.thrust == pytest.approx(41042.575, rel=1e-12)
+    assert (out.roll, out.pitch, out.yaw) == (0.0, 0.0, 0.0)
+
+
+def test_x_error_seen_in_the_yaw_frame_by_hand():
+    # yawed 90° (nose along +y): a target 0.1 m along +x is 0.1 m to the drone's right
+    c = PidController()
+    out = c.update(Setpoint(pos=(0.1, 0.0, 1.0), yaw_deg=90.0), (0.0, 0.0, 1.0), ZERO, _yawed(90.0),
+                   ZERO, tick=0)
+    # body y: −0.1 m → vy = −0.2 m/s → roll = −(25·(−0.2) + 1·(−0.002)) = 5.002°
+    assert c.roll_desired == pytest.approx(5.002)
+    # attitude: 6·5.002 + 3·(5.002·0.002) = 30.042012 deg/s;
+    # rate: 250·30.042012 + 500·(30.042012·0.002) = 7540.545… → int16 7540
+    assert c.rate_desired.roll == pytest.approx(30.042012)
+    assert out.roll == 7540.0
+    assert out.pitch == 0.0 and out.yaw == 0.0 and out.thrust == 36000.0
+
+
+def test_legacy_signs():
+    th = math.radians(10.0)
+    nose_up = (0.0, math.sin(-th / 2), 0.0, math.cos(-th / 2))  # about body y, negative = nose up
+    assert legacy_attitude_deg(nose_up)[1] == pytest.approx(10.0)
+    c = PidController()
+    out = c.update(Setpoint(pos=(0.1, 0.0, 1.0)), (0.0, 0.0, 1.0), ZERO, LEVEL, ZERO, tick=0)
+    assert c.pitch_desired == pytest.approx(-5.002)  # a target ahead: nose down
+    assert out.pitch < 0
+    c = PidController()
+    out = c.update(Setpoint(pos=(0.0, 0.0, 1.0), yaw_deg=10.0), (0.0, 0.0, 1.0), ZERO, LEVEL, ZERO,
+                   tick=0)
+    # yaw: 6·10 + 1·0.02 = 60.02 deg/s; rate: 120·60.02 + 16.7·0.12004 = 7204.40…; control→yaw = −yaw
+    assert out.yaw == -7204.0
+
+
+def test_loops_run_at_100_and_500_hz_through_step_500hz():
+    stab = Stabilizer("pid")
+    sp = Setpoint(pos=(0.0, 0.0, 1.0))
+    thrust, roll = [], []
+    for k in range(20):
+        # the drone sinks and its roll rate changes every call: every loop has new input
+        stab.step_500hz(sp, (0.0, 0.0, 1.0 - 0.001 * k), ZERO, LEVEL, (float(k), 0.0, 0.0))
+        thrust.append(stab.last.thrust)
+        roll.append(stab.last.roll)
+    # two 1 kHz ticks per call: the position loop (tick % 10 == 0) runs on every 5th call
+    changed = [k for k in range(1, 20) if thrust[k] != thrust[k - 1]]
+    assert changed == [5, 10, 15]
+    assert all(roll[k] != roll[k - 1] for k in range(2, 20))  # the attitude loop on every call
+    assert stab.tick_count == 40
+
+
+def test_odd_ticks_hold_the_commands():
+    c = PidController()
+    first = c.update(Setpoint(pos=(0.0, 0.0, 1.1)), (0.0, 0.0, 1.0), ZERO, LEVEL, (5.0, 0, 0), tick=0)
+    held = c.update(Setpoint(pos=(0.0, 0.0, 1.1)), (0.0, 0.0, 0.5), ZERO, LEVEL, (50.0, 0, 0), tick=1)
+    assert (held.thrust, held.roll, held.pitch, held.yaw) == (first.thrust, first.roll, first.pitch,
+                                                              first.yaw)
+
+
+def test_mode_change_and_zero_thrust_reinitialise():
+    c = PidController()
+    for tick in range(50):
+        c.update(Setpoint(pos=(0.0, 0.0, 1.2)), (0.0, 0.0, 1.0), ZERO, LEVEL, ZERO, tick)
+    assert c.position.pid_z.integ > 0 and c.position.pid_vz.integ > 0
+    # a different mode combination re-initialises every PID from the current state (tick 51
+    # runs no loop, so what is seen is the re-initialisation alone)
+    c.update(Setpoint(mode=Mode.MANUAL, thrust=30000.0), (0.0, 0.0, 1.0), ZERO, LEVEL, ZERO, 51)
+    assert c.position.pid_z.integ == 0.0 and c.position.pid_vz.integ == 0.0
+    assert c.position.pid_z.prev_measured == 1.0
+    # manual with zero thrust: commands zeroed, the yaw target follows the estimate
+    out = c.update(Setpoint(mode=Mode.MANUAL, thrust=0.0, yaw_rate_mode=True), (0.0, 0.0, 1.0), ZERO,
+                   _yawed(30.0), (10.0, 10.0, 10.0), 52)
+    assert (out.thrust, out.roll, out.pitch, out.yaw) == (0.0, 0.0, 0.0, 0.0)
+    assert c.yaw_desired == pytest.approx(30.0)
+
+
+def test_stop_through_the_stabilizer_reinitialises_the_pid():
+    stab = Stabilizer("pid")
+    sp = Setpoint(pos=(0.0, 0.0, 1.2))
+    for _ in range(30):
+        stab.step_500hz(sp, (0.0, 0.0, 1.0), ZERO, LEVEL, ZERO)
+    assert stab.pid.position.pid_vz.integ > 0
+    stab.step_500hz(Setpoint(mode=Mode.STOP), (0.0, 0.0, 1.0), ZERO, LEVEL, ZERO)
+    assert stab.pid.position.pid_vz.integ == 0.0
+    assert stab.last.thrust == 0.0
+
+
+def test_velocity_setpoints():
+    c = PidController()
+    yaw90 = _yawed(90.0)
+    world = Setpoint(vel=(1.0, 0.0, 0.3), xy_velocity_mode=True, z_velocity_mode=True,
+                     yaw_rate_mode=True)
+    c.update(world, (0.0, 0.0, 1.0), ZERO, yaw90, ZERO, tick=0)
+    # world +x is the drone's right (−y body) when yawed 90°; z is world-frame
+    assert c.position.pid_vx.desired == pytest.approx(0.0, abs=1e-12)
+    assert c.position.pid_vy.desired == pytest.approx(-1.0)
+    assert c.position.pid_vz.desired == pytest.approx(0.3)
+    hover = Setpoint(pos=(0.0, 0.0, 1.0), vel=(1.0, 0.0, 0.0), xy_velocity_mode=True,
+                     velocity_body=True, yaw_rate_mode=True)
+    c.update(hover, (0.0, 0.0, 1.0), ZERO, yaw90, ZERO, tick=10)
+    assert c.position.pid_vx.desired == 1.0 and c.position.pid_vy.desired == 0.0
+    assert c.position.pid_z.desired == 1.0  # z absolute in a hover setpoint
+
+
+def test_rate_mode_overrides_the_attitude_loop():
+    c = PidController()
+    sp = Setpoint(mode=Mode.MANUAL, rp_rate_mode=True, roll_rate_deg=40.0, pitch_rate_deg=-20.0,
+                  thrust=40000.0)
+    c.update(sp, (0.0, 0.0, 1.0), ZERO, LEVEL, ZERO, tick=0)
+    assert (c.rate_desired.roll, c.rate_desired.pitch) == (40.0, -20.0)
+
+
+def test_yaw_rate_integrates_caps_and_respects_yaw_max_delta():
+    c = PidController()
+    sp = Setpoint(pos=(0.0, 0.0, 1.0), yaw_rate_mode=True, yaw_rate_deg=500.0)
+    c.update(sp, (0.0, 0.0, 1.0), ZERO, _yawed(179.5), ZERO, tick=0)
+    # the target starts at 0 (power-on), not at the estimate: 0 + 500·0.002
+    assert c.yaw_desired == pytest.approx(1.0)
+    c.yaw_desired = 179.5
+    c.update(sp, (0.0, 0.0, 1.0), ZERO, _yawed(179.5), ZERO, tick=2)
+    assert c.yaw_desired == pytest.approx(-179.5)  # 180.5 wrapped by capAngle
+    assert cap_angle(-540.0) == -180.0 and cap_angle(541.0) == pytest.approx(-179.0)
+    c.set_param("pid_attitude.yawMaxDelta", 10.0)
+    c.yaw_desired = 1.0
+    c.update(sp, (0.0, 0.0, 1.0), ZERO, _yawed(179.5), ZERO, tick=4)
+    # 1 + 1 = 2° lies −177.5° from the estimate, beyond −10°: held at 179.5 − 10
+    assert c.yaw_desired == pytest.approx(169.5)
+    c.update(sp, (0.0, 0.0, 1.0), ZERO, _yawed(179.5), ZERO, tick=6)
+    # 169.5 + 1 is within 10° of the estimate: it moves on
+    assert c.yaw_desired == pytest.approx(170.5)
+
+
+# --- parameters ----------------------------------------------------------------------------
+
+
+def test_params_round_trip_with_firmware_names_and_types():
+    c = PidController()
+    p = c.params()
+    assert list(p) == list(PARAM_TABLE) and len(p) == 62
+    assert set(PidController.param_types()) == set(p)
+    assert p["posCtlPid.thrustBase"] == 36000 and p["posCtlPid.thrustMin"] == 20000
+    assert (p["velCtlPid.vzKp"], p["velCtlPid.vzKi"]) == (25.0, 15.0)
+    assert (p["pid_rate.roll_kp"], p["pid_rate.roll_ki"], p["pid_rate.roll_kd"]) == (250.0, 500.0, 2.5)
+    assert (p["pid_attitude.yaw_kp"], p["pid_attitude.yaw_kd"]) == (6.0, 0.35)
+    assert PidController.param_types()["posCtlPid.thrustBase"] == "uint16"
+    assert PidController.param_types()["pid_rate.rateFiltEn"] == "int8"
+    types = PidController.param_types()
+    new = {}
+    for i, name in enumerate(p):
+        if types[name] == "int8":
+            new[name] = 1.0
+        elif name.endswith("FiltCut"):
+            new[name] = 10.0 + i
+        else:
+            new[name] = p[name] + 1.0 + i
+        c.set_param(name, new[name])
+    assert c.params() == new
+    fresh = PidController()
+    fresh.config = c.config  # the dataclass holds it all
+    assert fresh.params() == new
+
+
+def test_set_param_refuses_bad_input():
+    c = PidController()
+    with pytest.raises(ConfigError, match="unknown PID parameter 'posCtlPid.zkp'"):
+        c.set_param("posCtlPid.zkp", 1.0)
+    with pytest.raises(ConfigError, match="unknown"):
+        c.set_param("ctrlMel.kp_xy", 1.0)
+    with pytest.raises(ConfigError, match="uint16"):
+        c.set_param("posCtlPid.thrustBase", 70000)
+    with pytest.raises(ConfigError, match="uint16"):
+        c.set_param("posCtlPid.thrustBase", 36000.5)
+    with pytest.raises(ConfigError, match="finite"):
+        c.set_param("pid_rate.roll_kp", float("nan"))
+    with pytest.raises(ConfigError, match="Hz"):
+        c.set_param("pid_rate.omxFiltCut", 300.0)
+    assert c.params() == PidController().params()
+
+
+def test_gains_act_live_and_filters_at_reset():
+    c = PidController()
+    c.set_param("posCtlPid.thrustBase", 38700)
+    out = c.update(Setpoint(pos=(0.0, 0.0, 1.0)), (0.0, 0.0, 1.0), ZERO, LEVEL, ZERO, tick=0)
+    assert out.thrust == 38700.0
+    c.set_param("pid_rate.rateFiltEn", 1)
+    assert not c.attitude.roll_rate.enable_d_filter  # read at boot, as the firmware does
+    c.reset()
+    assert c.attitude.roll_rate.enable_d_filter
+    assert c.params()["posCtlPid.thrustBase"] == 38700  # reset keeps the parameters
+
+
+# --- flights on the simulated CF2X -----------------------------------------------------------
+
+
+@pytest.mark.parametrize("backend", ["numpy", "pybullet"])
+def test_pid_hovers_for_10_s(backend):
+    tr = fly(Hover(point=(0.0, 0.0, 1.0), duration=10.0), controller="pid", backend=backend)
+    err = np.linalg.norm(tr.pos - tr.ref, axis=1)
+    # the integrators start empty and thrustBase 36000 is below this model's hover PWM, so
+    # the drone sags at hand-over (measured 3.5 cm) until the z integrators absorb it
+    assert err.max() < 0.04
+    assert err[tr.t >= 3.0].max() < 0.01
+    hover_pwm = thrust_to_pwm(DEFAULT_MODEL.mass * GRAVITY / 4.0, DEFAULT_MODEL)
+    assert tr.pwm[tr.t >= 9.0].mean() == pytest.approx(hover_pwm, rel=0.005)
+
+
+def test_pid_z_step_settles():
+    st = Step(start=(0.0, 0.0, 1.0), axis=2, size=0.5, t_step=1.0, duration=12.0)
+    tr = fly(st, controller="pid")
+    m = tr.t >= st.t_step
+    sm = step_response(tr.t[m], tr.pos[m, 2], 1.0, 1.5)
+    # measured: rise 0.67 s, overshoot 8 %, settling (2 %) 9.4 s: the z-position integrator
+    # (ki/kp = 0.25 /s) winds up during the climb and unwinds slowly
+    assert math.isfinite(sm.rise_time_s) and sm.rise_time_s > 0
+    assert math.isfinite(sm.settling_time_s) and sm.settling_time_s > sm.rise_time_s
+
+
+@pytest.mark.parametrize("backend", ["numpy", "pybullet"])
+def test_pid_helix_lags_as_a_position_only_pid(backend):
+    h = Helix()
+    tr = fly(h, controller="pid", backend=backend)
+    tm = tracking(tr.pos, tr.ref)
+    # measured RMSE x 6.6, y 6.3, z 2.1 cm: the firmware PID ignores the setpoint's velocity
+    # in position mode, so on the circle it trails by speed / posCtlPid.xKp
+    speed_xy = 2 * math.pi * h.radius * h.turns / h.duration
+    lag = np.linalg.norm((tr.pos - tr.ref)[tr.t >= h.duration / 2, :2], axis=1)
+    assert lag.mean() == pytest.approx(speed_xy / 2.0, rel=0.05)
+    assert lag.std() < 0.002  # a steady trail, not an oscillation
+    assert tm.rmse_m["z"] < 0.03
