@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from mcap.exceptions import EndOfFile, McapError
 from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
-from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
+from mcap.stream_reader import StreamReader, breakup_chunk
 
 from cfrl.errors import LogFileError
 from cfrl.telemetry import schemas as S
@@ -174,7 +174,7 @@ def _scan(f: Any, size: int, col: _Collector) -> tuple[bool, int, int, str]:
             if isinstance(rec, Chunk):
                 try:
                     inner = breakup_chunk(rec, validate_crc=True)
-                except (CRCValidationError, *_DAMAGE):
+                except Exception:  # noqa: BLE001 - zstd, lz4, CRC and parse errors all mean "bad chunk"
                     corrupt += 1
                     inner = []
                 for r in inner:
@@ -187,7 +187,7 @@ def _scan(f: Any, size: int, col: _Collector) -> tuple[bool, int, int, str]:
         return False, good, corrupt, "" if not footer else "it ends without the closing magic bytes"
     except _DAMAGE as exc:
         return False, good, corrupt, f"unreadable record after byte {good:,} ({type(exc).__name__})"
-    return footer, good, corrupt, ""
+    return footer, f.tell(), corrupt, ""  # past the closing magic
 
 
 def read_flight(path: str | Path) -> FlightLog:
@@ -217,8 +217,9 @@ def read_flight(path: str | Path) -> FlightLog:
     complete = complete and corrupt == 0
     if not col.rows["state"]:
         if not complete:
-            raise LogFileError(f"{p} was cut off at byte {good:,} of {size:,} before any flight data; "
-                               "nothing to recover")
+            where = (f"was cut off at byte {good:,} of {size:,}" if good < size else
+                     "ends (its writer stopped before its first flush)")
+            raise LogFileError(f"{p} {where} before any flight data; nothing to recover")
         raise LogFileError(f"{p} holds no flight: no {S.SCHEMA_STATE} messages on {S.TOPIC_STATE}")
     ref = _reference_series(col.rows["reference"])
     log = FlightLog(

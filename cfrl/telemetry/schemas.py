@@ -66,6 +66,7 @@ LOG_LEVELS = {"unknown": 0, "debug": 1, "info": 2, "warning": 3, "error": 4, "fa
 
 _NUM = {"type": ["number", "null"]}  # null stands for NaN/inf, which JSON cannot carry
 _INT_OR_NULL = {"type": ["integer", "null"]}
+_SCALAR = {"type": ["number", "string", "null"]}
 
 
 def _obj(props: dict[str, Any], required: list[str] | None = None, **extra: Any) -> dict[str, Any]:
@@ -108,7 +109,8 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "timestamp": _TIME, "kind": {"type": "string"},
         "values": {"type": "object", "additionalProperties": _NUM}}, ["timestamp", "kind", "values"]),
     SCHEMA_HL_COMMAND: _doc(SCHEMA_HL_COMMAND, "A high-level commander call as sent", {
-        "timestamp": _TIME, "kind": {"type": "string"}, "args": {"type": "object"}},
+        "timestamp": _TIME, "kind": {"type": "string"},
+        "args": {"type": "object", "additionalProperties": _SCALAR}},
         ["timestamp", "kind", "args"]),
     SCHEMA_REFERENCE: _doc(SCHEMA_REFERENCE, "Reference trajectory sample the flight is judged "
                            "against: t s since trajectory start, position m, velocity m/s", {
@@ -118,8 +120,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "timestamp": _TIME, "phase": {"type": "string"}, "detail": {"type": "string"}},
         ["timestamp", "phase", "detail"]),
     SCHEMA_PARAMS: _doc(SCHEMA_PARAMS, "Snapshot of drone parameters by group.name", {
-        "timestamp": _TIME, "params": {"type": "object",
-                                       "additionalProperties": {"type": ["number", "string", "null"]}}},
+        "timestamp": _TIME, "params": {"type": "object", "additionalProperties": _SCALAR}},
         ["timestamp", "params"]),
     SCHEMA_POSE: _doc(SCHEMA_POSE, "A timestamped pose in a named frame", {
         "timestamp": _TIME, "frame_id": {"type": "string"}, "pose": _POSE},
