@@ -1,0 +1,188 @@
+"""Connect to a Crazyflie through cflib, with timeouts, and notice when the link is lost.
+
+cflib's ``SyncCrazyflie.open_link`` waits forever for an answer; a drone that is off or a
+server that is not running would hang the tool.  :func:`connect` drives the plain
+``Crazyflie`` object and waits on its callbacks with a deadline instead.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from urllib.parse import parse_qsl, urlencode, urlsplit
+
+import cflib.crtp
+from cflib.crazyflie import Crazyflie
+
+from cfrl.errors import ConfigError, LinkError
+
+DECKS = ("flow", "lighthouse", "none")
+"""Positioning decks a flight command can ask for."""
+
+DECK_PARAMS = {"flow": "deck.bcFlow2", "lighthouse": "deck.bcLighthouse4"}
+"""The firmware's read-only deck-presence parameters (1 when the deck is detected)."""
+
+_drivers_lock = threading.Lock()
+_drivers_ready = False
+
+
+def ensure_drivers() -> None:
+    """Initialise cflib's link drivers once, plus cfrl's ``sim://`` driver."""
+    global _drivers_ready
+    with _drivers_lock:
+        if _drivers_ready:
+            return
+        # init_drivers appends to cflib.crtp.CLASSES on every call: guard it.
+        cflib.crtp.init_drivers()
+        try:
+            import cfrl.link as sim_link
+        except ImportError as exc:  # the simulator is part of cfrl; a broken install lacks it
+            raise LinkError(f"the sim:// driver is not available ({exc})") from exc
+        sim_link.register()
+        _drivers_ready = True
+
+
+def uri_for_deck(uri: str, deck: str | None) -> str:
+    """``uri`` with ``deck=<deck>`` added when it is a ``sim://`` URI that names no deck.
+
+    So ``cfrl fly helix --deck lighthouse`` flies a Lighthouse drone out of the box, while an
+    explicit ``sim://?deck=flow`` is left alone (and preflight then refuses the mismatch).
+    Other URIs are returned unchanged: a real drone has the deck it has.
+    """
+    if deck is None or not uri.startswith("sim://"):
+        return uri
+    if deck not in DECKS:
+        raise ConfigError(f"deck must be one of {', '.join(DECKS)}, got {deck!r}")
+    parts = urlsplit(uri)
+    query = parse_qsl(parts.query, keep_blank_values=True)
+    if any(k == "deck" for k, _ in query):
+        return uri
+    query.append(("deck", deck))
+    return f"sim://{parts.netloc}{parts.path}?{urlencode(query, safe=',/')}"
+
+
+def _toc_cache_dir() -> str | None:
+    # The TOC download takes seconds over a radio; cflib caches it by CRC.
+    env = os.environ.get("CFRL_TOC_CACHE")
+    if env == "":
+        return None
+    path = Path(env) if env else Path.home() / ".cache" / "cfrl" / "toc"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    return str(path)
+
+
+@dataclass
+class Drone:
+    """A connected Crazyflie: the cflib object plus link-loss bookkeeping.
+
+    ``lost`` is set by cflib's ``connection_lost`` callback (a driver error); a link that
+    simply goes quiet is noticed by the flight loop from the telemetry age instead.
+    """
+
+    cf: Crazyflie
+    uri: str
+    connect_s: float
+    lost: threading.Event = field(default_factory=threading.Event)
+    lost_reason: str = ""
+
+    @property
+    def protocol_version(self) -> int:
+        """The firmware's CRTP protocol version."""
+        return int(self.cf.platform.get_protocol_version())
+
+    def check_link(self) -> None:
+        """Raise :class:`LinkError` if cflib reported the link lost."""
+        if self.lost.is_set():
+            raise LinkError(f"link to {self.uri} lost: {self.lost_reason or 'driver error'}")
+
+    def _on_lost(self, uri: str, msg: str) -> None:
+        self.lost_reason = str(msg).strip().splitlines()[0] if msg else "driver error"
+        self.lost.set()
+
+    def close(self, timeout_s: float = 3.0) -> None:
+        """Close the link; never blocks longer than ``timeout_s``."""
+        # close_link joins cflib's threads; a wedged driver must not hang the tool.
+        t = threading.Thread(target=self._close_quietly, name="cfrl-close-link", daemon=True)
+        t.start()
+        t.join(timeout_s)
+
+    def _close_quietly(self) -> None:
+        try:
+            self.cf.close_link()
+        except Exception:  # noqa: BLE001 - closing a dead link may fail in many ways
+            pass
+
+
+def connect(uri: str, timeout_s: float = 20.0) -> Drone:
+    """Open ``uri``, download the TOCs and every parameter value; raise :class:`LinkError`
+    if that does not finish within ``timeout_s`` seconds."""
+    ensure_drivers()
+    cf = Crazyflie(rw_cache=_toc_cache_dir())
+    done = threading.Event()
+    failure: list[str] = []
+
+    def on_failed(link_uri: str, msg: str) -> None:
+        failure.append(str(msg).strip().splitlines()[0] if msg else "connection failed")
+        done.set()
+
+    def on_full(link_uri: str) -> None:
+        done.set()
+
+    cf.connection_failed.add_callback(on_failed)
+    cf.fully_connected.add_callback(on_full)
+    t0 = time.monotonic()
+    cf.open_link(uri)
+    ok = done.wait(timeout_s)
+    cf.connection_failed.remove_callback(on_failed)
+    cf.fully_connected.remove_callback(on_full)
+    if failure or not ok:
+        drone = Drone(cf=cf, uri=uri, connect_s=time.monotonic() - t0)
+        drone.close()
+        if failure:
+            raise LinkError(f"cannot connect to {uri}: {failure[0]}")
+        raise LinkError(f"no complete answer from {uri} within {timeout_s:g} s "
+                        "(is the drone on, the radio plugged in, or `cfrl sim serve` running?)")
+    drone = Drone(cf=cf, uri=uri, connect_s=time.monotonic() - t0)
+    cf.connection_lost.add_callback(drone._on_lost)
+    return drone
+
+
+@contextmanager
+def connected(uri: str, timeout_s: float = 20.0) -> Iterator[Drone]:
+    """:func:`connect` as a context manager that always closes the link."""
+    drone = connect(uri, timeout_s)
+    try:
+        yield drone
+    finally:
+        drone.close()
+
+
+def scan(timeout_s: float = 5.0) -> list[str]:
+    """URIs of reachable drones on every interface cflib knows (radio, USB, UDP servers).
+
+    An interface that fails (no Crazyradio plugged in) is skipped rather than fatal.
+    """
+    ensure_drivers()
+    found: list[str] = []
+    deadline = time.monotonic() + timeout_s
+    for driver_class in list(cflib.crtp.CLASSES):
+        if time.monotonic() > deadline:
+            break
+        try:
+            driver = driver_class()
+            hits = driver.scan_interface(None)
+        except Exception:  # noqa: BLE001 - a missing dongle or USB permission is not an error here
+            continue
+        for hit in hits or []:
+            uri = hit[0] if isinstance(hit, list | tuple) else str(hit)
+            if uri and uri not in found:
+                found.append(uri)
+    return found

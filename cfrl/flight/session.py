@@ -1,0 +1,331 @@
+"""One flight: take off with the high-level commander, stream setpoints, land — with the
+safety monitor on every wait and a guaranteed landing (or motor stop) on the way out.
+
+Leaving the ``with FlightSession(...)`` block by any exception, Ctrl-C included, runs the
+response its type calls for, records it, and re-raises with the outcome in the message:
+
+- :class:`~cfrl.flight.safety.TiltAbort`, a second Ctrl-C: motors off at once;
+- :class:`~cfrl.errors.LinkError`: a best-effort land command (the link may be half alive),
+  then nothing to wait for: the firmware's watchdog levels out and stops the drone;
+- anything else (geofence, operator interrupt, a bug): land, watching the link and the tilt.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from types import TracebackType
+
+import numpy as np
+
+from cfrl.config import FlightLimits
+from cfrl.errors import CfrlError, ConfigError, FlightError, LinkError
+from cfrl.flight import units
+from cfrl.flight.connection import Drone
+from cfrl.flight.safety import InterruptGuard, OperatorInterrupt, SafetyMonitor, TiltAbort
+from cfrl.flight.shaping import SetpointShaper
+from cfrl.flight.streams import DroneStreams
+
+SETPOINT_MODES = ("shaped", "position", "full_state")
+
+Progress = Callable[[str, float | None], None]
+"""Called with a status line and the fraction done (None when unknown)."""
+
+LANDED_Z_M = 0.05
+"""Below this altitude estimate (m) and nearly still, the drone counts as landed."""
+TAKEOFF_TOLERANCE_M = 0.07
+"""Takeoff is complete when the altitude estimate is this close to the target, m."""
+LAND_SPEED_M_S = 0.4
+"""Descent speed of the landing manoeuvre, m/s."""
+
+
+class FlightSession:
+    """Fly ``drone`` with the high-level commander and streamed setpoints.
+
+    ``setpoints`` picks how streamed references are sent (:data:`SETPOINT_MODES`):
+    ``shaped`` position setpoints with the velocity/acceleration feed-forward folded in by
+    ``shaper`` (:mod:`cfrl.flight.shaping`), ``position`` plain position setpoints (the
+    drone lags a moving reference), ``full_state`` cflib's full-state setpoints (position,
+    velocity, acceleration; firmware that decodes generic type 6).  ``rate_hz``: streamed
+    setpoint rate.  ``recorder``: a :class:`cfrl.telemetry.FlightRecorder` or None.
+    """
+
+    def __init__(self, drone: Drone, streams: DroneStreams, limits: FlightLimits, *, recorder=None,
+                 interrupt: InterruptGuard | None = None, progress: Progress | None = None,
+                 rate_hz: float = 50.0, setpoints: str = "position",
+                 shaper: SetpointShaper | None = None) -> None:
+        if setpoints not in SETPOINT_MODES:
+            raise ConfigError(f"setpoints must be one of {', '.join(SETPOINT_MODES)}, got {setpoints!r}")
+        if setpoints == "shaped" and shaper is None:
+            raise ConfigError("shaped setpoints need a SetpointShaper")
+        self.drone = drone
+        self.cf = drone.cf
+        self.streams = streams
+        self.limits = limits
+        self.recorder = recorder
+        self.progress = progress
+        self.rate_hz = rate_hz
+        self.setpoints = setpoints
+        self.shaper = shaper
+        self.monitor = SafetyMonitor(drone, streams, limits, interrupt)
+        self.airborne = False
+        self.streaming = False
+        self.armed_by_us = False
+        self.outcome = ""
+        self.ground_state = "the drone was on the ground"
+        self.events: list[tuple[float, str, str]] = []
+
+    # -- recording ---------------------------------------------------------------------------
+
+    def event(self, phase: str, detail: str = "") -> None:
+        """A flight-phase event, kept and recorded."""
+        t = time.time()
+        self.events.append((t, phase, detail))
+        self._rec("event", phase, detail, host_t=t)
+
+    def _rec(self, method: str, *args, **kw) -> None:
+        if self.recorder is None:
+            return
+        try:
+            getattr(self.recorder, method)(*args, **kw)
+        except CfrlError:
+            # A recording failure must never stop a landing.
+            self.streams.record_errors += 1
+
+    def _say(self, text: str, fraction: float | None = None) -> None:
+        if self.progress is not None:
+            self.progress(text, fraction)
+
+    # -- waiting -----------------------------------------------------------------------------
+
+    def wait_until(self, cond: Callable[[], bool], timeout_s: float, what: str,
+                   full_checks: bool = True) -> None:
+        """Poll ``cond`` at 100 Hz under the safety monitor; :class:`FlightError` on timeout.
+
+        ``full_checks`` False (while landing) watches only the link and the tilt."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self._check(full_checks)
+            if cond():
+                return
+            if time.monotonic() > deadline:
+                raise FlightError(f"timed out after {timeout_s:g} s waiting for {what}")
+            time.sleep(0.01)
+
+    def _check(self, full: bool) -> None:
+        if full:
+            self.monitor.check(self.airborne)
+            return
+        self.monitor.check_link()
+        s = self.streams.latest()
+        if s is not None and float(np.max(np.abs(s.rpy[:2]))) > self.limits.max_tilt_rad:
+            raise TiltAbort(f"tilt {math.degrees(float(np.max(np.abs(s.rpy[:2])))):.0f}° exceeds the "
+                            f"{self.limits.max_tilt_deg:g}° limit")
+
+    def sleep(self, seconds: float) -> None:
+        """Wait ``seconds`` under the safety monitor."""
+        end = time.monotonic() + seconds
+        self.wait_until(lambda: time.monotonic() >= end, seconds + 1.0, "a pause")
+
+    def _z(self) -> float:
+        s = self.streams.latest()
+        return float("nan") if s is None else float(s.pos[2])
+
+    # -- commands ----------------------------------------------------------------------------
+
+    def arm(self) -> None:
+        """Arm through the supervisor when the firmware can be and is not yet armed."""
+        if self.drone.protocol_version < 12:
+            return
+        sup = self.cf.supervisor
+        if sup.can_be_armed and not sup.is_armed:
+            sup.send_arming_request(True)
+            self.armed_by_us = True
+            self.wait_until(lambda: bool(sup.is_armed), 2.0, "the supervisor to arm")
+
+    def takeoff(self, height: float, duration_s: float) -> None:
+        """High-level takeoff to ``height`` m over ``duration_s``; waits until there."""
+        self.event("takeoff", f"to {height:.2f} m in {duration_s:g} s")
+        self._say(f"taking off to {height:.2f} m")
+        self._rec("hl_command", "takeoff", {"height": height, "duration": duration_s, "yaw": 0.0})
+        self.cf.high_level_commander.takeoff(height, duration_s, yaw=0.0)
+        self.airborne = True
+        t0 = time.monotonic()
+        self.wait_until(lambda: time.monotonic() - t0 >= duration_s
+                        and abs(self._z() - height) < TAKEOFF_TOLERANCE_M,
+                        duration_s + 3.0, f"the takeoff to {height:.2f} m")
+
+    def go_to(self, pos: np.ndarray, duration_s: float, yaw: float = 0.0) -> None:
+        """High-level go-to an absolute position (m) over ``duration_s``, then wait for it."""
+        pos = np.asarray(pos, dtype=float)
+        if self.streaming:
+            self.handover()
+        self._rec("hl_command", "go_to", {"x": pos[0], "y": pos[1], "z": pos[2], "yaw": yaw,
+                                          "duration": duration_s})
+        self.cf.high_level_commander.go_to(float(pos[0]), float(pos[1]), float(pos[2]), yaw,
+                                           duration_s)
+        self.sleep(duration_s)
+
+    def send(self, pos: np.ndarray, vel: np.ndarray | None = None, acc: np.ndarray | None = None,
+             yaw: float = 0.0) -> float:
+        """Stream one setpoint (SI: m, m/s, m/s², rad); return the host time it was sent."""
+        vel = np.zeros(3) if vel is None else vel
+        acc = np.zeros(3) if acc is None else acc
+        t = time.time()
+        if self.setpoints == "shaped":
+            pos = self.shaper.shape(pos, vel, acc)  # type: ignore[union-attr]
+        if self.setpoints == "full_state":
+            q = (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+            self.cf.commander.send_full_state_setpoint(list(pos), list(vel), list(acc), q, 0.0, 0.0, 0.0)
+            self._rec("setpoint", "full_state", {
+                "x": pos[0], "y": pos[1], "z": pos[2], "vx": vel[0], "vy": vel[1], "vz": vel[2],
+                "ax": acc[0], "ay": acc[1], "az": acc[2], "yaw": yaw}, host_t=t)
+        else:
+            self.cf.commander.send_position_setpoint(float(pos[0]), float(pos[1]), float(pos[2]),
+                                                     units.yaw_to_firmware(yaw))
+            self._rec("setpoint", "position", {"x": pos[0], "y": pos[1], "z": pos[2], "yaw": yaw},
+                      host_t=t)
+        self.streaming = True
+        return t
+
+    def stream(self, sample: Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]],
+               duration_s: float, label: str, record_reference: bool = True) -> float:
+        """Stream ``sample(t)`` → (pos, vel, acc) at :attr:`rate_hz` for ``duration_s``.
+
+        Returns the host time of t = 0.  Each setpoint's reference is recorded at the host time
+        it was sent.  The safety monitor runs before every setpoint."""
+        period = 1.0 / self.rate_hz
+        n = int(math.floor(duration_s * self.rate_hz + 1e-9)) + 1
+        start_mono = time.monotonic()
+        t_host0 = time.time()
+        last_say = -1.0
+        for i in range(n):
+            target = start_mono + i * period
+            delay = target - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            self._check(True)
+            tt = i * period
+            pos, vel, acc = sample(tt)
+            sent = self.send(pos, vel, acc)
+            if record_reference:
+                self._rec("reference", tt, pos, vel, host_t=sent)
+            if tt - last_say >= 0.25:
+                self._say(f"{label} {tt:4.1f}/{duration_s:g} s", tt / duration_s if duration_s else 1.0)
+                last_say = tt
+        return t_host0
+
+    def handover(self) -> None:
+        """Hand control back to the high-level commander after streamed setpoints."""
+        self.cf.commander.send_notify_setpoint_stop()
+        self.streaming = False
+
+    def land(self) -> None:
+        """Land with the high-level commander, wait until down, then stop the motors."""
+        self.event("landing")
+        self._say("landing")
+        if self.streaming:
+            self.handover()
+        z = self._z()
+        duration = max(1.0, (z if math.isfinite(z) else 1.0) / LAND_SPEED_M_S)
+        self._rec("hl_command", "land", {"height": 0.0, "duration": duration, "yaw": 0.0})
+        self.cf.high_level_commander.land(0.0, duration, yaw=0.0)
+
+        def down() -> bool:
+            s = self.streams.latest()
+            return s is not None and s.pos[2] < LANDED_Z_M and abs(s.vel[2]) < 0.15
+
+        try:
+            self.wait_until(down, duration + 3.0, "the landing", full_checks=False)
+        except BaseException:
+            self._motors_off()
+            self.airborne = False
+            self.ground_state = "motors stopped after the landing failed"
+            raise
+        self._motors_off()
+        self.airborne = False
+        self.ground_state = "landed"
+        self.event("landed")
+
+    def _motors_off(self) -> None:
+        self.cf.high_level_commander.stop()
+        self.cf.commander.send_stop_setpoint()
+        self._rec("hl_command", "stop", {})
+        self.streaming = False
+
+    def stop_motors(self, reason: str) -> None:
+        """Motors off now (tilt, a second Ctrl-C)."""
+        self._motors_off()
+        self.airborne = False
+        self.event("emergency_stop", reason)
+
+    # -- the guaranteed exit -----------------------------------------------------------------
+
+    def __enter__(self) -> FlightSession:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> bool:
+        if exc is None:
+            try:
+                if self.airborne:
+                    self.land()
+            except BaseException as late:
+                self._finish(late)
+                raise  # _finish re-raises CfrlErrors with the outcome; others go on unchanged
+            self._disarm()
+            return False
+        self._finish(exc)
+        return False  # KeyboardInterrupt and bugs propagate unchanged, after the response
+
+    def _finish(self, exc: BaseException) -> None:
+        self.outcome = self._respond(exc)
+        self._disarm()
+        if isinstance(exc, CfrlError):
+            raise type(exc)(f"{exc}; {self.outcome}") from exc
+
+    def _respond(self, exc: BaseException) -> str:
+        """Make the drone safe after ``exc``; return what was done, in words."""
+        kind = "interrupted" if isinstance(exc, OperatorInterrupt) else "abort"
+        if isinstance(exc, LinkError):
+            self.event("link_lost", str(exc))
+            if self.airborne:
+                # Harmless if the link is dead; lands the drone if only telemetry died.
+                try:
+                    if self.streaming:
+                        self.handover()
+                    self.cf.high_level_commander.land(0.0, 2.0, yaw=0.0)
+                except Exception:  # noqa: BLE001 - the link is gone; the watchdog takes over
+                    pass
+                return "sent a land command; the drone's watchdog stops it if that did not arrive"
+            return self.ground_state
+        self.event(kind, str(exc) or type(exc).__name__)
+        if not self.airborne:
+            return self.ground_state
+        if isinstance(exc, TiltAbort | KeyboardInterrupt):
+            self.stop_motors(str(exc) or "second interrupt")
+            return "motors stopped"
+        try:
+            self.land()
+            return "landed"
+        except KeyboardInterrupt:
+            self.stop_motors("second interrupt during landing")
+            return "motors stopped (second interrupt during landing)"
+        except TiltAbort as again:
+            self.stop_motors(str(again))
+            return f"motors stopped ({again})"
+        except LinkError as again:
+            self.event("link_lost", str(again))
+            return f"landing interrupted: {again}"
+        except CfrlError as again:
+            self.stop_motors(str(again))
+            return f"motors stopped after a failed landing ({again})"
+
+    def _disarm(self) -> None:
+        if self.armed_by_us and not self.drone.lost.is_set():
+            try:
+                self.cf.supervisor.send_arming_request(False)
+            except Exception:  # noqa: BLE001 - best effort after the flight
+                pass
+            self.armed_by_us = False
