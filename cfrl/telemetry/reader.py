@@ -200,7 +200,7 @@ def read_flight(path: str | Path) -> FlightLog:
     """
     p = Path(path)
     if not p.is_file():
-        raise LogFileError(f"{p}: no such file")
+        raise LogFileError(f"{p}: no such file" if not p.exists() else f"{p} is not a file")
     size = p.stat().st_size
     if size == 0:
         raise LogFileError(f"{p} is empty (not an MCAP file; a writer that died before its first "

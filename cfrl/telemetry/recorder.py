@@ -6,8 +6,9 @@ See the package docstring (:mod:`cfrl.telemetry`) for the API in brief.  Design 
   every ``flush_period_s`` (0.5 s): by a check on every write and by a small background thread
   for the quiet moments.  A killed process therefore loses at most the last 0.5 s; a linear
   read of the file recovers everything before it (see :func:`cfrl.telemetry.reader.read_flight`).
-  Measured alternative: the mcap default (1 MiB chunks, no flush) loses everything not yet in a
-  finished chunk, which for a flight is usually the whole flight.
+  Measured (SIGKILL after ~4 s of 100 Hz state): this layout lost the last 0.10-0.24 s and
+  read back; unchunked records flushed every 0.5 s lost about as little but took 9x the bytes
+  per message (no compression); the mcap default (1 MiB chunks, no flush) left an empty file.
 - Metadata and attachments are written outside chunks as soon as they are given, so even a
   file killed in its first second says what flight it was.
 - Every method is thread-safe (cflib calls log callbacks from its own thread) and takes host
