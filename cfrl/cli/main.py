@@ -31,6 +31,10 @@ _SUBAPPS: list[tuple[str, str | None]] = [
     ("sim_cmd", "sim"),
     ("logs_cmd", "logs"),
     ("compare_cmd", None),
+    ("connect_cmd", None),
+    ("params_cmd", "params"),
+    ("fly_cmd", "fly"),
+    ("hover_cmd", None),
 ]
 
 

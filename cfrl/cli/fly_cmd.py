@@ -1,0 +1,134 @@
+"""``cfrl fly helix`` and ``cfrl fly step``: test flights on a drone (default: the simulator)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from cfrl.cli.connect_cmd import URI_HELP
+from cfrl.cli.render import console, err_console, kv_table, print_json, xyz_table
+
+app = typer.Typer(help="Fly test trajectories on a drone: preflight, take off, fly, land, report.",
+                  no_args_is_help=True)
+
+DECK_HELP = "Positioning deck the test needs (a bare sim:// URI gets this deck): flow or lighthouse."
+GAINS_HELP = ("Push and verify this gain set first (v1, latest, firmware, report-tuned, a file); "
+              "default: fly the drone's current gains.")
+LOG_HELP = "Record the flight to flight_logs/<UTC time>-<command>.mcap, or to LOG_PATH when given."
+LOG_PATH_HELP = "Where --log writes (optional; after --log)."
+SETPOINTS_HELP = ("How references are streamed: shaped (position setpoints with the velocity "
+                  "feed-forward folded in), position (plain), full_state (firmware that decodes it).")
+
+
+def log_spec(log: bool, log_path: Path | None) -> bool | Path:
+    """The service's ``log`` argument from ``--log [LOG_PATH]``."""
+    if log_path is not None and not log:
+        from cfrl.errors import ConfigError
+
+        raise ConfigError(f"{log_path}: a log path needs --log before it")
+    return log_path if log_path is not None else log
+
+
+@contextmanager
+def live(enabled: bool) -> Iterator[Callable[[str, float | None], None]]:
+    """A progress bar on stderr fed by the flight's status lines (quiet when disabled)."""
+    progress = Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
+                        console=err_console, transient=True, disable=not enabled)
+    with progress:
+        task = progress.add_task("starting", total=1.0)
+
+        def update(text: str, fraction: float | None) -> None:
+            progress.update(task, description=text,
+                            completed=fraction if fraction is not None else None)
+
+        yield update
+
+
+def render_tracking(s: dict, title: str) -> None:
+    """The tracking table of a flight summary, with the truth rows when there are some."""
+    rows = [("RMSE (estimate)", s["rmse_m"]), ("max error (estimate)", s["max_error_m"])]
+    if "truth_rmse_m" in s:
+        rows += [("RMSE (true position)", s["truth_rmse_m"]),
+                 ("max error (true position)", s["truth_max_error_m"])]
+    if "estimate_error_rmse_m" in s:
+        rows.append(("estimator error RMSE", s["estimate_error_rmse_m"]))
+    console.print(xyz_table(title, rows))
+
+
+@app.command("helix")
+def helix(
+    deck: str = typer.Option("flow", "--deck", help=DECK_HELP),
+    height: float = typer.Option(0.5, help="Rise of the helix, m."),
+    radius: float = typer.Option(0.3, help="Radius, m."),
+    turns: float = typer.Option(1.0, help="Number of turns."),
+    speed: float | None = typer.Option(None, help="Constant speed along the path, m/s "
+                                       "(default: the path in 10 s, as `cfrl sim fly helix`)."),
+    duration: float | None = typer.Option(None, help="Time along the helix, s (instead of --speed)."),
+    z0: float = typer.Option(0.5, "--z0", help="Altitude of the start of the helix, m."),
+    gains: str | None = typer.Option(None, "--gains", help=GAINS_HELP),
+    log: bool = typer.Option(False, "--log", help=LOG_HELP),
+    log_path: Path | None = typer.Argument(None, help=LOG_PATH_HELP, show_default=False),
+    setpoints: str = typer.Option("shaped", "--setpoints", help=SETPOINTS_HELP),
+    plot: Path | None = typer.Option(None, "--plot", help="Write X/Y/Z-vs-time and 3D plot (PNG)."),
+    uri: str | None = typer.Option(None, "--uri", help=URI_HELP),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Preflight, take off, fly the report's helix at constant speed, land; per-axis tracking.
+
+    Example: cfrl fly helix --deck lighthouse --gains report-tuned --log
+    """
+    from cfrl.services.flight import fly_helix
+
+    with live(not json_out) as progress:
+        res = fly_helix(deck=deck, height=height, radius=radius, turns=turns, speed=speed,
+                        duration=duration, z0=z0, gains=gains, log=log_spec(log, log_path), uri=uri,
+                        setpoints=setpoints, plot=plot, progress=progress)
+    s = res.summary
+    if json_out:
+        print_json(s)
+        return
+    render_tracking(s, f"helix tracking, {s['deck']} deck, {s['speed_m_s']:.3f} m/s "
+                       f"({s['gains'] or 'current gains'})")
+    for key in ("log", "plot"):
+        if s.get(key):
+            console.print(f"{key}: {s[key]}")
+
+
+@app.command("step")
+def step(
+    axis: str = typer.Option("z", help="Axis of the step: x, y or z."),
+    size: float = typer.Option(0.5, help="Step size, m."),
+    deck: str = typer.Option("flow", "--deck", help=DECK_HELP),
+    z0: float = typer.Option(0.5, "--z0", help="Hover altitude before the step, m."),
+    settle: float = typer.Option(2.0, help="Hover time before the step, s."),
+    duration: float = typer.Option(4.0, help="Time judged after the step, s."),
+    gains: str | None = typer.Option(None, "--gains", help=GAINS_HELP),
+    log: bool = typer.Option(False, "--log", help=LOG_HELP),
+    log_path: Path | None = typer.Argument(None, help=LOG_PATH_HELP, show_default=False),
+    setpoints: str = typer.Option("shaped", "--setpoints", help=SETPOINTS_HELP),
+    uri: str | None = typer.Option(None, "--uri", help=URI_HELP),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """The report's step test flown: rise time, settling time, overshoot, peak.
+
+    Example: cfrl fly step --axis z --size 0.5 --deck lighthouse --json
+    """
+    from cfrl.services.flight import fly_step
+
+    with live(not json_out) as progress:
+        res = fly_step(axis=axis, size=size, deck=deck, z0=z0, settle_s=settle, duration=duration,
+                       gains=gains, log=log_spec(log, log_path), uri=uri, setpoints=setpoints,
+                       progress=progress)
+    s = res.summary
+    if json_out:
+        print_json(s)
+        return
+    console.print(kv_table(f"step {size:+g} m along {axis} ({s['deck']} deck)", {
+        "rise time [s]": s["rise_time_s"], "settling time [s]": s["settling_time_s"],
+        "overshoot [%]": 100 * s["overshoot"], "peak": s["peak"]}))
+    if s.get("log"):
+        console.print(f"log: {s['log']}")

@@ -1,0 +1,55 @@
+"""``cfrl hover --policy vN``: fly a learned hover policy on a drone from the host at 50 Hz."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from cfrl.cli.connect_cmd import URI_HELP
+from cfrl.cli.fly_cmd import LOG_HELP, LOG_PATH_HELP, live, log_spec
+from cfrl.cli.render import console, kv_table, print_json, xyz_table
+
+
+def hover(
+    policy: str = typer.Option(..., "--policy", help="Hover policy: vN, latest or a version folder."),
+    target: tuple[float, float, float] | None = typer.Option(
+        None, "--target", help="Hover point x y z, m (default: the policy's own target)."),
+    duration: float = typer.Option(10.0, "--duration", help="Time the policy flies, s."),
+    deck: str = typer.Option("flow", "--deck", help="Positioning deck the flight needs: flow or lighthouse."),
+    gains: str | None = typer.Option(None, "--gains", help="Mellinger gain set under the policy "
+                                     "(default: the one it was trained with)."),
+    log: bool = typer.Option(False, "--log", help=LOG_HELP),
+    log_path: Path | None = typer.Argument(None, help=LOG_PATH_HELP, show_default=False),
+    uri: str | None = typer.Option(None, "--uri", help=URI_HELP),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Fly a hover policy: the actor runs here at its control rate on the drone's state
+    estimate and gyro, sends position setpoints, and the drone lands at the end.
+
+    Example: cfrl hover --policy latest --target 0 0 1 --log
+    """
+    from cfrl.services.flight import hover as hover_job
+
+    with live(not json_out) as progress:
+        res = hover_job(policy=policy, target=target, duration=duration, deck=deck, gains=gains,
+                        log=log_spec(log, log_path), uri=uri, progress=progress)
+    s = res.summary
+    if json_out:
+        print_json(s)
+        return
+    console.print(kv_table(f"hover {s['policy']} ({s['approach']}) to {tuple(s['target'])}", {
+        "final distance [m]": s["final_distance_m"],
+        "time to within 10 cm [s]": s["time_to_reach_s"] if s["time_to_reach_s"] is not None else "never",
+        "actions": s["actions"],
+        **({"true final distance [m]": s["truth_final_distance_m"]} if "truth_final_distance_m" in s else {}),
+    }))
+    console.print(xyz_table("hold error (last 2 s)",
+                            [("RMSE", s["rmse_m"]), ("max error", s["max_error_m"])]))
+    if s.get("log"):
+        console.print(f"log: {s['log']}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``hover`` to the top-level app."""
+    app.command("hover")(hover)
