@@ -209,3 +209,26 @@ def test_unwritable_path_is_a_log_file_error(tmp_path: Path) -> None:
     blocker.write_text("x")
     with pytest.raises(LogFileError, match="cannot create flight log"):
         FlightRecorder(blocker / "sub" / "f.mcap")
+
+
+def test_threads_may_record_at_once(tmp_path: Path) -> None:
+    # cflib delivers log packets on its own thread while the flight loop sends setpoints.
+    import threading
+
+    path = tmp_path / "threads.mcap"
+    with FlightRecorder(path, flush_period_s=0.05, chunk_size=2048) as rec:
+        def block(name: str) -> None:
+            for k in range(300):
+                rec.log_block(name, {f"{name}.v": k}, host_t=T0 + 0.001 * k, onboard_ms=k)
+
+        workers = [threading.Thread(target=block, args=(f"b{i}",)) for i in range(4)]
+        for w in workers:
+            w.start()
+        for k in range(300):
+            rec.state((0, 0, 0.001 * k), (0, 0, 0), (0, 0, 0), host_t=T0 + 0.001 * k)
+        for w in workers:
+            w.join(timeout=30)
+    log = read_flight(path)
+    assert log.complete and len(log.state) == 300
+    for i in range(4):
+        np.testing.assert_array_equal(log.log_blocks[f"b{i}"].columns[f"b{i}.v"], np.arange(300))
