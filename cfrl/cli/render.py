@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 console = Console()
@@ -40,9 +41,9 @@ def xyz_table(title: str, rows: Sequence[tuple[str, Mapping[str, float]]], unit:
     table = Table(title=title)
     table.add_column("metric")
     for axis in "xyz":
-        table.add_column(f"{axis} [{unit}]", justify="right")
+        table.add_column(escape(f"{axis} [{unit}]"), justify="right")
     for name, vals in rows:
-        table.add_row(name, *(f"{vals[a]:.{digits}f}" for a in "xyz"))
+        table.add_row(escape(name), *(f"{vals[a]:.{digits}f}" for a in "xyz"))
     return table
 
 
@@ -52,5 +53,5 @@ def kv_table(title: str, items: Mapping[str, Any]) -> Table:
     table.add_column("key", style="bold")
     table.add_column("value")
     for k, v in items.items():
-        table.add_row(str(k), f"{v:.4g}" if isinstance(v, float) else str(v))
+        table.add_row(escape(str(k)), escape(f"{v:.4g}" if isinstance(v, float) else str(v)))
     return table

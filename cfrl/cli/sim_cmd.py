@@ -30,6 +30,7 @@ def helix(
     ground_effect: bool = typer.Option(False, "--ground-effect", help="Simulate ground effect."),
     drag: bool = typer.Option(False, "--drag", help="Simulate rotor drag."),
     gui: bool = typer.Option(False, "--gui", help="Show the pybullet window (needs a display)."),
+    log: Path | None = typer.Option(None, "--log", help="Record the flight as an MCAP flight log."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly the report's helix (0.5 m rise, 0.3 m radius, one turn) and report tracking error.
@@ -39,15 +40,17 @@ def helix(
     from cfrl.services.sim_runs import sim_helix
 
     res = sim_helix(gains=gains, backend=backend, height=height, radius=radius, turns=turns,
-                    duration=duration, plot=plot, ground_effect=ground_effect, drag=drag, gui=gui)
+                    duration=duration, plot=plot, ground_effect=ground_effect, drag=drag, gui=gui,
+                    log=log)
     s = res.summary
     if json_out:
         print_json(s)
         return
     console.print(xyz_table(f"helix tracking ({s['gains']}, {backend})",
                             [("RMSE", s["rmse_m"]), ("max error", s["max_error_m"])]))
-    if plot:
-        console.print(f"plot: {plot}")
+    for key in ("plot", "log"):
+        if key in s:
+            console.print(f"{key}: {s[key]}")
 
 
 @app.command("step")

@@ -45,6 +45,7 @@ def sim_helix(
     ground_effect: bool = False,
     drag: bool = False,
     gui: bool = False,
+    log: Path | None = None,
 ) -> SimResult:
     """Fly the report's helix in simulation; per-axis RMSE and max error against it."""
     if duration <= 0 or radius < 0 or turns <= 0:
@@ -71,7 +72,22 @@ def sim_helix(
 
         plot_tracking({gid: trace}, Path(plot), title=f"helix, {backend}")
         summary["plot"] = str(plot)
+    if log is not None:
+        summary["log"] = str(_record(log, trace, summary, g))
     return SimResult(summary=summary, trace=trace)
+
+
+def _record(log: Path, trace: FlightTrace, summary: dict[str, Any], g: MellingerGains) -> Path:
+    """Write a simulated flight as a cfrl flight log, so compare-logs can set it beside real ones."""
+    import json
+
+    from cfrl.telemetry import record_trace
+
+    meta = {"command": summary["command"], "uri": f"sim-fast://{summary['backend']}",
+            "gains": summary["gains"], "gains_sha256": summary["gains_sha256"],
+            "trajectory": trace.meta.get("trajectory", ""), "model": summary.get("model", "")}
+    attach = {"gains.json": json.dumps(g.to_params(), indent=2).encode()}
+    return record_trace(Path(log), trace, meta, attach)
 
 
 def sim_step(

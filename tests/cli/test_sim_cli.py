@@ -30,3 +30,17 @@ def test_version_and_help(capsys):
     assert "cfrl" in capsys.readouterr().out
     assert run(["sim", "fly", "helix", "--help"]) == 0
     assert "Example" in capsys.readouterr().out
+
+
+def test_sim_helix_log_is_a_flight_log_that_compare_reads(tmp_path, capsys):
+    a, b = tmp_path / "default.mcap", tmp_path / "detuned.mcap"
+    assert run(["sim", "fly", "helix", "--backend", "numpy", "--duration", "4", "--log", str(a)]) == 0
+    bad = tmp_path / "detuned.json"
+    bad.write_text(json.dumps({"ctrlMel.kp_xy": 0.15, "ctrlMel.kd_xy": 0.05}))
+    assert run(["sim", "fly", "helix", "--backend", "numpy", "--duration", "4", "--gains", str(bad),
+                "--log", str(b)]) == 0
+    capsys.readouterr()
+    assert run(["compare-logs", str(b), str(a), "--json"]) == 0
+    logs = {entry["path"]: entry for entry in json.loads(capsys.readouterr().out)["logs"]}
+    assert logs[str(a)]["rank"] == 1 and logs[str(b)]["rank"] == 2
+    assert logs[str(a)]["command"] == "sim fly helix"
