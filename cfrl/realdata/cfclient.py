@@ -1,0 +1,169 @@
+"""Parser for cfclient's CSV log folders.
+
+cfclient's "log to file" writes one CSV per log configuration into a folder named after the
+connection time (``logdata/<YYYYmmddTHH-MM-SS>/<block>-<YYYYmmddTHH-MM-SS>.csv``).  Each file
+starts with a header ``Timestamp,group.var,…``; ``Timestamp`` is the drone's clock in ms and
+values are in firmware units.  The blocks are merged onto the timeline of the block that
+holds ``stateEstimate.x``: continuous signals are interpolated linearly, setpoints and motor
+commands are held (they step).  The drone's own estimate is the only position such a folder
+has, so it stands in for the truth.
+
+Used: ``stateEstimate.x/y/z`` m (required), ``ctrltarget.x/y/z`` m (required) and
+``ctrltarget.yaw`` deg, ``stateEstimate.vx/vy/vz`` m/s (else differentiated),
+``stateEstimate.qx/qy/qz/qw`` or ``stateEstimate.roll/pitch/yaw`` deg (legacy pitch sign),
+``gyro.x/y/z`` deg/s, ``motor.m1..m4`` PWM, ``pm.vbat`` V.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+
+from cfrl.errors import LogFileError
+from cfrl.realdata.flight import Attitude, RealFlight, SetpointStream
+
+FORMAT = "cfclient"
+_STAMP = re.compile(r"^(?P<block>.+)-(?P<stamp>\d{8}T\d{2}-\d{2}-\d{2})$")
+_STAMP_FMT = "%Y%m%dT%H-%M-%S"
+_HELD_PREFIXES = ("ctrltarget.", "motor.")
+
+
+def looks_like(path: Path) -> bool:
+    """True for a folder holding cfclient CSVs, or one CSV whose header starts ``Timestamp``."""
+    files = _csv_files(path) if path.is_dir() else [path]
+    for f in files:
+        try:
+            with f.open() as fh:
+                if fh.readline().startswith("Timestamp,"):
+                    return True
+        except (OSError, UnicodeDecodeError):
+            continue
+    return False
+
+
+def _csv_files(path: Path) -> list[Path]:
+    return sorted(p for p in path.iterdir() if p.suffix.lower() == ".csv" and p.is_file())
+
+
+def _block_name(path: Path) -> str:
+    m = _STAMP.match(path.stem)
+    return m.group("block") if m else path.stem
+
+
+def _read_csv(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray], bytes]:
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise LogFileError(f"cannot read {path}: {exc.strerror or exc}") from exc
+    lines = data.decode("utf-8", errors="replace").splitlines()
+    if not lines or not lines[0].startswith("Timestamp,"):
+        raise LogFileError(f"{path}: not a cfclient log file (no 'Timestamp,' header)")
+    names = [h.strip() for h in lines[0].split(",")]
+    rows = [ln for ln in lines[1:] if ln.strip()]
+    if not rows:
+        return np.empty(0), {n: np.empty(0) for n in names[1:]}, data
+    try:
+        table = np.loadtxt(rows, delimiter=",", dtype=float, ndmin=2)
+    except ValueError as exc:
+        raise LogFileError(f"{path}: malformed row ({exc})") from exc
+    if table.shape[1] != len(names):
+        raise LogFileError(f"{path}: rows have {table.shape[1]} values for {len(names)} columns")
+    return table[:, 0], {n: table[:, i] for i, n in enumerate(names) if i > 0}, data
+
+
+def _start_unix(folder: Path, files: list[Path]) -> tuple[float, str]:
+    # cfclient names the folder after the connection time in the client's local time zone
+    m = re.fullmatch(r"\d{8}T\d{2}-\d{2}-\d{2}", folder.name)
+    if m:
+        return datetime.strptime(folder.name, _STAMP_FMT).timestamp(), "folder name (local time)"
+    return min(f.stat().st_mtime for f in files), "file modification time"
+
+
+def _quat_from_rpy(rpy: np.ndarray) -> np.ndarray:
+    """ZYX Euler (roll, pitch, yaw) rad, right-handed, to quaternions x, y, z, w."""
+    cr, cp, cy = (np.cos(rpy[:, i] / 2) for i in range(3))
+    sr, sp, sy = (np.sin(rpy[:, i] / 2) for i in range(3))
+    return np.stack([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                     cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy], axis=1)
+
+
+def read_cfclient(path: str | Path) -> RealFlight:
+    """Read a cfclient log folder (or a single cfclient CSV) as one flight."""
+    path = Path(path)
+    if not path.exists():
+        raise LogFileError(f"{path} does not exist")
+    files = _csv_files(path) if path.is_dir() else [path]
+    if not files:
+        raise LogFileError(f"{path}: no CSV files")
+    blocks: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}
+    digest = hashlib.sha256()
+    for f in files:
+        ts, cols, data = _read_csv(f)
+        digest.update(data)
+        if len(ts) and np.any(np.diff(ts) < 0):
+            raise LogFileError(f"{f}: Timestamp goes backwards")
+        blocks[_block_name(f)] = (ts, cols)
+    variables: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for ts, cols in blocks.values():
+        for name, v in cols.items():
+            variables.setdefault(name, (ts, v))
+    for need in ("stateEstimate.x", "stateEstimate.y", "stateEstimate.z",
+                 "ctrltarget.x", "ctrltarget.y", "ctrltarget.z"):
+        if need not in variables or len(variables[need][0]) == 0:
+            raise LogFileError(f"{path}: no samples of {need} in any log file; cfrl needs the state "
+                               "estimate and the controller's setpoint (ctrltarget) to use a flight")
+    base_ts = variables["stateEstimate.x"][0]
+    keep = np.concatenate([[True], np.diff(base_ts) > 0])  # duplicate timestamps add nothing
+    base_ts = base_ts[keep]
+    if len(base_ts) < 2:
+        raise LogFileError(f"{path}: fewer than two state samples")
+    t = (base_ts - base_ts[0]) / 1000.0
+
+    def on_grid(name: str) -> np.ndarray:
+        ts, v = variables[name]
+        if ts is variables["stateEstimate.x"][0]:
+            return v[keep]
+        if name.startswith(_HELD_PREFIXES):
+            i = np.clip(np.searchsorted(ts, base_ts, side="right") - 1, 0, len(ts) - 1)
+            held = v[i]
+            return np.where(base_ts < ts[0], 0.0, held)  # nothing commanded before its first sample
+        return np.interp(base_ts, ts, v)
+
+    raw = {name: on_grid(name) for name in variables if len(variables[name][0])}
+    pos = np.stack([raw[f"stateEstimate.{a}"] for a in "xyz"], axis=1)
+    if all(f"stateEstimate.v{a}" in raw for a in "xyz"):
+        vel = np.stack([raw[f"stateEstimate.v{a}"] for a in "xyz"], axis=1)
+    else:
+        vel = np.gradient(pos, t, axis=0)
+    if all(f"stateEstimate.q{a}" in raw for a in "xyzw"):
+        quat = np.stack([raw[f"stateEstimate.q{a}"] for a in "xyzw"], axis=1)
+    elif all(f"stateEstimate.{a}" in raw for a in ("roll", "pitch", "yaw")):
+        # the firmware's stateEstimate.pitch has the legacy sign (+ nose up)
+        rpy = np.radians(np.stack([raw["stateEstimate.roll"], -raw["stateEstimate.pitch"],
+                                   raw["stateEstimate.yaw"]], axis=1))
+        quat = _quat_from_rpy(rpy)
+    else:
+        quat = np.tile([0.0, 0.0, 0.0, 1.0], (len(t), 1))
+    quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    sp_pos = np.stack([raw[f"ctrltarget.{a}"] for a in "xyz"], axis=1)
+    sp_yaw = np.radians(raw.get("ctrltarget.yaw", np.zeros(len(t))))
+    motors = np.stack([raw[f"motor.m{i}"] for i in range(1, 5)], axis=1) \
+        if all(f"motor.m{i}" in raw for i in range(1, 5)) else None
+    active = np.any(sp_pos != 0.0, axis=1) | (sp_yaw != 0.0)
+    if motors is not None:
+        active |= np.any(motors > 0.0, axis=1)
+    gyro = np.radians(np.stack([raw[f"gyro.{a}"] for a in "xyz"], axis=1)) \
+        if all(f"gyro.{a}" in raw for a in "xyz") else None
+    folder = path if path.is_dir() else path.parent
+    start, start_from = _start_unix(folder, files)
+    est = Attitude(pos=pos, vel=vel, quat=quat)
+    return RealFlight(
+        name=folder.name if path.is_dir() else path.stem, fmt=FORMAT, source=str(path),
+        sha256=digest.hexdigest(), t=t, start_unix=start, truth=est, truth_source="estimate",
+        setpoint=SetpointStream(t=t, pos=sp_pos, yaw=sp_yaw, active=active), estimate=est,
+        gyro=gyro, motors=motors, vbat=raw.get("pm.vbat"), raw=raw,
+        metadata={"blocks": sorted(blocks), "start_time_from": start_from}, onboard_ms=base_ts.copy())

@@ -1,0 +1,40 @@
+"""Where the shared real flights live.
+
+They are read at run time, never copied into the repository: ``$CFRL_REAL_FLIGHTS`` when set,
+else ``../shared/data/real_flights`` beside the repository root (CI keeps a copy of
+``shared/`` next to its clone).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from cfrl.errors import ConfigError
+
+ENV_REAL_FLIGHTS = "CFRL_REAL_FLIGHTS"
+SHARED_FLIGHTS = ("nanobench_B2_circle_slow_rep1.csv", "nanobench_B5_helix_slow_rep1.csv")
+"""The shared NanoBench flights: a circle and a helix of a Crazyflie 2.1."""
+
+_REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+def real_flights_dir() -> Path:
+    """The folder of shared real flights (it may not exist; see :func:`shared_flight`)."""
+    env = os.environ.get(ENV_REAL_FLIGHTS)
+    if env:
+        return Path(env)
+    return _REPO_ROOT.parent / "shared" / "data" / "real_flights"
+
+
+def shared_flight(name: str) -> Path:
+    """Path of a shared flight by file name or short name (``circle``, ``helix``, ``B2``…)."""
+    folder = real_flights_dir()
+    matches = [f for f in SHARED_FLIGHTS if f == name or name in f]
+    if len(matches) != 1:
+        raise ConfigError(f"unknown shared flight {name!r}; known: {', '.join(SHARED_FLIGHTS)}")
+    path = folder / matches[0]
+    if not path.is_file():
+        raise ConfigError(f"shared flight {path} not found; set ${ENV_REAL_FLIGHTS} to the folder "
+                          "that holds the NanoBench CSVs")
+    return path

@@ -1,0 +1,224 @@
+"""Real-flight jobs: ``cfrl logs import``, ``cfrl sim replay``, ``cfrl sim calibrate``.
+
+Each function takes paths and names, does its work through :mod:`cfrl.realdata`,
+:mod:`cfrl.sim` and :mod:`cfrl.telemetry`, and returns a :class:`RealDataReport` whose
+``summary`` is the ``--json`` object.  Inputs may be real-flight files (NanoBench CSV,
+cfclient log folder) or cfrl flight logs (``.mcap``, e.g. written by ``cfrl logs import``).
+"""
+
+from __future__ import annotations
+
+import shlex
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
+from cfrl.control.stabilizer import CONTROLLERS
+from cfrl.errors import ConfigError
+from cfrl.realdata import FORMATS, RealFlight, load_flight
+from cfrl.realdata.gap import Gap, sim_to_real_gap
+from cfrl.realdata.nanobench import metadata_path
+from cfrl.sim.models import NamedModel, load_named, model_sha256, save_model
+from cfrl.sim.replay import ReplayTrace, replay_flight
+
+IMPORT_DIR = Path("flight_logs")
+"""Where ``cfrl logs import`` writes when no ``--out`` is given."""
+STATE_SOURCES = ("truth", "estimate")
+
+Progress = Callable[[int, int], None]
+
+
+@dataclass
+class RealDataReport:
+    """A job's ``--json`` ``summary`` and what it computed (for plots and tests)."""
+
+    summary: dict[str, Any]
+    flights: list[RealFlight] = field(default_factory=list)
+    traces: dict[str, Any] = field(default_factory=dict)
+
+
+def load_real(path: str | Path, fmt: str | None = None) -> RealFlight:
+    """A real flight from a NanoBench CSV, a cfclient folder or a cfrl ``.mcap`` log."""
+    p = Path(path)
+    if fmt == "mcap" or (fmt is None and p.suffix.lower() == ".mcap"):
+        from cfrl.services.realdata_mcap import flight_from_log
+        from cfrl.telemetry.reader import read_flight
+
+        return flight_from_log(read_flight(p))
+    if fmt is not None and fmt not in FORMATS:
+        raise ConfigError(f"unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
+    return load_flight(p, fmt)
+
+
+def _gap(flight: RealFlight, trace: ReplayTrace) -> Gap:
+    return sim_to_real_gap(flight.t, flight.truth.pos, trace.pos, flight.setpoint.pos,
+                           flight.setpoint.active)
+
+
+def _real_tracking(flight: RealFlight) -> dict[str, Any]:
+    from cfrl.analysis.metrics import tracking
+
+    m = flight.setpoint.active
+    return tracking(flight.truth.pos[m], flight.setpoint.pos[m]).to_dict()
+
+
+# -- cfrl logs import ------------------------------------------------------------------------
+
+def import_log(path: str | Path, fmt: str | None = None, out: str | Path | None = None,
+               state: str = "truth") -> RealDataReport:
+    """Convert a real flight file into a cfrl flight log (MCAP).
+
+    ``state`` picks what ``/cf/state`` holds: ``truth`` (motion capture when the file has it,
+    else the estimate) or ``estimate`` (the onboard state estimate, as a cfrl flight records).
+    """
+    from cfrl.services.realdata_mcap import write_flight_log
+
+    if state not in STATE_SOURCES:
+        raise ConfigError(f"state must be one of {', '.join(STATE_SOURCES)}, got {state!r}")
+    flight = load_flight(path, fmt)
+    if state == "estimate" and flight.estimate is not None:
+        flight.truth, flight.truth_source = flight.estimate, "estimate"
+    dest = Path(out) if out is not None else IMPORT_DIR / f"{flight.name}.mcap"
+    meta = flight.metadata
+    info: dict[str, Any] = {
+        "command": shlex.join(["cfrl", "logs", "import", str(path), "--format", flight.fmt]),
+        "source": f"{flight.fmt}:{flight.source}", "source_sha256": flight.sha256,
+        "source_format": flight.fmt, "trajectory": meta.get("trajectory_type", ""),
+        "controller_hint": meta.get("controller_hint", ""), "uri": "", "deck": "",
+        "imported_from": Path(flight.source).name}
+    for k in ("crazyflie_id", "firmware_version", "trajectory_id", "recording_start_utc",
+              "battery_voltage_start", "battery_voltage_end", "start_time_from"):
+        if k in meta:
+            info[f"source.{k}"] = meta[k]
+    attachments: dict[str, bytes] = {}
+    mp = metadata_path(Path(flight.source))
+    if flight.fmt == "nanobench" and mp.is_file():
+        attachments[mp.name] = mp.read_bytes()
+    counts = write_flight_log(flight, dest, info, attachments, onboard_ms=flight.onboard_ms)
+    first, last = flight.setpoint.window
+    summary = {"command": "logs import", "source": str(path), "format": flight.fmt, "out": str(dest),
+               "name": flight.name, "samples": len(flight), "duration_s": flight.duration_s,
+               "flight_window_s": [float(flight.t[first]), float(flight.t[last - 1])],
+               "state_source": flight.truth_source, "controller_hint": info["controller_hint"],
+               "trajectory": info["trajectory"], "messages": int(sum(counts.values())),
+               "channels": len(counts), "real_tracking": _real_tracking(flight)}
+    return RealDataReport(summary=summary, flights=[flight])
+
+
+# -- cfrl sim replay (fast path) -------------------------------------------------------------
+
+def _controller(flight: RealFlight, controller: str | None) -> str:
+    c = controller or flight.metadata.get("controller_hint") or "pid"
+    if c not in CONTROLLERS:
+        raise ConfigError(f"unknown controller {c!r}; choose pid or mellinger")
+    return c
+
+
+def _gains(spec: str | MellingerGains | None) -> tuple[str, MellingerGains, str]:
+    if spec is None:
+        return "firmware", FIRMWARE_DEFAULTS, FIRMWARE_DEFAULTS.sha256()
+    if isinstance(spec, MellingerGains):
+        return "custom", spec, spec.sha256()
+    from cfrl.rl.registry import resolve_gains
+
+    return resolve_gains(spec)
+
+
+def _model_info(named: NamedModel) -> dict[str, Any]:
+    return {"model": named.name, "model_sha256": model_sha256(named.model),
+            "aero": {"ground_effect": named.aero.ground_effect, "drag": named.aero.drag}}
+
+
+def replay_fast(path: str | Path, controller: str | None = None, gains: str | MellingerGains | None = None,
+                model: str = "cf2x", out: str | Path | None = None,
+                progress: Progress | None = None) -> RealDataReport:
+    """Fly a real flight's setpoints on the fast simulation path (no CRTP) and measure the
+    gap; write the simulated flight as a log to ``out`` when given."""
+    flight = load_real(path)
+    ctrl = _controller(flight, controller)
+    gid, g, gsha = _gains(gains)
+    named = load_named(model)
+    trace = replay_flight(flight, [named.model], ctrl, g, named.aero, progress).single()
+    gap = _gap(flight, trace)
+    summary: dict[str, Any] = {"command": "sim replay", "log": str(path), "path": "fast",
+                               "controller": ctrl, "gains": gid if ctrl == "mellinger" else None,
+                               "gains_sha256": gsha if ctrl == "mellinger" else None,
+                               **_model_info(named), "gap": gap.to_dict()}
+    if out is not None:
+        summary["out"] = str(write_replay_log(flight, trace, out, summary))
+    return RealDataReport(summary=summary, flights=[flight], traces={"sim": trace})
+
+
+def write_replay_log(flight: RealFlight, trace: ReplayTrace, out: str | Path,
+                     summary: dict[str, Any]) -> Path:
+    """Record a fast-path replay as a cfrl flight log: the same setpoints and times as the
+    real flight, the simulated state, the simulated motor commands as the ``motor`` block."""
+    from cfrl.realdata.flight import Attitude
+    from cfrl.services.realdata_mcap import write_flight_log
+
+    sim = RealFlight(name=f"{flight.name}-sim", fmt="sim", source=flight.source, sha256=flight.sha256,
+                     t=flight.t, start_unix=flight.start_unix,
+                     truth=Attitude(trace.pos, trace.vel, trace.quat), truth_source="sim",
+                     setpoint=flight.setpoint,
+                     raw={f"motor.m{i + 1}": np.rint(trace.pwm[:, i]) for i in range(4)})
+    meta = {"command": shlex.join(["cfrl", "sim", "replay", str(summary["log"])]),
+            "source": "sim", "uri": "", "trajectory": flight.metadata.get("trajectory_type", ""),
+            "replay_of": flight.source, "replay_of_sha256": flight.sha256,
+            "controller": summary["controller"], "gains_id": summary.get("gains") or "",
+            "gains_sha256": summary.get("gains_sha256") or "", "model": summary["model"],
+            "model_sha256": summary["model_sha256"], "replay_path": summary["path"]}
+    write_flight_log(sim, out, meta)
+    return Path(out)
+
+
+# -- cfrl sim calibrate ----------------------------------------------------------------------
+
+def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | None = None,
+              holdout: Sequence[str | Path] = (), controller: str | None = None, rounds: int = 4,
+              points: int = 5, progress: Progress | None = None) -> RealDataReport:
+    """Fit a named model to the flights in ``paths`` and save it; report the gap before and
+    after on those flights and on the ``holdout`` flights."""
+    from cfrl.sim.calibrate import DEFAULT_FIT, fit
+    from cfrl.sim.models import check_name
+
+    check_name(name)
+    if not paths:
+        raise ConfigError("calibration needs at least one flight to fit")
+    fitted = [load_real(p) for p in paths]
+    held = [load_real(p) for p in holdout]
+    ctrls = {_controller(f, controller) for f in fitted + held}
+    if len(ctrls) != 1:
+        raise ConfigError(f"the flights were flown with different controllers ({', '.join(sorted(ctrls))}); "
+                          "calibrate flights of one controller, or name it with --controller")
+    ctrl = ctrls.pop()
+    res = fit(fitted, params=tuple(params or DEFAULT_FIT), controller=ctrl, rounds=rounds,
+              points=points, progress=progress)
+    base = load_named("cf2x")
+    rows_fit = [{"flight": f.name, "before": _gap(f, b).to_dict(), "after": _gap(f, a).to_dict()}
+                for f, b, a in zip(fitted, res.before_traces, res.best_traces, strict=True)]
+    rows_held = []
+    for f in held:
+        before = replay_flight(f, [base.model], ctrl, aero=base.aero).single()
+        after = replay_flight(f, [res.model], ctrl, aero=res.aero).single()
+        rows_held.append({"flight": f.name, "before": _gap(f, before).to_dict(),
+                          "after": _gap(f, after).to_dict()})
+    info = {"base": "cf2x", "fitted": res.values, "params": list(res.params), "controller": ctrl,
+            "objective": "mean 3D path RMS difference over the flights' active setpoints, m",
+            "objective_before_m": res.before.objective_m, "objective_after_m": res.best.objective_m,
+            "flights": [{"name": f.name, "sha256": f.sha256} for f in fitted],
+            "held_out": [{"name": r["flight"], "path_rms_3d_m_before": r["before"]["path_rms_3d_m"],
+                          "path_rms_3d_m_after": r["after"]["path_rms_3d_m"]} for r in rows_held],
+            "evaluations": len(res.history)}
+    path = save_model(name, res.model, res.aero, info)
+    summary = {"command": "sim calibrate", "name": name, "model_path": str(path), "controller": ctrl,
+               "params": list(res.params), "values": res.values,
+               "model_sha256": model_sha256(res.model.replace(name=name)),
+               "aero": {"ground_effect": res.aero.ground_effect, "drag": res.aero.drag},
+               "fitted": rows_fit, "held_out": rows_held, "evaluations": len(res.history),
+               "history": [{"values": e.values, "objective_m": e.objective_m} for e in res.history]}
+    return RealDataReport(summary=summary, flights=fitted + held,
+                          traces={"before": res.before_traces, "after": res.best_traces})

@@ -1,0 +1,220 @@
+"""Fit a few model constants to real flights by flying their setpoints in simulation.
+
+Each candidate model flies every fitted flight's recorded setpoint stream with the same
+firmware controller (:func:`cfrl.sim.replay.replay_setpoints`, fast numpy path); the objective
+is the mean, over the flights, of the 3D RMS difference between the simulated and the real
+path over each flight's active window.  The search is a coordinate-wise grid refinement: each
+round evaluates a grid of values of one parameter (a batch of models flown side by side), keeps
+the best, and narrows the grid around it.  It needs no gradients, is deterministic, and shows
+how flat the objective is.
+
+Parameters that the shared flights support (see :data:`PARAMS`): the thrust map (rotor speed
+per PWM count: a sagging battery and worn motors make a real drone need far more PWM to hover
+than the model) and rotor drag.  Motor lag is offered but is not identifiable from positions
+at these speeds.  Mass is not offered: for the position dynamics it trades one for one with
+the thrust map.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
+from cfrl.errors import ConfigError
+from cfrl.model import CF2X, DEFAULT_MODEL
+from cfrl.realdata.flight import RealFlight
+from cfrl.realdata.gap import path_rms_3d
+from cfrl.sim.aero import AeroOptions
+from cfrl.sim.replay import ReplayTrace, replay_setpoints, sim_origin
+
+
+@dataclass(frozen=True)
+class Param:
+    """One fitted quantity: its range, its value in the base model, and how it sets a model."""
+
+    name: str
+    lo: float
+    hi: float
+    base: float
+    doc: str
+    apply: Callable[[CF2X, CF2X, float], CF2X]
+    """(model, base model, value) -> model with the value set."""
+
+
+def _thrust_map(m: CF2X, base: CF2X, s: float) -> CF2X:
+    return m.replace(pwm2rpm_scale=base.pwm2rpm_scale * s, pwm2rpm_const=base.pwm2rpm_const * s)
+
+
+def _drag(m: CF2X, base: CF2X, k: float) -> CF2X:
+    return m.replace(drag_xy=base.drag_xy * k, drag_z=base.drag_z * k)
+
+
+def _tau(m: CF2X, base: CF2X, tau: float) -> CF2X:
+    return m.replace(motor_tau=tau)
+
+
+PARAMS: dict[str, Param] = {p.name: p for p in (
+    Param("thrust_map_scale", 0.5, 1.3, 1.0,
+          "rotor speed per PWM count relative to the base model (slope and offset of the map "
+          "together; thrust goes with its square)", _thrust_map),
+    Param("drag_scale", 0.0, 3.0, 0.0,
+          "rotor drag coefficients relative to the base model's, flown with drag on "
+          "(0: no drag, as the default simulation)", _drag),
+    Param("motor_tau", 0.0, 0.08, 0.0, "first-order motor time constant, s", _tau),
+)}
+DEFAULT_FIT = ("thrust_map_scale", "drag_scale")
+FITTED_AERO = AeroOptions(drag=True)
+"""Effects simulated while fitting: rotor drag on (its coefficient is fitted, 0 allowed)."""
+
+
+@dataclass
+class Target:
+    """A flight prepared for replay: its frame origin and judged window."""
+
+    flight: RealFlight
+    origin: np.ndarray
+    mask: np.ndarray
+
+
+def target(flight: RealFlight, model: CF2X = DEFAULT_MODEL) -> Target:
+    """``flight`` ready to be replayed and judged over its active setpoints."""
+    return Target(flight=flight, origin=sim_origin(flight, model), mask=flight.setpoint.active.copy())
+
+
+def fly_models(tg: Target, models: Sequence[CF2X], controller: str = "pid",
+               gains: MellingerGains = FIRMWARE_DEFAULTS, aero: AeroOptions | None = None,
+               progress: Callable[[int, int], None] | None = None) -> ReplayTrace:
+    """Replay a target's setpoints with each of ``models`` side by side."""
+    f = tg.flight
+    return replay_setpoints(f.setpoint, models, tg.origin, f.initial_yaw(), controller, gains, aero,
+                            progress)
+
+
+def model_for(values: dict[str, float], base: CF2X = DEFAULT_MODEL) -> CF2X:
+    """``base`` with each fitted parameter in ``values`` set."""
+    m = base
+    for name, v in values.items():
+        m = PARAMS[name].apply(m, base, float(v))
+    return m
+
+
+@dataclass
+class Evaluation:
+    """One candidate: its parameter values, objective (m) and per-flight path RMS (m)."""
+
+    values: dict[str, float]
+    objective_m: float
+    per_flight_m: list[float]
+
+
+@dataclass
+class Fit:
+    """The outcome of :func:`fit`: the best ``values`` and ``model``, the ``before`` and
+    ``best`` evaluations, every evaluation in order, and the best traces per flight."""
+
+    params: tuple[str, ...]
+    values: dict[str, float]
+    model: CF2X
+    aero: AeroOptions
+    before: Evaluation
+    best: Evaluation
+    history: list[Evaluation]
+    best_traces: list[ReplayTrace] = field(default_factory=list)
+    before_traces: list[ReplayTrace] = field(default_factory=list)
+
+    def summary(self) -> dict[str, Any]:
+        return {"params": list(self.params), "values": self.values,
+                "objective_before_m": self.before.objective_m, "objective_after_m": self.best.objective_m,
+                "evaluations": len(self.history)}
+
+
+def _grid(p: Param, centre: float, step: float, points: int, first: bool) -> np.ndarray:
+    if first:
+        return np.linspace(p.lo, p.hi, points)
+    # the centre (the best so far) is always a candidate, so a round never loses ground
+    g = np.append(centre + step * np.linspace(-1.0, 1.0, points), centre)
+    return np.unique(np.clip(g, p.lo, p.hi))
+
+
+def fit(
+    flights: Sequence[RealFlight],
+    params: Sequence[str] = DEFAULT_FIT,
+    base: CF2X = DEFAULT_MODEL,
+    controller: str = "pid",
+    gains: MellingerGains = FIRMWARE_DEFAULTS,
+    rounds: int = 3,
+    points: int = 5,
+    progress: Callable[[int, int], None] | None = None,
+) -> Fit:
+    """Fit ``params`` of ``base`` to ``flights`` (see the module notes).
+
+    ``rounds`` passes over the parameters, each a grid of ``points`` values: the first spans
+    the parameter's whole range, each later one ±one previous grid step around the best.
+    The ``before`` evaluation is ``base`` as the default simulation flies it (no drag).
+    ``progress(done, total)`` counts candidate flights.
+    """
+    unknown = [p for p in params if p not in PARAMS]
+    if unknown or not params:
+        raise ConfigError(f"unknown calibration parameter(s) {', '.join(unknown) or '(none)'}; "
+                          f"choose from {', '.join(PARAMS)}")
+    if len(set(params)) != len(params):
+        raise ConfigError("each calibration parameter may be named once")
+    if rounds < 1 or points < 3:
+        raise ConfigError("calibration needs rounds >= 1 and points >= 3")
+    if not flights:
+        raise ConfigError("calibration needs at least one real flight")
+    targets = [target(f, base) for f in flights]
+    fitted_aero = FITTED_AERO if "drag_scale" in params else AeroOptions()
+    per_round = points + (len(params) - 1) * points + (rounds - 1) * len(params) * (points - 1)
+    total = (per_round + 1) * len(targets)
+    done = [0]
+
+    def tick(n: int) -> None:
+        done[0] += n
+        if progress is not None:
+            progress(done[0], total)
+
+    def run(models: list[CF2X], aero: AeroOptions) -> tuple[np.ndarray, list[list[ReplayTrace]]]:
+        scores = np.zeros((len(targets), len(models)))
+        traces: list[list[ReplayTrace]] = []
+        for i, tg in enumerate(targets):
+            tr = fly_models(tg, models, controller, gains, aero)
+            scores[i] = path_rms_3d(tg.flight.truth.pos, tr.pos, tg.mask)
+            traces.append([tr.single(j) for j in range(len(models))])
+            tick(len(models))
+        return scores, traces
+
+    s0, tr0 = run([base], AeroOptions())
+    before = Evaluation({p: PARAMS[p].base for p in params}, float(s0[:, 0].mean()), s0[:, 0].tolist())
+    values = {p: PARAMS[p].base for p in params}
+    cache: dict[tuple[float, ...], tuple[Evaluation, list[ReplayTrace]]] = {}
+    history: list[Evaluation] = []
+    steps = {p: (PARAMS[p].hi - PARAMS[p].lo) / (points - 1) for p in params}
+    for r in range(rounds):
+        for name in params:
+            p = PARAMS[name]
+            grid = _grid(p, values[name], steps[name], points, r == 0)
+            cands = [{**values, name: float(g)} for g in grid]
+            keys = [tuple(round(c[k], 9) for k in params) for c in cands]
+            todo = [i for i, k in enumerate(keys) if k not in cache]
+            if todo:
+                scores, traces = run([model_for(cands[i], base) for i in todo], fitted_aero)
+                for col, i in enumerate(todo):
+                    ev = Evaluation(cands[i], float(scores[:, col].mean()), scores[:, col].tolist())
+                    cache[keys[i]] = (ev, [traces[f][col] for f in range(len(targets))])
+                    history.append(ev)
+            best_i = min(range(len(cands)), key=lambda i: cache[keys[i]][0].objective_m)
+            values = dict(cands[best_i])
+            if r > 0:
+                steps[name] = steps[name] * 2.0 / (points - 1)
+    key = tuple(round(values[k], 9) for k in params)
+    best, best_traces = cache[key]
+    if progress is not None:
+        progress(total, total)
+    return Fit(params=tuple(params), values=values, model=model_for(values, base), aero=fitted_aero,
+               before=before, best=best, history=history, best_traces=best_traces,
+               before_traces=[t[0] for t in tr0])

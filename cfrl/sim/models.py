@@ -1,0 +1,150 @@
+"""Named airframe models: the built-in ``cf2x`` and calibrated ones stored as JSON.
+
+A calibrated model lives in ``<policies root>/models/<NAME>.json`` (root ``$CFRL_POLICIES``
+or ``./policies``), written by ``cfrl sim calibrate``.  The file holds every :class:`CF2X`
+constant (SI units), the aerodynamic effects it was fitted with, what was fitted and to which
+flights, and a sha256 of the constants so a hand-edited file is noticed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cfrl.errors import ArtifactError, ConfigError
+from cfrl.model import CF2X, DEFAULT_MODEL
+from cfrl.sim.aero import AeroOptions
+
+MODELS_DIR = "models"
+FORMAT_VERSION = 1
+BUILTIN: dict[str, CF2X] = {"cf2x": DEFAULT_MODEL}
+"""Models that need no file: the report's CF2X (gym-pybullet-drones ``cf2x.urdf``)."""
+_NAME = re.compile(r"^[a-z0-9][a-z0-9_.-]{0,63}$")
+_FIELDS = {f.name: f for f in dataclasses.fields(CF2X)}
+
+
+@dataclass(frozen=True)
+class NamedModel:
+    """A model with what it takes to fly it as it was fitted.
+
+    ``aero`` are the effects simulated while it was fitted (fly it with them to reproduce its
+    results); ``info`` is the rest of the file (fitted parameters, flights, gaps).
+    """
+
+    name: str
+    model: CF2X
+    aero: AeroOptions = AeroOptions()
+    info: dict[str, Any] = field(default_factory=dict)
+    path: Path | None = None
+
+
+def models_dir(root: Path | None = None) -> Path:
+    """The folder of calibrated models: ``<root>/models`` (root ``$CFRL_POLICIES`` or ./policies)."""
+    base = root if root is not None else Path(os.environ.get("CFRL_POLICIES", "policies"))
+    return base / MODELS_DIR
+
+
+def check_name(name: str) -> str:
+    """``name`` if it can name a model file (lower case, digits, ``_ . -``), else ConfigError."""
+    if not _NAME.match(name or ""):
+        raise ConfigError(f"model name {name!r} must be 1-64 characters of a-z, 0-9, '_', '.', '-' "
+                          "starting with a letter or digit")
+    return name
+
+
+def model_sha256(model: CF2X) -> str:
+    """sha256 of the model's constants as canonical JSON (the name excluded)."""
+    consts = {k: v for k, v in model.to_dict().items() if k != "name"}
+    return hashlib.sha256(json.dumps(consts, sort_keys=True).encode()).hexdigest()
+
+
+def list_models(root: Path | None = None) -> list[str]:
+    """Built-in names, then the calibrated models on disk, sorted."""
+    d = models_dir(root)
+    found = sorted(p.stem for p in d.glob("*.json")) if d.is_dir() else []
+    return list(BUILTIN) + [n for n in found if n not in BUILTIN]
+
+
+def _model_from(doc: dict[str, Any], path: Path) -> CF2X:
+    consts = doc.get("model")
+    if not isinstance(consts, dict):
+        raise ArtifactError(f"{path}: no 'model' table of constants")
+    unknown = set(consts) - set(_FIELDS)
+    if unknown:
+        raise ArtifactError(f"{path}: unknown model constants {', '.join(sorted(unknown))}")
+    values: dict[str, Any] = {}
+    for k, v in consts.items():
+        if k == "name":
+            continue
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ArtifactError(f"{path}: model constant {k} must be a finite number, got {v!r}")
+        values[k] = float(v)
+    model = dataclasses.replace(DEFAULT_MODEL, **values, name=str(doc.get("name", path.stem)))
+    want = doc.get("model_sha256")
+    if want is not None and want != model_sha256(model):
+        raise ArtifactError(f"{path}: the model constants do not match their sha256 (edited by hand?)")
+    if model.mass <= 0 or model.kf <= 0 or model.pwm2rpm_scale <= 0 or model.motor_tau < 0:
+        raise ArtifactError(f"{path}: mass, kf and pwm2rpm_scale must be positive, motor_tau >= 0")
+    return model
+
+
+def load_named(name: str, root: Path | None = None) -> NamedModel:
+    """The model called ``name``: built in, or ``<root>/models/<name>.json``."""
+    check_name(name)
+    if name in BUILTIN:
+        return NamedModel(name=name, model=BUILTIN[name])
+    path = models_dir(root) / f"{name}.json"
+    if not path.is_file():
+        known = ", ".join(list_models(root))
+        raise ConfigError(f"unknown model {name!r} (no {path}); known: {known}")
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ArtifactError(f"{path}: not a readable model file ({exc})") from exc
+    if not isinstance(doc, dict) or doc.get("format_version") != FORMAT_VERSION:
+        raise ArtifactError(f"{path}: not a cfrl model file of format version {FORMAT_VERSION}")
+    aero_doc = doc.get("aero", {})
+    aero = AeroOptions(ground_effect=bool(aero_doc.get("ground_effect", False)),
+                       drag=bool(aero_doc.get("drag", False)))
+    info = {k: v for k, v in doc.items() if k not in ("model", "aero")}
+    return NamedModel(name=name, model=_model_from(doc, path), aero=aero, info=info, path=path)
+
+
+def load_model(name: str, root: Path | None = None) -> CF2X:
+    """The :class:`CF2X` constants of the model called ``name``."""
+    return load_named(name, root).model
+
+
+def save_model(name: str, model: CF2X, aero: AeroOptions, info: dict[str, Any],
+               root: Path | None = None) -> Path:
+    """Write a calibrated model as ``<root>/models/<name>.json`` (atomically; replaces one of
+    the same name).  ``info`` is stored beside the constants (fitted values, flights, gaps)."""
+    check_name(name)
+    if name in BUILTIN:
+        raise ConfigError(f"{name!r} is a built-in model; choose another name")
+    model = model.replace(name=name)
+    doc = {"format_version": FORMAT_VERSION, "name": name, **info,
+           "model": {k: v for k, v in model.to_dict().items() if k != "name"},
+           "model_sha256": model_sha256(model),
+           "aero": {"ground_effect": aero.ground_effect, "drag": aero.drag}}
+    d = models_dir(root)
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / f"{name}.json"
+    fd, tmp = tempfile.mkstemp(dir=d, prefix=f".{name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(doc, fh, indent=2, allow_nan=False)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
