@@ -128,3 +128,8 @@ def export(
             t.add_row(f["block"], str(f["rows"]), f["path"])
         console.print(t)
     _finish(rep)
+
+
+from cfrl.cli.logs_import_cmd import register as _register_import  # noqa: E402  (cfrl logs import)
+
+_register_import(app)

@@ -77,3 +77,8 @@ def step(
 
 
 # The CRTP simulator server registers itself here (cfrl.cli.sim_serve_cmd).
+
+# cfrl sim replay / cfrl sim calibrate (cfrl.cli.sim_replay_cmd): the sim against real flights.
+from cfrl.cli.sim_replay_cmd import register as _register_replay  # noqa: E402
+
+_register_replay(app)

@@ -1,0 +1,116 @@
+"""``cfrl sim replay`` and ``cfrl sim calibrate``: the simulation against real flights."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import typer
+from rich.markup import escape
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from cfrl.cli.render import console, err_console, kv_table, print_json, xyz_table
+
+LOG_HELP = ("A real flight: a cfrl log (.mcap, e.g. from cfrl logs import), a NanoBench CSV or a "
+            "cfclient folder.")
+CONTROLLER_HELP = "Firmware controller to fly: pid or mellinger (default: the one the log names, else pid)."
+
+
+@contextmanager
+def _bar(enabled: bool, label: str) -> Iterator[Callable[[int, int], None]]:
+    bar = Progress(TextColumn(label), BarColumn(), TimeElapsedColumn(), console=err_console,
+                   transient=True, disable=not enabled)
+    with bar:
+        task = bar.add_task(label, total=1)
+
+        def update(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=max(total, 1))
+
+        yield update
+
+
+def _gap_tables(title: str, g: dict) -> None:
+    console.print(xyz_table(title, [("real RMSE vs setpoints", g["real_rmse_m"]),
+                                    ("sim RMSE vs setpoints", g["sim_rmse_m"]),
+                                    ("path RMS difference", g["path_rms_m"])]))
+    console.print(kv_table("3D [m]", {"real RMSE": g["real_rmse_3d_m"], "sim RMSE": g["sim_rmse_3d_m"],
+                                      "path RMS difference": g["path_rms_3d_m"]}))
+
+
+def replay(
+    log: Path = typer.Argument(..., help=LOG_HELP),
+    controller: str | None = typer.Option(None, "--controller", help=CONTROLLER_HELP),
+    gains: str | None = typer.Option(None, "--gains", help="Mellinger gain set (firmware, report-tuned, "
+                                                            "v1, latest, a file); PID flies its defaults."),
+    model: str = typer.Option("cf2x", "--model", help="Airframe model: cf2x or a calibrated NAME."),
+    out: Path | None = typer.Option(None, "--log", help="Write the simulated flight to this MCAP."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Fly a real flight's setpoints in simulation and show the sim-to-real gap.
+
+    The setpoint stream is flown timed as recorded, with the same firmware controller; the gap
+    is each path's tracking RMSE against the setpoints and the RMS difference of the two paths.
+
+    Example: cfrl sim replay circle.mcap --model nanobench-cf21 --log circle-sim.mcap
+    """
+    from cfrl.services.realdata import replay_fast
+
+    with _bar(not json_out, "replaying") as progress:
+        s = replay_fast(log, controller, gains, model, out, progress).summary
+    if json_out:
+        print_json(s)
+        return
+    _gap_tables(f"sim-to-real gap: {escape(log.name)} ({s['controller']}, model {escape(s['model'])})",
+                s["gap"])
+    if "out" in s:
+        console.print(f"simulated flight: {escape(s['out'])}")
+
+
+def calibrate(
+    logs: list[Path] = typer.Argument(..., help="Real flights to fit (see replay's LOG)."),
+    name: str = typer.Option("calibrated", "--name",
+                             help="Name of the model to write (policies/models/NAME.json)."),
+    fit: str = typer.Option("thrust_map_scale,drag_scale", "--fit",
+                            help="Parameters to fit, comma-separated: thrust_map_scale, drag_scale, "
+                                 "motor_tau."),
+    holdout: list[Path] = typer.Option([], "--holdout", help="A flight to check the model on, not fitted "
+                                                              "(repeatable)."),
+    controller: str | None = typer.Option(None, "--controller", help=CONTROLLER_HELP),
+    rounds: int = typer.Option(4, "--rounds", help="Grid refinement rounds."),
+    points: int = typer.Option(5, "--points", help="Grid points per parameter and round."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Fit a named model (thrust map, rotor drag) to real flights.
+
+    Candidate models fly the flights' setpoints with the same controller; the best (smallest
+    path RMS difference) is saved as policies/models/NAME.json for --model NAME.
+
+    Example: cfrl sim calibrate circle.mcap --holdout helix.mcap --name nanobench-cf21
+    """
+    from cfrl.services.realdata import calibrate as run_calibrate
+
+    params = [p.strip() for p in fit.split(",") if p.strip()]
+    with _bar(not json_out, "calibrating") as progress:
+        s = run_calibrate(logs, name, params, holdout, controller, rounds, points, progress).summary
+    if json_out:
+        print_json(s)
+        return
+    console.print(kv_table(f"model {escape(name)} ({s['evaluations']} candidates, {s['controller']})",
+                           {**{escape(k): v for k, v in s["values"].items()},
+                            "written": escape(s["model_path"])}))
+    t = Table(title="3D path RMS difference sim vs real [m]")
+    for col in ("flight", "role", "before", "after"):
+        t.add_column(col, justify="left" if col in ("flight", "role") else "right")
+    for role, rows in (("fitted", s["fitted"]), ("held out", s["held_out"])):
+        for r in rows:
+            t.add_row(escape(r["flight"]), role, f"{r['before']['path_rms_3d_m']:.4f}",
+                      f"{r['after']['path_rms_3d_m']:.4f}")
+    console.print(t)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``replay`` and ``calibrate`` to the ``cfrl sim`` group."""
+    app.command("replay")(replay)
+    app.command("calibrate")(calibrate)
