@@ -1,0 +1,477 @@
+"""The parameter and log variables the simulated Crazyflie 2.1 serves, as the firmware has them.
+
+Programs written for real drones (cflib's examples, cfclient) read parameters and logs beyond
+the ones cfrl uses, so the tables list the firmware's groups of a CF2.1 build with the Flow v2
+and Lighthouse decks compiled in: names, C types, flags and the firmware defaults.  Which of
+them the simulation drives (the controller gains, the estimator, the battery, the supervisor…)
+is decided in :mod:`cfrl.firmware.firmware`; the others hold what is written to them, as a
+parameter of a subsystem the simulation does not model (LED ring, sound) would on a drone
+without that hardware.
+
+Parameter lines: ``group.name  type  flags  default`` with flags ``p`` persistent, ``r``
+read-only, ``c`` core, ``-`` none.  Log lines: ``group.name  type``.  Types: u8 u16 u32 i8 i16
+i32 float (and fp16 as a fetch type only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from cfrl.firmware.cvalues import (
+    BY_SHORT_NAME,
+    LOG_CODE_OF,
+    PARAM_CODE_OF,
+    PARAM_CORE,
+    PARAM_EXTENDED,
+    PARAM_RONLY,
+    CType,
+)
+from cfrl.firmware.toc import TocEntry
+
+PARAMS = """
+cpu.flash                 u16   rc  1024
+cpu.id0                   u32   rc  1128682067
+cpu.id1                   u32   rc  1279870547
+cpu.id2                   u32   rc  808464432
+system.selftestPassed     i8    rc  1
+system.assertInfo         u8    -   0
+system.testLogParam       u8    -   0
+system.doAssert           u8    -   0
+system.taskDump           u8    c   0
+system.highlight          u8    c   0
+system.storageStats       u8    -   0
+system.storageReformat    u8    -   0
+firmware.revision0        u32   rc  0
+firmware.revision1        u16   rc  0
+firmware.modified         u8    rc  0
+pm.lowVoltage             float pc  3.2
+pm.criticalLowVoltage     float pc  3.0
+led.bitmask               u8    -   0
+motorPowerSet.enable      u8    c   0
+motorPowerSet.m1          u16   c   0
+motorPowerSet.m2          u16   c   0
+motorPowerSet.m3          u16   c   0
+motorPowerSet.m4          u16   c   0
+imu_sensors.BMP3XX        u8    r   1
+imu_sensors.imuPhi        float p   0
+imu_sensors.imuTheta      float p   0
+imu_sensors.imuPsi        float p   0
+syslink.probe             u8    -   0
+usec.reset                u8    -   0
+deck.bcFlow2              u8    rc  0
+deck.bcLighthouse4        u8    rc  0
+deck.bcLedRing            u8    rc  0
+deck.bcMultiranger        u8    rc  0
+deck.bcZRanger2           u8    rc  0
+deck.bcUSD                u8    rc  0
+deck.bcAI                 u8    rc  0
+motion.disable            u8    -   0
+motion.adaptive           u8    -   0
+motion.flowStdFixed       float pc  2.0
+ring.effect               u8    pc  6
+ring.neffect              u32   rc  20
+ring.solidRed             u8    c   20
+ring.solidGreen           u8    c   20
+ring.solidBlue            u8    c   20
+ring.headlightEnable      u8    c   0
+ring.emptyCharge          float c   3.1
+ring.fullCharge           float c   4.2
+ring.fadeColor            u32   c   0
+ring.fadeTime             float c   0.5
+commander.enHighLevel     u8    c   0
+pid_attitude.roll_kp      float p   6.0
+pid_attitude.roll_ki      float p   3.0
+pid_attitude.roll_kd      float p   0.0
+pid_attitude.roll_kff     float p   0.0
+pid_attitude.pitch_kp     float p   6.0
+pid_attitude.pitch_ki     float p   3.0
+pid_attitude.pitch_kd     float p   0.0
+pid_attitude.pitch_kff    float p   0.0
+pid_attitude.yaw_kp       float p   6.0
+pid_attitude.yaw_ki       float p   1.0
+pid_attitude.yaw_kd       float p   0.35
+pid_attitude.yaw_kff      float p   0.0
+pid_attitude.yawMaxDelta  float p   0.0
+pid_attitude.attFiltEn    i8    p   0
+pid_attitude.attFiltCut   float p   15.0
+pid_rate.roll_kp          float p   250.0
+pid_rate.roll_ki          float p   500.0
+pid_rate.roll_kd          float p   2.5
+pid_rate.roll_kff         float p   0.0
+pid_rate.pitch_kp         float p   250.0
+pid_rate.pitch_ki         float p   500.0
+pid_rate.pitch_kd         float p   2.5
+pid_rate.pitch_kff        float p   0.0
+pid_rate.yaw_kp           float p   120.0
+pid_rate.yaw_ki           float p   16.7
+pid_rate.yaw_kd           float p   0.0
+pid_rate.yaw_kff          float p   0.0
+pid_rate.rateFiltEn       i8    p   0
+pid_rate.omxFiltCut       float p   30.0
+pid_rate.omyFiltCut       float p   30.0
+pid_rate.omzFiltCut       float p   30.0
+ctrlMel.kp_xy             float pc  0.4
+ctrlMel.kd_xy             float pc  0.2
+ctrlMel.ki_xy             float pc  0.05
+ctrlMel.i_range_xy        float p   2.0
+ctrlMel.kp_z              float pc  1.25
+ctrlMel.kd_z              float pc  0.4
+ctrlMel.ki_z              float pc  0.05
+ctrlMel.i_range_z         float p   0.4
+ctrlMel.mass              float pc  0.029
+ctrlMel.massThrust        float pc  132000
+ctrlMel.kR_xy             float pc  70000
+ctrlMel.kR_z              float pc  60000
+ctrlMel.kw_xy             float pc  20000
+ctrlMel.kw_z              float pc  12000
+ctrlMel.ki_m_xy           float pc  0.0
+ctrlMel.ki_m_z            float pc  500
+ctrlMel.kd_omega_rp       float pc  200
+ctrlMel.i_range_m_xy      float p   1.0
+ctrlMel.i_range_m_z       float p   1500
+velCtlPid.vxKp            float p   25.0
+velCtlPid.vxKi            float p   1.0
+velCtlPid.vxKd            float p   0.0
+velCtlPid.vxKFF           float p   0.0
+velCtlPid.vyKp            float p   25.0
+velCtlPid.vyKi            float p   1.0
+velCtlPid.vyKd            float p   0.0
+velCtlPid.vyKFF           float p   0.0
+velCtlPid.vzKp            float p   25.0
+velCtlPid.vzKi            float p   15.0
+velCtlPid.vzKd            float p   0.0
+velCtlPid.vzKFF           float p   0.0
+posCtlPid.xKp             float p   2.0
+posCtlPid.xKi             float p   0.0
+posCtlPid.xKd             float p   0.0
+posCtlPid.xKff            float p   0.0
+posCtlPid.yKp             float p   2.0
+posCtlPid.yKi             float p   0.0
+posCtlPid.yKd             float p   0.0
+posCtlPid.yKff            float p   0.0
+posCtlPid.zKp             float p   2.0
+posCtlPid.zKi             float p   0.5
+posCtlPid.zKd             float p   0.0
+posCtlPid.zKff            float p   0.0
+posCtlPid.thrustBase      u16   p   36000
+posCtlPid.thrustMin       u16   p   20000
+posCtlPid.rLimit          float p   20.0
+posCtlPid.pLimit          float p   20.0
+posCtlPid.xVelMax         float p   1.0
+posCtlPid.yVelMax         float p   1.0
+posCtlPid.zVelMax         float p   1.0
+cppm.rateRoll             float p   720.0
+cppm.ratePitch            float p   720.0
+cppm.angPitch             float p   50.0
+cppm.angRoll              float p   50.0
+cppm.rateYaw              float p   400.0
+hlCommander.vtoff         float c   0.5
+hlCommander.vland         float c   0.5
+hlCommander.groupmask     u8    c   0
+flightmode.althold        u8    c   0
+flightmode.poshold        u8    c   0
+flightmode.posSet         u8    c   0
+flightmode.yawMode        u8    -   2
+flightmode.stabModeRoll   u8    c   1
+flightmode.stabModePitch  u8    c   1
+flightmode.stabModeYaw    u8    c   0
+locSrv.enRangeStreamFP32  u8    c   0
+locSrv.enLhAngleStream    u8    c   0
+locSrv.enLhMtchStm        u8    c   0
+locSrv.maxTimeLhMtchStm   u8    c   25
+locSrv.minBsLhMtchStm     u8    c   2
+locSrv.extPosStdDev       float c   0.01
+locSrv.extQuatStdDev      float c   0.0045
+crtpsrv.echoDelay         u16   -   0
+kalman.resetEstimation    u8    c   0
+kalman.robustTdoa         u8    c   0
+kalman.robustTwr          u8    c   0
+kalman.pNAcc_xy           float pc  0.5
+kalman.pNAcc_z            float pc  1.0
+kalman.pNVel              float pc  0.0
+kalman.pNPos              float pc  0.0
+kalman.pNAtt              float pc  0.0
+kalman.mNBaro             float pc  2.0
+kalman.mNGyro_rollpitch   float pc  0.1
+kalman.mNGyro_yaw         float pc  0.1
+kalman.initialX           float c   0.0
+kalman.initialY           float c   0.0
+kalman.initialZ           float c   0.0
+kalman.initialYaw         float c   0.0
+kalman.dragB_x            float pc  0.0
+kalman.dragB_y            float pc  0.0
+kalman.dragB_z            float pc  0.0
+kalman.cop_x              float pc  0.0
+kalman.cop_y              float pc  0.0
+kalman.cop_z              float pc  0.0
+kalman.maxPos             float c   100.0
+kalman.maxVel             float c   10.0
+posEstAlt.estAlphaAsl     float pc  0.997
+posEstAlt.estAlphaZr      float pc  0.9
+posEstAlt.velFactor       float p   0.94
+posEstAlt.velZAlpha       float p   0.995
+posEstAlt.vAccDeadband    float pc  0.04
+health.startPropTest      u8    c   0
+health.startBatTest       u8    c   0
+health.propTestThreshold  float pc  0.15
+health.propTestThresholdL float pc  0.05
+health.propTestPWMRatio   u16   pc  0
+health.batTestPWMRatio    u16   pc  40000
+flowdeck.flowdeckPos_x    float pc  0.0
+flowdeck.flowdeckPos_y    float pc  0.0
+flowdeck.flowdeckPos_z    float pc  0.0
+lighthouse.method         u8    c   1
+lighthouse.bsCalibReset   u8    c   0
+lighthouse.systemType     u8    c   2
+lighthouse.bsAvailable    u16   rc  0
+lighthouse.sweepStd       float c   0.0004
+lighthouse.sweepStd2      float c   0.0004
+lighthouse.fwdToEstimator u8    c   1
+lighthouse.lh2maxRate     u16   -   50
+lighthouse.enLhRawStream  u8    -   0
+powerDist.idleThrust      u32   pc  0
+sensfusion6.beta          float -   0.01
+sensfusion6.kp            float pc  0.8
+sensfusion6.ki            float pc  0.002
+sensfusion6.baseZacc      float -   1.0
+sound.effect              u8    pc  0
+sound.neffect             u32   rc  14
+sound.freq                u16   c   4000
+stabilizer.estimator      u8    c   0
+stabilizer.controller     u8    c   0
+stabilizer.stop           u8    c   0
+supervisor.infdmp         u8    -   0
+supervisor.prefltTimeout  u16   p   30000
+supervisor.landedTimeout  u16   p   3000
+supervisor.tmblChckEn     u8    p   1
+supervisor.spinupTimeout  u16   p   2000
+supervisor.crashDetectGs  float p   0.0
+"""
+
+LOGS = """
+acc.x float
+acc.y float
+acc.z float
+gyro.x float
+gyro.y float
+gyro.z float
+gyro.xRaw i16
+gyro.yRaw i16
+gyro.zRaw i16
+mag.x float
+mag.y float
+mag.z float
+baro.asl float
+baro.temp float
+baro.pressure float
+stateEstimate.x float
+stateEstimate.y float
+stateEstimate.z float
+stateEstimate.vx float
+stateEstimate.vy float
+stateEstimate.vz float
+stateEstimate.ax float
+stateEstimate.ay float
+stateEstimate.az float
+stateEstimate.roll float
+stateEstimate.pitch float
+stateEstimate.yaw float
+stateEstimate.qx float
+stateEstimate.qy float
+stateEstimate.qz float
+stateEstimate.qw float
+stateEstimateZ.x i16
+stateEstimateZ.y i16
+stateEstimateZ.z i16
+stateEstimateZ.vx i16
+stateEstimateZ.vy i16
+stateEstimateZ.vz i16
+stateEstimateZ.ax i16
+stateEstimateZ.ay i16
+stateEstimateZ.az i16
+stateEstimateZ.rateRoll i16
+stateEstimateZ.ratePitch i16
+stateEstimateZ.rateYaw i16
+stabilizer.roll float
+stabilizer.pitch float
+stabilizer.yaw float
+stabilizer.thrust float
+stabilizer.intToOut u32
+ctrltarget.x float
+ctrltarget.y float
+ctrltarget.z float
+ctrltarget.vx float
+ctrltarget.vy float
+ctrltarget.vz float
+ctrltarget.ax float
+ctrltarget.ay float
+ctrltarget.az float
+ctrltarget.roll float
+ctrltarget.pitch float
+ctrltarget.yaw float
+ctrltarget.thrust float
+ctrltarget.mode_x u8
+ctrltarget.mode_y u8
+ctrltarget.mode_z u8
+ctrltarget.mode_roll u8
+ctrltarget.mode_pitch u8
+ctrltarget.mode_yaw u8
+ctrltarget.mode_quat u8
+ctrlMel.cmd_thrust float
+ctrlMel.cmd_roll float
+ctrlMel.cmd_pitch float
+ctrlMel.cmd_yaw float
+ctrlMel.r_roll float
+ctrlMel.r_pitch float
+ctrlMel.r_yaw float
+ctrlMel.accelz float
+ctrlMel.i_err_x float
+ctrlMel.i_err_y float
+ctrlMel.i_err_z float
+controller.cmd_thrust float
+controller.cmd_roll float
+controller.cmd_pitch float
+controller.cmd_yaw float
+controller.r_roll float
+controller.r_pitch float
+controller.r_yaw float
+controller.accelz float
+controller.actuatorThrust float
+controller.roll float
+controller.pitch float
+controller.yaw float
+controller.rollRate float
+controller.pitchRate float
+controller.yawRate float
+motor.m1 u16
+motor.m2 u16
+motor.m3 u16
+motor.m4 u16
+motor.m1req i32
+motor.m2req i32
+motor.m3req i32
+motor.m4req i32
+motor.m1_rpm u16
+motor.m2_rpm u16
+motor.m3_rpm u16
+motor.m4_rpm u16
+pm.vbat float
+pm.vbatMV u16
+pm.extVbat float
+pm.extVbatMV u16
+pm.extCurr float
+pm.chargeCurrent float
+pm.state i8
+pm.batteryLevel u8
+pm.temp float
+kalman.stateX float
+kalman.stateY float
+kalman.stateZ float
+kalman.statePX float
+kalman.statePY float
+kalman.statePZ float
+kalman.stateD0 float
+kalman.stateD1 float
+kalman.stateD2 float
+kalman.varX float
+kalman.varY float
+kalman.varZ float
+kalman.varPX float
+kalman.varPY float
+kalman.varPZ float
+kalman.varD0 float
+kalman.varD1 float
+kalman.varD2 float
+kalman.q0 float
+kalman.q1 float
+kalman.q2 float
+kalman.q3 float
+range.zrange u16
+motion.motion u8
+motion.deltaX i16
+motion.deltaY i16
+motion.shutter u16
+motion.squal u8
+motion.std float
+lighthouse.x float
+lighthouse.y float
+lighthouse.z float
+lighthouse.status u8
+lighthouse.bsActive u16
+lighthouse.bsAvailable u16
+locSrv.x float
+locSrv.y float
+locSrv.z float
+locSrv.qx float
+locSrv.qy float
+locSrv.qz float
+locSrv.qw float
+supervisor.info u16
+supervisor.accNorm float
+sys.canfly u8
+sys.isFlying u8
+sys.isTumbled u8
+radio.rssi u8
+radio.isConnected u8
+crtp.rxRate u16
+crtp.txRate u16
+simTruth.x float
+simTruth.y float
+simTruth.z float
+simTruth.vx float
+simTruth.vy float
+simTruth.vz float
+simTruth.yaw float
+"""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter of the table: its TOC entry, firmware default and flags."""
+
+    entry: TocEntry
+    default: float | int
+    persistent: bool
+    readonly: bool
+
+
+def _split(name: str) -> tuple[str, str]:
+    group, _, short = name.partition(".")
+    if not group or not short:
+        raise ValueError(f"catalog name {name!r} is not group.name")
+    return group, short
+
+
+def param_specs(overrides: dict[str, tuple[CType, float | int]] | None = None) -> list[ParamSpec]:
+    """The parameter table in TOC order.
+
+    ``overrides`` maps ``group.name`` to (type, default) for parameters another module owns
+    (the PID controller's tables), replacing the catalog's type and default.
+    """
+    overrides = overrides or {}
+    specs = []
+    for line in PARAMS.strip().splitlines():
+        name, short_type, flags, default = line.split()
+        ctype = BY_SHORT_NAME[short_type]
+        value: float | int = float(default) if ctype.is_float else int(default)
+        if name in overrides:
+            ctype, value = overrides[name]
+        group, short = _split(name)
+        persistent, readonly = "p" in flags, "r" in flags
+        type_byte = PARAM_CODE_OF[ctype.name]
+        type_byte |= (PARAM_EXTENDED if persistent else 0) | (PARAM_RONLY if readonly else 0)
+        type_byte |= PARAM_CORE if "c" in flags else 0
+        specs.append(ParamSpec(TocEntry(group, short, ctype, type_byte), ctype.convert(value),
+                               persistent, readonly))
+    return specs
+
+
+def log_entries() -> list[TocEntry]:
+    """The log table in TOC order."""
+    entries = []
+    for line in LOGS.strip().splitlines():
+        name, short_type = line.split()
+        ctype = BY_SHORT_NAME[short_type]
+        group, short = _split(name)
+        entries.append(TocEntry(group, short, ctype, LOG_CODE_OF[ctype.name]))
+    return entries

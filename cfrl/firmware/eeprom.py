@@ -1,0 +1,104 @@
+"""The simulated drone's EEPROM: persistent parameters in a JSON file that outlives the sim.
+
+cflib's ``persistent_store`` / ``persistent_get_state`` / ``persistent_clear`` land here, and
+a simulated drone powering on applies every stored value, as the firmware does from its
+EEPROM at boot.  The file is ``{"format": "cfrl-sim-eeprom", "version": 1, "params":
+{"group.name": value}}``; writes go to a temporary file that replaces the old one, so a crash
+never leaves half a file.
+
+Default location: ``$CFRL_SIM_EEPROM`` or ``.cfrl/sim_eeprom.json`` in the working directory.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import threading
+from pathlib import Path
+
+from cfrl.errors import ConfigError
+
+ENV_VAR = "CFRL_SIM_EEPROM"
+DEFAULT_PATH = Path(".cfrl") / "sim_eeprom.json"
+FORMAT = "cfrl-sim-eeprom"
+
+_LOCK = threading.Lock()  # one process may run several simulated drones on one file
+
+
+def default_path() -> Path:
+    """``$CFRL_SIM_EEPROM`` if set, else ``.cfrl/sim_eeprom.json`` under the current directory."""
+    env = os.environ.get(ENV_VAR)
+    return Path(env) if env else Path.cwd() / DEFAULT_PATH
+
+
+class Eeprom:
+    """Stored parameter values by ``group.name`` (numbers as the firmware holds them)."""
+
+    def __init__(self, path: Path | str | None = None) -> None:
+        self.path = Path(path) if path is not None else default_path()
+
+    def _read(self) -> dict[str, float | int]:
+        if not self.path.exists():
+            return {}
+        try:
+            doc = json.loads(self.path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ConfigError(f"simulated EEPROM {self.path} is unreadable: {exc}") from exc
+        if not isinstance(doc, dict) or doc.get("format") != FORMAT or not isinstance(
+                doc.get("params"), dict):
+            raise ConfigError(f"simulated EEPROM {self.path} is not a {FORMAT} file")
+        out: dict[str, float | int] = {}
+        for name, value in doc["params"].items():
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ConfigError(f"simulated EEPROM {self.path}: {name} is not a number")
+            out[str(name)] = value
+        return out
+
+    def _write(self, params: dict[str, float | int]) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        doc = {"format": FORMAT, "version": 1, "params": dict(sorted(params.items()))}
+        fd, tmp = tempfile.mkstemp(prefix=".eeprom-", dir=self.path.parent)
+        try:
+            with os.fdopen(fd, "w") as fh:
+                json.dump(doc, fh, indent=1, allow_nan=False)
+            os.replace(tmp, self.path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+    def load(self) -> dict[str, float | int]:
+        """Every stored value (empty when the file does not exist yet)."""
+        with _LOCK:
+            return self._read()
+
+    def fetch(self, name: str) -> float | int | None:
+        """The stored value of ``name``, or None."""
+        return self.load().get(name)
+
+    def store(self, name: str, value: float | int) -> bool:
+        """Store one value; False when it cannot be stored (not finite, file not writable)."""
+        if isinstance(value, float) and not math.isfinite(value):
+            return False
+        with _LOCK:
+            try:
+                params = self._read()
+                params[name] = value
+                self._write(params)
+            except (OSError, ConfigError):
+                return False
+        return True
+
+    def delete(self, name: str) -> bool:
+        """Remove one value; False when it was not stored (as the firmware's storage reports)."""
+        with _LOCK:
+            try:
+                params = self._read()
+                if name not in params:
+                    return False
+                del params[name]
+                self._write(params)
+            except (OSError, ConfigError):
+                return False
+        return True
