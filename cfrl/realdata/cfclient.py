@@ -3,10 +3,11 @@
 cfclient's "log to file" writes one CSV per log configuration into a folder named after the
 connection time (``logdata/<YYYYmmddTHH-MM-SS>/<block>-<YYYYmmddTHH-MM-SS>.csv``).  Each file
 starts with a header ``Timestamp,group.var,…``; ``Timestamp`` is the drone's clock in ms and
-values are in firmware units.  The blocks are merged onto the timeline of the block that
-holds ``stateEstimate.x``: continuous signals are interpolated linearly, setpoints and motor
-commands are held (they step).  The drone's own estimate is the only position such a folder
-has, so it stands in for the truth.
+values are in firmware units (``cfrl logs export --csv`` writes the same layout plus a
+``host_time_s`` column, used as the clock when ``Timestamp`` is empty).  The blocks are
+merged onto the timeline of the block that holds ``stateEstimate.x``: continuous signals
+are interpolated linearly, setpoints and motor commands are held (they step).  The drone's
+own estimate is the only position such a folder has, so it stands in for the truth.
 
 Used: ``stateEstimate.x/y/z`` m (required), ``ctrltarget.x/y/z`` m (required) and
 ``ctrltarget.yaw`` deg, ``stateEstimate.vx/vy/vz`` m/s (else differentiated),
@@ -30,6 +31,8 @@ FORMAT = "cfclient"
 _STAMP = re.compile(r"^(?P<block>.+)-(?P<stamp>\d{8}T\d{2}-\d{2}-\d{2})$")
 _STAMP_FMT = "%Y%m%dT%H-%M-%S"
 _HELD_PREFIXES = ("ctrltarget.", "motor.")
+HOST_COLUMN = "host_time_s"
+"""Host time, s since the UNIX epoch, that ``cfrl logs export --csv`` adds after the variables."""
 
 
 def looks_like(path: Path) -> bool:
@@ -54,7 +57,12 @@ def _block_name(path: Path) -> str:
     return m.group("block") if m else path.stem
 
 
-def _read_csv(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray], bytes]:
+def _floats(text: str) -> float:
+    return float(text) if text.strip() else float("nan")
+
+
+def _read_csv(path: Path) -> tuple[np.ndarray, np.ndarray | None, dict[str, np.ndarray], bytes]:
+    """(Timestamp ms, host_time_s or None, {group.var: values}, the file's bytes)."""
     try:
         data = path.read_bytes()
     except OSError as exc:
@@ -63,16 +71,16 @@ def _read_csv(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray], bytes]:
     if not lines or not lines[0].startswith("Timestamp,"):
         raise LogFileError(f"{path}: not a cfclient log file (no 'Timestamp,' header)")
     names = [h.strip() for h in lines[0].split(",")]
-    rows = [ln for ln in lines[1:] if ln.strip()]
-    if not rows:
-        return np.empty(0), {n: np.empty(0) for n in names[1:]}, data
+    rows = [ln.split(",") for ln in lines[1:] if ln.strip()]
+    if any(len(r) != len(names) for r in rows):
+        raise LogFileError(f"{path}: a row does not have the {len(names)} columns of the header")
     try:
-        table = np.loadtxt(rows, delimiter=",", dtype=float, ndmin=2)
+        table = np.array([[_floats(c) for c in r] for r in rows], dtype=float).reshape(-1, len(names))
     except ValueError as exc:
         raise LogFileError(f"{path}: malformed row ({exc})") from exc
-    if table.shape[1] != len(names):
-        raise LogFileError(f"{path}: rows have {table.shape[1]} values for {len(names)} columns")
-    return table[:, 0], {n: table[:, i] for i, n in enumerate(names) if i > 0}, data
+    host = table[:, names.index(HOST_COLUMN)] if HOST_COLUMN in names else None
+    cols = {n: table[:, i] for i, n in enumerate(names) if i > 0 and "." in n}
+    return table[:, 0], host, cols, data
 
 
 def _start_unix(folder: Path, files: list[Path]) -> tuple[float, str]:
@@ -99,14 +107,20 @@ def read_cfclient(path: str | Path) -> RealFlight:
     files = _csv_files(path) if path.is_dir() else [path]
     if not files:
         raise LogFileError(f"{path}: no CSV files")
-    blocks: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}
+    read = [(f, *_read_csv(f)) for f in files]
     digest = hashlib.sha256()
-    for f in files:
-        ts, cols, data = _read_csv(f)
+    for *_, data in read:
         digest.update(data)
-        if len(ts) and np.any(np.diff(ts) < 0):
-            raise LogFileError(f"{f}: Timestamp goes backwards")
-        blocks[_block_name(f)] = (ts, cols)
+    # the drone's clock when every file has it, else the host clock of a cfrl export
+    onboard = all(np.all(np.isfinite(ts)) for _, ts, _, _, _ in read)
+    if not onboard and not all(h is not None and np.all(np.isfinite(h)) for _, _, h, _, _ in read):
+        raise LogFileError(f"{path}: some rows have no Timestamp and no {HOST_COLUMN} to time them")
+    blocks: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}
+    for f, ts, host, cols, _ in read:
+        clock = ts if onboard else host * 1000.0  # type: ignore[operator]
+        if len(clock) and np.any(np.diff(clock) < 0):
+            raise LogFileError(f"{f}: time goes backwards")
+        blocks[_block_name(f)] = (clock, cols)
     variables: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for ts, cols in blocks.values():
         for name, v in cols.items():
@@ -159,11 +173,15 @@ def read_cfclient(path: str | Path) -> RealFlight:
     gyro = np.radians(np.stack([raw[f"gyro.{a}"] for a in "xyz"], axis=1)) \
         if all(f"gyro.{a}" in raw for a in "xyz") else None
     folder = path if path.is_dir() else path.parent
-    start, start_from = _start_unix(folder, files)
+    if onboard:
+        start, start_from = _start_unix(folder, files)
+    else:
+        start, start_from = float(base_ts[0]) / 1000.0, HOST_COLUMN
     est = Attitude(pos=pos, vel=vel, quat=quat)
     return RealFlight(
         name=folder.name if path.is_dir() else path.stem, fmt=FORMAT, source=str(path),
         sha256=digest.hexdigest(), t=t, start_unix=start, truth=est, truth_source="estimate",
         setpoint=SetpointStream(t=t, pos=sp_pos, yaw=sp_yaw, active=active), estimate=est,
         gyro=gyro, motors=motors, vbat=raw.get("pm.vbat"), raw=raw,
-        metadata={"blocks": sorted(blocks), "start_time_from": start_from}, onboard_ms=base_ts.copy())
+        metadata={"blocks": sorted(blocks), "start_time_from": start_from},
+        onboard_ms=base_ts.copy() if onboard else None)

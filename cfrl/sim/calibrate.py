@@ -163,8 +163,9 @@ def fit(
                           f"choose from {', '.join(PARAMS)}")
     if len(set(params)) != len(params):
         raise ConfigError("each calibration parameter may be named once")
-    if rounds < 1 or points < 3:
-        raise ConfigError("calibration needs rounds >= 1 and points >= 3")
+    if rounds < 1 or points < 4:
+        # with 3 points a refined grid (±one step around the best) would not be any finer
+        raise ConfigError("calibration needs rounds >= 1 and points >= 4")
     if not flights:
         raise ConfigError("calibration needs at least one real flight")
     targets = [target(f, base) for f in flights]

@@ -1,0 +1,95 @@
+"""The NanoBench parser on the two shared flights: shapes, units at the boundary, windows."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cfrl.errors import ConfigError, LogFileError
+from cfrl.realdata import detect_format, head, load_flight, real_flights_dir, shared_flight
+from cfrl.realdata.nanobench import controller_hint, read_nanobench
+
+
+@pytest.mark.parametrize("name, rows, window_s, kind", [
+    ("circle", 2728, (2.07, 23.80), "circle"),
+    ("helix", 4222, (1.81, 38.77), "helix"),
+])
+def test_shared_flight_parses(name, rows, window_s, kind, request):
+    f = request.getfixturevalue(name)
+    assert f.fmt == "nanobench" and f.truth_source == "vicon" and len(f) == rows
+    assert f.t[0] == 0.0 and np.all(np.diff(f.t) > 0) and f.start_unix > 1.7e9
+    assert f.metadata["trajectory_type"] == kind and f.metadata["controller_hint"] == "pid"
+    first, last = f.setpoint.window
+    assert f.t[first] == pytest.approx(window_s[0], abs=0.01)
+    assert f.t[last - 1] == pytest.approx(window_s[1], abs=0.01)
+    # unit quaternions, and the README's 100 Hz grid
+    assert np.allclose(np.linalg.norm(f.truth.quat, axis=1), 1.0)
+    assert np.median(np.diff(f.t)) == pytest.approx(0.01, abs=1e-4)
+    assert f.starts_on_ground()
+    assert f.sha256 == {"circle": "e568b553ad2040cf6a5cc70915a5756aba87aa005f4e5f4fb9797616a6b3230d",
+                        "helix": "99201104cbdd388912b6ad3fae937987c51fddcdd2f00e7f0d9d4f71c23d0356"}[name]
+
+
+def test_units_are_converted_at_the_boundary(circle):
+    f = circle
+    a, b = f.setpoint.window
+    # setpoint yaw was degrees in the file (about 0 here); radians inside
+    assert np.max(np.abs(f.setpoint.yaw)) < math.radians(5.0)
+    # the gyro is kept in rad/s and logged raw in the firmware's deg/s
+    assert np.allclose(f.raw["gyro.x"], np.degrees(f.gyro[:, 0]))
+    # flying a circle of 1 m radius at 1 m height, in metres
+    assert np.ptp(f.setpoint.pos[a:b, 0]) == pytest.approx(2.0, abs=0.05)
+    assert np.max(f.setpoint.pos[a:b, 2]) == pytest.approx(1.0, abs=0.01)
+    # stateEstimate.pitch keeps the firmware's legacy sign: opposite to the Vicon pitch
+    vicon_pitch = np.arcsin(np.clip(2 * (f.truth.quat[:, 3] * f.truth.quat[:, 1]
+                                         - f.truth.quat[:, 2] * f.truth.quat[:, 0]), -1, 1))
+    r = np.corrcoef(np.radians(f.raw["stateEstimate.pitch"][a:b]), vicon_pitch[a:b])[0, 1]
+    assert r < -0.8
+    # motors are PWM counts; hover on this drone takes far more than the model's 38 700
+    assert 50_000 < np.median(f.motors[a + 500:b - 300].mean(axis=1)) < 60_000
+
+
+def test_rest_and_slices(circle):
+    rest = circle.rest_position()
+    assert rest[2] == pytest.approx(0.054, abs=0.002)  # the Vicon origin is under the markers
+    part = head(circle, 9.0)
+    assert part.t[-1] <= 9.0 and len(part) == int(np.searchsorted(circle.t, 9.0, side="right"))
+    assert part.setpoint.window[0] == circle.setpoint.window[0]
+    assert np.array_equal(part.truth.pos, circle.truth.pos[:len(part)])
+    with pytest.raises(LogFileError):
+        head(circle, 0.0)
+
+
+def test_detect_and_lookup(circle_path, monkeypatch, tmp_path):
+    assert detect_format(circle_path) == "nanobench"
+    assert controller_hint(circle_path) == "pid"
+    assert controller_hint(tmp_path / "mellinger_trefoil" / "T1_rep1.csv") == "mellinger"
+    monkeypatch.setenv("CFRL_REAL_FLIGHTS", str(tmp_path))
+    assert real_flights_dir() == tmp_path
+    with pytest.raises(ConfigError, match="CFRL_REAL_FLIGHTS"):
+        shared_flight("circle")
+    with pytest.raises(ConfigError, match="unknown shared flight"):
+        shared_flight("trefoil")
+
+
+def test_malformed_files_are_refused(circle_path, tmp_path):
+    lines = circle_path.read_text().splitlines()
+    header = lines[0].split(",")
+    missing = tmp_path / "missing.csv"
+    missing.write_text(",".join(h for h in header if h != "sp_ctrltarget_x") + "\n")
+    with pytest.raises(LogFileError, match="missing columns sp_ctrltarget_x"):
+        read_nanobench(missing)
+    backwards = tmp_path / "backwards.csv"
+    backwards.write_text("\n".join([lines[0], lines[2], lines[1], lines[3]]) + "\n")
+    with pytest.raises(LogFileError, match="not strictly increasing"):
+        read_nanobench(backwards)
+    garbage = tmp_path / "garbage.csv"
+    garbage.write_text(lines[0] + "\n" + ",".join(["x"] * len(header)) + "\n")
+    with pytest.raises(LogFileError, match="malformed"):
+        read_nanobench(garbage)
+    other = tmp_path / "other.csv"
+    other.write_text("a,b\n1,2\n")
+    with pytest.raises(LogFileError, match="neither a NanoBench CSV nor a cfclient"):
+        load_flight(other)

@@ -1,0 +1,117 @@
+"""Real flights through the services: import to MCAP, replay, compare-logs, calibrate."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cfrl.errors import ConfigError, LogFileError
+from cfrl.realdata import head, load_flight, shared_flight
+from cfrl.services.logs import compare_logs, log_check, log_export_csv
+from cfrl.services.realdata import calibrate, import_log, load_real, replay_fast
+from cfrl.services.realdata_mcap import write_flight_log
+from cfrl.sim.models import load_named
+from cfrl.telemetry.reader import read_flight
+
+
+@pytest.fixture(scope="module")
+def imported(tmp_path_factory):
+    """Both shared flights imported as cfrl logs."""
+    d = tmp_path_factory.mktemp("imported")
+    out = {}
+    for name in ("circle", "helix"):
+        rep = import_log(shared_flight(name), out=d / f"{name}.mcap")
+        out[name] = (d / f"{name}.mcap", rep)
+    return out
+
+
+@pytest.fixture(scope="module")
+def replayed(imported, tmp_path_factory):
+    """Both imported flights replayed on the fast simulation path, with logs."""
+    d = tmp_path_factory.mktemp("replayed")
+    return {name: (d / f"{name}-sim.mcap", replay_fast(path, out=d / f"{name}-sim.mcap"))
+            for name, (path, _) in imported.items()}
+
+
+@pytest.mark.parametrize("name", ["circle", "helix"])
+def test_shared_flight_imports_as_a_cfrl_log(imported, name):
+    path, rep = imported[name]
+    s = rep.summary
+    assert s["format"] == "nanobench" and s["state_source"] == "vicon" and s["trajectory"] == name
+    assert log_check(path).summary["ok"]
+    log = read_flight(path)
+    real = load_flight(shared_flight(name))
+    assert log.info["source"].startswith("nanobench:") and log.info["source_sha256"] == real.sha256
+    assert log.info["controller_hint"] == "pid"
+    # /cf/state is the Vicon truth, at the file's own host times
+    assert np.allclose(log.state.pos, real.truth.pos) and np.allclose(log.state.t, real.start_unix + real.t)
+    first, last = real.setpoint.window
+    sp = [r for r in log.setpoints if r.kind == "position"]
+    assert len(sp) == last - first and [r.kind for r in log.setpoints][-1] == "stop"
+    assert np.allclose([r.data["yaw"] for r in sp], real.setpoint.yaw[first:last])
+    phases = {e.phase: e.t for e in log.events}
+    assert phases["trajectory_start"] == pytest.approx(real.start_unix + real.t[first])
+    assert phases["trajectory_end"] == pytest.approx(real.start_unix + real.t[last - 1])
+    assert {"state", "attitude", "motor", "ctrltarget", "battery"} <= set(log.log_blocks)
+    assert log.attachments  # the NanoBench metadata travel with the log
+
+
+@pytest.mark.parametrize("name", ["circle", "helix"])
+def test_replay_log_has_the_same_setpoints_and_compares(imported, replayed, name):
+    real_path, _ = imported[name]
+    sim_path, rep = replayed[name]
+    real, sim = read_flight(real_path), read_flight(sim_path)
+    assert [(r.t, r.kind, r.data) for r in sim.setpoints] == [(r.t, r.kind, r.data) for r in real.setpoints]
+    assert sim.info["replay_of_sha256"] == real.info["source_sha256"] and sim.info["model"] == "cf2x"
+    # compare-logs judges both on the same window and agrees with the replay's own gap
+    comp = compare_logs([real_path, sim_path]).summary["logs"]
+    gap = rep.summary["gap"]
+    assert comp[0]["judged_s"] == pytest.approx(comp[1]["judged_s"])
+    for a in "xyz":
+        assert comp[0]["rmse_m"][a] == pytest.approx(gap["real_rmse_m"][a], rel=2e-3)
+        assert comp[1]["rmse_m"][a] == pytest.approx(gap["sim_rmse_m"][a], rel=2e-3)
+    # like with like: the paths differ by far less than either lags its setpoints
+    assert gap["path_rms_3d_m"] < 0.5 * min(gap["real_rmse_3d_m"], gap["sim_rmse_3d_m"])
+
+
+def test_export_then_cfclient_import_round_trips(imported, tmp_path):
+    path, _ = imported["circle"]
+    log_export_csv(path, tmp_path / "csv")
+    back = load_real(tmp_path / "csv")
+    real = load_flight(shared_flight("circle"))
+    assert back.fmt == "cfclient" and back.truth_source == "estimate"
+    assert np.allclose(back.truth.pos, real.estimate.pos)
+    assert np.array_equal(back.setpoint.active, real.setpoint.active)
+    assert np.allclose(back.setpoint.pos, real.setpoint.pos)
+    assert np.allclose(back.setpoint.yaw, real.setpoint.yaw)
+
+
+def test_calibrate_writes_a_model_that_replay_uses(tmp_path, tmp_policies):
+    logs = {}
+    for name in ("circle", "helix"):
+        f = head(load_flight(shared_flight(name)), 7.0)
+        logs[name] = tmp_path / f"{name}-7s.mcap"
+        write_flight_log(f, logs[name], {"controller_hint": "pid", "trajectory": name})
+    rep = calibrate([logs["circle"]], "cf21-takeoff", params=["thrust_map_scale"],
+                    holdout=[logs["helix"]], rounds=1, points=4)
+    s = rep.summary
+    fitted, held = s["fitted"][0], s["held_out"][0]
+    assert fitted["after"]["path_rms_3d_m"] < 0.6 * fitted["before"]["path_rms_3d_m"]
+    assert held["after"]["path_rms_3d_m"] < held["before"]["path_rms_3d_m"]
+    named = load_named("cf21-takeoff")
+    assert named.info["fitted"] == s["values"] and named.path == tmp_policies / "models" / "cf21-takeoff.json"
+    again = replay_fast(logs["circle"], model="cf21-takeoff").summary
+    assert again["model"] == "cf21-takeoff"
+    assert again["gap"]["path_rms_3d_m"] == pytest.approx(fitted["after"]["path_rms_3d_m"], rel=1e-9)
+
+
+def test_bad_inputs(imported, tmp_path):
+    path, _ = imported["circle"]
+    with pytest.raises(ConfigError, match="state must be"):
+        import_log(shared_flight("circle"), state="vicon")
+    with pytest.raises(ConfigError, match="controller"):
+        replay_fast(path, controller="indi")
+    with pytest.raises(ConfigError, match="unknown model"):
+        replay_fast(path, model="nope")
+    with pytest.raises(LogFileError):
+        load_real(tmp_path / "nothing.csv")

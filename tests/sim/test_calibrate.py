@@ -1,0 +1,100 @@
+"""Fast-path replay of real setpoints, named models, and calibration on a shared flight."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from cfrl.errors import ArtifactError, ConfigError
+from cfrl.model import DEFAULT_MODEL
+from cfrl.realdata import head, load_flight, shared_flight
+from cfrl.realdata.gap import sim_to_real_gap
+from cfrl.sim.aero import AeroOptions
+from cfrl.sim.calibrate import PARAMS, fit, model_for
+from cfrl.sim.models import list_models, load_model, load_named, save_model
+from cfrl.sim.replay import replay_flight, sim_origin
+
+
+@pytest.fixture(scope="module")
+def takeoff():
+    """The circle's first 7 s: idle, take-off to 1 m, hover, the start of the circle."""
+    return head(load_flight(shared_flight("circle")), 7.0)
+
+
+def test_replay_starts_where_the_real_drone_stood(takeoff):
+    tr = replay_flight(takeoff, [DEFAULT_MODEL]).single()
+    first, _ = takeoff.setpoint.window
+    # at rest on the floor, in the flight's frame: the translation puts it at the Vicon rest point
+    assert np.allclose(tr.pos[:first], takeoff.rest_position(), atol=1e-9)
+    floor = takeoff.rest_position()[2] - DEFAULT_MODEL.collision_half_height
+    assert sim_origin(takeoff)[2] == pytest.approx(floor)
+    assert np.all(tr.pwm[:first] == 0.0)
+    # it takes off and follows the setpoints to about 1 m
+    k = np.searchsorted(takeoff.t, 6.0)
+    assert tr.pos[k, 2] == pytest.approx(1.0, abs=0.15)
+    assert tr.meta["controller"] == "pid"
+
+
+def test_mellinger_replay_flies_too(takeoff):
+    tr = replay_flight(head(takeoff, 5.5), [DEFAULT_MODEL], controller="mellinger").single()
+    assert tr.pos[-1, 2] == pytest.approx(1.0, abs=0.15)
+    assert tr.meta["controller"] == "mellinger"
+
+
+def test_calibration_reduces_the_gap_on_the_flight_it_fits(takeoff):
+    res = fit([takeoff], params=("thrust_map_scale",), rounds=2, points=4)
+    before, after = res.before.objective_m, res.best.objective_m
+    # the default model hovers at ~38 700 PWM where this drone needs ~55 000: a weaker thrust map
+    assert 0.6 < res.values["thrust_map_scale"] < 0.9
+    assert after < 0.6 * before
+    assert res.best in res.history and len(res.history) >= 4
+    # the objective is what the gap calls the path RMS difference
+    g = sim_to_real_gap(takeoff.t, takeoff.truth.pos, res.best_traces[0].pos, takeoff.setpoint.pos,
+                        takeoff.setpoint.active)
+    assert g.path_rms_3d_m == pytest.approx(after)
+    assert g.path_rms_m["z"] < 0.5 * sim_to_real_gap(
+        takeoff.t, takeoff.truth.pos, res.before_traces[0].pos, takeoff.setpoint.pos,
+        takeoff.setpoint.active).path_rms_m["z"]
+
+
+def test_fit_refuses_bad_requests(takeoff):
+    with pytest.raises(ConfigError, match="unknown calibration parameter"):
+        fit([takeoff], params=("mass",))
+    with pytest.raises(ConfigError, match="named once"):
+        fit([takeoff], params=("drag_scale", "drag_scale"))
+    with pytest.raises(ConfigError, match="rounds"):
+        fit([takeoff], rounds=0)
+    with pytest.raises(ConfigError, match="points >= 4"):
+        fit([takeoff], points=3)
+
+
+def test_parameters_set_the_model():
+    m = model_for({"thrust_map_scale": 0.75, "drag_scale": 0.5, "motor_tau": 0.03})
+    assert m.pwm2rpm_scale == pytest.approx(0.75 * DEFAULT_MODEL.pwm2rpm_scale)
+    assert m.pwm2rpm_const == pytest.approx(0.75 * DEFAULT_MODEL.pwm2rpm_const)
+    assert m.drag_xy == pytest.approx(0.5 * DEFAULT_MODEL.drag_xy) and m.motor_tau == 0.03
+    assert set(PARAMS) == {"thrust_map_scale", "drag_scale", "motor_tau"}
+
+
+def test_named_models_round_trip(tmp_policies):
+    assert list_models() == ["cf2x"] and load_model("cf2x") is DEFAULT_MODEL
+    m = model_for({"thrust_map_scale": 0.75})
+    path = save_model("cf21-test", m, AeroOptions(drag=True), {"fitted": {"thrust_map_scale": 0.75}})
+    assert path == tmp_policies / "models" / "cf21-test.json"
+    named = load_named("cf21-test")
+    assert named.model == m.replace(name="cf21-test") and named.aero.drag
+    assert named.info["fitted"] == {"thrust_map_scale": 0.75}
+    assert list_models() == ["cf2x", "cf21-test"]
+    doc = json.loads(path.read_text())
+    doc["model"]["mass"] = 0.05
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ArtifactError, match="sha256"):
+        load_model("cf21-test")
+    with pytest.raises(ConfigError, match="unknown model"):
+        load_model("nope")
+    with pytest.raises(ConfigError, match="built-in"):
+        save_model("cf2x", m, AeroOptions(), {})
+    with pytest.raises(ConfigError, match="model name"):
+        save_model("Bad Name", m, AeroOptions(), {})
