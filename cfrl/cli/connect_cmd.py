@@ -54,6 +54,8 @@ def scan(
     if json_out:
         print_json(s)
         return
+    for note in s["notes"]:
+        err_console.print(f"[dim]{note}[/]", highlight=False)
     if not s["uris"]:
         console.print("no drones found (a simulated one is always at sim://)")
         return

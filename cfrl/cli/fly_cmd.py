@@ -37,7 +37,8 @@ def log_spec(log: bool, log_path: Path | None) -> bool | Path:
 def live(enabled: bool) -> Iterator[Callable[[str, float | None], None]]:
     """A progress bar on stderr fed by the flight's status lines (quiet when disabled)."""
     progress = Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
-                        console=err_console, transient=True, disable=not enabled)
+                        console=err_console, transient=True,
+                        disable=not (enabled and err_console.is_terminal))
     with progress:
         task = progress.add_task("starting", total=1.0)
 

@@ -7,6 +7,8 @@ server that is not running would hang the tool.  :func:`connect` drives the plai
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import threading
 import time
@@ -165,24 +167,39 @@ def connected(uri: str, timeout_s: float = 20.0) -> Iterator[Drone]:
         drone.close()
 
 
-def scan(timeout_s: float = 5.0) -> list[str]:
+@dataclass(frozen=True)
+class ScanResult:
+    """Reachable URIs, and what interfaces said when they could not be scanned."""
+
+    uris: list[str]
+    notes: list[str]
+
+
+def scan(timeout_s: float = 5.0) -> ScanResult:
     """URIs of reachable drones on every interface cflib knows (radio, USB, UDP servers).
 
-    An interface that fails (no Crazyradio plugged in) is skipped rather than fatal.
+    An interface that fails (no Crazyradio plugged in) is noted rather than fatal.
     """
     ensure_drivers()
     found: list[str] = []
+    notes: list[str] = []
     deadline = time.monotonic() + timeout_s
     for driver_class in list(cflib.crtp.CLASSES):
         if time.monotonic() > deadline:
+            notes.append("scan time limit reached; later interfaces skipped")
             break
+        text = io.StringIO()
         try:
-            driver = driver_class()
-            hits = driver.scan_interface(None)
-        except Exception:  # noqa: BLE001 - a missing dongle or USB permission is not an error here
+            # cflib's radio driver prints its "no dongle" error to stdout: keep stdout for
+            # the command's own output (--json).
+            with contextlib.redirect_stdout(text):
+                hits = driver_class().scan_interface(None)
+        except Exception as exc:  # noqa: BLE001 - a missing dongle or USB permission is not an error here
+            notes.append(f"{driver_class.__name__}: {exc}")
             continue
+        notes += [f"{driver_class.__name__}: {line}" for line in text.getvalue().splitlines() if line]
         for hit in hits or []:
             uri = hit[0] if isinstance(hit, list | tuple) else str(hit)
             if uri and uri not in found:
                 found.append(uri)
-    return found
+    return ScanResult(uris=found, notes=notes)

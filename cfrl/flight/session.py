@@ -146,7 +146,7 @@ class FlightSession:
 
     def takeoff(self, height: float, duration_s: float) -> None:
         """High-level takeoff to ``height`` m over ``duration_s``; waits until there."""
-        self.event("takeoff", f"to {height:.2f} m in {duration_s:g} s")
+        self.event("takeoff", f"to {height:.2f} m in {duration_s:.1f} s")
         self._say(f"taking off to {height:.2f} m")
         self._rec("hl_command", "takeoff", {"height": height, "duration": duration_s, "yaw": 0.0})
         self.cf.high_level_commander.takeoff(height, duration_s, yaw=0.0)

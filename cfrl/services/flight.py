@@ -154,18 +154,27 @@ def _run_flight(*, command: str, command_line: str, uri: str | None, deck: str,
     gid, gset, gsha = _gains(gains) if gains is not None else (None, None, None)
     path = _log_path(log, command)
     say = progress or (lambda text, frac: None)
-    meta = {"command": command_line, "uri": target_uri, "deck": deck, "trajectory": trajectory,
-            "gains_id": gid or "drone's current", "gains_sha256": gsha or "",
-            "policy_id": policy[0] if policy else "", "policy_sha256": policy[1] if policy else "",
-            "source": "sim" if target_uri.startswith("sim://") else target_uri.split(":", 1)[0],
-            "setpoints": setpoints}
-    attachments = {"gains.json": json.dumps(gset.to_params(), indent=2).encode()} if gset else {}
     summary: dict[str, Any] = {"command": command, "uri": target_uri, "deck": deck,
                                "gains": gid, "gains_sha256": gsha, "setpoints": setpoints,
                                "log": str(path) if path else None}
     with InterruptGuard() as guard:
         say(f"connecting to {target_uri}", None)
         with _link(target_uri, lim) as drone:
+            if gset is None:
+                # Fly the drone's own gains: read them so the log says (and attaches) what flew.
+                current = fparams.read_values(drone, fparams.gain_param_names())
+                flown = current
+                gid_log, gsha_log = "current", MellingerGains(
+                    **{k.split(".", 1)[1]: v for k, v in current.items()}).sha256()
+            else:
+                flown, gid_log, gsha_log = gset.to_params(), gid, gsha
+            summary["gains"], summary["gains_sha256"] = gid_log, gsha_log
+            meta = {"command": command_line, "uri": target_uri, "deck": deck, "trajectory": trajectory,
+                    "gains_id": gid_log, "gains_sha256": gsha_log,
+                    "policy_id": policy[0] if policy else "", "policy_sha256": policy[1] if policy else "",
+                    "source": "sim" if target_uri.startswith("sim://") else target_uri.split(":", 1)[0],
+                    "setpoints": setpoints}
+            attachments = {"gains.json": json.dumps(flown, indent=2).encode()}
             if path is not None:
                 from cfrl.telemetry import FlightRecorder
 
@@ -269,7 +278,8 @@ def connect_status(uri: str | None = None, limits: FlightLimits | None = None,
 
 def scan(timeout_s: float = 5.0) -> dict[str, Any]:
     """Reachable drones on every interface (Crazyradio, USB, ``cfrl sim serve`` on UDP)."""
-    return {"uris": scan_interfaces(timeout_s)}
+    res = scan_interfaces(timeout_s)
+    return {"uris": res.uris, "notes": res.notes}
 
 
 # -- params ---------------------------------------------------------------------------------
