@@ -1,0 +1,247 @@
+"""Streamed setpoints (CRTP ports 3 and 7) and the commander's priority rule.
+
+The generic commander (port 7, channel 0) decodes stop (0), legacy velocity world (1), legacy
+z-distance (2), legacy hover (5), position (7), velocity world (8), z-distance (9), hover (10)
+and manual (11) as ``crtp_commander_generic.c`` does; channel 1 type 0 is
+notify_setpoint_stop.  A packet whose size does not match its type (the firmware asserts)
+is ignored; an unknown type becomes the all-zero setpoint, as in the firmware, which stops the
+motors.  The legacy commander (port 3, ``<fffH`` roll, pitch, yaw rate, thrust) follows
+``crtp_commander_rpyt.c``: thrust stays locked until a zero-thrust packet, the ``flightmode``
+parameters select angle or rate per axis, altitude hold, position hold and position set.
+
+Priorities (``commander.c``): the high-level commander writes at 1, streamed setpoints at 2;
+a lower priority cannot overwrite a higher one until notify_setpoint_stop relaxes it, and a
+streamed setpoint stops the high-level planner.  Units here are the firmware's: m, m/s,
+degrees, deg/s, PWM counts.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass, field, replace
+from enum import IntEnum
+
+PRIORITY_DISABLE = 0
+PRIORITY_HIGHLEVEL = 1
+PRIORITY_CRTP = 2
+
+LEGACY_MIN_THRUST = 1000
+LEGACY_MAX_THRUST = 60000
+
+
+class StabMode(IntEnum):
+    """``stab_mode_t``: how one axis of a setpoint is controlled."""
+
+    DISABLE = 0
+    ABS = 1
+    VELOCITY = 2
+
+
+def _vec() -> list[float]:
+    return [0.0, 0.0, 0.0]
+
+
+@dataclass
+class FwSetpoint:
+    """The firmware's ``setpoint_t`` (the parts cfrl's controllers use).
+
+    Positions m, velocities m/s, accelerations m/s² (world frame unless ``velocity_body``),
+    attitude deg (pitch in the legacy sign as the commander stores it), rates deg/s, thrust
+    PWM counts.  ``timestamp_ms`` is when the commander accepted it (onboard ms).
+    """
+
+    pos: list[float] = field(default_factory=_vec)
+    vel: list[float] = field(default_factory=_vec)
+    acc: list[float] = field(default_factory=_vec)
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
+    roll_rate: float = 0.0
+    pitch_rate: float = 0.0
+    yaw_rate: float = 0.0
+    thrust: float = 0.0
+    mode_x: StabMode = StabMode.DISABLE
+    mode_y: StabMode = StabMode.DISABLE
+    mode_z: StabMode = StabMode.DISABLE
+    mode_roll: StabMode = StabMode.DISABLE
+    mode_pitch: StabMode = StabMode.DISABLE
+    mode_yaw: StabMode = StabMode.DISABLE
+    mode_quat: StabMode = StabMode.DISABLE
+    velocity_body: bool = False
+    timestamp_ms: int = 0
+
+    def copy(self) -> FwSetpoint:
+        return replace(self, pos=list(self.pos), vel=list(self.vel), acc=list(self.acc))
+
+
+_F4 = struct.Struct("<ffff")
+_MANUAL = struct.Struct("<fffHB")
+
+
+def _position(d: bytes) -> FwSetpoint:
+    x, y, z, yaw = _F4.unpack(d)
+    return FwSetpoint(pos=[x, y, z], yaw=yaw, mode_x=StabMode.ABS, mode_y=StabMode.ABS,
+                      mode_z=StabMode.ABS, mode_yaw=StabMode.ABS)
+
+
+def _velocity(d: bytes, yaw_sign: float) -> FwSetpoint:
+    vx, vy, vz, yawrate = _F4.unpack(d)
+    v = StabMode.VELOCITY
+    return FwSetpoint(vel=[vx, vy, vz], yaw_rate=yaw_sign * yawrate, mode_x=v, mode_y=v,
+                      mode_z=v, mode_yaw=v)
+
+
+def _zdistance(d: bytes, yaw_sign: float) -> FwSetpoint:
+    roll, pitch, yawrate, z = _F4.unpack(d)
+    return FwSetpoint(pos=[0.0, 0.0, z], roll=roll, pitch=pitch, yaw_rate=yaw_sign * yawrate,
+                      mode_z=StabMode.ABS, mode_yaw=StabMode.VELOCITY, mode_roll=StabMode.ABS,
+                      mode_pitch=StabMode.ABS)
+
+
+def _hover(d: bytes, yaw_sign: float) -> FwSetpoint:
+    vx, vy, yawrate, z = _F4.unpack(d)
+    v = StabMode.VELOCITY
+    return FwSetpoint(pos=[0.0, 0.0, z], vel=[vx, vy, 0.0], yaw_rate=yaw_sign * yawrate,
+                      mode_x=v, mode_y=v, mode_z=StabMode.ABS, mode_yaw=v, velocity_body=True)
+
+
+def _manual(d: bytes) -> FwSetpoint:
+    roll, pitch, yawrate, thrust, rate = _MANUAL.unpack(d)
+    rp = StabMode.VELOCITY if rate else StabMode.ABS
+    sp = FwSetpoint(yaw_rate=yawrate, thrust=float(thrust), mode_roll=rp, mode_pitch=rp,
+                    mode_yaw=StabMode.VELOCITY)
+    if rate:
+        sp.roll_rate, sp.pitch_rate = roll, pitch
+    else:
+        sp.roll, sp.pitch = roll, pitch
+    return sp
+
+
+# type → (payload size, decoder)
+_GENERIC = {
+    0: (None, lambda d: FwSetpoint()),
+    1: (16, lambda d: _velocity(d, -1.0)),
+    2: (16, lambda d: _zdistance(d, -1.0)),
+    5: (16, lambda d: _hover(d, -1.0)),
+    7: (16, _position),
+    8: (16, lambda d: _velocity(d, 1.0)),
+    9: (16, lambda d: _zdistance(d, 1.0)),
+    10: (16, lambda d: _hover(d, 1.0)),
+    11: (_MANUAL.size, _manual),
+}
+
+
+def decode_generic(data: bytes) -> FwSetpoint | None:
+    """The setpoint in a port-7 channel-0 payload; None for a malformed one (ignored).
+
+    Types the simulation does not decode (CPPM emulation, alt-hold, full state) and unknown
+    types give the all-zero setpoint, as the firmware's zeroed setpoint without a decoder.
+    """
+    if not data:
+        return None
+    kind = data[0]
+    size, decoder = _GENERIC.get(kind, (None, None))
+    if decoder is None:
+        return FwSetpoint()
+    body = data[1:]
+    if size is not None and len(body) != size:
+        return None
+    return decoder(body)
+
+
+@dataclass
+class LegacyModes:
+    """The ``flightmode`` parameters the legacy commander reads."""
+
+    althold: bool = False
+    poshold: bool = False
+    pos_set: bool = False
+    yaw_mode: int = 2
+    """0 carefree (yaw locked to world), 1 plus mode, 2 X mode."""
+    roll_angle: bool = True
+    pitch_angle: bool = True
+    yaw_angle: bool = False
+
+
+class LegacyDecoder:
+    """``crtp_commander_rpyt.c``: roll, pitch (legacy sign), yaw rate, thrust."""
+
+    def __init__(self) -> None:
+        self.thrust_locked = True
+        self.modes = LegacyModes()
+
+    def decode(self, data: bytes, active_priority: int, yaw_deg: float) -> FwSetpoint | None:
+        """Decode one ``<fffH`` packet; ``yaw_deg`` is the estimated yaw (carefree mode)."""
+        if len(data) != 14:
+            return None
+        roll, pitch, yaw, thrust = struct.unpack("<fffH", data)
+        m = self.modes
+        if active_priority == PRIORITY_DISABLE:
+            self.thrust_locked = True
+        if thrust == 0:
+            self.thrust_locked = False
+        sp = FwSetpoint()
+        sp.thrust = 0.0 if self.thrust_locked or thrust < LEGACY_MIN_THRUST else float(
+            min(thrust, LEGACY_MAX_THRUST))
+        if m.althold:
+            sp.thrust = 0.0
+            sp.mode_z = StabMode.VELOCITY
+            sp.vel[2] = (thrust - 32767.0) / 32767.0
+        if m.poshold:
+            sp.mode_x = sp.mode_y = StabMode.VELOCITY
+            sp.vel[0], sp.vel[1] = pitch / 30.0, roll / 30.0
+        elif m.pos_set and thrust != 0:
+            sp.mode_x = sp.mode_y = sp.mode_z = sp.mode_yaw = StabMode.ABS
+            sp.pos = [-pitch, roll, thrust / 1000.0]
+            sp.yaw = yaw
+            sp.thrust = 0.0
+        else:
+            if m.roll_angle:
+                sp.mode_roll, sp.roll = StabMode.ABS, roll
+            else:
+                sp.mode_roll, sp.roll_rate = StabMode.VELOCITY, roll
+            if m.pitch_angle:
+                sp.mode_pitch, sp.pitch = StabMode.ABS, pitch
+            else:
+                sp.mode_pitch, sp.pitch_rate = StabMode.VELOCITY, pitch
+        if not (m.pos_set and thrust != 0):
+            if m.yaw_angle:
+                sp.mode_yaw, sp.yaw = StabMode.ABS, yaw
+            else:
+                sp.mode_yaw, sp.yaw_rate = StabMode.VELOCITY, -yaw  # legacy rate is inverted
+                if m.yaw_mode == 0:
+                    _rotate(sp, -math.radians(yaw_deg))
+                elif m.yaw_mode == 1:
+                    _rotate(sp, math.radians(45.0))
+        return sp
+
+
+def _rotate(sp: FwSetpoint, angle: float) -> None:
+    c, s = math.cos(angle), math.sin(angle)
+    sp.roll, sp.pitch = sp.roll * c - sp.pitch * s, sp.pitch * c + sp.roll * s
+
+
+class Commander:
+    """The setpoint slot with its priority (``commander.c``)."""
+
+    def __init__(self) -> None:
+        self.priority = PRIORITY_DISABLE
+        self.setpoint = FwSetpoint()
+
+    def set(self, sp: FwSetpoint, priority: int, now_ms: int) -> bool:
+        """Accept ``sp`` unless a higher priority holds the slot; True when accepted."""
+        if priority < self.priority:
+            return False
+        sp.timestamp_ms = now_ms
+        self.setpoint = sp
+        self.priority = priority
+        return True
+
+    def relax(self) -> None:
+        """notify_setpoint_stop: hand the slot back to the high-level commander."""
+        self.priority = PRIORITY_HIGHLEVEL
+
+    def age_ms(self, now_ms: int) -> int:
+        """Time since the current setpoint was accepted, ms."""
+        return now_ms - self.setpoint.timestamp_ms

@@ -1,0 +1,491 @@
+"""The simulated STM32 firmware of one Crazyflie 2.1: bytes in, bytes out, a 1 kHz tick.
+
+:meth:`Firmware.receive` takes one raw CRTP packet from a client (an opaque token saying who
+sent it) and answers through the ``emit(raw, client)`` callback, as the firmware's tasks do;
+:meth:`Firmware.tick` advances the firmware by one millisecond:
+
+physics (every ``physics_dt``) → sensors and deck estimator → high-level commander (100 Hz)
+→ commander slot (priority rule) → supervisor (25 Hz: arming, watchdog, tumble) and its
+setpoint override → controller on the *estimate* (:class:`~cfrl.control.stabilizer.Stabilizer`:
+gyro filter, Mellinger or PID, power distribution) → motors → battery → due log blocks.
+
+Nothing here knows about time passing on its own: :class:`~cfrl.firmware.realtime.RealtimeLoop`
+calls :meth:`tick` against the wall clock.  Every call is serialised by :attr:`lock`.
+
+Controllers: ``stabilizer.controller`` 2 selects the Mellinger, 1 the PID, 0 (auto, the
+default) the PID, as the firmware; when :mod:`cfrl.control.pid` cannot be imported the
+simulation is Mellinger-only (1 and 0 fly the Mellinger and the console says so).  Values 3–5
+(INDI, Brescianini, Lee) are stored but not simulated: the controller in use stays.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import struct
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from cfrl.control.gains import GAIN_NAMES
+from cfrl.control.gains import GROUP as MEL_GROUP
+from cfrl.control.mellinger import ControlOutput
+from cfrl.control.stabilizer import Stabilizer
+from cfrl.errors import CfrlError
+from cfrl.firmware import crtp
+from cfrl.firmware.battery import STATE_SHUTDOWN, Battery
+from cfrl.firmware.catalog import log_entries, param_specs
+from cfrl.firmware.commander import (
+    PRIORITY_CRTP,
+    PRIORITY_HIGHLEVEL,
+    Commander,
+    FwSetpoint,
+    LegacyDecoder,
+    decode_generic,
+)
+from cfrl.firmware.crtp import Packet, reply
+from cfrl.firmware.cvalues import BY_SHORT_NAME
+from cfrl.firmware.eeprom import Eeprom
+from cfrl.firmware.estimator import DeckEstimator
+from cfrl.firmware.hlc import HighLevelCommander
+from cfrl.firmware.log_sources import log_getters
+from cfrl.firmware.logs import LogService, LogTable
+from cfrl.firmware.options import SimOptions
+from cfrl.firmware.params import ParamService, ParamTable
+from cfrl.firmware.setpoints import STOP, for_mellinger, for_pid, level_out
+from cfrl.firmware.supervisor import Supervisor
+from cfrl.model import DEFAULT_MODEL
+from cfrl.sim.backend import make_physics
+from cfrl.sim.state import DroneState
+
+PROTOCOL_VERSION = 12
+FIRMWARE_VERSION = "2025.12 (cfrl sim)"
+DEVICE_TYPE = "Crazyflie 2.1"
+
+Emit = Callable[[bytes, Any], None]
+
+try:  # the PID port is optional: without it the simulation flies the Mellinger only
+    from cfrl.control import pid as _pid_module
+
+    PID_AVAILABLE = True
+except ImportError:
+    _pid_module = None
+    PID_AVAILABLE = False
+
+_PID_GROUPS = ("pid_attitude", "pid_rate", "velCtlPid", "posCtlPid")
+_CTYPE_OF_PID = {"float": "float", "uint16": "u16", "int8": "i8", "uint8": "u8"}
+
+
+def _pid_overrides() -> dict:
+    """Types and defaults of the PID parameters as the PID module has them."""
+    if _pid_module is None:
+        return {}
+    ctrl = _pid_module.PidController()
+    types = ctrl.param_types()
+    return {name: (BY_SHORT_NAME[_CTYPE_OF_PID.get(types.get(name, "float"), "float")], value)
+            for name, value in ctrl.params().items()}
+
+
+class Firmware:
+    """One powered-on simulated Crazyflie (see the module docstring)."""
+
+    def __init__(self, options: SimOptions, emit: Emit) -> None:
+        self.options = options.validated()
+        self.emit = emit
+        self.lock = threading.RLock()
+        self.now_ms = 0
+        self.model = DEFAULT_MODEL
+        self.physics = make_physics(self.options.backend, n=1, dt=self.options.physics_dt,
+                                    model=self.model)
+        self.physics.reset(DroneState.at_rest(1, np.array([0.0, 0.0, self.model.collision_half_height])))
+        self.physics.external_force[:] = np.array(self.options.wind, dtype=float)
+        self._ticks_per_physics = int(round(self.options.physics_dt * 1000))
+        s = self.physics.state()
+        self.truth_pos = s.pos[0].tolist()
+        self.truth_vel = s.vel[0].tolist()
+        self.truth_quat = s.quat[0].tolist()
+        self.truth_omega = s.omega[0].tolist()
+        self.truth_rpm = s.rpm[0].tolist()
+        self.truth_acc = [0.0, 0.0, 0.0]
+
+        self.stabilizer = Stabilizer("mellinger")
+        self.estimator = DeckEstimator(self.options.deck, self.options.seed,
+                                       self.model.collision_half_height)
+        self.battery = Battery(self.options.vbat)
+        self.supervisor = Supervisor()
+        self.commander = Commander()
+        self.legacy = LegacyDecoder()
+        self.hlc = HighLevelCommander()
+        self.pwm = [0, 0, 0, 0]
+        self.control = ControlOutput(0.0, 0.0, 0.0, 0.0)
+        self.active_setpoint = FwSetpoint()
+        self.ext_pos = [0.0, 0.0, 0.0]
+        self.ext_quat = [0.0, 0.0, 0.0, 1.0]
+        self.last_client: Any = None
+        self.last_rx_ms: int | None = None
+        self.rx_count = self.tx_count = 0
+        self.rx_rate = self.tx_rate = 0
+        self.console_lines: list[str] = []
+        self._reset_pending = False
+        self._acc_peak = 1.0
+        self.controller_value = 0
+
+        self.params = ParamTable(param_specs(_pid_overrides()), Eeprom(self.options.eeprom))
+        self.params.set_local("deck.bcFlow2", int(self.options.deck == "flow"))
+        self.params.set_local("deck.bcLighthouse4", int(self.options.deck == "lighthouse"))
+        self.params.set_local("lighthouse.bsAvailable", 0x3 if self.options.deck == "lighthouse" else 0)
+        # the firmware picks the Kalman estimator when a positioning deck is found
+        self.params.set_local("stabilizer.estimator", 2 if self.options.deck != "none" else 1)
+        self.params.load_eeprom()
+        self.param_service = ParamService(self.params)
+        self._bind_params()
+        self.logs = LogService(LogTable(log_entries(), log_getters(self)))
+
+    # -- parameters ------------------------------------------------------------------------
+    def _bind_params(self) -> None:
+        p = self.params
+        p.on_write(MEL_GROUP + ".*", lambda n, v: self._set_gain(n, v))
+        for group in _PID_GROUPS:
+            p.on_write(group + ".*", lambda n, v: self._set_pid(n, v))
+        p.on_write("stabilizer.controller", lambda n, v: self._select_controller(int(v)))
+        p.on_write("stabilizer.stop", lambda n, v: setattr(self.supervisor, "param_stop", v != 0))
+        p.on_write("kalman.resetEstimation", lambda n, v: self._request_reset(v))
+        p.on_write("hlCommander.*", lambda n, v: self._apply_hlc_params())
+        p.on_write("flightmode.*", lambda n, v: self._apply_flightmode())
+        p.on_write("supervisor.*", lambda n, v: self._apply_supervisor_params())
+        p.on_write("pm.*", lambda n, v: self._apply_pm_params())
+        # apply power-on values (firmware defaults or EEPROM) to the subsystems
+        for name in GAIN_NAMES:
+            self._set_gain(f"{MEL_GROUP}.{name}", p[f"{MEL_GROUP}.{name}"])
+        if PID_AVAILABLE:
+            for name, value in p.by_name().items():
+                if name.split(".")[0] in _PID_GROUPS and name in p.stored_at_boot:
+                    self._set_pid(name, value)
+        self._apply_hlc_params()
+        self._apply_flightmode()
+        self._apply_supervisor_params()
+        self._apply_pm_params()
+        self._select_controller(int(p["stabilizer.controller"]))
+
+    def _set_gain(self, name: str, value: float | int) -> None:
+        short = name.split(".", 1)[1]
+        if short in GAIN_NAMES:
+            # the firmware takes what it is sent: no bounds check here
+            self.stabilizer.gains = dataclasses.replace(self.stabilizer.gains, **{short: float(value)})
+
+    def _set_pid(self, name: str, value: float | int) -> None:
+        if not PID_AVAILABLE:
+            return
+        try:
+            self.stabilizer.pid.set_param(name, value)
+        except CfrlError as exc:
+            self.console(f"PID: {name} not applied ({exc})")
+
+    def _select_controller(self, value: int) -> None:
+        self.controller_value = value
+        if value == 2:
+            self.stabilizer.select("mellinger")
+        elif value in (0, 1):
+            if PID_AVAILABLE:
+                self.stabilizer.select("pid")
+            else:
+                self.stabilizer.select("mellinger")
+                if value == 1:
+                    self.console("CTRL: PID not in this simulation, flying Mellinger")
+        else:
+            self.console(f"CTRL: controller {value} not simulated, keeping {self.stabilizer.controller}")
+
+    def _request_reset(self, value: float | int) -> None:
+        if value:
+            self._reset_pending = True
+
+    def _apply_hlc_params(self) -> None:
+        p = self.params
+        self.hlc.takeoff_velocity = float(p["hlCommander.vtoff"])
+        self.hlc.landing_velocity = float(p["hlCommander.vland"])
+        self.hlc.group_mask = int(p["hlCommander.groupmask"])
+
+    def _apply_flightmode(self) -> None:
+        p, m = self.params, self.legacy.modes
+        m.althold = bool(p["flightmode.althold"])
+        m.poshold = bool(p["flightmode.poshold"])
+        m.pos_set = bool(p["flightmode.posSet"])
+        m.yaw_mode = int(p["flightmode.yawMode"])
+        m.roll_angle = p["flightmode.stabModeRoll"] == 1
+        m.pitch_angle = p["flightmode.stabModePitch"] == 1
+        m.yaw_angle = p["flightmode.stabModeYaw"] == 1
+
+    def _apply_supervisor_params(self) -> None:
+        p, c = self.params, self.supervisor.config
+        c.preflight_timeout_ms = int(p["supervisor.prefltTimeout"])
+        c.landed_timeout_ms = int(p["supervisor.landedTimeout"])
+        c.spinup_timeout_ms = int(p["supervisor.spinupTimeout"])
+        c.tumble_check = bool(p["supervisor.tmblChckEn"])
+        c.crash_detect_gs = float(p["supervisor.crashDetectGs"])
+
+    def _apply_pm_params(self) -> None:
+        self.battery.low_voltage = float(self.params["pm.lowVoltage"])
+        self.battery.critical_voltage = float(self.params["pm.criticalLowVoltage"])
+
+    # -- console ---------------------------------------------------------------------------
+    def console(self, text: str) -> None:
+        """Print a line on the console port (CRTP port 0), as the firmware's DEBUG_PRINT."""
+        line = text.rstrip("\n") + "\n"
+        self.console_lines.append(line)
+        del self.console_lines[:-200]
+        if self.last_client is None:
+            return
+        data = line.encode("ascii", errors="replace")
+        for i in range(0, len(data), crtp.MAX_DATA):
+            self._send(Packet(crtp.PORT_CONSOLE, 0, data[i:i + crtp.MAX_DATA]), self.last_client)
+
+    def _send(self, pk: Packet, client: Any) -> None:
+        self.tx_count += 1
+        self.emit(pk.to_bytes(), client)
+
+    # -- CRTP in ---------------------------------------------------------------------------
+    def receive(self, raw: bytes, client: Any = None) -> None:
+        """Handle one raw packet from ``client``; replies go to ``client`` through ``emit``."""
+        pk = Packet.parse(raw)
+        if pk is None:
+            return
+        with self.lock:
+            self.rx_count += 1
+            self.last_client = client
+            self.last_rx_ms = self.now_ms
+            try:
+                replies = self._dispatch(pk, client)
+            except (struct.error, ValueError, IndexError):
+                replies = []  # a malformed packet the handlers did not anticipate: ignored
+            for r in replies:
+                self._send(r, client)
+
+    def _dispatch(self, pk: Packet, client: Any) -> list[Packet]:
+        port = pk.port
+        if port == crtp.PORT_PARAM:
+            return self.param_service.handle(pk)
+        if port == crtp.PORT_LOG:
+            return self.logs.handle(pk, client, self.now_ms)
+        if port == crtp.PORT_SETPOINT_GENERIC:
+            self._generic_setpoint(pk)
+            return []
+        if port == crtp.PORT_COMMANDER and pk.channel == 0:
+            sp = self.legacy.decode(pk.data, self.commander.priority, self._yaw_deg())
+            if sp is not None:
+                self._stream(sp)
+            return []
+        if port == crtp.PORT_SETPOINT_HL:
+            r = self.hlc.handle(pk, self.now_ms / 1000.0)
+            return [r] if r is not None else []
+        if port == crtp.PORT_SUPERVISOR:
+            return self._supervisor_port(pk)
+        if port == crtp.PORT_LOCALIZATION:
+            self._localization(pk)
+            return []
+        if port == crtp.PORT_PLATFORM:
+            return self._platform(pk)
+        if port == crtp.PORT_MEM:
+            # no memories: the count is 0, nothing else is ever asked
+            if pk.channel == 0 and pk.data[:1] == b"\x01":
+                return [reply(pk, b"\x01\x00")]
+            return []
+        if port == crtp.PORT_LINK:
+            if pk.channel == 0:
+                return [pk]
+            if pk.channel == 1:
+                return [reply(pk, b"Bitcraze Crazyflie".ljust(crtp.MAX_DATA, b"\0"))]
+        return []
+
+    def _stream(self, sp: FwSetpoint) -> None:
+        if self.commander.set(sp, PRIORITY_CRTP, self.now_ms):
+            # a streamed setpoint makes the high-level planner forget its move
+            self.hlc.planner.stop()
+
+    def _generic_setpoint(self, pk: Packet) -> None:
+        if pk.channel == 0:
+            sp = decode_generic(pk.data)
+            if sp is not None:
+                self._stream(sp)
+        elif pk.channel == 1 and pk.data[:1] == b"\x00" and len(pk.data) == 5:
+            self.hlc.tell_state(np.array(self.estimator.est.pos), np.array(self.estimator.est.vel),
+                                math.radians(self._yaw_deg()))
+            self.commander.relax()
+
+    def _supervisor_port(self, pk: Packet) -> list[Packet]:
+        sup = self.supervisor
+        if not pk.data:
+            return []
+        cmd = pk.data[0]
+        if pk.channel == 1:
+            if cmd == 0x01 and len(pk.data) >= 2:
+                ok = sup.request_arming(bool(pk.data[1]))
+                return [reply(pk, bytes((0x81, int(ok), int(sup.armed))))]
+            if cmd == 0x02:
+                ok = sup.request_crash_recovery()
+                return [reply(pk, bytes((0x82, int(ok), int(not sup.crashed))))]
+            if cmd == 0x03:
+                sup.emergency_stop = True
+            elif cmd == 0x04:
+                sup.emergency_watchdog_ms = self.now_ms
+            return []
+        if pk.channel == 0:
+            bits = sup.info
+            if cmd == 0x0C:
+                return [reply(pk, bytes((0x8C,)) + struct.pack("<H", bits))]
+            if 0x01 <= cmd <= 0x0B:
+                return [reply(pk, bytes((0x80 | cmd, (bits >> (cmd - 1)) & 1)))]
+        return []
+
+    def _localization(self, pk: Packet) -> None:
+        if pk.channel == 0 and len(pk.data) == 12:
+            self.ext_pos = list(struct.unpack("<fff", pk.data))
+        elif pk.channel == 1 and pk.data:
+            kind = pk.data[0]
+            if kind == 3:
+                self.supervisor.emergency_stop = True
+            elif kind == 4:
+                self.supervisor.emergency_watchdog_ms = self.now_ms
+            elif kind == 8 and len(pk.data) == 29:
+                v = struct.unpack("<7f", pk.data[1:])
+                self.ext_pos, self.ext_quat = list(v[:3]), list(v[3:])
+
+    def _platform(self, pk: Packet) -> list[Packet]:
+        if not pk.data:
+            return []
+        cmd = pk.data[0]
+        sup = self.supervisor
+        if pk.channel == 0:
+            if cmd == 0:
+                return [pk]
+            if cmd == 1:
+                ok = sup.request_arming(bool(pk.data[1])) if len(pk.data) >= 2 else False
+                return [reply(pk, bytes((1, int(ok), int(sup.armed))))]
+            if cmd == 2:
+                ok = sup.request_crash_recovery()
+                return [reply(pk, bytes((2, int(ok), int(not sup.crashed))))]
+            if cmd == 3:
+                return [reply(pk, b"")]
+            return [pk]
+        if pk.channel == 1:
+            if cmd == 0:
+                return [reply(pk, struct.pack("<Bi", 0, PROTOCOL_VERSION))]
+            if cmd == 1:
+                return [reply(pk, b"\x01" + FIRMWARE_VERSION.encode()[: crtp.MAX_DATA - 1])]
+            if cmd == 2:
+                return [reply(pk, b"\x02" + DEVICE_TYPE.encode())]
+        return []
+
+    # -- the 1 kHz loop --------------------------------------------------------------------
+    def _yaw_deg(self) -> float:
+        x, y, z, w = self.estimator.est.quat
+        return math.degrees(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+
+    def _step_physics(self) -> None:
+        self.physics.step(np.array([self.pwm], dtype=float))
+        s = self.physics.state()
+        vel = s.vel[0].tolist()
+        dt = self.options.physics_dt
+        self.truth_acc = [(vel[i] - self.truth_vel[i]) / dt for i in range(3)]
+        self.truth_pos = s.pos[0].tolist()
+        self.truth_vel = vel
+        self.truth_quat = s.quat[0].tolist()
+        self.truth_omega = s.omega[0].tolist()
+        self.truth_rpm = s.rpm[0].tolist()
+
+    def tick(self) -> None:
+        """Advance the firmware by one millisecond."""
+        with self.lock:
+            self._tick()
+
+    def advance(self, n: int) -> None:
+        """Run ``n`` ticks (holding the lock for all of them)."""
+        with self.lock:
+            for _ in range(n):
+                self._tick()
+
+    def _tick(self) -> None:
+        now = self.now_ms
+        if now > 0 and now % self._ticks_per_physics == 0:
+            self._step_physics()
+        t = now / 1000.0
+        est_mod = self.estimator
+        if self._reset_pending:
+            self._reset_pending = False
+            p = self.params
+            est_mod.reset(t, float(p["kalman.initialX"]), float(p["kalman.initialY"]),
+                          float(p["kalman.initialZ"]))
+            p.set_local("kalman.resetEstimation", 0)
+        est_mod.update(t, 0.001, self.truth_pos, self.truth_vel, self.truth_acc,
+                       self.truth_quat, self.truth_omega)
+        est = est_mod.est
+        sup = self.supervisor
+        ax, ay, az = est_mod.sens.acc
+        norm = math.sqrt(ax * ax + ay * ay + az * az)
+        if abs(norm - 1.0) > abs(self._acc_peak - 1.0):
+            self._acc_peak = norm
+
+        can_fly = sup.can_fly
+        self.hlc.block(not can_fly)
+        if can_fly and now % 10 == 0:
+            hsp = self.hlc.setpoint(t, np.array(est.pos), np.array(est.vel),
+                                    math.radians(self._yaw_deg()))
+            if hsp is not None:
+                self.commander.set(hsp, PRIORITY_HIGHLEVEL, now)
+        sp = self.commander.setpoint
+        # without flight clearance the firmware flies the zeroed setpoint (timestamp 0)
+        age = self.commander.age_ms(now) if can_fly else now
+        if not can_fly:
+            sp = FwSetpoint()
+
+        if now % 40 == 0:
+            before = sup.state
+            sup.update(now, (ax, ay, az), any(p > 0 for p in self.pwm), age,
+                       self.hlc.active, self.hlc.planner.finished(t), self.hlc.planner.disabled,
+                       peak_g=self._acc_peak)
+            self._acc_peak = 1.0
+            if sup.state != before:
+                self._announce(sup.state.name)
+        override = sup.override_mode()
+        if override == "level":
+            sp = level_out(sp)
+        elif override == "stop" or self.battery.state == STATE_SHUTDOWN:
+            sp = FwSetpoint()
+        self.active_setpoint = sp
+
+        if self.stabilizer.controller == "pid":
+            csp = for_pid(sp, self._yaw_deg())
+        else:
+            csp = for_mellinger(sp)
+        pwm = self.stabilizer.tick(csp, est.pos, est.vel, est.quat, est_mod.sens.gyro)
+        self.control = self.stabilizer.last
+        if not sup.motors_allowed or self.battery.state == STATE_SHUTDOWN or csp is STOP:
+            self.pwm = [0, 0, 0, 0]
+        elif self.params["motorPowerSet.enable"]:
+            self.pwm = [int(self.params[f"motorPowerSet.m{i}"]) for i in range(1, 5)]
+        else:
+            idle = int(self.params["powerDist.idleThrust"])
+            self.pwm = [max(int(v), idle) for v in pwm]
+        if now % 10 == 0:
+            self.battery.step(tuple(self.pwm), 0.01)
+        if now % 1000 == 0:
+            self.rx_rate, self.tx_rate = self.rx_count, self.tx_count
+            self.rx_count = self.tx_count = 0
+        for pk, client in self.logs.due(now):
+            self._send(pk, client)
+        self.now_ms = now + 1
+
+    def _announce(self, state: str) -> None:
+        messages = {
+            "EXCEPT_FREE_FALL": "SUP: free falling!",
+            "LOCKED": "SUP: Locked, reboot required",
+            "CRASHED": "SUP: Crashed, recovery required",
+        }
+        if state in messages:
+            self.console(messages[state])
+
+    def close(self) -> None:
+        """Release the physics (pybullet client)."""
+        with self.lock:
+            self.physics.close()

@@ -1,0 +1,119 @@
+"""Options of a simulated Crazyflie, from a ``sim://`` URI query or ``cfrl sim serve`` flags.
+
+``sim://?deck=flow&loss=0.05&latency_ms=20&drop_after_s=10&vbat=3.9&seed=1&backend=numpy
+&eeprom=/tmp/e.json&wind=0.01,0,0``:
+
+- ``deck`` ``flow`` (default: ``deck.bcFlow2`` = 1), ``lighthouse`` (``deck.bcLighthouse4``
+  = 1) or ``none``;
+- ``loss`` fraction of streamed packets lost in each direction (0–0.9), ``latency_ms`` one-way
+  delay added to every packet, ``drop_after_s`` the link goes silent that long after it
+  opened (see :mod:`cfrl.link.faults` for exactly what each fault touches);
+- ``vbat`` initial battery voltage, V (default 4.1; 3.3–4.2);
+- ``seed`` of every noise source (default 0: runs repeat);
+- ``backend`` physics, ``numpy`` (default) or ``pybullet``;
+- ``eeprom`` file of persistent parameters (default ``$CFRL_SIM_EEPROM`` or
+  ``.cfrl/sim_eeprom.json`` in the working directory);
+- ``wind`` constant world-frame force ``fx,fy,fz`` on the drone, N.
+
+cflib's radio options that tools append (``safelink``, ``autoping``, ``ackfilter``) are
+accepted and ignored; any other name is an error.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from urllib.parse import parse_qsl, urlsplit
+
+from cfrl.errors import ConfigError
+
+SCHEME = "sim"
+DECKS = ("flow", "lighthouse", "none")
+BACKENDS = ("numpy", "pybullet")
+_IGNORED = {"safelink", "autoping", "ackfilter"}
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Everything that configures one simulated drone and its link (SI units)."""
+
+    deck: str = "flow"
+    loss: float = 0.0
+    latency_ms: float = 0.0
+    drop_after_s: float | None = None
+    vbat: float = 4.1
+    seed: int = 0
+    backend: str = "numpy"
+    eeprom: Path | None = None
+    wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    physics_dt: float = 0.002
+    """Physics step, s: 0.002 (two 1 kHz firmware ticks per step, the default) or 0.001."""
+
+    def validated(self) -> SimOptions:
+        """Self, after checking every value (ConfigError with the offending option)."""
+        if self.deck not in DECKS:
+            raise ConfigError(f"deck={self.deck!r}: choose one of {', '.join(DECKS)}")
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"backend={self.backend!r}: choose one of {', '.join(BACKENDS)}")
+        if not 0.0 <= self.loss <= 0.9:
+            raise ConfigError(f"loss={self.loss:g}: must be a fraction between 0 and 0.9")
+        if not 0.0 <= self.latency_ms <= 2000.0:
+            raise ConfigError(f"latency_ms={self.latency_ms:g}: must be between 0 and 2000")
+        if self.drop_after_s is not None and not self.drop_after_s > 0.0:
+            raise ConfigError(f"drop_after_s={self.drop_after_s:g}: must be positive")
+        if not 3.3 <= self.vbat <= 4.2:
+            raise ConfigError(f"vbat={self.vbat:g}: a LiPo cell is between 3.3 and 4.2 V")
+        if not all(math.isfinite(f) and abs(f) <= 1.0 for f in self.wind):
+            raise ConfigError(f"wind={self.wind}: each component must be within ±1 N")
+        if self.physics_dt not in (0.001, 0.002):
+            raise ConfigError(f"physics_dt={self.physics_dt:g}: 0.001 or 0.002 s")
+        return self
+
+    def with_changes(self, **changes: object) -> SimOptions:
+        """A validated copy with some options changed."""
+        return replace(self, **changes).validated()  # type: ignore[arg-type]
+
+
+def _number(key: str, text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ConfigError(f"sim:// option {key}={text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise ConfigError(f"sim:// option {key}={text!r} is not finite")
+    return value
+
+
+def parse_uri(uri: str) -> SimOptions:
+    """Options from a ``sim://`` URI (ConfigError for another scheme or a bad option)."""
+    parts = urlsplit(uri)
+    if parts.scheme != SCHEME:
+        raise ConfigError(f"{uri!r} is not a sim:// URI")
+    fields: dict[str, object] = {}
+    for key, text in parse_qsl(parts.query, keep_blank_values=True):
+        if key in _IGNORED:
+            continue
+        if key in ("deck", "backend"):
+            fields[key] = text
+        elif key in ("loss", "latency_ms", "vbat", "drop_after_s"):
+            fields[key] = _number(key, text)
+        elif key == "seed":
+            try:
+                fields["seed"] = int(text)
+            except ValueError:
+                raise ConfigError(f"sim:// option seed={text!r} is not an integer") from None
+        elif key == "eeprom":
+            if not text:
+                raise ConfigError("sim:// option eeprom= needs a file path")
+            fields["eeprom"] = Path(text)
+        elif key == "wind":
+            comps = text.split(",")
+            if len(comps) != 3:
+                raise ConfigError(f"sim:// option wind={text!r}: give fx,fy,fz in newtons")
+            fields["wind"] = tuple(_number("wind", c) for c in comps)
+        else:
+            raise ConfigError(
+                f"unknown sim:// option {key!r}; known: deck, loss, latency_ms, drop_after_s, "
+                "vbat, seed, backend, eeprom, wind")
+    return SimOptions(**fields).validated()  # type: ignore[arg-type]

@@ -1,0 +1,89 @@
+"""From the firmware's ``setpoint_t`` to what cfrl's controllers take (:class:`Setpoint`).
+
+The firmware's controllers read the per-axis modes themselves; cfrl's take one of four
+:class:`~cfrl.control.setpoint.Mode` values plus flags, and the two controllers read them
+differently, so the mapping depends on the controller in use:
+
+- Mellinger (``controller_mellinger.c``): x absolute → POSITION; roll and pitch absolute with
+  z disabled → MANUAL; anything else (velocity and hover setpoints, level-out) → HOLD_Z, its
+  "hold z, level out" branch, which aims at the setpoint's z position as the firmware does.
+- PID: x/y absolute or velocity → POSITION with ``xy_velocity_mode`` (velocities in the body
+  frame for hover setpoints), z velocity → ``z_velocity_mode``; z held with x/y released →
+  HOLD_Z; everything released → MANUAL (rates with ``rp_rate_mode``).
+
+z disabled with no thrust is STOP for both: the motors stop and the controllers reset.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+
+from cfrl.control.setpoint import Mode, Setpoint
+from cfrl.firmware.commander import FwSetpoint, StabMode
+
+_FIELDS = {f.name for f in fields(Setpoint)}
+# the PID's body-frame and rate-mode flags arrived with cfrl.control.pid; an older Setpoint
+# lacks them, and then body velocities are turned into world velocities here
+_HAS_BODY = "velocity_body" in _FIELDS
+_HAS_RP_RATE = "rp_rate_mode" in _FIELDS
+
+STOP = Setpoint(mode=Mode.STOP)
+
+
+def _common(sp: FwSetpoint) -> dict:
+    return {
+        "pos": tuple(sp.pos), "vel": tuple(sp.vel), "acc": tuple(sp.acc),
+        "yaw_deg": sp.yaw, "yaw_rate_deg": sp.yaw_rate, "roll_deg": sp.roll,
+        "pitch_deg": sp.pitch, "roll_rate_deg": sp.roll_rate, "pitch_rate_deg": sp.pitch_rate,
+        "thrust": sp.thrust, "yaw_rate_mode": sp.mode_yaw == StabMode.VELOCITY,
+    }
+
+
+def for_mellinger(sp: FwSetpoint) -> Setpoint:
+    """The setpoint as the firmware's Mellinger reads it."""
+    if sp.mode_z == StabMode.DISABLE and sp.thrust <= 0.0:
+        return STOP
+    kw = _common(sp)
+    if sp.mode_x == StabMode.ABS:
+        return Setpoint(mode=Mode.POSITION, **kw)
+    if sp.mode_roll == StabMode.ABS and sp.mode_pitch == StabMode.ABS and \
+            sp.mode_z == StabMode.DISABLE:
+        return Setpoint(mode=Mode.MANUAL, **kw)
+    return Setpoint(mode=Mode.HOLD_Z, **kw)
+
+
+def for_pid(sp: FwSetpoint, yaw_deg: float) -> Setpoint:
+    """The setpoint as the firmware's PID reads it; ``yaw_deg`` is the estimated yaw (used to
+    turn body velocities into world ones when :class:`Setpoint` has no body flag)."""
+    if sp.mode_z == StabMode.DISABLE and sp.thrust <= 0.0:
+        return STOP
+    kw = _common(sp)
+    rate = sp.mode_roll == StabMode.VELOCITY or sp.mode_pitch == StabMode.VELOCITY
+    if _HAS_RP_RATE:
+        kw["rp_rate_mode"] = rate
+    xy_on = sp.mode_x != StabMode.DISABLE and sp.mode_y != StabMode.DISABLE
+    if not xy_on and sp.mode_z == StabMode.DISABLE:
+        return Setpoint(mode=Mode.MANUAL, **kw)
+    kw["z_velocity_mode"] = sp.mode_z == StabMode.VELOCITY
+    if not xy_on:
+        return Setpoint(mode=Mode.HOLD_Z, **kw)
+    kw["xy_velocity_mode"] = sp.mode_x == StabMode.VELOCITY
+    if sp.velocity_body:
+        if _HAS_BODY:
+            kw["velocity_body"] = True
+        else:
+            c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+            vx, vy, vz = sp.vel
+            kw["vel"] = (vx * c - vy * s, vx * s + vy * c, vz)
+    return Setpoint(mode=Mode.POSITION, **kw)
+
+
+def level_out(sp: FwSetpoint) -> FwSetpoint:
+    """The supervisor's warning override: release x/y, roll and pitch 0, yaw rate 0, keep z."""
+    out = sp.copy()
+    out.mode_x = out.mode_y = StabMode.DISABLE
+    out.mode_roll = out.mode_pitch = StabMode.ABS
+    out.mode_yaw = StabMode.VELOCITY
+    out.roll = out.pitch = out.yaw_rate = 0.0
+    return out

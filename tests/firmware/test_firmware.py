@@ -1,0 +1,157 @@
+"""The whole simulated firmware over raw CRTP, in simulated time (no wall clock)."""
+
+from __future__ import annotations
+
+import random
+import struct
+from pathlib import Path
+
+import pytest
+
+from cfrl.firmware.firmware import PID_AVAILABLE, Firmware
+from cfrl.firmware.options import SimOptions
+from cfrl.firmware.supervisor import SupState
+
+
+class Rig:
+    """A firmware with a recording emitter."""
+
+    def __init__(self, tmp_path: Path, **opts: object) -> None:
+        self.out: list[tuple[bytes, object]] = []
+        self.fw = Firmware(SimOptions(eeprom=tmp_path / "e.json", **opts),  # type: ignore[arg-type]
+                           lambda raw, client: self.out.append((raw, client)))
+
+    def send(self, port: int, channel: int, data: bytes) -> list[bytes]:
+        n = len(self.out)
+        self.fw.receive(bytes((port << 4 | channel,)) + data, "me")
+        return [raw for raw, _ in self.out[n:]]
+
+    def param(self, name: str, fmt: str, value: float) -> None:
+        ident = self.fw.params.toc.ids[name]
+        self.send(2, 2, struct.pack("<H", ident) + struct.pack(fmt, value))
+
+    def run(self, ms: int, every: int = 0, packet: tuple[int, int, bytes] | None = None) -> None:
+        for k in range(ms):
+            if packet is not None and every and k % every == 0:
+                self.send(*packet)
+            self.fw.tick()
+
+    @property
+    def z(self) -> float:
+        return self.fw.truth_pos[2]
+
+
+def takeoff(h: float, d: float) -> bytes:
+    return struct.pack("<BBff?f", 7, 0, h, 0.0, False, d)
+
+
+@pytest.mark.timeout(60)
+def test_high_level_takeoff_go_to_and_land(tmp_path: Path) -> None:
+    r = Rig(tmp_path)
+    r.run(300)
+    assert r.fw.supervisor.state == SupState.READY_TO_FLY
+    assert r.send(8, 0, takeoff(0.5, 2.0)) == [bytes((0x80, 7, 0, 0, 0))]
+    r.run(3000)
+    assert r.fw.estimator.est.pos[2] == pytest.approx(0.5, abs=0.05)
+    assert r.fw.supervisor.state == SupState.FLYING
+    r.send(8, 0, struct.pack("<BBBBfffff", 12, 0, 0, 0, 0.4, -0.2, 0.5, 0.0, 2.0))
+    r.run(2500)
+    assert r.fw.estimator.est.pos[:2] == pytest.approx([0.4, -0.2], abs=0.05)
+    r.send(8, 0, struct.pack("<BBff?f", 8, 0, 0.0, 0.0, False, 2.0))
+    r.run(2500)
+    assert r.z < 0.05 and r.fw.pwm == [0, 0, 0, 0]  # the landing move ends stopped
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("controller", [2] + ([1] if PID_AVAILABLE else []))
+def test_position_setpoints_fly_and_the_stop_setpoint_cuts_motors(tmp_path: Path,
+                                                                  controller: int) -> None:
+    r = Rig(tmp_path, deck="lighthouse")
+    r.param("stabilizer.controller", "<B", controller)
+    assert r.fw.stabilizer.controller == ("mellinger" if controller == 2 else "pid")
+    r.run(300)
+    pos = (7, 0, struct.pack("<Bffff", 7, 0.3, 0.0, 0.6, 0.0))
+    r.run(4000, every=10, packet=pos)
+    assert r.fw.truth_pos == pytest.approx([0.3, 0.0, 0.6], abs=0.06)
+    assert r.fw.supervisor.is_flying
+    r.send(7, 0, b"\x00")
+    r.run(5)
+    assert r.fw.pwm == [0, 0, 0, 0]
+
+
+@pytest.mark.timeout(60)
+def test_gains_follow_parameter_writes_without_bounds(tmp_path: Path) -> None:
+    r = Rig(tmp_path)
+    r.param("ctrlMel.kp_xy", "<f", 0.7)
+    r.param("ctrlMel.massThrust", "<f", 9e9)  # out of cfrl's bounds: the firmware takes it
+    assert r.fw.stabilizer.gains.kp_xy == pytest.approx(0.7)
+    assert r.fw.stabilizer.gains.massThrust == pytest.approx(9e9, rel=1e-7)
+    # stored values are in force after a reboot
+    ident = r.fw.params.toc.ids["ctrlMel.kp_xy"]
+    r.send(2, 3, struct.pack("<BH", 3, ident))
+    again = Rig(tmp_path)
+    assert again.fw.stabilizer.gains.kp_xy == pytest.approx(0.7)
+    assert again.fw.stabilizer.gains.massThrust == 132000.0
+
+
+@pytest.mark.timeout(60)
+def test_streamed_setpoints_override_the_high_level_commander_until_notify_stop(
+        tmp_path: Path) -> None:
+    r = Rig(tmp_path, deck="lighthouse")
+    r.run(300)
+    r.send(8, 0, takeoff(0.4, 1.5))
+    r.run(2000)
+    hold = (7, 0, struct.pack("<Bffff", 7, 0.0, 0.0, 0.8, 0.0))
+    r.run(2500, every=10, packet=hold)
+    assert r.z == pytest.approx(0.8, abs=0.06)
+    assert r.fw.hlc.planner.stopped  # the streamed setpoint made it forget its move
+    r.send(7, 1, struct.pack("<BI", 0, 0))
+    r.send(8, 0, struct.pack("<BBBBfffff", 12, 0, 0, 0, 0.0, 0.0, 0.3, 0.0, 1.5))
+    r.run(2500)
+    assert r.z == pytest.approx(0.3, abs=0.05)
+
+
+@pytest.mark.timeout(60)
+def test_a_hard_impact_is_a_crash_that_cuts_the_motors(tmp_path: Path) -> None:
+    r = Rig(tmp_path)
+    r.param("supervisor.crashDetectGs", "<f", 3.0)
+    r.run(300)
+    r.send(8, 0, takeoff(0.8, 1.0))
+    r.run(1500)
+    # thrust cut in flight: the drone falls and the floor stops it within one physics step
+    r.send(3, 0, struct.pack("<fffH", 0, 0, 0, 0))
+    r.run(1000, every=10, packet=(3, 0, struct.pack("<fffH", 0, 0, 0, 0)))
+    sup = r.fw.supervisor
+    assert sup.state == SupState.CRASHED and sup.crashed and sup.info & (1 << 7)
+    # motors stay cut even if thrust is asked for again
+    r.run(500, every=10, packet=(3, 0, struct.pack("<fffH", 0, 0, 0, 40000)))
+    assert r.fw.pwm == [0, 0, 0, 0]
+    assert r.send(9, 1, b"\x02") == [b"\x91\x82\x01\x01"]  # recovered: not tumbled now
+    r.run(400)
+    assert sup.can_fly
+
+
+@pytest.mark.timeout(60)
+def test_garbage_never_crashes_and_the_firmware_keeps_answering(tmp_path: Path) -> None:
+    r = Rig(tmp_path)
+    rng = random.Random(1234)
+    for _ in range(20000):
+        raw = bytes(rng.randrange(256) for _ in range(rng.randrange(0, 34)))
+        r.fw.receive(raw, "fuzz")
+        if rng.random() < 0.05:
+            r.fw.tick()
+    assert r.send(0xF, 0, b"ping") == [b"\xf0ping"]
+    (info,) = r.send(5, 0, b"\x03")
+    assert info[1] == 3
+
+
+def test_platform_and_link_replies(tmp_path: Path) -> None:
+    r = Rig(tmp_path)
+    assert r.send(0xD, 1, b"\x00") == [b"\xd1\x00" + struct.pack("<i", 12)]
+    (src,) = r.send(0xF, 1, b"\x00")
+    assert len(src) == 31 and src[1:19] == b"Bitcraze Crazyflie"
+    assert r.send(4, 0, b"\x01") == [b"\x40\x01\x00"]
+    r.run(200)
+    (bits,) = r.send(9, 0, b"\x0c")
+    assert bits[1] == 0x8C and struct.unpack("<H", bits[2:])[0] & 0b1110 == 0b1110
+    assert r.send(9, 1, b"\x01\x01") == [b"\x91\x81\x01\x01"]

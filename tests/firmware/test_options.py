@@ -1,0 +1,36 @@
+"""sim:// URI options."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from cfrl.errors import ConfigError
+from cfrl.firmware.options import SimOptions, parse_uri
+
+
+def test_defaults_and_every_option() -> None:
+    assert parse_uri("sim://") == SimOptions()
+    o = parse_uri("sim://?deck=lighthouse&loss=0.05&latency_ms=20&drop_after_s=3&vbat=3.9"
+                  "&seed=7&backend=pybullet&eeprom=/tmp/e.json&wind=0.01,0,-0.02&safelink=0")
+    assert o.deck == "lighthouse" and o.loss == 0.05 and o.latency_ms == 20.0
+    assert o.drop_after_s == 3.0 and o.vbat == 3.9 and o.seed == 7 and o.backend == "pybullet"
+    assert o.eeprom == Path("/tmp/e.json") and o.wind == (0.01, 0.0, -0.02)
+
+
+@pytest.mark.parametrize("uri, message", [
+    ("radio://0/80", "not a sim"),
+    ("sim://?deck=loco", "deck="),
+    ("sim://?loss=2", "loss="),
+    ("sim://?loss=x", "not a number"),
+    ("sim://?vbat=5", "vbat="),
+    ("sim://?wind=1,2", "fx,fy,fz"),
+    ("sim://?seed=1.5", "integer"),
+    ("sim://?colour=red", "unknown sim:// option"),
+    ("sim://?drop_after_s=0", "positive"),
+    ("sim://?latency_ms=nan", "not finite"),
+])
+def test_bad_options_are_clear_errors(uri: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        parse_uri(uri)
