@@ -34,7 +34,8 @@ Progress = Callable[[int, int], None]
 
 @dataclass
 class RealDataReport:
-    """A job's ``--json`` ``summary`` and what it computed (for plots and tests)."""
+    """A job's ``--json`` ``summary`` and what it computed (for plots and tests): ``flights``
+    and, for calibration, ``traces["before"]``/``["after"]`` in the same order."""
 
     summary: dict[str, Any]
     flights: list[RealFlight] = field(default_factory=list)
@@ -201,9 +202,11 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
     rows_fit = [{"flight": f.name, "before": _gap(f, b).to_dict(), "after": _gap(f, a).to_dict()}
                 for f, b, a in zip(fitted, res.before_traces, res.best_traces, strict=True)]
     rows_held = []
+    held_traces: list[tuple[ReplayTrace, ReplayTrace]] = []
     for f in held:
         before = replay_flight(f, [base.model], ctrl, aero=base.aero).single()
         after = replay_flight(f, [res.model], ctrl, aero=res.aero).single()
+        held_traces.append((before, after))
         rows_held.append({"flight": f.name, "before": _gap(f, before).to_dict(),
                           "after": _gap(f, after).to_dict()})
     info = {"base": "cf2x", "fitted": res.values, "params": list(res.params), "controller": ctrl,
@@ -221,4 +224,5 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
                "fitted": rows_fit, "held_out": rows_held, "evaluations": len(res.history),
                "history": [{"values": e.values, "objective_m": e.objective_m} for e in res.history]}
     return RealDataReport(summary=summary, flights=fitted + held,
-                          traces={"before": res.before_traces, "after": res.best_traces})
+                          traces={"before": res.before_traces + [b for b, _ in held_traces],
+                                  "after": res.best_traces + [a for _, a in held_traces]})

@@ -134,10 +134,12 @@ class Fit:
 
 def _grid(p: Param, centre: float, step: float, points: int, first: bool) -> np.ndarray:
     if first:
-        return np.linspace(p.lo, p.hi, points)
-    # the centre (the best so far) is always a candidate, so a round never loses ground
-    g = np.append(centre + step * np.linspace(-1.0, 1.0, points), centre)
-    return np.unique(np.clip(g, p.lo, p.hi))
+        g = np.linspace(p.lo, p.hi, points)
+    else:
+        # the centre (the best so far) is always a candidate, so a round never loses ground
+        g = np.append(centre + step * np.linspace(-1.0, 1.0, points), centre)
+    # rounded so that reports read 0.75, not 0.7499999999999999
+    return np.unique(np.round(np.clip(g, p.lo, p.hi), 10))
 
 
 def fit(

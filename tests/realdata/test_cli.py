@@ -1,0 +1,56 @@
+"""The real-flight commands end to end: logs import, sim replay, sim calibrate, --model."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from cfrl.cli.main import run
+from cfrl.realdata import shared_flight
+from cfrl.realdata.nanobench import metadata_path
+
+
+@pytest.fixture(scope="module")
+def takeoff_csv(tmp_path_factory):
+    """The circle's first 5.5 s (idle, take-off, hover) as a NanoBench file of its own."""
+    src = shared_flight("circle")
+    d = tmp_path_factory.mktemp("cli")
+    dst = d / "takeoff.csv"
+    dst.write_text("\n".join(src.read_text().splitlines()[:551]) + "\n")
+    metadata_path(dst).write_bytes(metadata_path(src).read_bytes())
+    return dst
+
+
+def test_import_replay_calibrate_then_replay_with_the_model(takeoff_csv, tmp_path, tmp_policies, capsys):
+    real = tmp_path / "takeoff.mcap"
+    assert run(["logs", "import", str(takeoff_csv), "--out", str(real), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["out"] == str(real) and s["format"] == "nanobench" and s["samples"] == 550
+    assert run(["logs", "check", str(real)]) == 0
+    capsys.readouterr()
+    sim = tmp_path / "sim.mcap"
+    assert run(["sim", "replay", str(real), "--log", str(sim), "--json"]) == 0
+    before = json.loads(capsys.readouterr().out)
+    assert before["controller"] == "pid" and before["model"] == "cf2x" and before["out"] == str(sim)
+    assert run(["compare-logs", str(real), str(sim)]) == 0
+    capsys.readouterr()
+    assert run(["sim", "calibrate", str(real), "--name", "cli-test", "--fit", "thrust_map_scale",
+                "--rounds", "1", "--points", "4"]) == 0
+    assert "3D path RMS difference" in capsys.readouterr().out
+    assert (tmp_policies / "models" / "cli-test.json").is_file()
+    assert run(["sim", "replay", str(real), "--model", "cli-test"]) == 0
+    assert "path RMS difference" in capsys.readouterr().out
+    assert run(["sim", "replay", str(real), "--model", "cli-test", "--json"]) == 0
+    after = json.loads(capsys.readouterr().out)
+    assert after["model"] == "cli-test"
+    assert after["gap"]["path_rms_3d_m"] < 0.6 * before["gap"]["path_rms_3d_m"]
+    assert run(["sim", "replay", str(real), "--model", "nope"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown model 'nope'" in err[0]
+
+
+def test_help_has_examples(capsys):
+    for cmd in (["logs", "import"], ["sim", "replay"], ["sim", "calibrate"]):
+        assert run([*cmd, "--help"]) == 0
+        assert "Example" in capsys.readouterr().out
