@@ -100,4 +100,5 @@ class SafetyMonitor:
         out = (s.pos < lo) | (s.pos > hi)
         if np.any(out):
             axes = ", ".join(f"{'xyz'[i]} = {s.pos[i]:+.2f} m" for i in np.flatnonzero(out))
-            raise GeofenceAbort(f"left the geofence ({axes}; box {tuple(lo)}..{tuple(hi)} m)")
+            box = " .. ".join("(" + ", ".join(f"{v:g}" for v in c) + ")" for c in (lo, hi))
+            raise GeofenceAbort(f"left the geofence ({axes}; box {box} m)")

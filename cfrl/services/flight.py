@@ -374,7 +374,8 @@ def params_export(path: Path, uri: str | None = None, *, stored_only: bool = Fal
 def _check_inside(points: np.ndarray, lim: FlightLimits, what: str) -> None:
     lo, hi = np.asarray(lim.geofence_min), np.asarray(lim.geofence_max)
     if np.any(points < lo) or np.any(points > hi):
-        raise ConfigError(f"the {what} leaves the geofence box {tuple(lo)}..{tuple(hi)} m")
+        box = " .. ".join("(" + ", ".join(f"{v:g}" for v in c) + ")" for c in (lo, hi))
+        raise ConfigError(f"the {what} leaves the geofence box {box} m")
 
 
 def _tracking_summary(flight: TrajectoryFlight) -> dict[str, Any]:
