@@ -1,0 +1,29 @@
+"""cflib transports to the simulated Crazyflie: the ``sim://`` driver and the UDP server.
+
+``register()`` (idempotent) appends :class:`~cfrl.link.sim_driver.SimDriver` to
+``cflib.crtp.CLASSES``, so after ``cflib.crtp.init_drivers()`` (before or after, either
+order) ``SyncCrazyflie('sim://…')`` reaches a simulated drone in-process.  Each
+``open_link`` on ``sim://`` powers on a fresh drone; ``cfrl sim serve``
+(:class:`~cfrl.link.udp_server.SimServer`) keeps one drone alive across client connections
+for any cflib program at ``udp://127.0.0.1:19850``.
+
+URI options (``sim://?deck=lighthouse&loss=0.05``) and their ``cfrl sim serve`` flags are
+described in :mod:`cfrl.firmware.options`; the faults in :mod:`cfrl.link.faults`.  What the
+simulated drone does (parameters, logs, commander, supervisor, estimator models, the
+``simTruth`` ground-truth log group) is described in :mod:`cfrl.firmware`.
+"""
+
+from __future__ import annotations
+
+import cflib.crtp
+
+from cfrl.link.sim_driver import SimDriver
+
+
+def register() -> None:
+    """Put the ``sim://`` driver into cflib's driver list (once)."""
+    if SimDriver not in cflib.crtp.CLASSES:
+        cflib.crtp.CLASSES.append(SimDriver)
+
+
+__all__ = ["SimDriver", "register"]

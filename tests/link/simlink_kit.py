@@ -1,0 +1,243 @@
+"""Helpers the link tests share: connect with real cflib, stream logs, wait on onboard time.
+
+Flights run in real time, so waits have generous wall-clock margins while the assertions are
+made on the drone's own (onboard millisecond) timestamps.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from cflib.crazyflie import Crazyflie
+from cflib.crazyflie.log import LogConfig
+from cflib.crazyflie.syncCrazyflie import SyncCrazyflie
+
+STATE_VARS = ("stateEstimate.x", "stateEstimate.y", "stateEstimate.z", "motor.m1", "motor.m2",
+              "motor.m3", "motor.m4")
+
+
+def connect(uri: str, cache: Path | None = None) -> tuple[SyncCrazyflie, float]:
+    """An open ``SyncCrazyflie`` and the seconds ``open_link`` took."""
+    scf = SyncCrazyflie(uri, cf=Crazyflie(rw_cache=str(cache) if cache else None))
+    t0 = time.monotonic()
+    scf.open_link()
+    return scf, time.monotonic() - t0
+
+
+class LogStream:
+    """A running log block whose samples (onboard ms, values, wall time) are kept."""
+
+    def __init__(self, cf: Crazyflie, names: Sequence[str] = STATE_VARS, period_ms: int = 10,
+                 fetch: dict[str, str] | None = None) -> None:
+        self.samples: list[tuple[int, dict[str, Any], float]] = []
+        self._cv = threading.Condition()
+        self.conf = LogConfig(name=f"test{id(self) % 1000}", period_in_ms=period_ms)
+        for n in names:
+            self.conf.add_variable(n, (fetch or {}).get(n))
+        self.conf.data_received_cb.add_callback(self._on_data)
+        cf.log.add_config(self.conf)
+        self.conf.start()
+
+    def _on_data(self, ts: int, data: dict[str, Any], conf: LogConfig) -> None:
+        with self._cv:
+            self.samples.append((ts, data, time.monotonic()))
+            self._cv.notify_all()
+
+    def stop(self) -> None:
+        self.conf.stop()
+
+    @property
+    def now_ms(self) -> int:
+        """Onboard time of the latest sample."""
+        return self.samples[-1][0]
+
+    def wait_for(self, cond: Callable[[dict[str, Any]], bool], timeout: float,
+                 after_ms: int = 0) -> tuple[int, dict[str, Any]] | None:
+        """The first sample after onboard ``after_ms`` meeting ``cond`` (wall ``timeout`` s)."""
+        deadline = time.monotonic() + timeout
+        seen = 0
+        with self._cv:
+            while True:
+                for ts, d, _ in self.samples[seen:]:
+                    if ts > after_ms and cond(d):
+                        return ts, d
+                seen = len(self.samples)
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._cv.wait(left)
+
+    def wait_ms(self, ms: int, timeout: float | None = None) -> None:
+        """Wait until ``ms`` of onboard time have passed."""
+        start = self.now_ms
+        self.wait_for(lambda d: True, timeout or ms / 1000 * 3 + 2, after_ms=start + ms)
+
+    def between(self, start_ms: int, end_ms: int) -> list[tuple[int, dict[str, Any]]]:
+        return [(ts, d) for ts, d, _ in self.samples if start_ms <= ts <= end_ms]
+
+
+def motors_off(d: dict[str, Any]) -> bool:
+    return all(d[f"motor.m{i}"] == 0 for i in range(1, 5))
+
+
+def stream(send: Callable[[], None], seconds: float, rate_hz: float = 50.0) -> None:
+    """Call ``send`` at ``rate_hz`` for ``seconds`` of wall time."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        send()
+        time.sleep(1.0 / rate_hz)
+
+
+def supervisor_bits(cf: Crazyflie) -> int:
+    """The supervisor bitfield, asked afresh (cflib caches it for 0.1 s)."""
+    time.sleep(0.15)
+    return cf.supervisor.read_bitfield()
+
+
+def wait_can_fly(cf: Crazyflie, timeout: float = 5.0) -> None:
+    """Wait until the supervisor allows flight (a freshly booted drone takes a moment)."""
+    deadline = time.monotonic() + timeout
+    while not supervisor_bits(cf) & (1 << 3):
+        assert time.monotonic() < deadline, "the drone never became ready to fly"
+
+
+# -- scenarios both transports run ------------------------------------------------------------
+
+def check_toc(scf: SyncCrazyflie) -> None:
+    """The TOCs carry the firmware's groups, cfrl's and the simulation's."""
+    ptoc, ltoc = scf.cf.param.toc.toc, scf.cf.log.toc.toc
+    assert "ctrlMel" in ptoc and len(ptoc["ctrlMel"]) == 19
+    assert {"kp_xy", "kR_z", "massThrust"} <= set(ptoc["ctrlMel"])
+    assert {"controller", "estimator"} <= set(ptoc["stabilizer"])
+    assert {"x", "y", "z"} <= set(ltoc["stateEstimate"]) and {"x", "y", "z"} <= set(ltoc["simTruth"])
+    assert ptoc["ctrlMel"]["kp_xy"].is_persistent()
+
+
+def check_set_value(scf: SyncCrazyflie, name: str, value: float) -> None:
+    """``set_value`` is echoed into cflib's cache and a fresh read gives it back."""
+    cf = scf.cf
+    scf.wait_for_params()
+    group, short = name.split(".")
+    got = threading.Event()
+    cf.param.add_update_callback(group=group, name=short, cb=lambda n, v: got.set())
+    cf.param.set_value(name, value)
+    assert got.wait(5.0)
+    assert float(cf.param.get_value(name)) == _f32(value)
+    got.clear()
+    cf.param.request_param_update(name)  # a read from the drone, not the echo
+    assert got.wait(5.0)
+    assert float(cf.param.get_value(name)) == _f32(value)
+
+
+def _f32(x: float) -> float:
+    import struct
+
+    return struct.unpack("<f", struct.pack("<f", x))[0]
+
+
+def check_log_rate(scf: SyncCrazyflie) -> None:
+    """A 100 Hz block delivers ≥ 95 packets/s, timestamps increasing, for 3 s."""
+    log = LogStream(scf.cf, ("stateEstimate.x", "stateEstimate.z", "pm.vbat", "pm.state"),
+                    fetch={"pm.vbat": "FP16"})
+    assert log.wait_for(lambda d: True, timeout=5.0) is not None
+    first = log.now_ms
+    log.wait_ms(3000, timeout=10.0)
+    log.stop()
+    window = log.between(first, first + 3000)
+    stamps = [ts for ts, _ in log.between(0, 1 << 24)]
+    assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
+    assert len(window) >= 3 * 95
+    wall = [w for ts, _, w in log.samples if first <= ts <= first + 3000]
+    assert len(wall) / (wall[-1] - wall[0]) >= 95
+    assert 3.3 < window[-1][1]["pm.vbat"] < 4.25 and window[-1][1]["pm.state"] == 0
+
+
+def check_takeoff_and_land(scf: SyncCrazyflie) -> None:
+    """``takeoff(0.5, 2.0)`` puts z at 0.5 ± 0.05 m within 3 s; ``land`` brings it down."""
+    cf = scf.cf
+    log = LogStream(cf)
+    log.wait_for(lambda d: True, timeout=5.0)
+    wait_can_fly(cf)
+    start = log.now_ms
+    cf.high_level_commander.takeoff(0.5, 2.0)
+    # within 3 s of onboard time the estimate is in the band and stays there
+    log.wait_ms(3500, timeout=15.0)
+    at3 = log.between(start + 2800, start + 3500)
+    assert at3 and all(abs(d["stateEstimate.z"] - 0.5) <= 0.05 for _, d in at3)
+    assert not motors_off(at3[-1][1])
+    mid = [d["stateEstimate.z"] for _, d in log.between(start + 500, start + 1500)]
+    assert 0.02 < min(mid) < max(mid) < 0.48  # a smooth rise, not a jump
+    landing = log.now_ms
+    cf.high_level_commander.land(0.0, 2.0)
+    down = log.wait_for(lambda d: d["stateEstimate.z"] < 0.05, timeout=15.0, after_ms=landing)
+    assert down is not None and down[0] - landing <= 2600
+    off = log.wait_for(motors_off, timeout=10.0, after_ms=down[0])
+    assert off is not None and off[0] - landing <= 3000  # the landing move ends stopped
+    cf.high_level_commander.stop()
+    log.stop()
+
+
+def check_position_setpoints(scf: SyncCrazyflie) -> None:
+    """Streamed position setpoints move the drone; notify-stop hands over to a landing."""
+    cf = scf.cf
+    log = LogStream(cf)
+    log.wait_for(lambda d: True, timeout=5.0)
+    wait_can_fly(cf)
+    stream(lambda: cf.commander.send_position_setpoint(0.0, 0.0, 0.4, 0.0), 2.0)
+    stream(lambda: cf.commander.send_position_setpoint(0.3, -0.2, 0.6, 0.0), 3.0)
+    _, d = log.samples[-1][:2]
+    assert abs(d["stateEstimate.x"] - 0.3) < 0.05 and abs(d["stateEstimate.y"] + 0.2) < 0.05
+    assert abs(d["stateEstimate.z"] - 0.6) < 0.05
+    cf.commander.send_notify_setpoint_stop()
+    cf.high_level_commander.land(0.0, 2.0)
+    t = log.now_ms
+    assert log.wait_for(motors_off, timeout=15.0, after_ms=t) is not None
+    cf.high_level_commander.stop()
+    log.stop()
+
+
+def check_watchdog(scf: SyncCrazyflie) -> None:
+    """Setpoints stop: level out after 500 ms, motors off 2 s after (then locked)."""
+    cf = scf.cf
+    log = LogStream(cf)
+    log.wait_for(lambda d: True, timeout=5.0)
+    wait_can_fly(cf)
+    stream(lambda: cf.commander.send_position_setpoint(0.0, 0.0, 0.5, 0.0), 2.5)
+    last = log.now_ms  # no setpoint after this onboard time
+    off = log.wait_for(motors_off, timeout=10.0, after_ms=last)
+    assert off is not None
+    spinning = log.between(last + 100, last + 1900)
+    assert spinning and not any(motors_off(d) for _, d in spinning)
+    # 2 s of silence, checked on the supervisor's 25 Hz clock (and this client's send lag)
+    assert 1950 <= off[0] - last <= 2150
+    assert supervisor_bits(cf) & (1 << 6)  # locked: a reboot is required
+    log.stop()
+
+
+def check_emergency_stop(scf: SyncCrazyflie, raw_localization: bool = False) -> None:
+    """An emergency stop in flight cuts the motors at once and locks the drone."""
+    cf = scf.cf
+    log = LogStream(cf)
+    log.wait_for(lambda d: True, timeout=5.0)
+    wait_can_fly(cf)
+    cf.high_level_commander.takeoff(0.4, 1.0)
+    log.wait_ms(1500, timeout=10.0)
+    assert not motors_off(log.samples[-1][1])
+    t = log.now_ms
+    if raw_localization:
+        from cflib.crtp.crtpstack import CRTPPacket
+
+        cf.send_packet(CRTPPacket(0x61, [3]))  # localization port, generic channel: stop
+    else:
+        cf.supervisor.send_emergency_stop()
+    off = log.wait_for(motors_off, timeout=5.0, after_ms=t)
+    assert off is not None and off[0] - t <= 100
+    assert supervisor_bits(cf) & (1 << 6)
+    cf.high_level_commander.takeoff(0.4, 1.0)  # refused: locked
+    log.wait_ms(500, timeout=5.0)
+    assert motors_off(log.samples[-1][1])
+    log.stop()
