@@ -35,6 +35,8 @@ _SUBAPPS: list[tuple[str, str | None]] = [
     ("params_cmd", "params"),
     ("fly_cmd", "fly"),
     ("hover_cmd", None),
+    ("tune_cmd", None),
+    ("tune_cmd", "gains"),
 ]
 
 

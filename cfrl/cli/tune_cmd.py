@@ -1,0 +1,145 @@
+"""``cfrl tune --sim`` (top-level, via :func:`register`) and ``cfrl gains list|show`` (``app``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from cfrl.cli.render import console, err_console, kv_table, print_json
+from cfrl.errors import ConfigError
+
+app = typer.Typer(help="Versioned gain sets under policies/gains (made by cfrl tune --sim).",
+                  no_args_is_help=True)
+
+_SETS = (("tuned", "tuned"), ("default", "default"), ("random", "random-initial"))
+
+
+def _num(v: Any, scale: float = 1.0, digits: int = 3) -> str:
+    return "—" if v is None else f"{scale * v:.{digits}f}"
+
+
+def _result_tables(s: dict[str, Any]) -> list[Table]:
+    helix = Table(title=f"helix tracking RMSE [mm] ({s['version']})")
+    helix.add_column("set")
+    for a in "xyz":
+        helix.add_column(a, justify="right")
+    for key, label in _SETS:
+        r = s["helix_rmse_m"].get(key)
+        if r is not None:
+            helix.add_row(label, *(_num(r[a], 1000.0, 2) for a in "xyz"))
+    step = Table(title="step response (python-control)")
+    step.add_column("metric")
+    for _, label in _SETS:
+        step.add_column(label, justify="right")
+    for key, name, scale in (("rise_time_s", "rise time [s]", 1.0),
+                             ("settling_time_s", "settling time [s]", 1.0),
+                             ("overshoot", "overshoot [%]", 100.0), ("peak", "peak", 1.0)):
+        step.add_row(name, *(_num(s["step"][k][key], scale) for k, _ in _SETS))
+    return [helix, step]
+
+
+def tune(
+    sim: bool = typer.Option(False, "--sim", help="Tune in simulation (the only mode)."),
+    config: str = typer.Option("fast", "--config", help="report (the paper's hyperparameters) or fast."),
+    timesteps: int | None = typer.Option(None, "--timesteps",
+                                         help="Flights to train on (default: the config's)."),
+    seed: int = typer.Option(0, "--seed", help="Random seed; same seed, same gain set."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Tune the Mellinger gains with TD3 in simulation; write the next gain version.
+
+    TD3 trains on a circle; the tuned, default and random-initial sets are then flown on the
+    report's helix and step tests, and policies/gains/vN gets gains.json, the cfclient YAML,
+    report.json/.md and plots.
+
+    Example: cfrl tune --sim --config report --seed 0
+    """
+    from cfrl.services.tune import tune_sim
+
+    if not sim:
+        raise ConfigError("tuning runs in simulation only: pass --sim")
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), console=err_console, transient=True) as bar:
+        tasks: dict[str, Any] = {}
+
+        def progress(phase: str, done: int, total: int) -> None:
+            if phase not in tasks:
+                label = "training TD3 (flights)" if phase == "train" else "evaluating gain sets"
+                tasks[phase] = bar.add_task(label, total=total)
+            bar.update(tasks[phase], completed=done, total=total)
+
+        out = tune_sim(config=config, timesteps=timesteps, seed=seed, progress=progress)
+    s = out.summary
+    if json_out:
+        print_json(s)
+        return
+    for table in _result_tables(s):
+        console.print(table)
+    verdict = "yes" if s["checks"]["all"] else "NO"
+    console.print(f"tuned no worse than default: {verdict}   wall {s['wall_s']:.1f} s")
+    console.print(f"wrote {s['version']} → {s['path']}  (use: --gains {s['version']})")
+
+
+def register(root: typer.Typer) -> None:
+    """Add ``cfrl tune`` to the root app."""
+    root.command("tune")(tune)
+
+
+@app.command("list")
+def list_cmd(json_out: bool = typer.Option(False, "--json", help="Print one JSON object.")) -> None:
+    """List the gain versions under policies/gains ($CFRL_POLICIES), each verified.
+
+    Example: cfrl gains list --json
+    """
+    from cfrl.services.tune import list_gain_versions
+
+    rows = list_gain_versions()
+    if json_out:
+        print_json({"versions": rows})
+        return
+    table = Table(title="gain versions")
+    for col in ("version", "config", "seed", "timesteps", "defaults", "created", "checks", "sha256"):
+        table.add_column(col)
+    for r in rows:
+        if not r["valid"]:
+            table.add_row(r["version"], f"[red]invalid: {r['error']}[/]", "", "", "", "", "", "")
+            continue
+        checks = {True: "pass", False: "FAIL", None: "—"}[r.get("checks_passed")]
+        table.add_row(r["version"], str(r["config"]), str(r["seed"]), str(r["timesteps"]),
+                      str(r["defaults"]), str(r["created_utc"]), checks, str(r["gains_sha256"])[:12])
+    console.print(table)
+
+
+@app.command("show")
+def show_cmd(
+    version: str = typer.Argument(..., help="v1, v2 …, latest, or a version folder."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Show one verified gain version: tuned gains beside their defaults, and its evaluation.
+
+    Example: cfrl gains show v1
+    """
+    from cfrl.services.tune import show_gain_version
+
+    s = show_gain_version(version)
+    if json_out:
+        print_json(s)
+        return
+    console.print(kv_table(f"gains {s['version']}", {
+        "path": s["path"], "config": s["config"], "seed": s["seed"], "timesteps": s["timesteps"],
+        "relative to": s["defaults"], "created": s["created_utc"], "sha256": s["gains_sha256"]}))
+    table = Table(title="ctrlMel gains")
+    table.add_column("gain")
+    table.add_column("default", justify="right")
+    table.add_column("tuned", justify="right")
+    table.add_column("×", justify="right")
+    for name, g in s["gains"].items():
+        ratio = "—" if g["default"] == 0 else f"{g['value'] / g['default']:.2f}"
+        table.add_row(f"ctrlMel.{name}", f"{g['default']:.6g}", f"{g['value']:.6g}", ratio)
+    console.print(table)
+    if s.get("helix_rmse_m") and s.get("step"):
+        for t in _result_tables({**s, "version": s["version"]}):
+            console.print(t)

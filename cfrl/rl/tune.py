@@ -1,0 +1,120 @@
+"""TD3 (stable-baselines3) over the gain-tuning env: from random gains to a tuned set.
+
+:func:`train` runs SB3's TD3 on :class:`~cfrl.rl.tune_env.GainTuneVecEnv` with the
+hyperparameters of a :class:`~cfrl.rl.tune_config.TuneConfig` and returns the tuned gain set
+(the deterministic actor at the nominal start), the random-initial set (the first warm-up
+flight TD3 flew) and the actor's weights as plain tensors.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from stable_baselines3 import TD3
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.noise import NormalActionNoise
+
+from cfrl.control.gains import MellingerGains
+from cfrl.errors import ConfigError
+from cfrl.rl.tune_config import TuneConfig
+from cfrl.rl.tune_env import N_ACTIONS, GainTuneVecEnv
+
+Progress = Callable[[int, int], None]
+"""Called as ``progress(timesteps_done, timesteps_total)`` while training."""
+
+
+@dataclass
+class TrainResult:
+    """What a TD3 tuning run produced.  Actions are in [-1, 1]¹² (``REPORT_GAIN_NAMES``)."""
+
+    tuned: MellingerGains
+    tuned_action: np.ndarray
+    random_initial: MellingerGains
+    random_action: np.ndarray
+    timesteps: int
+    """Transitions (flights) actually collected."""
+    wall_s: float
+    """Wall time of the training, s."""
+    curve: list[dict[str, float]] = field(default_factory=list)
+    """Per env step: ``timesteps`` so far, ``mean`` and ``best`` reward of its flights."""
+    actor_state: dict[str, torch.Tensor] = field(default_factory=dict)
+    """The actor network's state dict (plain tensors; no pickle needed to reload)."""
+
+    def actor_safetensors(self) -> bytes:
+        """The actor's weights as a safetensors file (loads without unpickling)."""
+        from safetensors.torch import save
+
+        return save({k: v.contiguous() for k, v in self.actor_state.items()})
+
+
+class _ProgressCallback(BaseCallback):
+    def __init__(self, progress: Progress | None, total: int) -> None:
+        super().__init__()
+        self._progress = progress
+        self._total = total
+
+    def _on_step(self) -> bool:
+        if self._progress is not None:
+            self._progress(min(self.num_timesteps, self._total), self._total)
+        return True
+
+
+def train(config: TuneConfig, seed: int = 0, progress: Progress | None = None) -> TrainResult:
+    """Tune the gains with TD3 as ``config`` says; deterministic for a given ``seed``."""
+    td3 = config.td3
+    if td3.timesteps < td3.n_envs:
+        raise ConfigError(f"timesteps ({td3.timesteps}) must be at least n_envs ({td3.n_envs}); "
+                          "TuneConfig.with_timesteps adapts n_envs")
+    threads = torch.get_num_threads()
+    # Networks of 50 units gain nothing from intra-op threads on a shared 2-core machine,
+    # and one thread keeps runs bit-for-bit repeatable.
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    try:
+        env = GainTuneVecEnv(config.env, n=td3.n_envs, seed=seed)
+        noise = NormalActionNoise(mean=np.zeros(N_ACTIONS), sigma=td3.action_noise * np.ones(N_ACTIONS))
+        model = TD3(
+            "MlpPolicy", env,
+            learning_rate=td3.learning_rate,
+            buffer_size=td3.timesteps + td3.n_envs,
+            learning_starts=td3.learning_starts,
+            batch_size=td3.batch_size,
+            tau=td3.tau,
+            gamma=td3.gamma,
+            train_freq=1,
+            gradient_steps=td3.gradient_steps,
+            action_noise=noise,
+            policy_delay=td3.policy_delay,
+            target_policy_noise=td3.target_policy_noise,
+            target_noise_clip=td3.target_noise_clip,
+            policy_kwargs={"net_arch": {"pi": list(td3.actor_arch), "qf": list(td3.critic_arch)}},
+            seed=seed,
+            device="cpu",
+            verbose=0,
+        )
+        # SB3 counts n_envs transitions per env step; stop at the budget, not past it.
+        rounds = -(-td3.timesteps // td3.n_envs)
+        model.learn(total_timesteps=rounds * td3.n_envs,
+                    callback=_ProgressCallback(progress, rounds * td3.n_envs))
+        obs = env.flights.nominal_obs()
+        tuned_action, _ = model.predict(obs, deterministic=True)
+        # The buffer stores the actions actually flown; entry 0 is the first warm-up sample.
+        random_action = np.asarray(model.replay_buffer.actions[0, 0], dtype=float)
+        actor_state = {k: v.detach().clone() for k, v in model.actor.state_dict().items()}
+        curve = []
+        for i, r in enumerate(env.history):
+            curve.append({"timesteps": (i + 1) * td3.n_envs, "mean": float(np.mean(r)),
+                          "best": float(np.max(r))})
+        gmap = env.flights.gain_map
+        return TrainResult(
+            tuned=gmap.gains(tuned_action), tuned_action=np.asarray(tuned_action, dtype=float),
+            random_initial=gmap.gains(random_action), random_action=random_action,
+            timesteps=int(model.num_timesteps), wall_s=time.perf_counter() - t0,
+            curve=curve, actor_state=actor_state,
+        )
+    finally:
+        torch.set_num_threads(threads)

@@ -1,0 +1,296 @@
+"""``cfrl tune --sim`` and ``cfrl gains list/show``: the gain-tuning job and its versions.
+
+:func:`tune_sim` trains TD3 on the circle (:mod:`cfrl.rl.tune`), judges the tuned, default and
+random-initial sets on the report's helix and step tests with the reference physics, and
+writes the next ``policies/gains/vN`` through the registry (atomically, every file hashed):
+
+* ``gains.json`` — the tuned set, flat ``{"ctrlMel.kp_xy": …}`` (what ``--gains vN`` loads),
+* ``cfclient.yaml`` — the same as a cfclient persistent-parameter file,
+* ``report.json`` / ``report.md`` — helix RMSE per axis and the step-response table for the
+  three sets, the gains, the learning curve, the pass/fail of "tuned no worse than default",
+* ``helix.png`` / ``step.png`` — X/Y/Z against time for the three sets,
+* ``actor.safetensors`` — the trained actor's weights (plain tensors), to reproduce the set,
+* ``manifest.json`` — config, seed, timesteps, wall time, cfrl version, the defaults the set
+  is relative to, and (added by the registry) the sha256 of every file.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import platform
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from cfrl import __version__
+from cfrl.analysis.metrics import StepMetrics, step_response, tracking
+from cfrl.control.cfclient_yaml import gains_to_cfclient
+from cfrl.control.gains import NAMED_SETS, REPORT_GAIN_NAMES, MellingerGains, load_file
+from cfrl.control.trajectories import AXES, Helix, Step
+from cfrl.errors import ArtifactError, ConfigError
+from cfrl.rl import registry
+from cfrl.rl.tune_config import DEFAULT_CONFIG, EvalConfig, TuneConfig, get_config
+from cfrl.sim.closed_loop import FlightTrace, fly
+
+ProgressFn = Callable[[str, int, int], None]
+"""``progress(phase, done, total)``; phases ``train`` (timesteps) and ``evaluate`` (flights)."""
+
+SETS = ("tuned", "default", "random")
+"""The three gain sets every report compares, in table order."""
+LABELS = {"tuned": "tuned", "default": "default", "random": "random-initial"}
+# The report's step-response table ("Randomly initialized vs Tuned vs Default"), for the
+# side-by-side in report.md.  Its simulator and default set differ from ours (see README).
+PAPER_STEP = {
+    "random": {"rise_time_s": 1.557, "settling_time_s": 2.445, "overshoot": 0.548, "peak": 1.0546},
+    "tuned": {"rise_time_s": 0.649, "settling_time_s": 1.199, "overshoot": 0.0373, "peak": 1.000},
+    "default": {"rise_time_s": 0.7728, "settling_time_s": 1.4028, "overshoot": 0.1901, "peak": 1.0067},
+}
+_NAN_STEP = StepMetrics(math.nan, math.nan, math.nan, math.nan)
+
+
+@dataclass
+class SetEvaluation:
+    """One gain set on the two tests."""
+
+    helix: FlightTrace
+    helix_rmse_m: dict[str, float]
+    helix_rmse_3d_m: float
+    step: FlightTrace
+    step_metrics: StepMetrics
+
+
+@dataclass
+class TuneOutcome:
+    """What the job did; ``summary`` is the ``--json`` object."""
+
+    summary: dict[str, Any]
+    path: Path
+
+
+def evaluate(gains: MellingerGains, ev: EvalConfig) -> SetEvaluation:
+    """Fly the report's helix and step tests with ``gains`` on ``ev.backend``."""
+    if ev.step_axis not in AXES:
+        raise ConfigError(f"step axis must be x, y or z, got {ev.step_axis!r}")
+    helix = fly(Helix(radius=ev.helix_radius, height=ev.helix_height, duration=ev.helix_duration),
+                gains=gains, backend=ev.backend)
+    tm = tracking(helix.pos, helix.ref)
+    a = AXES[ev.step_axis]
+    start = (0.0, 0.0, 0.5)
+    step_traj = Step(start=start, axis=a, size=ev.step_size, t_step=ev.step_settle_s,
+                     duration=ev.step_settle_s + ev.step_duration_s)
+    step = fly(step_traj, gains=gains, backend=ev.backend)
+    k = step.t >= ev.step_settle_s
+    y = step.pos[k, a]
+    try:
+        sm = step_response(step.t[k] - ev.step_settle_s, y, start[a], start[a] + ev.step_size)
+    except (IndexError, ValueError):
+        # python-control cannot characterise a response that never rises to 90 % (a random
+        # set may be that bad): report it as unmeasurable rather than fail the job.
+        sm = _NAN_STEP
+    if not np.all(np.isfinite(y)):
+        sm = _NAN_STEP
+    return SetEvaluation(helix=helix, helix_rmse_m=tm.rmse_m, helix_rmse_3d_m=tm.rmse_3d_m,
+                         step=step, step_metrics=sm)
+
+
+def _no_worse(tuned: float, default: float, tol: float = 1e-9) -> bool:
+    return bool(np.isfinite(tuned) and tuned <= default + tol)
+
+
+def _checks(ev: dict[str, SetEvaluation]) -> dict[str, bool]:
+    """The acceptance target: tuned no worse than default on helix RMSE and step overshoot."""
+    t, d = ev["tuned"], ev["default"]
+    out = {f"helix_rmse_{a}": _no_worse(t.helix_rmse_m[a], d.helix_rmse_m[a]) for a in "xyz"}
+    out["step_overshoot"] = _no_worse(t.step_metrics.overshoot, d.step_metrics.overshoot)
+    out["all"] = all(out.values())
+    return out
+
+
+def _fmt(v: float, digits: int = 3) -> str:
+    return "—" if not np.isfinite(v) else f"{v:.{digits}f}"
+
+
+def _report_md(rep: dict[str, Any]) -> str:
+    """The human-readable report."""
+    lines = [f"# Gain set {rep['version']} — TD3 tuning in simulation", "",
+             f"Config `{rep['config']}` ({rep['why']}), seed {rep['seed']}, "
+             f"{rep['timesteps']} timesteps (flights), training {rep['train_wall_s']:.1f} s, "
+             f"job {rep['wall_s']:.1f} s. Relative to `{rep['defaults']}`. "
+             f"Evaluated on the `{rep['eval']['backend']}` backend.", "",
+             "## Helix tracking RMSE (mm)", "",
+             "| set | x | y | z | 3D |", "|---|---|---|---|---|"]
+    for s in SETS:
+        r = rep["helix_rmse_m"][s]
+        lines.append(f"| {LABELS[s]} | " + " | ".join(_fmt(1000 * r[a], 2) for a in "xyz")
+                     + f" | {_fmt(1000 * rep['helix_rmse_3d_m'][s], 2)} |")
+    e = rep["eval"]
+    lines += ["", "![helix](helix.png)", "",
+              f"## Step response ({e['step_size']:+g} m along {e['step_axis']}, python-control)", "",
+              "| | " + " | ".join(LABELS[s] for s in SETS)
+              + " | paper: random | paper: tuned | paper: default |",
+              "|---|" + "---|" * 6]
+    for key, name, scale in (("rise_time_s", "rise time (s)", 1.0),
+                             ("settling_time_s", "settling time (s)", 1.0),
+                             ("overshoot", "overshoot (%)", 100.0), ("peak", "peak", 1.0)):
+        ours = [_fmt(scale * rep["step"][s][key]) for s in SETS]
+        paper = [_fmt(scale * PAPER_STEP[s][key]) for s in ("random", "tuned", "default")]
+        lines.append(f"| {name} | " + " | ".join(ours + paper) + " |")
+    lines += ["", "![step](step.png)", "", "## Gains", "",
+              "| gain | default | tuned | random-initial |", "|---|---|---|---|"]
+    for n in REPORT_GAIN_NAMES:
+        g = rep["gains"]
+        lines.append(f"| ctrlMel.{n} | {g['default'][n]:.6g} | {g['tuned'][n]:.6g} | {g['random'][n]:.6g} |")
+    c = rep["checks"]
+    lines += ["", "## Tuned no worse than default", "",
+              *(f"- {k}: {'yes' if v else 'NO'}" for k, v in c.items() if k != "all"), "",
+              f"Learning curve (mean reward per batch of flights): first {rep['curve'][0]['mean']:.3f}, "
+              f"last {rep['curve'][-1]['mean']:.3f}." if rep["curve"] else "", ""]
+    return "\n".join(lines)
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    return {"cfrl": __version__, "python": platform.python_version(), "numpy": np.__version__,
+            "torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
+            "gymnasium": gymnasium.__version__}
+
+
+def tune_sim(
+    config: str | TuneConfig = DEFAULT_CONFIG,
+    timesteps: int | None = None,
+    seed: int = 0,
+    progress: ProgressFn | None = None,
+    root: Path | None = None,
+) -> TuneOutcome:
+    """Train, evaluate and write the next gains version; see the module docstring."""
+    from cfrl.analysis.plots import plot_tracking
+    from cfrl.rl.tune import train
+
+    if seed < 0:
+        raise ConfigError("seed must be >= 0")
+    cfg = (get_config(config) if isinstance(config, str) else config).with_timesteps(timesteps)
+    t0 = time.perf_counter()
+    res = train(cfg, seed=seed,
+                progress=None if progress is None else (lambda d, n: progress("train", d, n)))
+    sets = {"tuned": res.tuned, "default": NAMED_SETS[cfg.env.defaults], "random": res.random_initial}
+    ev: dict[str, SetEvaluation] = {}
+    for i, (name, g) in enumerate(sets.items()):
+        if progress is not None:
+            progress("evaluate", i, len(sets))
+        ev[name] = evaluate(g, cfg.eval)
+    if progress is not None:
+        progress("evaluate", len(sets), len(sets))
+    checks = _checks(ev)
+    version = registry.next_version("gains", root)
+    with tempfile.TemporaryDirectory(prefix="cfrl-tune-") as tmp:
+        helix_png = plot_tracking({LABELS[k]: e.helix for k, e in ev.items()}, Path(tmp) / "helix.png",
+                                  title=f"helix, {cfg.eval.backend}: tuned vs default vs random-initial")
+        step_png = plot_tracking({LABELS[k]: e.step for k, e in ev.items()}, Path(tmp) / "step.png",
+                                 title=f"step {cfg.eval.step_size:+g} m along {cfg.eval.step_axis}")
+        wall_s = time.perf_counter() - t0
+        rep: dict[str, Any] = {
+            "version": version, "config": cfg.name, "why": cfg.why, "seed": seed,
+            "timesteps": res.timesteps, "train_wall_s": res.wall_s, "wall_s": wall_s,
+            "defaults": cfg.env.defaults, "eval": cfg.to_dict()["eval"],
+            "helix_rmse_m": {k: e.helix_rmse_m for k, e in ev.items()},
+            "helix_rmse_3d_m": {k: e.helix_rmse_3d_m for k, e in ev.items()},
+            "step": {k: e.step_metrics.to_dict() for k, e in ev.items()},
+            "paper_step": PAPER_STEP,
+            "gains": {k: {n: getattr(g, n) for n in REPORT_GAIN_NAMES} for k, g in sets.items()},
+            "actions": {"tuned": res.tuned_action.tolist(), "random": res.random_action.tolist()},
+            "checks": checks, "curve": res.curve,
+        }
+        rep_json = _clean(rep)
+        files: dict[str, bytes | Path] = {
+            registry.GAINS_FILE: (json.dumps(res.tuned.to_params(), indent=2) + "\n").encode(),
+            "cfclient.yaml": yaml.safe_dump(gains_to_cfclient(res.tuned), sort_keys=True).encode(),
+            "report.json": (json.dumps(rep_json, indent=2) + "\n").encode(),
+            "report.md": _report_md(rep).encode(),
+            "helix.png": helix_png,
+            "step.png": step_png,
+            "actor.safetensors": res.actor_safetensors(),
+        }
+        manifest = {
+            "config_name": cfg.name, "config": cfg.to_dict(), "seed": seed,
+            "timesteps": res.timesteps, "wall_s": wall_s, "train_wall_s": res.wall_s,
+            "defaults": cfg.env.defaults, "defaults_params": NAMED_SETS[cfg.env.defaults].to_params(),
+            "gains_sha256": res.tuned.sha256(),
+            "created_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "software": _versions(), "checks": checks,
+        }
+        written = registry.write_version("gains", files, _clean(manifest), root=root, name=version)
+    summary = {
+        "command": "tune --sim", "version": written.name, "path": str(written.path),
+        "config": cfg.name, "seed": seed, "timesteps": res.timesteps, "wall_s": wall_s,
+        "train_wall_s": res.wall_s, "defaults": cfg.env.defaults,
+        "helix_rmse_m": rep_json["helix_rmse_m"], "step": rep_json["step"], "checks": checks,
+        "gains": rep_json["gains"]["tuned"], "gains_sha256": res.tuned.sha256(),
+    }
+    return TuneOutcome(summary=summary, path=written.path)
+
+
+def _clean(obj: Any) -> Any:
+    """JSON-ready: numpy scalars to Python, NaN/inf to None (JSON has neither)."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return _clean(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def list_gain_versions(root: Path | None = None) -> list[dict[str, Any]]:
+    """Every ``policies/gains/vN``: its manifest's headline, or why it cannot be used."""
+    rows = []
+    for name in registry.list_versions("gains", root):
+        try:
+            v = registry.resolve("gains", name, root)
+        except ArtifactError as exc:
+            rows.append({"version": name, "valid": False, "error": str(exc)})
+            continue
+        m = v.manifest
+        rows.append({"version": name, "path": str(v.path), "valid": True,
+                     "config": m.get("config_name"), "seed": m.get("seed"),
+                     "timesteps": m.get("timesteps"), "defaults": m.get("defaults"),
+                     "created_utc": m.get("created_utc"), "wall_s": m.get("wall_s"),
+                     "gains_sha256": m.get("gains_sha256"),
+                     "checks_passed": (m.get("checks") or {}).get("all")})
+    return rows
+
+
+def show_gain_version(spec: str, root: Path | None = None) -> dict[str, Any]:
+    """One verified version: its gains beside their defaults, and its evaluation."""
+    v = registry.resolve("gains", spec, root)
+    gains = load_file(v.path / registry.GAINS_FILE)
+    sha = gains.sha256()
+    m = v.manifest
+    base = NAMED_SETS.get(str(m.get("defaults")), NAMED_SETS["firmware"])
+    out: dict[str, Any] = {
+        "version": v.name, "path": str(v.path), "gains_sha256": sha,
+        "config": m.get("config_name"), "seed": m.get("seed"), "timesteps": m.get("timesteps"),
+        "wall_s": m.get("wall_s"), "defaults": m.get("defaults"), "created_utc": m.get("created_utc"),
+        "cfrl_version": (m.get("software") or {}).get("cfrl"),
+        "gains": {n: {"value": getattr(gains, n), "default": getattr(base, n)} for n in REPORT_GAIN_NAMES},
+        "files": sorted(m.get("files", {})),
+    }
+    report = v.path / "report.json"
+    if report.is_file() and "report.json" in m.get("files", {}):
+        rep = json.loads(report.read_text())
+        out["helix_rmse_m"] = rep.get("helix_rmse_m")
+        out["step"] = rep.get("step")
+        out["checks"] = rep.get("checks")
+    return out
