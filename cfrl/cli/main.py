@@ -37,6 +37,9 @@ _SUBAPPS: list[tuple[str, str | None]] = [
     ("hover_cmd", None),
     ("tune_cmd", None),
     ("tune_cmd", "gains"),
+    ("train_cmd", "train"),
+    ("eval_cmd", "eval"),
+    ("policies_cmd", "policies"),
 ]
 
 

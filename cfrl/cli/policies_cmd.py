@@ -1,0 +1,75 @@
+"""``cfrl policies …``: list and inspect stored versions (hover policies, gain sets)."""
+
+from __future__ import annotations
+
+import typer
+from rich.table import Table
+
+from cfrl.cli.render import console, print_json
+
+app = typer.Typer(help="List and inspect stored policies and gain sets.", no_args_is_help=True)
+
+
+@app.command("list")
+def list_(
+    kind: str | None = typer.Option(None, "--kind", help="hover or gains (default: both)."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """List stored versions, each checked against its manifest's sha256.
+
+    Example: cfrl policies list --kind hover
+    """
+    from cfrl.services.policies import list_policies_job
+
+    s = list_policies_job(kind=kind)
+    if json_out:
+        print_json(s)
+        return
+    t = Table(title=f"versions under {s['root']}")
+    for col in ("kind", "version", "approach", "config", "timesteps", "wall [s]", "converged",
+                "final distance [cm]", "valid"):
+        t.add_column(col)
+    for r in s["versions"]:
+        finals = r.get("final_distance_m") or []
+        t.add_row(r["kind"], r["version"], str(r.get("approach") or ""), str(r.get("config") or ""),
+                  str(r.get("timesteps") or ""),
+                  f"{r['wall_time_s']:.1f}" if r.get("wall_time_s") is not None else "",
+                  {True: "yes", False: "no"}.get(r.get("converged"), ""),  # type: ignore[arg-type]
+                  ", ".join(f"{100 * d:.1f}" for d in finals if d is not None),
+                  "yes" if r["valid"] else f"[red]no[/]: {r.get('error', '')}")
+    console.print(t)
+
+
+@app.command("show")
+def show(
+    version: str = typer.Argument(..., help="vN, latest or a version folder."),
+    kind: str = typer.Option("hover", "--kind", help="hover or gains."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Show one version's manifest after checking every file's sha256.
+
+    Example: cfrl policies show v1
+    """
+    from cfrl.services.policies import show_policy_job
+
+    s = show_policy_job(version, kind=kind)
+    if json_out:
+        print_json(s)
+        return
+    m = s["manifest"]
+    t = Table(title=f"{kind} {s['version']} ({s['path']}), verified", show_header=False)
+    t.add_column("key", style="bold")
+    t.add_column("value")
+    for key in ("approach", "seed", "timesteps", "wall_time_s", "training_converged", "created_utc",
+                "reproduce"):
+        if key in m:
+            t.add_row(key, str(m[key]))
+    ev = m.get("evaluation") or {}
+    if "converged" in ev:
+        t.add_row("converged", str(ev["converged"]))
+    for e in ev.get("episodes", []):
+        t.add_row(f"from {e['start']}", f"final {100 * e['final_distance_m']:.1f} cm, "
+                  f"reward/step {e['reward_per_step']:.4f}, reach {e['time_to_reach_s']} s")
+    for rel, sha in sorted(m.get("files", {}).items()):
+        t.add_row(rel, sha[:16] + "…")
+    console.print(t)

@@ -1,0 +1,56 @@
+"""``cfrl train …``: train policies in simulation."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from cfrl.cli.render import console, err_console, print_json
+from cfrl.cli.render_hover import episodes_table
+
+app = typer.Typer(help="Train policies in simulation.", no_args_is_help=True)
+
+APPROACH_HELP = "closed-loop, open-loop, pure-rl or discrete (DQN over ±x, ±y, ±z, stay)."
+
+
+@app.command("hover")
+def hover(
+    approach: str = typer.Option("closed-loop", "--approach", help=APPROACH_HELP),
+    config: str = typer.Option("fast", "--config", help="report (the report's setup) or fast."),
+    timesteps: int | None = typer.Option(None, "--timesteps",
+                                         help="Timestep budget (default: the config's)."),
+    seed: int = typer.Option(0, "--seed", help="Random seed."),
+    keep_zip: bool = typer.Option(False, "--keep-zip",
+                                  help="Also store the SB3 zip, for resuming training only."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Train a hover policy (target [0, 0, 1]) and write the next policies/hover/vN.
+
+    Training stops early once every evaluation episode ends within 5 cm of the target;
+    the version's evaluation adds the unseen start [3, 3, 3].
+
+    Example: cfrl train hover --approach closed-loop --config fast --seed 0
+    """
+    from cfrl.services.hover import train_hover_job
+
+    columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+               TimeElapsedColumn())
+    with Progress(*columns, console=err_console, transient=True) as bar:
+        task = bar.add_task(f"train {approach}", total=timesteps or 1)
+
+        def progress(done: int, total: int, info: dict[str, Any]) -> None:
+            d = info.get("eval_final_distance_max_m")
+            note = f" (eval worst {100 * d:.1f} cm)" if d is not None else ""
+            bar.update(task, completed=done, total=total, description=f"train {approach}{note}")
+
+        s = train_hover_job(approach=approach, config=config, timesteps=timesteps, seed=seed,
+                            progress=progress, keep_zip=keep_zip)
+    if json_out:
+        print_json(s)
+        return
+    state = "converged" if s["converged"] else "not converged"
+    console.print(f"[bold]{s['version']}[/] {s['approach']} ({s['config']}): {state}, "
+                  f"{s['timesteps']} timesteps in {s['wall_time_s']:.1f} s → {s['path']}")
+    console.print(episodes_table("evaluation", s["evaluation"]))

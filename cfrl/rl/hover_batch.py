@@ -1,0 +1,271 @@
+"""N hover/navigation episodes stepped together on the batched numpy physics.
+
+This is the one implementation of the task's dynamics: :class:`~cfrl.rl.hover_env.HoverEnv`
+runs it with N = 1 (the gymnasium env the checkers see) and
+:class:`~cfrl.rl.vec_hover.HoverVecEnv` with N > 1 (what fast training uses), so the two
+cannot drift apart.
+
+How an action is executed (``HoverEnvConfig.approach``):
+
+- ``closed-loop``: Δ = action_scale · a (m).  The Mellinger flies to the position setpoint
+  pos + Δ at 500 Hz; every control period (50 Hz) the step checks whether the drone is within
+  ``reach_tol_m`` of it and ends there, or after ``step_timeout_s`` (a setpoint below the
+  floor is raised to it, since it could never be reached).  A drone of the batch that
+  has arrived is frozen (physics and controller state restored) while the others finish, so a
+  batched step is exactly N independent steps.
+- ``discrete``: the same, with Δ one of the motion primitives (stay, ±x, ±y, ±z) times the scale.
+- ``open-loop``: the same setpoint, but the controller runs for exactly one control period and
+  nobody checks where the drone got to (with ``open_loop_zoh`` its motor commands are computed
+  once and held through the period instead).
+- ``pure-rl``: the action is the four motor commands, PWM = hover · (1 + pwm_span · a), held for
+  one control period.
+
+Reward (the report's equation): r = −‖pos + Δ − target‖² with pos the position when the action
+was taken; for ``pure-rl``, which commands no Δ, pos + Δ is where the drone got to.  Leaving the
+``bound_m`` ball round the target or tilting past ``max_tilt_rad`` terminates the episode with
+``crash_penalty`` subtracted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+from cfrl.control.mellinger import DT, MellingerState
+from cfrl.control.ops import BATCH
+from cfrl.control.power import thrust_to_pwm
+from cfrl.control.setpoint import Setpoint
+from cfrl.control.stabilizer import Stabilizer
+from cfrl.errors import ConfigError
+from cfrl.model import CF2X, DEFAULT_MODEL, GRAVITY
+from cfrl.rl.hover_config import PRIMITIVES, HoverEnvConfig, validate
+from cfrl.rl.registry import resolve_gains
+from cfrl.sim.backend import make_physics
+from cfrl.sim.closed_loop import BatchGains
+from cfrl.sim.state import DroneState, euler_rpy
+
+RAD2DEG = 180.0 / math.pi
+_STATE_FIELDS = ("pos", "vel", "quat", "omega", "rpm")
+OBS_LIMIT = np.array([100.0] * 3 + [np.pi] * 3 + [100.0] * 3 + [1000.0] * 3, dtype=np.float32)
+"""Bounds of the observation (m, rad, m/s, rad/s), far outside any episode's termination
+limits; observations are clipped to them so a tumbling drone still yields a valid one."""
+
+
+def action_dim(approach: str) -> int:
+    """Length of a continuous action (4 motor commands for pure-rl, else Δx, Δy, Δz)."""
+    return 4 if approach == "pure-rl" else 3
+
+
+def observe(state: DroneState) -> np.ndarray:
+    """The 12-D observations (N, 12) float32 of ``state`` (layout ``OBSERVATION_LAYOUT``)."""
+    obs = np.concatenate([state.pos, euler_rpy(state.quat), state.vel, state.omega], axis=1)
+    return np.clip(obs, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+
+
+class HoverBatch:
+    """``n`` independent hover episodes on one batched physics and one batched controller."""
+
+    def __init__(self, cfg: HoverEnvConfig, n: int = 1, seed: int | None = None,
+                 model: CF2X = DEFAULT_MODEL) -> None:
+        if n < 1:
+            raise ConfigError("a hover batch needs at least one drone")
+        self.cfg = validate(cfg)
+        self.n = n
+        self.model = model
+        self.rng = np.random.default_rng(seed)
+        self.phys = make_physics("numpy", n=n, dt=DT, model=model)
+        self.gains_id, gains, self.gains_sha256 = resolve_gains(cfg.gains)
+        self.stab = Stabilizer("mellinger", BatchGains(gains, n), ops=BATCH)
+        self._ctrl_slots = self._init_controller_arrays()
+        self.inner = int(round(cfg.period_s / DT))
+        """Physics (500 Hz) steps per control period."""
+        self.max_chunks = max(1, int(math.ceil(cfg.step_timeout_s / cfg.period_s - 1e-9)))
+        self.target = np.asarray(cfg.target, dtype=float)
+        self.hover_pwm = thrust_to_pwm(model.mass * GRAVITY / 4.0, model)
+        self.time_s = np.zeros(n)
+        """Episode time of each drone, s."""
+        self.steps = np.zeros(n, dtype=np.int64)
+        """Actions taken in the current episode of each drone."""
+        self.start = np.zeros((n, 3))
+        self.disturbance = cfg.disturbance
+        """The force schedule; replaceable between episodes (robustness studies)."""
+        self._zeros3 = np.zeros((n, 3))
+        self.reset(np.ones(n, dtype=bool))
+
+    # --- controller memory, as per-drone arrays so rows can be reset or frozen ---------
+    def _init_controller_arrays(self) -> list[tuple[Any, str]]:
+        slots: list[tuple[Any, str]] = []
+        for f in dataclasses.fields(MellingerState):
+            setattr(self.stab.mel, f.name, np.zeros(self.n))
+            slots.append((self.stab.mel, f.name))
+        for lpf in self.stab.gyro_lpf:
+            lpf.d1 = np.zeros(self.n)
+            lpf.d2 = np.zeros(self.n)
+            slots += [(lpf, "d1"), (lpf, "d2")]
+        return slots
+
+    def _snapshot(self) -> list[np.ndarray]:
+        s = self.phys.state()
+        return ([np.array(getattr(s, f)) for f in _STATE_FIELDS]
+                # some controller memory stays a float (a setpoint rate of 0.0): broadcast it
+                + [np.broadcast_to(np.asarray(getattr(o, a), dtype=float), (self.n,)).copy()
+                   for o, a in self._ctrl_slots])
+
+    def _merge(self, rows: np.ndarray, saved: list[np.ndarray]) -> None:
+        """Put ``saved`` back into the drones selected by ``rows``."""
+        s = self.phys.state()
+        k = len(_STATE_FIELDS)
+        merged = [np.where(rows.reshape(-1, *([1] * (getattr(s, f).ndim - 1))), saved[i], getattr(s, f))
+                  for i, f in enumerate(_STATE_FIELDS)]
+        self.phys.reset(DroneState(*merged))
+        for (obj, attr), old in zip(self._ctrl_slots, saved[k:], strict=True):
+            setattr(obj, attr, np.where(rows, old, getattr(obj, attr)))
+
+    # --- episodes ----------------------------------------------------------------------
+    def seed(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def draw_starts(self, k: int) -> np.ndarray:
+        """``k`` start positions (k, 3), m, by the config's rule."""
+        cfg = self.cfg
+        starts = np.tile(np.asarray(cfg.start, dtype=float), (k, 1))
+        if cfg.start_low is not None and cfg.start_high is not None:
+            box = self.rng.uniform(cfg.start_low, cfg.start_high, size=(k, 3))
+            use = self.rng.random(k) < cfg.random_start_prob
+            starts[use] = box[use]
+        return starts
+
+    def reset(self, rows: np.ndarray, starts: np.ndarray | None = None) -> np.ndarray:
+        """Start new episodes for the drones selected by ``rows`` (bool (n,)); return all
+        observations.  ``starts`` (n, 3) overrides the config's start rule for those rows."""
+        rows = np.asarray(rows, dtype=bool)
+        k = int(rows.sum())
+        if k:
+            new = self.draw_starts(k) if starts is None else np.asarray(starts, float)[rows]
+            self.start[rows] = new
+            floor = self.model.collision_half_height
+            fresh = DroneState.at_rest(k)
+            fresh.pos = new.copy()
+            on_floor = fresh.pos[:, 2] <= floor
+            fresh.pos[on_floor, 2] = floor  # resting on the floor, motors off
+            fresh.rpm[~on_floor] = self.model.hover_rpm  # in the air: hovering rotors
+            full = [np.array(getattr(fresh, f)) for f in _STATE_FIELDS]
+            keep = self._snapshot()
+            # scatter the fresh rows in, keep the others (controller memory zeroed)
+            saved = []
+            for i, arr in enumerate(keep):
+                out = arr.copy()
+                out[rows] = full[i] if i < len(_STATE_FIELDS) else 0.0
+                saved.append(out)
+            self._merge(np.ones(self.n, dtype=bool), saved)
+            self.time_s[rows] = 0.0
+            self.steps[rows] = 0
+        return observe(self.phys.state())
+
+    # --- execution ---------------------------------------------------------------------
+    def _forces(self, t: np.ndarray) -> None:
+        if not self.disturbance:
+            if self.phys.external_force.any():
+                self.phys.external_force = np.zeros((self.n, 3))
+            return
+        f = np.zeros((self.n, 3))
+        for s in self.disturbance:
+            on = (t >= s.start_s) & (t < s.start_s + s.duration_s)
+            f[on] += s.force_n
+        self.phys.external_force = f
+
+    def _fly_period(self, goal: np.ndarray, zoh: bool = False) -> None:
+        """One control period with position setpoint ``goal`` (n, 3) for every drone."""
+        sp = Setpoint(pos=goal, vel=self._zeros3, acc=self._zeros3)
+        pwm = None
+        for k in range(self.inner):
+            self._forces(self.time_s + k * DT)
+            if pwm is None or not zoh:
+                s = self.phys.state()
+                pwm = np.stack(self.stab.step_500hz(sp, s.pos, s.vel, s.quat, s.omega * RAD2DEG),
+                               axis=-1)
+            self.phys.step(pwm)
+
+    def _motors_period(self, pwm: np.ndarray) -> None:
+        for k in range(self.inner):
+            self._forces(self.time_s + k * DT)
+            self.phys.step(pwm)
+
+    def _fly_until_reached(self, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Closed-loop execution; returns (arrived bool (n,), control periods used (n,))."""
+        active = np.ones(self.n, dtype=bool)
+        used = np.zeros(self.n, dtype=np.int64)
+        saved: list[np.ndarray] | None = None
+        tol2 = self.cfg.reach_tol_m ** 2
+        for _ in range(self.max_chunks):
+            self._fly_period(goal)
+            used[active] += 1
+            self.time_s[active] += self.cfg.period_s
+            d2 = np.sum((self.phys.state().pos - goal) ** 2, axis=1)
+            newly = active & (d2 < tol2)
+            if newly.any():
+                now = self._snapshot()
+                saved = now if saved is None else [np.where(
+                    newly.reshape(-1, *([1] * (a.ndim - 1))), a, b) for a, b in zip(now, saved, strict=True)]
+                active &= ~newly
+                if not active.any():
+                    break
+        if saved is not None:
+            # drones that arrived before the last period wait where they arrived
+            self._merge(~active, saved)
+        return ~active, used
+
+    def deltas(self, action: np.ndarray) -> np.ndarray:
+        """Commanded displacements Δ (n, 3), m, for controller-based approaches."""
+        if self.cfg.approach == "discrete":
+            idx = np.asarray(action, dtype=np.int64).reshape(self.n)
+            return np.asarray(PRIMITIVES, dtype=float)[idx] * self.cfg.action_scale
+        a = np.clip(np.asarray(action, dtype=float).reshape(self.n, 3), -1.0, 1.0)
+        return a * self.cfg.action_scale
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                dict[str, np.ndarray]]:
+        """Advance every drone by one action.
+
+        Returns observations (n, 12), rewards (n,), terminated (n,), truncated (n,) and
+        per-drone info arrays: ``step_s`` (time the action took, s), ``arrived`` (the
+        closed-loop step reached pos + Δ), ``distance_m`` (to the target after the step).
+        """
+        cfg = self.cfg
+        p0 = np.array(self.phys.state().pos)
+        arrived = np.zeros(self.n, dtype=bool)
+        t0 = self.time_s.copy()
+        if cfg.approach == "pure-rl":
+            a = np.clip(np.asarray(action, dtype=float).reshape(self.n, 4), -1.0, 1.0)
+            self._motors_period(self.hover_pwm * (1.0 + cfg.pwm_span * a))
+            self.time_s += cfg.period_s
+            aim = np.array(self.phys.state().pos)
+        else:
+            delta = self.deltas(action)
+            aim = p0 + delta
+            if cfg.approach == "open-loop":
+                self._fly_period(aim, zoh=cfg.open_loop_zoh)
+                self.time_s += cfg.period_s
+            else:
+                # a setpoint below the floor can never be reached: fly to the floor instead
+                goal = aim.copy()
+                np.maximum(goal[:, 2], self.model.collision_half_height, out=goal[:, 2])
+                arrived, _ = self._fly_until_reached(goal)
+        reward = -np.sum((aim - self.target) ** 2, axis=1)
+        s = self.phys.state()
+        obs = observe(s)
+        self.steps += 1
+        dist = np.linalg.norm(s.pos - self.target, axis=1)
+        rpy = obs[:, 3:6]
+        bad = ~np.isfinite(obs).all(axis=1)
+        terminated = bad | (dist > cfg.bound_m) | (np.abs(rpy[:, :2]) > cfg.max_tilt_rad).any(axis=1)
+        if bad.any():
+            obs[bad] = 0.0
+            reward[bad] = 0.0
+        reward = reward - cfg.crash_penalty * terminated
+        truncated = (self.steps >= cfg.max_steps) & ~terminated
+        info = {"step_s": self.time_s - t0, "arrived": arrived, "distance_m": dist}
+        return obs, reward, terminated, truncated, info

@@ -1,0 +1,151 @@
+"""Learner configurations for the hover task: the report's setup and the fast one.
+
+Kept apart from the env config (:mod:`cfrl.rl.hover_config`), as mujoco_playground keeps its
+RL parameters apart from each env's ``default_config``.  A preset pairs the two: ``fast``
+also changes how episodes start (random starts), because that is part of what makes it fast.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from cfrl.errors import ConfigError
+from cfrl.rl.hover_config import APPROACHES, HoverEnvConfig, validate
+
+CONFIG_NAMES = ("report", "fast")
+
+
+@dataclass(frozen=True)
+class HoverTrainConfig:
+    """TD3 (continuous approaches) or DQN (discrete) hyperparameters and the training loop."""
+
+    name: str
+    algo: str
+    """``td3`` or ``dqn``."""
+    net_arch: tuple[int, ...]
+    """Hidden layers of the actor and of each critic (or of the Q-network)."""
+    timesteps: int
+    """Transitions to collect at most (training stops earlier on convergence)."""
+    learning_rate: float = 1e-3
+    noise_var: float = 0.5
+    """Variance of the Gaussian exploration noise on the action (TD3), per axis."""
+    n_envs: int = 1
+    """Episodes stepped together (batched numpy physics)."""
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    gamma: float = 0.99
+    tau: float = 0.005
+    learning_starts: int = 100
+    train_freq: int = 1
+    """Collect this many batched env steps between training phases."""
+    gradient_steps: int = 1
+    """Gradient steps per training phase."""
+    policy_delay: int = 2
+    target_policy_noise: float = 0.2
+    target_noise_clip: float = 0.5
+    exploration_fraction: float = 0.1
+    """DQN: share of ``timesteps`` over which ε decays from 1 to ``exploration_final_eps``."""
+    exploration_final_eps: float = 0.05
+    target_update_interval: int = 10_000
+    """DQN: env steps between target-network updates."""
+    eval_every: int = 5_000
+    """Timesteps between evaluations (learning curve, early stop)."""
+    eval_steps: int = 150
+    """Actions per evaluation episode (long enough to arrive from far starts)."""
+    eval_settle_steps: int = 25
+    """An evaluation episode ends early once the drone has stayed within ``goal_tol_m`` for
+    this many actions (0: always fly ``eval_steps``)."""
+    eval_random_starts: int = 0
+    """Extra evaluation starts drawn (seeded) from the training start box."""
+    final_eval_steps: int = 200
+    """Actions per episode of the evaluation written into the version (incl. the unseen
+    start [3, 3, 3])."""
+    goal_tol_m: float = 0.05
+    """Converged when every evaluation episode ends within this distance of the target, m."""
+    patience: int = 2
+    """... in this many consecutive evaluations."""
+    torch_threads: int = 1
+    """torch intra-op threads.  One: the nets are small, and on a shared two-core machine a
+    second thread spins against the env's numpy and other jobs (measured 2.6 ms per TD3
+    gradient step with one thread, 2.9 ms with two, on an otherwise busy machine)."""
+    env: dict[str, Any] = field(default_factory=dict)
+    """Changes to the env config this preset trains with."""
+
+    def replace(self, **changes: Any) -> HoverTrainConfig:
+        return validate_train(dataclasses.replace(self, **changes))
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def validate_train(cfg: HoverTrainConfig) -> HoverTrainConfig:
+    """Check ranges; return ``cfg`` or raise :class:`ConfigError`."""
+    if cfg.algo not in ("td3", "dqn"):
+        raise ConfigError(f"unknown algorithm {cfg.algo!r}")
+    if cfg.timesteps < 1:
+        raise ConfigError("--timesteps must be at least 1")
+    if cfg.n_envs < 1 or cfg.batch_size < 1 or cfg.gradient_steps < 1 or cfg.train_freq < 1:
+        raise ConfigError("n_envs, batch_size, gradient_steps and train_freq must be positive")
+    if not 0.0 < cfg.learning_rate < 1.0 or not 0.0 < cfg.gamma <= 1.0:
+        raise ConfigError("learning_rate must lie in (0, 1) and gamma in (0, 1]")
+    if cfg.noise_var < 0 or cfg.eval_every < 1 or cfg.eval_steps < 1 or cfg.patience < 1:
+        raise ConfigError("noise_var >= 0, eval_every, eval_steps and patience >= 1 required")
+    if not cfg.net_arch or any(w < 1 for w in cfg.net_arch):
+        raise ConfigError("net_arch needs at least one positive layer width")
+    return cfg
+
+
+_REPORT_NET = (50, 100, 500, 100, 50)
+
+# The fast presets were chosen by measurement (bench/hover_approaches.py and the notes in
+# the issue report), not guessed: many batched episodes make each numpy call pay for many
+# transitions, random starts in a box fill the replay buffer with the whole task at once,
+# a short horizon (gamma) suits a task whose reward already points at the goal, and small
+# nets keep each gradient step cheap on two cores.
+_FAST_START_BOX = {"start_low": (-1.5, -1.5, 0.0), "start_high": (1.5, 1.5, 2.5),
+                   "random_start_prob": 0.75}
+
+_FAST: dict[str, dict[str, Any]] = {
+    "closed-loop": dict(net_arch=(64, 64), timesteps=30_000, n_envs=64, batch_size=256,
+                        gamma=0.9, learning_starts=2_000, train_freq=1, gradient_steps=16,
+                        noise_var=0.1, eval_every=2_048, eval_steps=150, eval_random_starts=4,
+                        env=dict(_FAST_START_BOX, max_steps=60)),
+    "discrete": dict(algo="dqn", net_arch=(64, 64), timesteps=40_000, n_envs=64, batch_size=256,
+                     gamma=0.9, learning_starts=2_000, train_freq=1, gradient_steps=16,
+                     exploration_fraction=0.3, target_update_interval=1_000,
+                     eval_every=2_048, eval_steps=150, eval_random_starts=4,
+                     env=dict(_FAST_START_BOX, max_steps=60)),
+    "open-loop": dict(net_arch=(64, 64), timesteps=1_000_000, n_envs=128, batch_size=256,
+                      gamma=0.98, learning_starts=5_000, train_freq=1, gradient_steps=16,
+                      noise_var=0.1, eval_every=20_000, eval_steps=500, eval_random_starts=4,
+                      env=dict(_FAST_START_BOX, max_steps=300)),
+    "pure-rl": dict(net_arch=(64, 64), timesteps=2_000_000, n_envs=128, batch_size=256,
+                    gamma=0.98, learning_starts=5_000, train_freq=1, gradient_steps=16,
+                    noise_var=0.1, eval_every=20_000, eval_steps=500, eval_random_starts=4,
+                    env=dict(_FAST_START_BOX, max_steps=300)),
+}
+
+
+def preset(config: str, approach: str, timesteps: int | None = None
+           ) -> tuple[HoverEnvConfig, HoverTrainConfig]:
+    """The env and learner configs of ``config`` (``report`` or ``fast``) for ``approach``."""
+    if config not in CONFIG_NAMES:
+        raise ConfigError(f"unknown config {config!r}; choose one of {', '.join(CONFIG_NAMES)}")
+    if approach not in APPROACHES:
+        raise ConfigError(f"unknown approach {approach!r}; choose one of {', '.join(APPROACHES)}")
+    algo = "dqn" if approach == "discrete" else "td3"
+    if config == "report":
+        # The report's table: actor and critic [50, 100, 500, 100, 50], 100 000 timesteps,
+        # lr 0.001, Gaussian noise variance 0.5, 50 Hz control, fixed start at the origin;
+        # everything else is stable-baselines3's default, as the report used it.
+        train = HoverTrainConfig(name="report", algo=algo, net_arch=_REPORT_NET, timesteps=100_000,
+                                 learning_rate=1e-3, noise_var=0.5, n_envs=1, eval_every=10_000,
+                                 eval_steps=150, env={})
+    else:
+        train = HoverTrainConfig(name="fast", **{"algo": algo, **_FAST[approach]})
+    if timesteps is not None:
+        train = dataclasses.replace(train, timesteps=timesteps)
+    env = validate(HoverEnvConfig(approach=approach).replace(**train.env))
+    return env, validate_train(train)

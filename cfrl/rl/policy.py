@@ -1,0 +1,243 @@
+"""Hover policies as plain weights: export from stable-baselines3, load without unpickling.
+
+An SB3 ``.zip`` is a cloudpickle and runs code when loaded, so what is flown is only the
+actor's (or Q-network's) linear layers in safetensors, evaluated here in numpy.  A version's
+manifest says everything a flight loop needs besides the weights: the approach, the target
+the policy was trained for, the action scale, the control rate, the observation layout.
+:func:`load_policy` resolves ``vN``, ``latest`` or a folder through the registry, which checks
+every file's sha256 first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cfrl.errors import ArtifactError
+from cfrl.rl.hover_batch import OBS_LIMIT, action_dim
+from cfrl.rl.hover_config import OBSERVATION_LAYOUT, PRIMITIVES, HoverEnvConfig
+from cfrl.rl.registry import resolve, sha256_file
+
+WEIGHTS_FILE = "actor.safetensors"
+FORMAT = "cfrl-mlp-v1"
+"""Weights ``l{i}.weight`` (out, in) and ``l{i}.bias`` (out,) for layers i = 0, 1, …, ReLU
+between them; the output is tanh (TD3 actor) or linear Q-values (DQN, argmax acts)."""
+
+
+@dataclass(frozen=True)
+class Mlp:
+    """A ReLU multilayer perceptron in numpy (float32)."""
+
+    weights: tuple[np.ndarray, ...]
+    biases: tuple[np.ndarray, ...]
+    output: str
+    """``tanh`` or ``linear``."""
+
+    @property
+    def in_dim(self) -> int:
+        return int(self.weights[0].shape[1])
+
+    @property
+    def out_dim(self) -> int:
+        return int(self.weights[-1].shape[0])
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        h = np.asarray(x, dtype=np.float32)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            h = h @ w.T + b
+            if i < last:
+                h = np.maximum(h, 0.0)
+        return np.tanh(h) if self.output == "tanh" else h
+
+    def tensors(self) -> dict[str, np.ndarray]:
+        out: dict[str, np.ndarray] = {}
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            out[f"l{i}.weight"] = np.ascontiguousarray(w, dtype=np.float32)
+            out[f"l{i}.bias"] = np.ascontiguousarray(b, dtype=np.float32)
+        return out
+
+    @classmethod
+    def from_tensors(cls, t: dict[str, np.ndarray], output: str) -> Mlp:
+        n = len(t) // 2
+        if n < 1 or set(t) != {f"l{i}.{k}" for i in range(n) for k in ("weight", "bias")}:
+            raise ArtifactError(f"weights are not in the {FORMAT} layout: {sorted(t)[:6]}")
+        ws = tuple(np.asarray(t[f"l{i}.weight"], np.float32) for i in range(n))
+        bs = tuple(np.asarray(t[f"l{i}.bias"], np.float32) for i in range(n))
+        for i in range(n):
+            if ws[i].ndim != 2 or bs[i].shape != (ws[i].shape[0],):
+                raise ArtifactError(f"layer {i} has inconsistent shapes")
+            if i and ws[i].shape[1] != ws[i - 1].shape[0]:
+                raise ArtifactError(f"layer {i} does not fit layer {i - 1}")
+            if not (np.isfinite(ws[i]).all() and np.isfinite(bs[i]).all()):
+                raise ArtifactError(f"layer {i} holds non-finite weights")
+        return cls(ws, bs, output)
+
+    def to_bytes(self) -> bytes:
+        from safetensors.numpy import save
+
+        return save(self.tensors(), metadata={"format": FORMAT, "output": self.output})
+
+
+def mlp_from_sb3(model: Any) -> Mlp:
+    """The deterministic actor of an SB3 TD3 model (or the Q-network of a DQN) as an Mlp."""
+    import torch.nn as nn
+
+    if hasattr(model, "actor") and model.actor is not None:
+        seq, output = model.actor.mu, "tanh"
+    elif hasattr(model, "q_net"):
+        seq, output = model.q_net.q_net, "linear"
+    else:
+        raise ArtifactError(f"cannot export a {type(model).__name__}: no actor or Q-network")
+    ws, bs = [], []
+    for m in seq:
+        if isinstance(m, nn.Linear):
+            ws.append(m.weight.detach().cpu().numpy().astype(np.float32).copy())
+            bs.append(m.bias.detach().cpu().numpy().astype(np.float32).copy())
+        elif not isinstance(m, nn.ReLU | nn.Tanh):
+            raise ArtifactError(f"cannot export a network with a {type(m).__name__} layer")
+    return Mlp(tuple(ws), tuple(bs), output)
+
+
+@dataclass(frozen=True)
+class HoverPolicy:
+    """A loaded hover policy and the facts a flight loop needs to run it.
+
+    The flight loop reads the 12-D state (``observation_layout``; m, rad, m/s, rad/s) at
+    ``control_hz`` and, per approach: ``closed-loop``/``discrete`` send the position setpoint
+    :meth:`setpoint` and hold it until the drone is within ``reach_tol_m`` of it or
+    ``step_timeout_s`` has passed; ``open-loop`` sends a new :meth:`setpoint` every period;
+    ``pure-rl`` sends :meth:`motor_pwm` every period.
+    """
+
+    name: str
+    path: Path | None
+    env: HoverEnvConfig
+    net: Mlp
+    hover_pwm: float
+    """pure-rl: the PWM about which the actions are scaled (counts)."""
+    weights_sha256: str
+    manifest: dict[str, Any]
+
+    @property
+    def approach(self) -> str:
+        return self.env.approach
+
+    @property
+    def target(self) -> np.ndarray:
+        """The hover point it was trained for, m."""
+        return np.asarray(self.env.target, dtype=float)
+
+    @property
+    def action_scale(self) -> float:
+        return self.env.action_scale
+
+    @property
+    def control_hz(self) -> float:
+        return self.env.control_hz
+
+    @property
+    def reach_tol_m(self) -> float:
+        return self.env.reach_tol_m
+
+    @property
+    def step_timeout_s(self) -> float:
+        return self.env.step_timeout_s
+
+    @property
+    def observation_layout(self) -> tuple[str, ...]:
+        return OBSERVATION_LAYOUT
+
+    def observation(self, state12: np.ndarray, target: np.ndarray | None = None) -> np.ndarray:
+        """The network's input for a state (…, 12).  Flying to another ``target`` (m) shifts
+        the position so the policy sees its own target (free space is translation-invariant
+        away from the floor)."""
+        obs = np.array(state12, dtype=np.float64)
+        if obs.shape[-1] != 12:
+            raise ArtifactError(f"a hover policy takes a 12-D state, got shape {obs.shape}")
+        if target is not None:
+            obs[..., :3] += self.target - np.asarray(target, dtype=float)
+        return np.clip(obs, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic actions for observations (N, 12): (N, k) in [-1, 1], or (N,) primitive
+        indices for the discrete approach."""
+        out = self.net(obs)
+        if self.approach == "discrete":
+            return np.argmax(out, axis=-1)
+        return np.clip(out, -1.0, 1.0)
+
+    def act(self, state12: np.ndarray, target: np.ndarray | None = None) -> np.ndarray:
+        """The action for one 12-D state (see :meth:`act_batch`)."""
+        return self.act_batch(self.observation(state12, target)[None])[0]
+
+    def delta(self, state12: np.ndarray, target: np.ndarray | None = None) -> np.ndarray:
+        """Commanded displacement Δ (3,), m, for the controller-based approaches."""
+        if self.approach == "pure-rl":
+            raise ArtifactError("a pure-rl policy commands motors, not a displacement")
+        a = self.act(state12, target)
+        if self.approach == "discrete":
+            return np.asarray(PRIMITIVES[int(a)], dtype=float) * self.action_scale
+        return np.asarray(a, dtype=float) * self.action_scale
+
+    def setpoint(self, state12: np.ndarray, target: np.ndarray | None = None) -> np.ndarray:
+        """Position setpoint pos + Δ (3,), m, world frame."""
+        return np.asarray(state12[:3], dtype=float) + self.delta(state12, target)
+
+    def motor_pwm(self, state12: np.ndarray, target: np.ndarray | None = None) -> np.ndarray:
+        """pure-rl: motor commands m1..m4, PWM counts."""
+        if self.approach != "pure-rl":
+            raise ArtifactError(f"a {self.approach} policy commands setpoints, not motors")
+        a = np.asarray(self.act(state12, target), dtype=float)
+        return np.clip(self.hover_pwm * (1.0 + self.env.pwm_span * a), 0.0, 65535.0)
+
+
+def policy_manifest(env: HoverEnvConfig, net: Mlp, hover_pwm: float) -> dict[str, Any]:
+    """The ``policy`` section of a version's manifest."""
+    return {"file": WEIGHTS_FILE, "format": FORMAT, "output": net.output,
+            "approach": env.approach, "observation_layout": list(OBSERVATION_LAYOUT),
+            "action_dim": net.out_dim, "action_scale": env.action_scale,
+            "control_hz": env.control_hz, "target": list(env.target),
+            "reach_tol_m": env.reach_tol_m, "step_timeout_s": env.step_timeout_s,
+            "hover_pwm": hover_pwm, "pwm_span": env.pwm_span,
+            "hidden": [int(w.shape[0]) for w in net.weights[:-1]]}
+
+
+def load_policy(spec: str | Path, root: Path | None = None) -> HoverPolicy:
+    """A verified hover policy from ``vN``, ``latest`` or a version folder.
+
+    Raises :class:`ArtifactError` if a file is missing or fails its sha256, if the weights
+    are not listed in the manifest, or if they do not fit the approach.
+    """
+    from safetensors import SafetensorError
+    from safetensors.numpy import load_file
+
+    v = resolve("hover", str(spec), root)
+    m = v.manifest
+    pol = m.get("policy")
+    if not isinstance(pol, dict) or pol.get("format") != FORMAT:
+        raise ArtifactError(f"{v.path}: manifest has no {FORMAT} policy section")
+    fname = pol.get("file")
+    if fname not in m.get("files", {}):
+        raise ArtifactError(f"{v.path}: the weights file {fname!r} is not covered by the manifest's hashes")
+    try:
+        env = HoverEnvConfig.from_dict(m["config"]["env"])
+    except (KeyError, TypeError) as exc:
+        raise ArtifactError(f"{v.path}: manifest has no usable env config ({exc})") from exc
+    path = v.path / fname
+    try:
+        tensors = load_file(str(path))
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise ArtifactError(f"{path}: not a readable safetensors file ({exc})") from exc
+    net = Mlp.from_tensors(tensors, str(pol.get("output")))
+    want_out = len(PRIMITIVES) if env.approach == "discrete" else action_dim(env.approach)
+    want_output = "linear" if env.approach == "discrete" else "tanh"
+    if net.in_dim != 12 or net.out_dim != want_out or net.output != want_output:
+        raise ArtifactError(f"{path}: a {net.in_dim}→{net.out_dim} {net.output} network does not fit "
+                            f"the {env.approach} approach (12→{want_out} {want_output})")
+    return HoverPolicy(name=v.name, path=v.path, env=env, net=net,
+                       hover_pwm=float(pol.get("hover_pwm", 0.0)),
+                       weights_sha256=sha256_file(path), manifest=m)

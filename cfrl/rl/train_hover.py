@@ -1,0 +1,159 @@
+"""Train a hover policy with TD3 (or DQN for the discrete approach) on batched envs.
+
+Periodic deterministic evaluation builds the learning curve and stops training early once
+every evaluation episode ends within ``goal_tol_m`` of the target ``patience`` times in a row.
+The evaluation starts are the training start and a few seeded draws from the training start
+box, never the unseen starts the final evaluation adds.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from cfrl.rl.hover_config import HoverEnvConfig
+from cfrl.rl.hover_eval import EpisodeResult, rollout
+from cfrl.rl.hover_train_config import HoverTrainConfig
+from cfrl.rl.policy import Mlp, mlp_from_sb3
+from cfrl.rl.vec_hover import HoverVecEnv
+
+Progress = Callable[[int, int, dict[str, Any]], None]
+"""Called with (timesteps so far, timestep budget, latest figures) after every batched step."""
+
+
+@dataclass
+class CurvePoint:
+    """One row of the learning curve."""
+
+    timesteps: int
+    wall_s: float
+    train_reward_per_step: float
+    """Mean reward per step of the training episodes finished since the previous row."""
+    eval_reward_per_step: float
+    eval_final_distance_max_m: float
+    eval_final_distance_mean_m: float
+
+    def row(self) -> dict[str, float]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class TrainOutcome:
+    """A finished training run (nothing written to disk yet)."""
+
+    model: Any
+    net: Mlp
+    env: HoverEnvConfig
+    train: HoverTrainConfig
+    seed: int
+    timesteps: int
+    wall_s: float
+    converged: bool
+    converged_at: int | None
+    curve: list[CurvePoint]
+    eval_starts: np.ndarray
+    last_eval: list[EpisodeResult]
+    hover_pwm: float
+    gains_id: str
+    gains_sha256: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def actor_of(net: Mlp, approach: str) -> Callable[[np.ndarray], np.ndarray]:
+    """Deterministic actions from an exported network (argmax for discrete)."""
+    if approach == "discrete":
+        return lambda obs: np.argmax(net(obs), axis=-1)
+    return lambda obs: np.clip(net(obs), -1.0, 1.0)
+
+
+def training_eval_starts(env: HoverEnvConfig, k: int, seed: int) -> np.ndarray:
+    """The configured start plus ``k`` seeded draws from the training start box."""
+    starts = [np.asarray(env.start, dtype=float)]
+    if k and env.start_low is not None and env.start_high is not None:
+        rng = np.random.default_rng(seed + 7919)
+        starts += list(rng.uniform(env.start_low, env.start_high, size=(k, 3)))
+    return np.stack(starts)
+
+
+def make_model(venv: HoverVecEnv, cfg: HoverTrainConfig, seed: int) -> Any:
+    """The SB3 learner for ``cfg`` on ``venv``."""
+    common = dict(learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
+                  learning_starts=cfg.learning_starts, batch_size=cfg.batch_size, gamma=cfg.gamma,
+                  train_freq=(cfg.train_freq, "step"), gradient_steps=cfg.gradient_steps,
+                  policy_kwargs={"net_arch": list(cfg.net_arch)}, seed=seed, device="cpu", verbose=0)
+    if cfg.algo == "dqn":
+        from stable_baselines3 import DQN
+
+        return DQN("MlpPolicy", venv, exploration_fraction=cfg.exploration_fraction,
+                   exploration_final_eps=cfg.exploration_final_eps,
+                   target_update_interval=max(1, cfg.target_update_interval // venv.num_envs),
+                   **common)
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    dim = venv.action_space.shape[0]  # type: ignore[index]
+    noise = NormalActionNoise(np.zeros(dim), math.sqrt(cfg.noise_var) * np.ones(dim))
+    return TD3("MlpPolicy", venv, tau=cfg.tau, action_noise=noise, policy_delay=cfg.policy_delay,
+               target_policy_noise=cfg.target_policy_noise, target_noise_clip=cfg.target_noise_clip,
+               **common)
+
+
+def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
+          progress: Progress | None = None) -> TrainOutcome:
+    """Train until converged or out of timesteps; return the model and its curve."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    torch.set_num_threads(cfg.torch_threads)
+    venv = HoverVecEnv(env, cfg.n_envs, seed=seed)
+    model = make_model(venv, cfg, seed)
+    starts = training_eval_starts(env, cfg.eval_random_starts, seed)
+    curve: list[CurvePoint] = []
+    state: dict[str, Any] = {"streak": 0, "converged_at": None, "next_eval": cfg.eval_every,
+                             "seen": 0, "last_eval": []}
+    t0 = time.perf_counter()
+
+    def evaluate(timesteps: int) -> None:
+        net = mlp_from_sb3(model)
+        res = rollout(actor_of(net, env.approach), env, starts, cfg.eval_steps, cfg.goal_tol_m,
+                      settle_steps=cfg.eval_settle_steps)
+        eps = venv.completed[state["seen"]:]
+        state["seen"] = len(venv.completed)
+        train_r = (float(np.mean([e.ret / max(e.length, 1) for e in eps])) if eps else float("nan"))
+        finals = np.array([r.final_distance_m for r in res])
+        curve.append(CurvePoint(timesteps, time.perf_counter() - t0, train_r,
+                                float(np.mean([r.reward_per_step for r in res])),
+                                float(finals.max()), float(finals.mean())))
+        ok = bool(finals.max() < cfg.goal_tol_m) and not any(r.crashed for r in res)
+        state["streak"] = state["streak"] + 1 if ok else 0
+        state["last_eval"] = res
+        if state["streak"] >= cfg.patience and state["converged_at"] is None:
+            state["converged_at"] = timesteps
+
+    class _Loop(BaseCallback):
+        def _on_step(self) -> bool:
+            n = self.num_timesteps
+            if n >= state["next_eval"]:
+                state["next_eval"] += cfg.eval_every
+                evaluate(n)
+            if progress is not None:
+                p = curve[-1] if curve else None
+                progress(n, cfg.timesteps, {"eval_final_distance_max_m": p.eval_final_distance_max_m
+                                            if p else None, "streak": state["streak"]})
+            return state["converged_at"] is None
+
+    model.learn(total_timesteps=cfg.timesteps, callback=_Loop(), progress_bar=False)
+    done = int(model.num_timesteps)
+    if not curve or curve[-1].timesteps != done:
+        evaluate(done)
+    wall = time.perf_counter() - t0
+    return TrainOutcome(model=model, net=mlp_from_sb3(model), env=env, train=cfg, seed=seed,
+                        timesteps=done, wall_s=wall, converged=state["converged_at"] is not None,
+                        converged_at=state["converged_at"], curve=curve, eval_starts=starts,
+                        last_eval=state["last_eval"], hover_pwm=venv.core.hover_pwm,
+                        gains_id=venv.core.gains_id, gains_sha256=venv.core.gains_sha256)

@@ -1,0 +1,96 @@
+"""A stable-baselines3 VecEnv over :class:`~cfrl.rl.hover_batch.HoverBatch`.
+
+One batched numpy physics and one batched controller step all N envs at once, instead of N
+Python envs each paying numpy's per-call overhead.  Finished episodes are reset in place, as
+SB3's ``DummyVecEnv`` does (``terminal_observation`` and ``TimeLimit.truncated`` in the infos,
+``episode`` statistics as SB3's ``Monitor`` writes them).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv
+
+from cfrl.rl.hover_batch import HoverBatch
+from cfrl.rl.hover_config import HoverEnvConfig
+from cfrl.rl.hover_env import action_space, observation_space
+
+
+@dataclass(frozen=True)
+class Episode:
+    """A finished training episode: return, length (actions), final distance (m)."""
+
+    total_steps: int
+    ret: float
+    length: int
+    final_distance_m: float
+
+
+class HoverVecEnv(VecEnv):
+    """``n`` hover envs stepped together; ``completed`` lists finished episodes."""
+
+    def __init__(self, cfg: HoverEnvConfig, n: int, seed: int | None = None) -> None:
+        self.core = HoverBatch(cfg, n=n, seed=seed)
+        self.config = cfg
+        self.render_mode = None
+        super().__init__(n, observation_space(), action_space(cfg))
+        self._actions: np.ndarray = np.zeros(0)
+        self._ret = np.zeros(n)
+        self._t0 = time.perf_counter()
+        self.total_steps = 0
+        self.completed: list[Episode] = []
+
+    def reset(self) -> np.ndarray:
+        if self._seeds[0] is not None:
+            self.core.seed(self._seeds[0])
+        self._reset_seeds()
+        self._reset_options()
+        self._ret[:] = 0.0
+        return self.core.reset(np.ones(self.num_envs, dtype=bool))
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        obs, reward, term, trunc, info = self.core.step(self._actions)
+        self.total_steps += self.num_envs
+        self._ret += reward
+        done = term | trunc
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if done.any():
+            lengths = self.core.steps.copy()
+            for i in np.flatnonzero(done):
+                infos[i]["terminal_observation"] = obs[i].copy()
+                infos[i]["TimeLimit.truncated"] = bool(trunc[i])
+                infos[i]["episode"] = {"r": float(self._ret[i]), "l": int(lengths[i]),
+                                       "t": round(time.perf_counter() - self._t0, 6)}
+                self.completed.append(Episode(self.total_steps, float(self._ret[i]), int(lengths[i]),
+                                              float(info["distance_m"][i])))
+            self._ret[done] = 0.0
+            fresh = self.core.reset(done)
+            obs[done] = fresh[done]
+        return obs, reward.astype(np.float32), done, infos
+
+    def close(self) -> None:
+        pass
+
+    # The attribute/method plumbing SB3 expects; all N envs are one object here.
+    def _indices(self, indices: Any) -> Sequence[int]:
+        return list(self._get_indices(indices))
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(self, attr_name) for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
+        return [getattr(self, method_name)(*args, **kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False for _ in self._indices(indices)]

@@ -1,0 +1,201 @@
+"""Hover policy jobs: ``cfrl train hover`` and ``cfrl eval hover``.
+
+Training writes the next ``policies/hover/vN/`` through the registry: the weights in
+safetensors (``actor.safetensors``), the learning curve (CSV and PNG), the evaluation's 3D
+trajectory plot, and a manifest with the configs, approach, seed, wall time and evaluation
+(the registry adds a sha256 of every file).  An SB3 zip may be kept beside them for resuming
+training; nothing that flies ever loads it.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import platform
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cfrl import __version__
+from cfrl.errors import ConfigError
+from cfrl.rl.hover_eval import EpisodeResult, rollout
+from cfrl.rl.hover_train_config import preset
+from cfrl.rl.policy import WEIGHTS_FILE, load_policy, policy_manifest
+from cfrl.rl.registry import write_version
+from cfrl.rl.train_hover import Progress, TrainOutcome, actor_of, train
+
+UNSEEN_START = (3.0, 3.0, 3.0)
+"""The report's generalisation start, never used for training or early stopping."""
+ORIGIN_TOL_M = 0.05
+UNSEEN_TOL_M = 0.10
+"""The issue's convergence targets: final distance from the origin start and from [3, 3, 3]."""
+
+
+def _curve_csv(outcome: TrainOutcome) -> bytes:
+    buf = io.StringIO()
+    rows = [p.row() for p in outcome.curve]
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]) if rows else ["timesteps"])
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue().encode()
+
+
+def _episode_dicts(res: Sequence[EpisodeResult]) -> list[dict[str, Any]]:
+    return [r.summary() for r in res]
+
+
+def _export_check(outcome: TrainOutcome, obs: np.ndarray) -> float:
+    """Largest difference between the exported numpy network and SB3's own prediction."""
+    ours = actor_of(outcome.net, outcome.env.approach)(obs)
+    theirs, _ = outcome.model.predict(obs, deterministic=True)
+    if outcome.env.approach == "discrete":
+        return float(np.max(ours != theirs))
+    return float(np.max(np.abs(ours - theirs)))
+
+
+def final_evaluation(outcome: TrainOutcome) -> tuple[dict[str, Any], list[EpisodeResult]]:
+    """The origin-style start and the unseen start [3, 3, 3], full-length episodes."""
+    env, cfg = outcome.env, outcome.train
+    starts = np.array([env.start, UNSEEN_START], dtype=float)
+    res = rollout(actor_of(outcome.net, env.approach), env, starts, cfg.final_eval_steps, cfg.goal_tol_m)
+    origin, unseen = res
+    ok = (not origin.crashed and not unseen.crashed and origin.final_distance_m < ORIGIN_TOL_M
+          and unseen.final_distance_m < UNSEEN_TOL_M)
+    ev = {"steps": cfg.final_eval_steps, "arrive_m": cfg.goal_tol_m,
+          "targets": {"start_final_distance_m": ORIGIN_TOL_M, "unseen_final_distance_m": UNSEEN_TOL_M},
+          "episodes": _episode_dicts(res), "converged": ok,
+          "training_evaluation": _episode_dicts(outcome.last_eval)}
+    return ev, res
+
+
+def train_hover_job(approach: str = "closed-loop", config: str = "fast", timesteps: int | None = None,
+                    seed: int = 0, root: Path | None = None, progress: Progress | None = None,
+                    keep_zip: bool = False) -> dict[str, Any]:
+    """Train, evaluate and write the next hover version; return the ``--json`` summary."""
+    if seed < 0:
+        raise ConfigError("--seed must be >= 0")
+    env, cfg = preset(config, approach, timesteps)
+    started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    outcome = train(env, cfg, seed=seed, progress=progress)
+    evaluation, res = final_evaluation(outcome)
+    obs = np.concatenate([np.asarray(outcome.eval_starts, np.float32),
+                          np.zeros((len(outcome.eval_starts), 9), np.float32)], axis=1)
+    check = _export_check(outcome, obs)
+    if check > 1e-4:
+        raise ConfigError(f"exported network disagrees with the trained one by {check:g}")
+
+    from cfrl.analysis.hover_plots import plot_learning_curve, plot_trajectories_3d
+
+    with tempfile.TemporaryDirectory(prefix="cfrl-hover-") as tmp:
+        t = Path(tmp)
+        title = f"hover {approach} ({config}, seed {seed})"
+        plot_learning_curve([p.row() for p in outcome.curve], t / "learning_curve.png", title)
+        plot_trajectories_3d(res, env.target, t / "trajectories.png", title)
+        files: dict[str, bytes | Path] = {
+            WEIGHTS_FILE: outcome.net.to_bytes(),
+            "learning_curve.csv": _curve_csv(outcome),
+            "learning_curve.png": t / "learning_curve.png",
+            "trajectories.png": t / "trajectories.png",
+        }
+        if keep_zip:
+            outcome.model.save(t / "sb3_model.zip")
+            files["sb3_model.zip"] = t / "sb3_model.zip"
+        manifest = _manifest(outcome, evaluation, started, check, keep_zip)
+        v = write_version("hover", files, manifest, root=root)
+    return {"command": "train hover", "version": v.name, "path": str(v.path), "approach": approach,
+            "config": config, "seed": seed, "timesteps": outcome.timesteps,
+            "timestep_budget": cfg.timesteps, "wall_time_s": outcome.wall_s,
+            "training_converged": outcome.converged, "training_converged_at": outcome.converged_at,
+            "converged": evaluation["converged"],
+            "evaluation": evaluation["episodes"], "files": sorted(v.manifest["files"])}
+
+
+def _manifest(outcome: TrainOutcome, evaluation: dict[str, Any], started: str, check: float,
+              keep_zip: bool) -> dict[str, Any]:
+    import stable_baselines3
+    import torch
+
+    return {
+        "approach": outcome.env.approach,
+        "config": {"name": outcome.train.name, "env": outcome.env.to_dict(),
+                   "train": outcome.train.to_dict()},
+        "seed": outcome.seed,
+        "timesteps": outcome.timesteps,
+        "wall_time_s": round(outcome.wall_s, 3),
+        "training_converged": outcome.converged,
+        "training_converged_at": outcome.converged_at,
+        "evaluation": evaluation,
+        "policy": policy_manifest(outcome.env, outcome.net, outcome.hover_pwm),
+        "gains": {"id": outcome.gains_id, "sha256": outcome.gains_sha256},
+        "export_check_max_abs_diff": check,
+        "resume_zip": "sb3_model.zip (for resuming training only, never loaded to fly)" if keep_zip else None,
+        "created_utc": started,
+        "software": {"cfrl": __version__, "stable_baselines3": stable_baselines3.__version__,
+                     "torch": torch.__version__, "numpy": np.__version__,
+                     "python": platform.python_version()},
+        "reproduce": f"cfrl train hover --approach {outcome.env.approach} --config {outcome.train.name} "
+                     f"--timesteps {outcome.train.timesteps} --seed {outcome.seed}",
+    }
+
+
+def _jittered(start: np.ndarray, episodes: int, jitter_m: float, rng: np.random.Generator) -> np.ndarray:
+    out = [start]
+    for _ in range(episodes - 1):
+        out.append(start + rng.uniform(-jitter_m, jitter_m, size=3))
+    return np.stack(out)
+
+
+def eval_hover_job(policy: str = "latest", start: Sequence[float] | None = None, episodes: int = 1,
+                   steps: int | None = None, plot: Path | None = None, root: Path | None = None,
+                   jitter_m: float = 0.1, seed: int = 0) -> dict[str, Any]:
+    """Evaluate a stored policy from ``start`` (default: its training start and [3, 3, 3]).
+
+    The first episode from each start starts exactly there; further episodes start within
+    ±``jitter_m`` of it (seeded), so ``episodes`` > 1 measures the spread.
+    """
+    if episodes < 1:
+        raise ConfigError("--episodes must be at least 1")
+    if steps is not None and steps < 1:
+        raise ConfigError("--max-steps must be at least 1")
+    pol = load_policy(policy, root)
+    if start is not None:
+        if len(start) != 3 or not all(np.isfinite(start)):
+            raise ConfigError("--start needs three finite numbers x y z (m)")
+        bases = [np.asarray(start, dtype=float)]
+    else:
+        bases = [np.asarray(pol.env.start, dtype=float), np.asarray(UNSEEN_START)]
+    rng = np.random.default_rng(seed)
+    starts = np.concatenate([_jittered(b, episodes, jitter_m, rng) for b in bases])
+    train_cfg = pol.manifest.get("config", {}).get("train", {})
+    n_steps = steps or int(train_cfg.get("final_eval_steps", 200))
+    arrive = float(train_cfg.get("goal_tol_m", 0.05))
+    t0 = time.perf_counter()
+    res = rollout(pol.act_batch, pol.env, starts, n_steps, arrive)
+    groups = []
+    for i, b in enumerate(bases):
+        eps = res[i * episodes:(i + 1) * episodes]
+        finals = np.array([e.final_distance_m for e in eps])
+        reach = [e.time_to_reach_s for e in eps if e.time_to_reach_s is not None]
+        groups.append({"start": b.tolist(), "episodes": len(eps),
+                       "final_distance_m": float(finals.mean()),
+                       "final_distance_max_m": float(finals.max()),
+                       "time_to_reach_s": float(np.mean(reach)) if len(reach) == len(eps) else None,
+                       "reached": len(reach), "crashed": sum(e.crashed for e in eps),
+                       "reward_per_step": float(np.mean([e.reward_per_step for e in eps]))})
+    summary: dict[str, Any] = {
+        "command": "eval hover", "policy": pol.name, "path": str(pol.path), "approach": pol.approach,
+        "weights_sha256": pol.weights_sha256, "target": pol.target.tolist(), "steps": n_steps,
+        "arrive_m": arrive, "results": groups, "episodes": _episode_dicts(res),
+        "wall_time_s": time.perf_counter() - t0}
+    if plot is not None:
+        from cfrl.analysis.hover_plots import plot_trajectories_3d
+
+        firsts = [res[i * episodes] for i in range(len(bases))]
+        plot_trajectories_3d(firsts, pol.env.target, Path(plot), f"hover policy {pol.name} ({pol.approach})")
+        summary["plot"] = str(plot)
+    return summary

@@ -1,0 +1,48 @@
+"""``cfrl policies list`` and ``cfrl policies show``: what is stored under ``policies/``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from cfrl.errors import ArtifactError, ConfigError
+from cfrl.rl.registry import KINDS, list_versions, policies_root, resolve
+
+
+def _brief(kind: str, name: str, manifest: dict[str, Any]) -> dict[str, Any]:
+    row: dict[str, Any] = {"kind": kind, "version": name, "valid": True,
+                           "created_utc": manifest.get("created_utc")}
+    if kind == "hover":
+        ev = manifest.get("evaluation") or {}
+        eps = ev.get("episodes") or []
+        row.update({"approach": manifest.get("approach"),
+                    "config": (manifest.get("config") or {}).get("name"),
+                    "seed": manifest.get("seed"), "timesteps": manifest.get("timesteps"),
+                    "wall_time_s": manifest.get("wall_time_s"), "converged": ev.get("converged"),
+                    "final_distance_m": [e.get("final_distance_m") for e in eps]})
+    return row
+
+
+def list_policies_job(kind: str | None = None, root: Path | None = None) -> dict[str, Any]:
+    """Every stored version (verified) of ``kind`` or of all kinds; a version that fails
+    its checks is listed with ``valid: false`` and the reason, not hidden."""
+    if kind is not None and kind not in KINDS:
+        raise ConfigError(f"unknown kind {kind!r}; choose one of {', '.join(KINDS)}")
+    rows = []
+    for k in [kind] if kind else list(KINDS):
+        for name in list_versions(k, root):
+            try:
+                v = resolve(k, name, root)
+                rows.append(_brief(k, name, v.manifest))
+            except ArtifactError as exc:
+                rows.append({"kind": k, "version": name, "valid": False, "error": str(exc)})
+    return {"command": "policies list", "root": str(root or policies_root()), "versions": rows}
+
+
+def show_policy_job(version: str, kind: str = "hover", root: Path | None = None) -> dict[str, Any]:
+    """The verified manifest of one version (``vN``, ``latest`` or a folder)."""
+    if kind not in KINDS:
+        raise ConfigError(f"unknown kind {kind!r}; choose one of {', '.join(KINDS)}")
+    v = resolve(kind, version, root)
+    return {"command": "policies show", "kind": kind, "version": v.name, "path": str(v.path),
+            "verified": True, "manifest": v.manifest}
