@@ -46,24 +46,32 @@ def replay(
                                                             "v1, latest, a file); PID flies its defaults."),
     model: str = typer.Option("cf2x", "--model", help="Airframe model: cf2x or a calibrated NAME."),
     out: Path | None = typer.Option(None, "--log", help="Write the simulated flight to this MCAP."),
+    fast: bool = typer.Option(False, "--fast", help="Fly on the numpy path (no CRTP, no real-time "
+                                                     "pacing) instead of through the simulated Crazyflie."),
+    uri: str | None = typer.Option(None, "--uri", help="The simulated Crazyflie to fly "
+                                                        "(default sim://?deck=lighthouse)."),
+    seconds: float | None = typer.Option(None, "--seconds", help="Replay only the first SECONDS s."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly a real flight's setpoints in simulation and show the sim-to-real gap.
 
-    The setpoint stream is flown timed as recorded, with the same firmware controller; the gap
-    is each path's tracking RMSE against the setpoints and the RMS difference of the two paths.
+    The setpoint stream is sent, timed as recorded, to the simulated Crazyflie as cflib
+    Commander position setpoints, with the same firmware controller selected by parameter
+    (--fast: the same controller on the numpy path, no link).  The gap is each path's
+    tracking RMSE against the setpoints and the RMS difference of the two paths.
 
-    Example: cfrl sim replay circle.mcap --model nanobench-cf21 --log circle-sim.mcap
+    Example: cfrl sim replay circle.mcap --log circle-sim.mcap
     """
-    from cfrl.services.realdata import replay_fast
+    from cfrl.services.realdata import replay as run_replay
 
     with _bar(not json_out, "replaying") as progress:
-        s = replay_fast(log, controller, gains, model, out, progress).summary
+        s = run_replay(log, controller, gains, model, out, fast, uri, seconds, progress).summary
     if json_out:
         print_json(s)
         return
-    _gap_tables(f"sim-to-real gap: {escape(log.name)} ({s['controller']}, model {escape(s['model'])})",
-                s["gap"])
+    where = "numpy path" if s["path"] == "fast" else escape(s["uri"])
+    _gap_tables(f"sim-to-real gap: {escape(log.name)} ({s['controller']}, model {escape(s['model'])}, "
+                f"{where})", s["gap"])
     if "out" in s:
         console.print(f"simulated flight: {escape(s['out'])}")
 

@@ -10,7 +10,9 @@ are interpolated linearly, setpoints and motor commands are held (they step).  T
 own estimate is the only position such a folder has, so it stands in for the truth.
 
 Used: ``stateEstimate.x/y/z`` m (required), ``ctrltarget.x/y/z`` m (required) and
-``ctrltarget.yaw`` deg, ``stateEstimate.vx/vy/vz`` m/s (else differentiated),
+``ctrltarget.yaw`` (the yaw *rate* setpoint, deg/s: the firmware logs
+``setpoint.attitudeRate.yaw`` there; the heading at rest is held as the yaw setpoint),
+``stateEstimate.vx/vy/vz`` m/s (else differentiated),
 ``stateEstimate.qx/qy/qz/qw`` or ``stateEstimate.roll/pitch/yaw`` deg (legacy pitch sign),
 ``gyro.x/y/z`` deg/s, ``motor.m1..m4`` PWM, ``pm.vbat`` V.
 """
@@ -25,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from cfrl.errors import LogFileError
-from cfrl.realdata.flight import Attitude, RealFlight, SetpointStream
+from cfrl.realdata.flight import Attitude, RealFlight, SetpointStream, held_heading
 
 FORMAT = "cfclient"
 _STAMP = re.compile(r"^(?P<block>.+)-(?P<stamp>\d{8}T\d{2}-\d{2}-\d{2})$")
@@ -164,10 +166,10 @@ def read_cfclient(path: str | Path) -> RealFlight:
         quat = np.tile([0.0, 0.0, 0.0, 1.0], (len(t), 1))
     quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
     sp_pos = np.stack([raw[f"ctrltarget.{a}"] for a in "xyz"], axis=1)
-    sp_yaw = np.radians(raw.get("ctrltarget.yaw", np.zeros(len(t))))
+    yaw_rate = np.radians(raw.get("ctrltarget.yaw", np.zeros(len(t))))  # attitudeRate.yaw
     motors = np.stack([raw[f"motor.m{i}"] for i in range(1, 5)], axis=1) \
         if all(f"motor.m{i}" in raw for i in range(1, 5)) else None
-    active = np.any(sp_pos != 0.0, axis=1) | (sp_yaw != 0.0)
+    active = np.any(sp_pos != 0.0, axis=1) | (yaw_rate != 0.0)
     if motors is not None:
         active |= np.any(motors > 0.0, axis=1)
     gyro = np.radians(np.stack([raw[f"gyro.{a}"] for a in "xyz"], axis=1)) \
@@ -181,7 +183,8 @@ def read_cfclient(path: str | Path) -> RealFlight:
     return RealFlight(
         name=folder.name if path.is_dir() else path.stem, fmt=FORMAT, source=str(path),
         sha256=digest.hexdigest(), t=t, start_unix=start, truth=est, truth_source="estimate",
-        setpoint=SetpointStream(t=t, pos=sp_pos, yaw=sp_yaw, active=active), estimate=est,
+        setpoint=SetpointStream(t=t, pos=sp_pos, yaw=held_heading(quat, active), active=active,
+                                yaw_rate=yaw_rate), estimate=est,
         gyro=gyro, motors=motors, vbat=raw.get("pm.vbat"), raw=raw,
         metadata={"blocks": sorted(blocks), "start_time_from": start_from},
         onboard_ms=base_ts.copy() if onboard else None)

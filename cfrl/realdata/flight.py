@@ -1,8 +1,8 @@
 """A real flight as numpy arrays in SI units, whatever file it came from.
 
 The parsers (:mod:`cfrl.realdata.nanobench`, :mod:`cfrl.realdata.cfclient`) convert the
-files' degrees, deg/s and setpoint yaw in degrees at the boundary, so everything here is
-metres, m/s, radians, rad/s, volts and seconds.  ``raw`` keeps the firmware's own log
+files' degrees and deg/s at the boundary, so everything here is metres, m/s, radians,
+rad/s, volts and seconds.  ``raw`` keeps the firmware's own log
 variables (``group.var``) in firmware units, for recording them as raw log blocks.
 """
 
@@ -19,23 +19,44 @@ REST_SPEED_M_S = 0.05
 """Below this speed, with the motors off, the drone is taken to rest on the floor (m/s)."""
 
 
+def yaw_of(quat: np.ndarray) -> np.ndarray:
+    """Yaw, rad, of quaternions (…, 4) x, y, z, w (ZYX Euler)."""
+    x, y, z, w = np.moveaxis(np.asarray(quat, dtype=float), -1, 0)
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def held_heading(quat: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """The yaw setpoint (rad) where a file logs none: the heading the drone had at rest
+    before its first setpoint, held while setpoints are active (0 elsewhere).
+
+    The firmware logs only the yaw *rate* setpoint (``ctrltarget.yaw``); a take-off with the
+    high-level commander keeps the current heading, and these flights never turn."""
+    idx = np.flatnonzero(active)
+    k = max(int(idx[0]) - 1, 0) if len(idx) else 0
+    return np.where(active, float(yaw_of(quat[k])), 0.0)
+
+
 @dataclass(frozen=True)
 class SetpointStream:
     """The position setpoints the drone's controller received, sampled with the flight.
 
     ``t`` (T,) s since the flight's first sample; ``pos`` (T, 3) m world frame; ``yaw`` (T,)
-    rad; ``active`` (T,) bool, False where the drone had no setpoint (motors stopped: on the
-    ground before take-off and after landing).  Each sample holds until the next one.
+    rad, the heading to hold; ``active`` (T,) bool, False where the drone had no setpoint
+    (motors stopped: on the ground before take-off and after landing).  Each sample holds
+    until the next one.  ``yaw_rate`` (T,) rad/s is the yaw-rate setpoint where the file has
+    one: the firmware's ``ctrltarget.yaw`` logs ``setpoint.attitudeRate.yaw``, not an angle.
     """
 
     t: np.ndarray
     pos: np.ndarray
     yaw: np.ndarray
     active: np.ndarray
+    yaw_rate: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.t)
-        if self.pos.shape != (n, 3) or self.yaw.shape != (n,) or self.active.shape != (n,):
+        if self.pos.shape != (n, 3) or self.yaw.shape != (n,) or self.active.shape != (n,) \
+                or (self.yaw_rate is not None and self.yaw_rate.shape != (n,)):
             raise LogFileError("setpoint arrays disagree in length")
 
     @property
@@ -49,7 +70,8 @@ class SetpointStream:
     def slice(self, start: int, stop: int) -> SetpointStream:
         """Samples ``start:stop``, times unchanged."""
         return SetpointStream(self.t[start:stop], self.pos[start:stop], self.yaw[start:stop],
-                              self.active[start:stop])
+                              self.active[start:stop],
+                              None if self.yaw_rate is None else self.yaw_rate[start:stop])
 
 
 @dataclass(frozen=True)
@@ -111,8 +133,7 @@ class RealFlight:
 
     def initial_yaw(self) -> float:
         """Yaw at the first sample, rad (from the truth quaternion)."""
-        x, y, z, w = self.truth.quat[0]
-        return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+        return float(yaw_of(self.truth.quat[0]))
 
     def starts_on_ground(self) -> bool:
         """True when the drone was at rest with its motors off before the first setpoint."""

@@ -5,8 +5,11 @@ Vicon timeline at 100 Hz.  Units as found in the files (see the shared README): 
 position m, quaternion x, y, z, w, Euler angles in **radians** (the upstream README says
 degrees; the values are radians), velocity m/s; onboard gyro rad/s, accelerometer g, motor PWM
 counts, ``stateEstimate`` position m, velocity m/s, attitude **degrees** with the firmware's
-legacy pitch sign, setpoint (``ctrltarget``) position m and yaw **degrees**, battery V.
-The degrees and the setpoint yaw become radians here.
+legacy pitch sign, setpoint (``ctrltarget``) position m, battery V.  ``sp_ctrltarget_yaw`` is
+the firmware's ``ctrltarget.yaw``, which logs ``setpoint.attitudeRate.yaw``: a yaw *rate* in
+deg/s (non-zero only during take-off and landing), not the yaw angle the shared README
+suggests; the absolute yaw setpoint is not in the file, so the heading at rest is held
+(:func:`cfrl.realdata.flight.held_heading`).  Degrees become radians here.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import numpy as np
 import yaml
 
 from cfrl.errors import LogFileError
-from cfrl.realdata.flight import Attitude, RealFlight, SetpointStream
+from cfrl.realdata.flight import Attitude, RealFlight, SetpointStream, held_heading
 
 FORMAT = "nanobench"
 
@@ -114,15 +117,16 @@ def read_nanobench(path: str | Path) -> RealFlight:
     truth = Attitude(pos=_stack(col, "px", "py", "pz"), vel=_stack(col, "vx", "vy", "vz"),
                      quat=_unit(_stack(col, "qx", "qy", "qz", "qw")))
     sp_pos = _stack(col, "sp_ctrltarget_x", "sp_ctrltarget_y", "sp_ctrltarget_z")
-    sp_yaw = np.radians(col["sp_ctrltarget_yaw"])
+    yaw_rate = np.radians(col["sp_ctrltarget_yaw"])  # setpoint.attitudeRate.yaw, deg/s
     motors = _stack(col, *(f"motor_motor_m{i}" for i in range(1, 5))) \
         if all(f"motor_motor_m{i}" in col for i in range(1, 5)) else None
     # No setpoint reaches the log while the drone stands idle: the firmware's ctrltarget is all
     # zeros then.  Motors that still turn mean the controller is running on a setpoint.
-    active = np.any(sp_pos != 0.0, axis=1) | (sp_yaw != 0.0)
+    active = np.any(sp_pos != 0.0, axis=1) | (yaw_rate != 0.0)
     if motors is not None:
         active |= np.any(motors > 0.0, axis=1)
-    setpoint = SetpointStream(t=t, pos=sp_pos, yaw=sp_yaw, active=active)
+    setpoint = SetpointStream(t=t, pos=sp_pos, yaw=held_heading(truth.quat, active), active=active,
+                              yaw_rate=yaw_rate)
 
     estimate = None
     est_cols = [f"est_stateEstimate_{a}" for a in ("x", "y", "z", "vx", "vy", "vz")]

@@ -1,5 +1,8 @@
 """Real-flight jobs: ``cfrl logs import``, ``cfrl sim replay``, ``cfrl sim calibrate``.
 
+Replays through the simulated Crazyflie live in :mod:`cfrl.services.realdata_link` (cflib,
+via :mod:`cfrl.flight`); the rest needs no link.
+
 Each function takes paths and names, does its work through :mod:`cfrl.realdata`,
 :mod:`cfrl.sim` and :mod:`cfrl.telemetry`, and returns a :class:`RealDataReport` whose
 ``summary`` is the ``--json`` object.  Inputs may be real-flight files (NanoBench CSV,
@@ -11,6 +14,7 @@ from __future__ import annotations
 import shlex
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -134,21 +138,55 @@ def _model_info(named: NamedModel) -> dict[str, Any]:
             "aero": {"ground_effect": named.aero.ground_effect, "drag": named.aero.drag}}
 
 
-def replay_fast(path: str | Path, controller: str | None = None, gains: str | MellingerGains | None = None,
-                model: str = "cf2x", out: str | Path | None = None,
-                progress: Progress | None = None) -> RealDataReport:
-    """Fly a real flight's setpoints on the fast simulation path (no CRTP) and measure the
-    gap; write the simulated flight as a log to ``out`` when given."""
+def _link_uri(uri: str | None, named: NamedModel) -> str:
+    from cfrl.services.realdata_link import DEFAULT_URI
+
+    base = uri or DEFAULT_URI
+    if named.name == "cf2x":
+        return base
+    from cfrl.firmware.options import SimOptions
+
+    if "model" not in SimOptions.__dataclass_fields__:
+        raise ConfigError(f"the simulated Crazyflie cannot fly model {named.name!r} yet (sim:// has no "
+                          "model option); replay it with --fast")
+    return f"{base}{'&' if '?' in base else '?'}model={named.name}"
+
+
+def replay(path: str | Path, controller: str | None = None, gains: str | MellingerGains | None = None,
+           model: str = "cf2x", out: str | Path | None = None, fast: bool = False,
+           uri: str | None = None, seconds: float | None = None,
+           progress: Progress | None = None) -> RealDataReport:
+    """Fly a real flight's setpoints in simulation and measure the sim-to-real gap.
+
+    By default through the simulated Crazyflie over cflib (real time, as a drone receives
+    them; ``uri`` a ``sim://`` URI); ``fast`` flies them on the numpy path instead (no
+    CRTP, seconds for a whole flight).  ``seconds`` replays only the flight's first seconds.
+    The simulated flight is written as a log to ``out`` when given.
+    """
+    from cfrl.realdata.flight import head
+
     flight = load_real(path)
+    if seconds is not None:
+        flight = head(flight, seconds)
     ctrl = _controller(flight, controller)
     gid, g, gsha = _gains(gains)
     named = load_named(model)
-    trace = replay_flight(flight, [named.model], ctrl, g, named.aero, progress).single()
+    extra: dict[str, Any] = {}
+    if fast:
+        trace = replay_flight(flight, [named.model], ctrl, g, named.aero, progress).single()
+    else:
+        from cfrl.services.realdata_link import replay_via_link
+
+        lr = replay_via_link(flight, ctrl, g, gid, _link_uri(uri, named), progress=progress)
+        trace = lr.trace
+        extra = {"uri": lr.uri, "setpoints_sent": lr.setpoints_sent, "late_max_ms": lr.late_max_ms,
+                 "state_samples": lr.state_samples, "estimate_error_rms_m": lr.estimate_error_rms_m,
+                 "converge_s": lr.converge_s}
     gap = _gap(flight, trace)
-    summary: dict[str, Any] = {"command": "sim replay", "log": str(path), "path": "fast",
+    summary: dict[str, Any] = {"command": "sim replay", "log": str(path), "path": "fast" if fast else "link",
                                "controller": ctrl, "gains": gid if ctrl == "mellinger" else None,
                                "gains_sha256": gsha if ctrl == "mellinger" else None,
-                               **_model_info(named), "gap": gap.to_dict()}
+                               **_model_info(named), "seconds": seconds, **extra, "gap": gap.to_dict()}
     if out is not None:
         summary["out"] = str(write_replay_log(flight, trace, out, summary))
     return RealDataReport(summary=summary, flights=[flight], traces={"sim": trace})
@@ -156,8 +194,9 @@ def replay_fast(path: str | Path, controller: str | None = None, gains: str | Me
 
 def write_replay_log(flight: RealFlight, trace: ReplayTrace, out: str | Path,
                      summary: dict[str, Any]) -> Path:
-    """Record a fast-path replay as a cfrl flight log: the same setpoints and times as the
-    real flight, the simulated state, the simulated motor commands as the ``motor`` block."""
+    """Record a replay as a cfrl flight log: the same setpoints and host times as the real
+    flight, the simulated state (in the real flight's frame) and, from the fast path, the
+    simulated motor commands as the ``motor`` block."""
     from cfrl.realdata.flight import Attitude
     from cfrl.services.realdata_mcap import write_flight_log
 
@@ -165,13 +204,16 @@ def write_replay_log(flight: RealFlight, trace: ReplayTrace, out: str | Path,
                      t=flight.t, start_unix=flight.start_unix,
                      truth=Attitude(trace.pos, trace.vel, trace.quat), truth_source="sim",
                      setpoint=flight.setpoint,
-                     raw={f"motor.m{i + 1}": np.rint(trace.pwm[:, i]) for i in range(4)})
+                     raw={f"motor.m{i + 1}": np.rint(trace.pwm[:, i]) for i in range(4)}
+                     if summary["path"] == "fast" else {})
     meta = {"command": shlex.join(["cfrl", "sim", "replay", str(summary["log"])]),
-            "source": "sim", "uri": "", "trajectory": flight.metadata.get("trajectory_type", ""),
+            "source": "sim", "uri": summary.get("uri", ""),
+            "trajectory": flight.metadata.get("trajectory_type", ""),
             "replay_of": flight.source, "replay_of_sha256": flight.sha256,
             "controller": summary["controller"], "gains_id": summary.get("gains") or "",
             "gains_sha256": summary.get("gains_sha256") or "", "model": summary["model"],
-            "model_sha256": summary["model_sha256"], "replay_path": summary["path"]}
+            "model_sha256": summary["model_sha256"], "replay_path": summary["path"],
+            "replayed_utc": datetime.now(UTC).isoformat()}
     write_flight_log(sim, out, meta)
     return Path(out)
 

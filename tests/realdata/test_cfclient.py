@@ -32,7 +32,7 @@ def folder(tmp_path):
     _write(d / "sp-20260302T03-26-43.csv",
            ["Timestamp", "ctrltarget.x", "ctrltarget.y", "ctrltarget.z", "ctrltarget.yaw",
             "motor.m1", "motor.m2", "motor.m3", "motor.m4"],
-           [(t, 0.3 * o, 0.0, 0.5 * o, 90.0 * o, *([40000 * int(o)] * 4))
+           [(t, 0.3 * o, 0.0, 0.5 * o, 5.0 * o, *([40000 * int(o)] * 4))
             for t, o in zip(ts2, on, strict=True)])
     return d
 
@@ -47,7 +47,9 @@ def test_folder_merges_blocks_on_the_state_clock(folder):
     first, last = f.setpoint.window
     assert f.onboard_ms[first] == 1510 and last == len(f)
     assert set(np.unique(f.setpoint.pos[first:, 0])) == {0.3}
-    assert f.setpoint.yaw[first] == pytest.approx(math.pi / 2)
+    # ctrltarget.yaw is the yaw-rate setpoint; the heading held is the one at rest (90°)
+    assert f.setpoint.yaw_rate[first] == pytest.approx(math.radians(5.0))
+    assert np.allclose(f.setpoint.yaw[first:], math.pi / 2) and np.all(f.setpoint.yaw[:first] == 0.0)
     # degrees in the file, radians inside; the legacy pitch sign turned right-handed
     x, y, z, w = f.truth.quat[0]
     pitch = math.asin(2 * (w * y - z * x))

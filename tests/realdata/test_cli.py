@@ -30,7 +30,7 @@ def test_import_replay_calibrate_then_replay_with_the_model(takeoff_csv, tmp_pat
     assert run(["logs", "check", str(real)]) == 0
     capsys.readouterr()
     sim = tmp_path / "sim.mcap"
-    assert run(["sim", "replay", str(real), "--log", str(sim), "--json"]) == 0
+    assert run(["sim", "replay", str(real), "--fast", "--log", str(sim), "--json"]) == 0
     before = json.loads(capsys.readouterr().out)
     assert before["controller"] == "pid" and before["model"] == "cf2x" and before["out"] == str(sim)
     assert run(["compare-logs", str(real), str(sim)]) == 0
@@ -39,13 +39,13 @@ def test_import_replay_calibrate_then_replay_with_the_model(takeoff_csv, tmp_pat
                 "--rounds", "1", "--points", "4"]) == 0
     assert "3D path RMS difference" in capsys.readouterr().out
     assert (tmp_policies / "models" / "cli-test.json").is_file()
-    assert run(["sim", "replay", str(real), "--model", "cli-test"]) == 0
+    assert run(["sim", "replay", str(real), "--model", "cli-test", "--fast"]) == 0
     assert "path RMS difference" in capsys.readouterr().out
-    assert run(["sim", "replay", str(real), "--model", "cli-test", "--json"]) == 0
+    assert run(["sim", "replay", str(real), "--model", "cli-test", "--fast", "--json"]) == 0
     after = json.loads(capsys.readouterr().out)
     assert after["model"] == "cli-test"
     assert after["gap"]["path_rms_3d_m"] < 0.6 * before["gap"]["path_rms_3d_m"]
-    assert run(["sim", "replay", str(real), "--model", "nope"]) == 2
+    assert run(["sim", "replay", str(real), "--model", "nope", "--fast"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unknown model 'nope'" in err[0]
 

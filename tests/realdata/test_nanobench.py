@@ -35,8 +35,14 @@ def test_shared_flight_parses(name, rows, window_s, kind, request):
 def test_units_are_converted_at_the_boundary(circle):
     f = circle
     a, b = f.setpoint.window
-    # setpoint yaw was degrees in the file (about 0 here); radians inside
-    assert np.max(np.abs(f.setpoint.yaw)) < math.radians(5.0)
+    # sp_ctrltarget_yaw is the firmware's yaw-rate setpoint in deg/s (rad/s inside), non-zero
+    # only while the planner climbs and descends; the heading held is the one at rest
+    assert np.allclose(f.setpoint.yaw_rate, np.radians(f.raw["ctrltarget.yaw"]))
+    moving = np.flatnonzero(f.setpoint.yaw_rate != 0.0)
+    assert f.t[moving].min() < 2.2 and f.t[moving].max() > 23.0
+    assert not np.any(f.setpoint.yaw_rate[(f.t > 6.0) & (f.t < 20.0)])
+    assert np.allclose(f.setpoint.yaw[a:b], f.initial_yaw(), atol=1e-3)
+    assert abs(f.initial_yaw()) < math.radians(2.0)
     # the gyro is kept in rad/s and logged raw in the firmware's deg/s
     assert np.allclose(f.raw["gyro.x"], np.degrees(f.gyro[:, 0]))
     # flying a circle of 1 m radius at 1 m height, in metres

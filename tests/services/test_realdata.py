@@ -8,7 +8,7 @@ import pytest
 from cfrl.errors import ConfigError, LogFileError
 from cfrl.realdata import head, load_flight, shared_flight
 from cfrl.services.logs import compare_logs, log_check, log_export_csv
-from cfrl.services.realdata import calibrate, import_log, load_real, replay_fast
+from cfrl.services.realdata import calibrate, import_log, load_real, replay
 from cfrl.services.realdata_mcap import write_flight_log
 from cfrl.sim.models import load_named
 from cfrl.telemetry.reader import read_flight
@@ -29,7 +29,7 @@ def imported(tmp_path_factory):
 def replayed(imported, tmp_path_factory):
     """Both imported flights replayed on the fast simulation path, with logs."""
     d = tmp_path_factory.mktemp("replayed")
-    return {name: (d / f"{name}-sim.mcap", replay_fast(path, out=d / f"{name}-sim.mcap"))
+    return {name: (d / f"{name}-sim.mcap", replay(path, out=d / f"{name}-sim.mcap", fast=True))
             for name, (path, _) in imported.items()}
 
 
@@ -83,7 +83,9 @@ def test_export_then_cfclient_import_round_trips(imported, tmp_path):
     assert np.allclose(back.truth.pos, real.estimate.pos)
     assert np.array_equal(back.setpoint.active, real.setpoint.active)
     assert np.allclose(back.setpoint.pos, real.setpoint.pos)
-    assert np.allclose(back.setpoint.yaw, real.setpoint.yaw)
+    assert np.allclose(back.setpoint.yaw_rate, real.setpoint.yaw_rate)
+    # the heading held comes from the estimate here, from the Vicon there: within a degree
+    assert np.max(np.abs(back.setpoint.yaw - real.setpoint.yaw)) < np.radians(1.0)
 
 
 def test_calibrate_writes_a_model_that_replay_uses(tmp_path, tmp_policies):
@@ -100,7 +102,7 @@ def test_calibrate_writes_a_model_that_replay_uses(tmp_path, tmp_policies):
     assert held["after"]["path_rms_3d_m"] < held["before"]["path_rms_3d_m"]
     named = load_named("cf21-takeoff")
     assert named.info["fitted"] == s["values"] and named.path == tmp_policies / "models" / "cf21-takeoff.json"
-    again = replay_fast(logs["circle"], model="cf21-takeoff").summary
+    again = replay(logs["circle"], model="cf21-takeoff", fast=True).summary
     assert again["model"] == "cf21-takeoff"
     assert again["gap"]["path_rms_3d_m"] == pytest.approx(fitted["after"]["path_rms_3d_m"], rel=1e-9)
 
@@ -110,8 +112,55 @@ def test_bad_inputs(imported, tmp_path):
     with pytest.raises(ConfigError, match="state must be"):
         import_log(shared_flight("circle"), state="vicon")
     with pytest.raises(ConfigError, match="controller"):
-        replay_fast(path, controller="indi")
+        replay(path, controller="indi", fast=True)
     with pytest.raises(ConfigError, match="unknown model"):
-        replay_fast(path, model="nope")
+        replay(path, model="nope", fast=True)
     with pytest.raises(LogFileError):
         load_real(tmp_path / "nothing.csv")
+
+
+@pytest.fixture
+def sim_eeprom(tmp_path, monkeypatch):
+    """Each simulated Crazyflie keeps its persistent parameters in the test's folder."""
+    monkeypatch.setenv("CFRL_SIM_EEPROM", str(tmp_path / "eeprom.json"))
+
+
+def _link_matches_fast(path, seconds, out):
+    link = replay(path, out=out, seconds=seconds)
+    fast = replay(path, seconds=seconds, fast=True)
+    s = link.summary
+    assert s["path"] == "link" and s["uri"].startswith("sim://") and s["controller"] == "pid"
+    flight = link.flights[0]
+    first, last = flight.setpoint.window
+    assert s["setpoints_sent"] == min(last + 1, len(flight.t)) - first
+    # paced by the wall clock on a shared machine: a setpoint may go out a little late
+    assert s["late_max_ms"] < 100.0, s["late_max_ms"]
+    assert s["estimate_error_rms_m"] < 0.02, s["estimate_error_rms_m"]
+    # the simulated Crazyflie behind cflib flies what the fast path flies (measured: about
+    # 1 cm RMS over the take-off, the lift-off instant being the most sensitive part)
+    m = flight.setpoint.active
+    d = link.traces["sim"].pos[m] - fast.traces["sim"].pos[m]
+    rms = float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
+    assert rms < 0.03, rms
+    return link, fast
+
+
+def test_replay_through_the_simulated_crazyflie(imported, tmp_path, sim_eeprom):
+    path, _ = imported["circle"]
+    out = tmp_path / "link.mcap"
+    link, fast = _link_matches_fast(path, 4.5, out)
+    gaps = [r.summary["gap"]["path_rms_3d_m"] for r in (link, fast)]
+    assert gaps[0] == pytest.approx(gaps[1], abs=0.02)
+    log, real = read_flight(out), read_flight(path)
+    n = len(log.setpoints)
+    assert n > 200 and [(r.t, r.data) for r in log.setpoints] == [(r.t, r.data) for r in real.setpoints[:n]]
+    assert log.info["replay_path"] == "link" and log.info["uri"] == link.summary["uri"]
+    with pytest.raises(ConfigError, match="sim://"):
+        replay(path, seconds=3.0, uri="radio://0/80/2M/E7E7E7E7E7")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["circle", "helix"])
+def test_full_replay_through_the_simulated_crazyflie(imported, tmp_path, sim_eeprom, name):
+    path, _ = imported[name]
+    _link_matches_fast(path, None, tmp_path / f"{name}-link.mcap")
