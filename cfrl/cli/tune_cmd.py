@@ -22,7 +22,7 @@ def _num(v: Any, scale: float = 1.0, digits: int = 3) -> str:
 
 
 def _result_tables(s: dict[str, Any]) -> list[Table]:
-    helix = Table(title=f"helix tracking RMSE [mm] ({s['version']})")
+    helix = Table(title=f"helix tracking RMSE (mm) ({s['version']})")
     helix.add_column("set")
     for a in "xyz":
         helix.add_column(a, justify="right")
@@ -34,9 +34,9 @@ def _result_tables(s: dict[str, Any]) -> list[Table]:
     step.add_column("metric")
     for _, label in _SETS:
         step.add_column(label, justify="right")
-    for key, name, scale in (("rise_time_s", "rise time [s]", 1.0),
-                             ("settling_time_s", "settling time [s]", 1.0),
-                             ("overshoot", "overshoot [%]", 100.0), ("peak", "peak", 1.0)):
+    for key, name, scale in (("rise_time_s", "rise time (s)", 1.0),
+                             ("settling_time_s", "settling time (s)", 1.0),
+                             ("overshoot", "overshoot (%)", 100.0), ("peak", "peak", 1.0)):
         step.add_row(name, *(_num(s["step"][k][key], scale) for k, _ in _SETS))
     return [helix, step]
 

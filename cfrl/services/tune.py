@@ -8,7 +8,8 @@ writes the next ``policies/gains/vN`` through the registry (atomically, every fi
 * ``cfclient.yaml`` — the same as a cfclient persistent-parameter file,
 * ``report.json`` / ``report.md`` — helix RMSE per axis and the step-response table for the
   three sets, the gains, the learning curve, the pass/fail of "tuned no worse than default",
-* ``helix.png`` / ``step.png`` — X/Y/Z against time for the three sets,
+* ``helix.png`` / ``step.png`` — X/Y/Z against time for the three sets, and
+  ``helix_error.png`` — the helix's X/Y/Z error against time (where millimetres show),
 * ``actor.safetensors`` — the trained actor's weights (plain tensors), to reproduce the set,
 * ``manifest.json`` — config, seed, timesteps, wall time, cfrl version, the defaults the set
   is relative to, and (added by the registry) the sha256 of every file.
@@ -132,7 +133,7 @@ def _report_md(rep: dict[str, Any]) -> str:
         lines.append(f"| {LABELS[s]} | " + " | ".join(_fmt(1000 * r[a], 2) for a in "xyz")
                      + f" | {_fmt(1000 * rep['helix_rmse_3d_m'][s], 2)} |")
     e = rep["eval"]
-    lines += ["", "![helix](helix.png)", "",
+    lines += ["", "![helix](helix.png)", "", "![helix error](helix_error.png)", "",
               f"## Step response ({e['step_size']:+g} m along {e['step_axis']}, python-control)", "",
               "| | " + " | ".join(LABELS[s] for s in SETS)
               + " | paper: random | paper: tuned | paper: default |",
@@ -174,12 +175,14 @@ def tune_sim(
     root: Path | None = None,
 ) -> TuneOutcome:
     """Train, evaluate and write the next gains version; see the module docstring."""
-    from cfrl.analysis.plots import plot_tracking
-    from cfrl.rl.tune import train
-
     if seed < 0:
         raise ConfigError("seed must be >= 0")
     cfg = (get_config(config) if isinstance(config, str) else config).with_timesteps(timesteps)
+    # Heavy imports (torch, SB3, matplotlib) only once the inputs are known to be good.
+    from cfrl.analysis.error_plots import plot_tracking_error
+    from cfrl.analysis.plots import plot_tracking
+    from cfrl.rl.tune import train
+
     t0 = time.perf_counter()
     res = train(cfg, seed=seed,
                 progress=None if progress is None else (lambda d, n: progress("train", d, n)))
@@ -196,6 +199,9 @@ def tune_sim(
     with tempfile.TemporaryDirectory(prefix="cfrl-tune-") as tmp:
         helix_png = plot_tracking({LABELS[k]: e.helix for k, e in ev.items()}, Path(tmp) / "helix.png",
                                   title=f"helix, {cfg.eval.backend}: tuned vs default vs random-initial")
+        error_png = plot_tracking_error({LABELS[k]: e.helix for k, e in ev.items()},
+                                        Path(tmp) / "helix_error.png",
+                                        title="helix tracking error (position − reference)")
         step_png = plot_tracking({LABELS[k]: e.step for k, e in ev.items()}, Path(tmp) / "step.png",
                                  title=f"step {cfg.eval.step_size:+g} m along {cfg.eval.step_axis}")
         wall_s = time.perf_counter() - t0
@@ -218,6 +224,7 @@ def tune_sim(
             "report.json": (json.dumps(rep_json, indent=2) + "\n").encode(),
             "report.md": _report_md(rep).encode(),
             "helix.png": helix_png,
+            "helix_error.png": error_png,
             "step.png": step_png,
             "actor.safetensors": res.actor_safetensors(),
         }
