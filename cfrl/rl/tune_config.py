@@ -8,8 +8,9 @@ Two named configs:
 * ``fast`` (the default) — the same learner, env and 1000 flights, but relative to the
   firmware defaults (the set a Crazyflie flies out of the box, so the tuned set is an
   improvement over what a user's drone has) and 100 flights per batched env step instead of
-  50: half the env steps, so about half the wall time, with tuned sets as good (measured over
-  seeds 0–2: helix RMSE within 0.1 mm per axis of the report config's, 0 % step overshoot).
+  50: half the env steps, so about half the wall time, with tuned sets about as good
+  (measured, seeds 0–2, numpy physics: helix RMSE y 2.3–2.8 mm, z 4.9–5.8 mm against the
+  report config's 2.3–2.6 and 4.8–5.1 mm; 0 % step overshoot in all six runs).
 
 Units: m, s, rad, unless a name says otherwise.
 """
@@ -36,8 +37,8 @@ class TuneEnvConfig:
     """Damping ratios never below and integral gains never above the defaults' (see
     :class:`~cfrl.rl.tune_env.GainMap`)."""
     damping_range: float = 2.0
-    """With ``conservative``, a derivative gain's own action may raise its loop's damping ratio
-    up to this factor over the default's (1 pins the damping ratio)."""
+    """With ``conservative``, the own action of kd_xy, kw_xy and kw_z may raise their loop's
+    damping ratio up to this factor over the default's (1 pins it; kd_z is always pinned)."""
     zero_default_span: float = 500.0
     """Without ``conservative``, a gain whose default is 0 (ki_m_xy) is max(a, 0) · span."""
     radius: float = 0.3

@@ -22,7 +22,8 @@ tick (or per segment) with gains changed mid-flight?
   the state, as the report describes.  The tuned set is the actor's action at the nominal
   start (on the circle, level).
 * One flight takes ``flight_s`` of simulated time (2500 ticks); :class:`GainTuneVecEnv` flies
-  ``n`` of them in one numpy batch, so the 1000 flights of the report config take ~30 s.
+  ``n`` of them in one numpy batch, so the 1000 flights of the report config take 26–28 s of
+  training on an idle 2-core machine (measured; 40–50 s with the machine shared).
 
 Action: ``Box(-1, 1, (12,))``, one entry per gain of ``REPORT_GAIN_NAMES`` (the report's table
 order), see :class:`GainMap`.  Observation: ``Box((6,))`` = x, y, z (m), roll, pitch, yaw (rad).
