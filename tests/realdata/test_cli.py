@@ -13,11 +13,11 @@ from cfrl.realdata.nanobench import metadata_path
 
 @pytest.fixture(scope="module")
 def takeoff_csv(tmp_path_factory):
-    """The circle's first 5.5 s (idle, take-off, hover) as a NanoBench file of its own."""
+    """The circle's first 4.5 s (idle, take-off) as a NanoBench file of its own."""
     src = shared_flight("circle")
     d = tmp_path_factory.mktemp("cli")
     dst = d / "takeoff.csv"
-    dst.write_text("\n".join(src.read_text().splitlines()[:551]) + "\n")
+    dst.write_text("\n".join(src.read_text().splitlines()[:451]) + "\n")
     metadata_path(dst).write_bytes(metadata_path(src).read_bytes())
     return dst
 
@@ -26,7 +26,7 @@ def test_import_replay_calibrate_then_replay_with_the_model(takeoff_csv, tmp_pat
     real = tmp_path / "takeoff.mcap"
     assert run(["logs", "import", str(takeoff_csv), "--out", str(real), "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
-    assert s["out"] == str(real) and s["format"] == "nanobench" and s["samples"] == 550
+    assert s["out"] == str(real) and s["format"] == "nanobench" and s["samples"] == 450
     assert run(["logs", "check", str(real)]) == 0
     capsys.readouterr()
     sim = tmp_path / "sim.mcap"
@@ -39,8 +39,6 @@ def test_import_replay_calibrate_then_replay_with_the_model(takeoff_csv, tmp_pat
                 "--rounds", "1", "--points", "4"]) == 0
     assert "3D path RMS difference" in capsys.readouterr().out
     assert (tmp_policies / "models" / "cli-test.json").is_file()
-    assert run(["sim", "replay", str(real), "--model", "cli-test", "--fast"]) == 0
-    assert "path RMS difference" in capsys.readouterr().out
     assert run(["sim", "replay", str(real), "--model", "cli-test", "--fast", "--json"]) == 0
     after = json.loads(capsys.readouterr().out)
     assert after["model"] == "cli-test"

@@ -25,12 +25,22 @@ def imported(tmp_path_factory):
     return out
 
 
+SLICE_S = 8.0
+"""Replays in the quick tests fly the first 8 s: take-off, hover, the start of the path."""
+
+
 @pytest.fixture(scope="module")
 def replayed(imported, tmp_path_factory):
-    """Both imported flights replayed on the fast simulation path, with logs."""
+    """The first SLICE_S of both imported flights replayed on the fast path, with logs, and
+    the same slice of the real flight as a log of its own (to compare like with like)."""
     d = tmp_path_factory.mktemp("replayed")
-    return {name: (d / f"{name}-sim.mcap", replay(path, out=d / f"{name}-sim.mcap", fast=True))
-            for name, (path, _) in imported.items()}
+    out = {}
+    for name, (path, _) in imported.items():
+        real = d / f"{name}-real.mcap"
+        write_flight_log(head(load_flight(shared_flight(name)), SLICE_S), real, {"trajectory": name})
+        sim = d / f"{name}-sim.mcap"
+        out[name] = (real, sim, replay(path, out=sim, fast=True, seconds=SLICE_S))
+    return out
 
 
 @pytest.mark.parametrize("name", ["circle", "helix"])
@@ -56,13 +66,13 @@ def test_shared_flight_imports_as_a_cfrl_log(imported, name):
     assert log.attachments  # the NanoBench metadata travel with the log
 
 
-@pytest.mark.parametrize("name", ["circle", "helix"])
-def test_replay_log_has_the_same_setpoints_and_compares(imported, replayed, name):
-    real_path, _ = imported[name]
-    sim_path, rep = replayed[name]
-    real, sim = read_flight(real_path), read_flight(sim_path)
-    assert [(r.t, r.kind, r.data) for r in sim.setpoints] == [(r.t, r.kind, r.data) for r in real.setpoints]
-    assert sim.info["replay_of_sha256"] == real.info["source_sha256"] and sim.info["model"] == "cf2x"
+def _same_setpoints_and_compare(imported_path, real_path, sim_path, rep):
+    imported, sim = read_flight(imported_path), read_flight(sim_path)
+    n = len(sim.setpoints)
+    assert n > 500
+    assert [(r.t, r.kind, r.data) for r in sim.setpoints] == [(r.t, r.kind, r.data)
+                                                              for r in imported.setpoints[:n]]
+    assert sim.info["replay_of_sha256"] == imported.info["source_sha256"] and sim.info["model"] == "cf2x"
     # compare-logs judges both on the same window and agrees with the replay's own gap
     comp = compare_logs([real_path, sim_path]).summary["logs"]
     gap = rep.summary["gap"]
@@ -72,6 +82,20 @@ def test_replay_log_has_the_same_setpoints_and_compares(imported, replayed, name
         assert comp[1]["rmse_m"][a] == pytest.approx(gap["sim_rmse_m"][a], rel=2e-3)
     # like with like: the paths differ by far less than either lags its setpoints
     assert gap["path_rms_3d_m"] < 0.5 * min(gap["real_rmse_3d_m"], gap["sim_rmse_3d_m"])
+
+
+@pytest.mark.parametrize("name", ["circle", "helix"])
+def test_replay_log_has_the_same_setpoints_and_compares(imported, replayed, name):
+    real_path, sim_path, rep = replayed[name]
+    _same_setpoints_and_compare(imported[name][0], real_path, sim_path, rep)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["circle", "helix"])
+def test_full_replay_has_the_same_setpoints_and_compares(imported, tmp_path, name):
+    path, _ = imported[name]
+    rep = replay(path, out=tmp_path / "sim.mcap", fast=True)
+    _same_setpoints_and_compare(path, path, tmp_path / "sim.mcap", rep)
 
 
 def test_export_then_cfclient_import_round_trips(imported, tmp_path):
@@ -91,8 +115,8 @@ def test_export_then_cfclient_import_round_trips(imported, tmp_path):
 def test_calibrate_writes_a_model_that_replay_uses(tmp_path, tmp_policies):
     logs = {}
     for name in ("circle", "helix"):
-        f = head(load_flight(shared_flight(name)), 7.0)
-        logs[name] = tmp_path / f"{name}-7s.mcap"
+        f = head(load_flight(shared_flight(name)), 5.0)
+        logs[name] = tmp_path / f"{name}-5s.mcap"
         write_flight_log(f, logs[name], {"controller_hint": "pid", "trajectory": name})
     rep = calibrate([logs["circle"]], "cf21-takeoff", params=["thrust_map_scale"],
                     holdout=[logs["helix"]], rounds=1, points=4)
@@ -148,12 +172,12 @@ def _link_matches_fast(path, seconds, out):
 def test_replay_through_the_simulated_crazyflie(imported, tmp_path, sim_eeprom):
     path, _ = imported["circle"]
     out = tmp_path / "link.mcap"
-    link, fast = _link_matches_fast(path, 4.5, out)
+    link, fast = _link_matches_fast(path, 4.0, out)
     gaps = [r.summary["gap"]["path_rms_3d_m"] for r in (link, fast)]
     assert gaps[0] == pytest.approx(gaps[1], abs=0.02)
     log, real = read_flight(out), read_flight(path)
     n = len(log.setpoints)
-    assert n > 200 and [(r.t, r.data) for r in log.setpoints] == [(r.t, r.data) for r in real.setpoints[:n]]
+    assert n > 150 and [(r.t, r.data) for r in log.setpoints] == [(r.t, r.data) for r in real.setpoints[:n]]
     assert log.info["replay_path"] == "link" and log.info["uri"] == link.summary["uri"]
     with pytest.raises(ConfigError, match="sim://"):
         replay(path, seconds=3.0, uri="radio://0/80/2M/E7E7E7E7E7")

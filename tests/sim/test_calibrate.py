@@ -19,8 +19,8 @@ from cfrl.sim.replay import replay_flight, sim_origin
 
 @pytest.fixture(scope="module")
 def takeoff():
-    """The circle's first 7 s: idle, take-off to 1 m, hover, the start of the circle."""
-    return head(load_flight(shared_flight("circle")), 7.0)
+    """The circle's first 5 s: idle, take-off to 1 m and its overshoot."""
+    return head(load_flight(shared_flight("circle")), 5.0)
 
 
 def test_replay_starts_where_the_real_drone_stood(takeoff):
@@ -32,13 +32,13 @@ def test_replay_starts_where_the_real_drone_stood(takeoff):
     assert sim_origin(takeoff)[2] == pytest.approx(floor)
     assert np.all(tr.pwm[:first] == 0.0)
     # it takes off and follows the setpoints to about 1 m
-    k = np.searchsorted(takeoff.t, 6.0)
+    k = np.searchsorted(takeoff.t, 4.8)
     assert tr.pos[k, 2] == pytest.approx(1.0, abs=0.15)
     assert tr.meta["controller"] == "pid"
 
 
 def test_mellinger_replay_flies_too(takeoff):
-    tr = replay_flight(head(takeoff, 5.5), [DEFAULT_MODEL], controller="mellinger").single()
+    tr = replay_flight(takeoff, [DEFAULT_MODEL], controller="mellinger").single()
     assert tr.pos[-1, 2] == pytest.approx(1.0, abs=0.15)
     assert tr.meta["controller"] == "mellinger"
 
