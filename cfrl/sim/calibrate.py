@@ -46,7 +46,9 @@ class Param:
 
 
 def _thrust_map(m: CF2X, base: CF2X, s: float) -> CF2X:
-    return m.replace(pwm2rpm_scale=base.pwm2rpm_scale * s, pwm2rpm_const=base.pwm2rpm_const * s)
+    # full PWM now turns the rotors s times as fast: the thrust-to-weight ratio goes with s²
+    return m.replace(pwm2rpm_scale=base.pwm2rpm_scale * s, pwm2rpm_const=base.pwm2rpm_const * s,
+                     thrust2weight=base.thrust2weight * s * s)
 
 
 def _drag(m: CF2X, base: CF2X, k: float) -> CF2X:

@@ -75,6 +75,10 @@ def test_parameters_set_the_model():
     assert m.pwm2rpm_scale == pytest.approx(0.75 * DEFAULT_MODEL.pwm2rpm_scale)
     assert m.pwm2rpm_const == pytest.approx(0.75 * DEFAULT_MODEL.pwm2rpm_const)
     assert m.drag_xy == pytest.approx(0.5 * DEFAULT_MODEL.drag_xy) and m.motor_tau == 0.03
+    # the thrust-to-weight ratio follows the map: full PWM gives the model's maximum rotor speed
+    full = 4 * m.kf * (m.pwm2rpm_scale * 65535 + m.pwm2rpm_const) ** 2 / (m.mass * 9.81)
+    assert m.thrust2weight == pytest.approx(full, rel=0.01)
+    assert m.max_rpm == pytest.approx(m.pwm2rpm_scale * 65535 + m.pwm2rpm_const, rel=0.01)
     assert set(PARAMS) == {"thrust_map_scale", "drag_scale", "motor_tau"}
 
 
