@@ -35,8 +35,9 @@ def _gap_tables(title: str, g: dict) -> None:
     console.print(xyz_table(title, [("real RMSE vs setpoints", g["real_rmse_m"]),
                                     ("sim RMSE vs setpoints", g["sim_rmse_m"]),
                                     ("path RMS difference", g["path_rms_m"])]))
-    console.print(kv_table("3D [m]", {"real RMSE": g["real_rmse_3d_m"], "sim RMSE": g["sim_rmse_3d_m"],
-                                      "path RMS difference": g["path_rms_3d_m"]}))
+    console.print(kv_table(escape("3D [m]"), {
+        "real RMSE": g["real_rmse_3d_m"], "sim RMSE": g["sim_rmse_3d_m"],
+        "path RMS difference": g["path_rms_3d_m"]}))
 
 
 def replay(
@@ -108,7 +109,7 @@ def calibrate(
     console.print(kv_table(f"model {escape(name)} ({s['evaluations']} candidates, {s['controller']})",
                            {**{escape(k): v for k, v in s["values"].items()},
                             "written": escape(s["model_path"])}))
-    t = Table(title="3D path RMS difference sim vs real [m]")
+    t = Table(title=escape("3D path RMS difference sim vs real [m]"))
     for col in ("flight", "role", "before", "after"):
         t.add_column(col, justify="left" if col in ("flight", "role") else "right")
     for role, rows in (("fitted", s["fitted"]), ("held out", s["held_out"])):
