@@ -8,9 +8,11 @@ Two named configs:
 * ``fast`` (the default) — the same learner, env and 1000 flights, but relative to the
   firmware defaults (the set a Crazyflie flies out of the box, so the tuned set is an
   improvement over what a user's drone has) and 100 flights per batched env step instead of
-  50: half the env steps, so about half the wall time, with tuned sets about as good
-  (measured, seeds 0–2, numpy physics: helix RMSE y 2.3–2.8 mm, z 4.9–5.8 mm against the
-  report config's 2.3–2.6 and 4.8–5.1 mm; 0 % step overshoot in all six runs).
+  50: half the env steps, so less Python overhead per flight (training measured 13–16 s
+  against 26–28 s at load average ~3 on 2 cores, but 50 s against 56 s at load 5–7, when
+  the CPU, not the overhead, is the limit), with tuned sets about as good (seeds 0–2, numpy
+  physics: helix RMSE y 2.3–2.8 mm, z 4.9–5.8 mm against the report config's 2.3–2.6 and
+  4.8–5.1 mm; 0 % step overshoot in all six runs).
 
 Units: m, s, rad, unless a name says otherwise.
 """
@@ -165,7 +167,7 @@ FAST = TuneConfig(
     td3=TD3Config(timesteps=1000, learning_rate=1e-3, actor_arch=(50, 50), critic_arch=(50, 50),
                   n_envs=100),
     why="Relative to the firmware defaults (the set a Crazyflie flies out of the box), and 100 "
-    "flights per batched env step instead of 50: about half the wall time, tuned sets as good.",
+    "flights per batched env step instead of 50: half the env steps, less overhead per flight.",
 )
 
 CONFIGS: dict[str, TuneConfig] = {"report": REPORT, "fast": FAST}

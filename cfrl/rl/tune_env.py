@@ -23,7 +23,7 @@ tick (or per segment) with gains changed mid-flight?
   start (on the circle, level).
 * One flight takes ``flight_s`` of simulated time (2500 ticks); :class:`GainTuneVecEnv` flies
   ``n`` of them in one numpy batch, so the 1000 flights of the report config take 26–28 s of
-  training on an idle 2-core machine (measured; 40–50 s with the machine shared).
+  training on 2 cores at load average ~3 (measured; 56 s at load 4–5).
 
 Action: ``Box(-1, 1, (12,))``, one entry per gain of ``REPORT_GAIN_NAMES`` (the report's table
 order), see :class:`GainMap`.  Observation: ``Box((6,))`` = x, y, z (m), roll, pitch, yaw (rad).
