@@ -24,8 +24,8 @@ from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
 from cfrl.control.stabilizer import CONTROLLERS
 from cfrl.errors import ConfigError
 from cfrl.realdata import FORMATS, RealFlight, load_flight
-from cfrl.realdata.gap import Gap, sim_to_real_gap
 from cfrl.realdata.nanobench import metadata_path
+from cfrl.services.realdata_gap import Gap, sim_to_real_gap
 from cfrl.sim.models import NamedModel, load_named, model_sha256, save_model
 from cfrl.sim.replay import ReplayTrace, replay_flight
 

@@ -1,5 +1,9 @@
 """The sim-to-real gap: how far a simulated flight of a real flight's setpoints is from it.
 
+(It lives with the services because it builds on :mod:`cfrl.analysis.metrics`, which the
+simulation below must not import; the calibration's objective, the 3D path difference alone,
+is computed in :mod:`cfrl.sim.calibrate`.)
+
 Both flights are judged over the real flight's active window (from its first setpoint to its
 last) on the same samples: each one's tracking error against the setpoints, per axis, and
 the RMS difference between the two paths, per axis and in 3D.  Like is compared with like
@@ -59,15 +63,3 @@ def sim_to_real_gap(t: np.ndarray, real_pos: np.ndarray, sim_pos: np.ndarray, re
                path_rms_m={a: float(v) for a, v in zip(AXES, per_axis, strict=True)},
                path_rms_3d_m=float(np.sqrt(np.mean(np.sum(d**2, axis=1)))),
                window_s=(float(t[mask][0]), float(t[mask][-1])), samples=int(mask.sum()))
-
-
-def path_rms_3d(real_pos: np.ndarray, sim_pos: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """3D path RMS difference (m) of each of N simulated paths ``sim_pos`` (T, N, 3) from
-    ``real_pos`` (T, 3), over ``mask`` (T,): the calibration's objective, shape (N,)."""
-    real_pos = np.asarray(real_pos, dtype=float)
-    sim_pos = np.asarray(sim_pos, dtype=float)
-    mask = np.asarray(mask, dtype=bool)
-    if sim_pos.ndim != 3 or sim_pos.shape[0] != len(real_pos) or mask.sum() < 2:
-        raise ConfigError("path_rms_3d needs (T, N, 3) paths and at least two judged samples")
-    d = sim_pos[mask] - real_pos[mask][:, None, :]
-    return np.sqrt(np.mean(np.sum(d**2, axis=2), axis=0))

@@ -27,7 +27,6 @@ from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
 from cfrl.errors import ConfigError
 from cfrl.model import CF2X, DEFAULT_MODEL
 from cfrl.realdata.flight import RealFlight
-from cfrl.realdata.gap import path_rms_3d
 from cfrl.sim.aero import AeroOptions
 from cfrl.sim.replay import ReplayTrace, replay_setpoints, sim_origin
 
@@ -43,6 +42,18 @@ class Param:
     doc: str
     apply: Callable[[CF2X, CF2X, float], CF2X]
     """(model, base model, value) -> model with the value set."""
+
+
+def path_rms_3d(real_pos: np.ndarray, sim_pos: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """3D path RMS difference (m) of each of N simulated paths ``sim_pos`` (T, N, 3) from
+    ``real_pos`` (T, 3), over ``mask`` (T,): the objective, shape (N,)."""
+    real_pos = np.asarray(real_pos, dtype=float)
+    sim_pos = np.asarray(sim_pos, dtype=float)
+    mask = np.asarray(mask, dtype=bool)
+    if sim_pos.ndim != 3 or sim_pos.shape[0] != len(real_pos) or mask.sum() < 2:
+        raise ConfigError("path_rms_3d needs (T, N, 3) paths and at least two judged samples")
+    d = sim_pos[mask] - real_pos[mask][:, None, :]
+    return np.sqrt(np.mean(np.sum(d**2, axis=2), axis=0))
 
 
 def _thrust_map(m: CF2X, base: CF2X, s: float) -> CF2X:

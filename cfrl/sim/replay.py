@@ -17,7 +17,7 @@ and the controllers depend on position errors only.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -96,7 +96,7 @@ def replay_setpoints(
     controller: str = "pid",
     gains: MellingerGains = FIRMWARE_DEFAULTS,
     aero: AeroOptions | None = None,
-    progress: Any = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> ReplayTrace:
     """Fly ``stream`` from rest on the floor with each of ``models``; sample at its times.
 
@@ -159,7 +159,7 @@ def replay_setpoints(
 
 def replay_flight(flight: RealFlight, models: Sequence[CF2X] = (DEFAULT_MODEL,), controller: str = "pid",
                   gains: MellingerGains = FIRMWARE_DEFAULTS, aero: AeroOptions | None = None,
-                  progress: Any = None) -> ReplayTrace:
+                  progress: Callable[[int, int], None] | None = None) -> ReplayTrace:
     """:func:`replay_setpoints` of a real flight's setpoints from where it stood."""
     org = sim_origin(flight, models[0] if models else DEFAULT_MODEL)
     return replay_setpoints(flight.setpoint, models, org, flight.initial_yaw(), controller, gains,

@@ -10,9 +10,9 @@ import pytest
 from cfrl.errors import ArtifactError, ConfigError
 from cfrl.model import DEFAULT_MODEL
 from cfrl.realdata import head, load_flight, shared_flight
-from cfrl.realdata.gap import sim_to_real_gap
+from cfrl.services.realdata_gap import sim_to_real_gap
 from cfrl.sim.aero import AeroOptions
-from cfrl.sim.calibrate import PARAMS, fit, model_for
+from cfrl.sim.calibrate import PARAMS, fit, model_for, path_rms_3d
 from cfrl.sim.models import list_models, load_model, load_named, save_model
 from cfrl.sim.replay import replay_flight, sim_origin
 
@@ -102,3 +102,15 @@ def test_named_models_round_trip(tmp_policies):
         save_model("cf2x", m, AeroOptions(), {})
     with pytest.raises(ConfigError, match="model name"):
         save_model("Bad Name", m, AeroOptions(), {})
+
+
+def test_objective_is_the_3d_path_rms_of_each_candidate():
+    real = np.zeros((4, 3))
+    sims = np.zeros((4, 2, 3))
+    sims[:, 0, 0] = 0.3  # 0.3 m off in x throughout
+    sims[:, 1, 2] = [0.0, 0.4, 0.0, 0.4]  # 0.4 m off in z half the time
+    mask = np.array([True, True, True, True])
+    assert np.allclose(path_rms_3d(real, sims, mask), [0.3, 0.4 / np.sqrt(2)])
+    assert np.allclose(path_rms_3d(real, sims, np.array([True, False, True, False])), [0.3, 0.0])
+    with pytest.raises(ConfigError):
+        path_rms_3d(real, sims[:, 0], mask)
