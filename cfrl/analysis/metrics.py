@@ -63,7 +63,14 @@ def step_response(t: np.ndarray, y: np.ndarray, y0: float, y1: float) -> StepMet
     if y1 == y0:
         raise ValueError("a step needs y1 != y0")
     yn = (y - y0) / (y1 - y0)
-    info = control.step_info(yn, T=t - t[0], yfinal=1.0)
+    try:
+        info = control.step_info(yn, T=t - t[0], yfinal=1.0)
+    except (IndexError, ValueError):
+        # python-control cannot index a response that never reaches 90 % of the step: it has
+        # no rise or settling time, but its peak and overshoot are still defined
+        peak = float(np.max(np.abs(yn)))
+        return StepMetrics(rise_time_s=float("nan"), settling_time_s=float("nan"),
+                           overshoot=max(0.0, peak - 1.0), peak=peak)
     return StepMetrics(
         rise_time_s=float(info["RiseTime"]),
         settling_time_s=float(info["SettlingTime"]),
