@@ -180,6 +180,7 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
         lr = replay_via_link(flight, ctrl, g, gid, _link_uri(uri, named), progress=progress)
         trace = lr.trace
         extra = {"uri": lr.uri, "setpoints_sent": lr.setpoints_sent, "late_max_ms": lr.late_max_ms,
+                 "late_median_ms": lr.late_median_ms, "sent_span_s": lr.sent_span_s,
                  "state_samples": lr.state_samples, "estimate_error_rms_m": lr.estimate_error_rms_m,
                  "converge_s": lr.converge_s}
     gap = _gap(flight, trace)

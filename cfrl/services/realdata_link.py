@@ -53,6 +53,10 @@ class LinkReplay:
     setpoints_sent: int
     late_max_ms: float
     """Largest delay of a setpoint behind its recorded time, ms (pacing by the wall clock)."""
+    late_median_ms: float
+    """Median delay of the setpoints behind their recorded times, ms."""
+    sent_span_s: float
+    """Host time from the first setpoint sent to the last (the recorded span, when on time)."""
     state_samples: int
     estimate_error_rms_m: float
     """RMS distance of the drone's own estimate from its ground truth, m."""
@@ -105,7 +109,7 @@ def replay_via_link(flight: RealFlight, controller: str, gains: MellingerGains, 
         _select(drone, controller, gains, gains_id)
         preflight.reset_and_converge(drone, streams, limits, report)
         session = FlightSession(drone, streams, limits)
-        late = 0.0
+        late: list[float] = []
         start = time.monotonic()
         host0 = time.time()
         for n, i in enumerate(rows):
@@ -113,7 +117,7 @@ def replay_via_link(flight: RealFlight, controller: str, gains: MellingerGains, 
             delay = target - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            late = max(late, time.monotonic() - target)
+            late.append(time.monotonic() - target)
             drone.check_link()
             if i < last:
                 sent[i] = session.send(np.array(rel[i]), yaw=yaw[i])
@@ -149,5 +153,7 @@ def replay_via_link(flight: RealFlight, controller: str, gains: MellingerGains, 
                         ref=sp.pos.copy(), active=sp.active.copy(),
                         meta={"controller": controller, "path": "link", "uri": uri})
     return LinkReplay(trace=trace, uri=uri, connect_s=drone.connect_s, converge_s=report.converge_s,
-                      setpoints_sent=int(np.isfinite(sent).sum()), late_max_ms=1000.0 * late,
+                      setpoints_sent=int(np.isfinite(sent).sum()), late_max_ms=1000.0 * max(late),
+                      late_median_ms=1000.0 * float(np.median(late)),
+                      sent_span_s=float(np.nanmax(sent) - np.nanmin(sent)),
                       state_samples=len(t_state), estimate_error_rms_m=err)

@@ -157,8 +157,11 @@ def _link_matches_fast(path, seconds, out):
     flight = link.flights[0]
     first, last = flight.setpoint.window
     assert s["setpoints_sent"] == min(last + 1, len(flight.t)) - first
-    # paced by the wall clock on a shared machine: a setpoint may go out a little late
-    assert s["late_max_ms"] < 100.0, s["late_max_ms"]
+    # timed as recorded: paced by the wall clock (on a busy machine one setpoint may go out
+    # late, the stream as a whole keeps its times)
+    sent = min(last + 1, len(flight.t)) - 1
+    assert s["sent_span_s"] == pytest.approx(flight.t[sent] - flight.t[first], abs=0.05)
+    assert s["late_median_ms"] < 10.0, s["late_median_ms"]
     assert s["estimate_error_rms_m"] < 0.02, s["estimate_error_rms_m"]
     # the simulated Crazyflie behind cflib flies what the fast path flies (measured: about
     # 1 cm RMS over the take-off, the lift-off instant being the most sensitive part)
