@@ -33,10 +33,11 @@ def import_log(
     if json_out:
         print_json(s)
         return
+    # kv_table escapes its keys and values; titles are markup
     console.print(kv_table(f"imported {escape(s['name'])}", {
-        "format": s["format"], "written": escape(s["out"]), "samples": s["samples"],
-        escape("duration [s]"): s["duration_s"],
-        escape("flight window [s]"): f"{s['flight_window_s'][0]:.2f} – {s['flight_window_s'][1]:.2f}",
+        "format": s["format"], "written": s["out"], "samples": s["samples"],
+        "duration [s]": s["duration_s"],
+        "flight window [s]": f"{s['flight_window_s'][0]:.2f} – {s['flight_window_s'][1]:.2f}",
         "/cf/state from": s["state_source"], "controller (hint)": s["controller_hint"] or "unknown",
         "messages": s["messages"]}))
     t = s["real_tracking"]

@@ -107,8 +107,7 @@ def calibrate(
         print_json(s)
         return
     console.print(kv_table(f"model {escape(name)} ({s['evaluations']} candidates, {s['controller']})",
-                           {**{escape(k): v for k, v in s["values"].items()},
-                            "written": escape(s["model_path"])}))
+                           {**s["values"], "written": s["model_path"]}))
     t = Table(title=escape("3D path RMS difference sim vs real [m]"))
     for col in ("flight", "role", "before", "after"):
         t.add_column(col, justify="left" if col in ("flight", "role") else "right")
