@@ -50,7 +50,7 @@ class FlightLimits:
     max_tilt_deg: float = 35.0
     geofence_min: tuple[float, float, float] = (-1.5, -1.5, -0.2)
     geofence_max: tuple[float, float, float] = (1.5, 1.5, 2.0)
-    link_timeout_s: float = 0.5
+    link_timeout_s: float = 1.0
     converge_timeout_s: float = 5.0
     connect_timeout_s: float = 20.0
 

@@ -71,7 +71,7 @@ def run_policy(session: FlightSession, policy, target: np.ndarray, duration_s: f
             time.sleep(delay)
         elif delay < -period:
             late += 1
-        session._check(True)
+        session.check(True)
         s = session.streams.latest()
         if s is None:
             raise FlightError("no state from the drone for the policy")
@@ -84,13 +84,13 @@ def run_policy(session: FlightSession, policy, target: np.ndarray, duration_s: f
             step_started = tt
             actions += 1
         sent = session.send(sp)
-        session._rec("reference", tt, target, np.zeros(3), host_t=sent)
+        session.record("reference", tt, target, np.zeros(3), host_t=sent)
         ts.append(sent)
         states.append(x)
         sps.append(sp.copy())
         if i % 10 == 0:
             d = float(np.linalg.norm(x[:3] - target))
-            session._say(f"policy {policy.name}: {d:.3f} m from the target", tt / duration_s)
+            session.say(f"policy {policy.name}: {d:.3f} m from the target", tt / duration_s)
     session.event("trajectory_end", f"{actions} actions")
     return PolicyFlight(t0_host=t0_host, t=np.asarray(ts), states=np.asarray(states),
                         setpoints=np.asarray(sps), actions=actions, ticks=n, late_ticks=late)

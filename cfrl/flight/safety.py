@@ -84,21 +84,33 @@ class SafetyMonitor:
                             f"(limit {self.limits.link_timeout_s:g} s); the drone's setpoint "
                             "watchdog will level it out and stop the motors")
 
-    def check(self, airborne: bool = True) -> None:
-        """All rules; raise the first that is broken."""
-        if self.interrupt is not None and self.interrupt.requested.is_set():
-            raise OperatorInterrupt(f"interrupted by the operator ({self.interrupt.signal_name or 'SIGINT'})")
-        self.check_link()
+    def check_tilt(self) -> None:
+        """Raise :class:`TiltAbort` when roll or pitch is beyond the limit."""
         s = self.streams.latest()
-        if s is None or not airborne:
+        if s is None:
             return
         tilt = float(np.max(np.abs(s.rpy[:2])))
         if tilt > self.limits.max_tilt_rad:
             raise TiltAbort(f"tilt {np.degrees(tilt):.0f}° exceeds the {self.limits.max_tilt_deg:g}° "
                             "limit")
+
+    def check_geofence(self) -> None:
+        """Raise :class:`GeofenceAbort` when the position estimate is outside the box."""
+        s = self.streams.latest()
+        if s is None:
+            return
         lo, hi = np.asarray(self.limits.geofence_min), np.asarray(self.limits.geofence_max)
         out = (s.pos < lo) | (s.pos > hi)
         if np.any(out):
             axes = ", ".join(f"{'xyz'[i]} = {s.pos[i]:+.2f} m" for i in np.flatnonzero(out))
             box = " .. ".join("(" + ", ".join(f"{v:g}" for v in c) + ")" for c in (lo, hi))
             raise GeofenceAbort(f"left the geofence ({axes}; box {box} m)")
+
+    def check(self, airborne: bool = True) -> None:
+        """All rules (tilt and geofence only while airborne); raise the first that is broken."""
+        if self.interrupt is not None and self.interrupt.requested.is_set():
+            raise OperatorInterrupt(f"interrupted by the operator ({self.interrupt.signal_name or 'SIGINT'})")
+        self.check_link()
+        if airborne:
+            self.check_tilt()
+            self.check_geofence()

@@ -82,9 +82,9 @@ class FlightSession:
         """A flight-phase event, kept and recorded."""
         t = time.time()
         self.events.append((t, phase, detail))
-        self._rec("event", phase, detail, host_t=t)
+        self.record("event", phase, detail, host_t=t)
 
-    def _rec(self, method: str, *args, **kw) -> None:
+    def record(self, method: str, *args, **kw) -> None:
         if self.recorder is None:
             return
         try:
@@ -93,7 +93,7 @@ class FlightSession:
             # A recording failure must never stop a landing.
             self.streams.record_errors += 1
 
-    def _say(self, text: str, fraction: float | None = None) -> None:
+    def say(self, text: str, fraction: float | None = None) -> None:
         if self.progress is not None:
             self.progress(text, fraction)
 
@@ -106,22 +106,21 @@ class FlightSession:
         ``full_checks`` False (while landing) watches only the link and the tilt."""
         deadline = time.monotonic() + timeout_s
         while True:
-            self._check(full_checks)
+            self.check(full_checks)
             if cond():
                 return
             if time.monotonic() > deadline:
                 raise FlightError(f"timed out after {timeout_s:g} s waiting for {what}")
             time.sleep(0.01)
 
-    def _check(self, full: bool) -> None:
+    def check(self, full: bool = True) -> None:
+        """The safety rules now: all of them, or (``full`` False, while landing) only the link
+        and the tilt."""
         if full:
             self.monitor.check(self.airborne)
             return
         self.monitor.check_link()
-        s = self.streams.latest()
-        if s is not None and float(np.max(np.abs(s.rpy[:2]))) > self.limits.max_tilt_rad:
-            raise TiltAbort(f"tilt {math.degrees(float(np.max(np.abs(s.rpy[:2])))):.0f}° exceeds the "
-                            f"{self.limits.max_tilt_deg:g}° limit")
+        self.monitor.check_tilt()
 
     def sleep(self, seconds: float) -> None:
         """Wait ``seconds`` under the safety monitor."""
@@ -147,8 +146,8 @@ class FlightSession:
     def takeoff(self, height: float, duration_s: float) -> None:
         """High-level takeoff to ``height`` m over ``duration_s``; waits until there."""
         self.event("takeoff", f"to {height:.2f} m in {duration_s:.1f} s")
-        self._say(f"taking off to {height:.2f} m")
-        self._rec("hl_command", "takeoff", {"height": height, "duration": duration_s, "yaw": 0.0})
+        self.say(f"taking off to {height:.2f} m")
+        self.record("hl_command", "takeoff", {"height": height, "duration": duration_s, "yaw": 0.0})
         self.cf.high_level_commander.takeoff(height, duration_s, yaw=0.0)
         self.airborne = True
         t0 = time.monotonic()
@@ -161,7 +160,7 @@ class FlightSession:
         pos = np.asarray(pos, dtype=float)
         if self.streaming:
             self.handover()
-        self._rec("hl_command", "go_to", {"x": pos[0], "y": pos[1], "z": pos[2], "yaw": yaw,
+        self.record("hl_command", "go_to", {"x": pos[0], "y": pos[1], "z": pos[2], "yaw": yaw,
                                           "duration": duration_s})
         self.cf.high_level_commander.go_to(float(pos[0]), float(pos[1]), float(pos[2]), yaw,
                                            duration_s)
@@ -178,13 +177,13 @@ class FlightSession:
         if self.setpoints == "full_state":
             q = (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
             self.cf.commander.send_full_state_setpoint(list(pos), list(vel), list(acc), q, 0.0, 0.0, 0.0)
-            self._rec("setpoint", "full_state", {
+            self.record("setpoint", "full_state", {
                 "x": pos[0], "y": pos[1], "z": pos[2], "vx": vel[0], "vy": vel[1], "vz": vel[2],
                 "ax": acc[0], "ay": acc[1], "az": acc[2], "yaw": yaw}, host_t=t)
         else:
             self.cf.commander.send_position_setpoint(float(pos[0]), float(pos[1]), float(pos[2]),
                                                      units.yaw_to_firmware(yaw))
-            self._rec("setpoint", "position", {"x": pos[0], "y": pos[1], "z": pos[2], "yaw": yaw},
+            self.record("setpoint", "position", {"x": pos[0], "y": pos[1], "z": pos[2], "yaw": yaw},
                       host_t=t)
         self.streaming = True
         return t
@@ -205,14 +204,14 @@ class FlightSession:
             delay = target - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            self._check(True)
+            self.check(True)
             tt = i * period
             pos, vel, acc = sample(tt)
             sent = self.send(pos, vel, acc)
             if record_reference:
-                self._rec("reference", tt, pos, vel, host_t=sent)
+                self.record("reference", tt, pos, vel, host_t=sent)
             if tt - last_say >= 0.25:
-                self._say(f"{label} {tt:4.1f}/{duration_s:g} s", tt / duration_s if duration_s else 1.0)
+                self.say(f"{label} {tt:4.1f}/{duration_s:g} s", tt / duration_s if duration_s else 1.0)
                 last_say = tt
         return t_host0
 
@@ -224,12 +223,12 @@ class FlightSession:
     def land(self) -> None:
         """Land with the high-level commander, wait until down, then stop the motors."""
         self.event("landing")
-        self._say("landing")
+        self.say("landing")
         if self.streaming:
             self.handover()
         z = self._z()
         duration = max(1.0, (z if math.isfinite(z) else 1.0) / LAND_SPEED_M_S)
-        self._rec("hl_command", "land", {"height": 0.0, "duration": duration, "yaw": 0.0})
+        self.record("hl_command", "land", {"height": 0.0, "duration": duration, "yaw": 0.0})
         self.cf.high_level_commander.land(0.0, duration, yaw=0.0)
 
         def down() -> bool:
@@ -251,7 +250,7 @@ class FlightSession:
     def _motors_off(self) -> None:
         self.cf.high_level_commander.stop()
         self.cf.commander.send_stop_setpoint()
-        self._rec("hl_command", "stop", {})
+        self.record("hl_command", "stop", {})
         self.streaming = False
 
     def stop_motors(self, reason: str) -> None:

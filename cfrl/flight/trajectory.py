@@ -87,7 +87,7 @@ def fly(session: FlightSession, traj: Helix | Step, duration_s: float, label: st
     _climb(session, start)
     if session.recorder is not None:
         path = np.asarray(traj.sample(np.linspace(0.0, duration_s, 200))[0])
-        session._rec("reference_path", path)
+        session.record("reference_path", path)
     session.event("trajectory_start", label)
     t0 = session.stream(traj.sample, duration_s, label)
     session.event("trajectory_end", label)
