@@ -9,10 +9,10 @@ How an action is executed (``HoverEnvConfig.approach``):
 
 - ``closed-loop``: Δ = action_scale · a (m).  The Mellinger flies to the position setpoint
   pos + Δ at 500 Hz; every control period (50 Hz) the step checks whether the drone is within
-  ``reach_tol_m`` of it and ends there, or after ``step_timeout_s`` (a setpoint below the
-  floor is raised to it, since it could never be reached).  A drone of the batch that
-  has arrived is frozen (physics and controller state restored) while the others finish, so a
-  batched step is exactly N independent steps.
+  ``reach_tol_m`` of it and ends there, or after ``step_timeout_s`` (a setpoint lower than
+  ``min_setpoint_z_m`` is raised to it: a drone resting on the floor cannot reach one there).
+  A drone of the batch that has arrived is frozen (physics and controller state restored)
+  while the others finish, so a batched step is exactly N independent steps.
 - ``discrete``: the same, with Δ one of the motion primitives (stay, ±x, ±y, ±z) times the scale.
 - ``open-loop``: the same setpoint, but the controller runs for exactly one control period and
   nobody checks where the drone got to (with ``open_loop_zoh`` its motor commands are computed
@@ -250,9 +250,9 @@ class HoverBatch:
                 self._fly_period(aim, zoh=cfg.open_loop_zoh)
                 self.time_s += cfg.period_s
             else:
-                # a setpoint below the floor can never be reached: fly to the floor instead
+                # a setpoint on (or below) the floor can never be reached: lift it
                 goal = aim.copy()
-                np.maximum(goal[:, 2], self.model.collision_half_height, out=goal[:, 2])
+                np.maximum(goal[:, 2], cfg.min_setpoint_z_m, out=goal[:, 2])
                 arrived, _ = self._fly_until_reached(goal)
         reward = -np.sum((aim - self.target) ** 2, axis=1)
         s = self.phys.state()

@@ -76,10 +76,16 @@ class HoverEnvConfig:
     """Rate at which the policy acts (and at which a closed-loop step checks arrival), Hz."""
     action_scale: float = 0.05
     """Δ = action_scale · action, m per axis (the report's 0.05)."""
-    reach_tol_m: float = 0.01
-    """closed-loop / discrete: the step ends when the drone is this close to pos + Δ, m."""
+    reach_tol_m: float = 0.02
+    """closed-loop / discrete: the step ends when the drone is this close to pos + Δ, m.  Not
+    tighter: after a move the Mellinger's slow integrators leave it ~7 mm off a setpoint for
+    seconds (measured), so with 1 cm many steps would only end at the timeout."""
     step_timeout_s: float = 1.0
     """closed-loop / discrete: ... or when this much time has passed, s."""
+    min_setpoint_z_m: float = 0.05
+    """closed-loop / discrete: setpoints are raised to at least this height, m.  A drone
+    resting on the floor cannot slide to a setpoint on it (every such step would end at the
+    timeout); from the floor any move first lifts it off."""
     open_loop_zoh: bool = False
     """open-loop: compute the motor commands once per control period and hold them (a
     zero-order hold) instead of running the controller at 500 Hz through the period."""
@@ -162,6 +168,7 @@ def validate(cfg: HoverEnvConfig) -> HoverEnvConfig:
         ("action_scale", cfg.action_scale, 0.0, 1.0),
         ("reach_tol_m", cfg.reach_tol_m, 0.0, 1.0),
         ("step_timeout_s", cfg.step_timeout_s, 0.0, 10.0),
+        ("min_setpoint_z_m", cfg.min_setpoint_z_m, 0.0, 1.0),
         ("pwm_span", cfg.pwm_span, 0.0, 1.0),
         ("bound_m", cfg.bound_m, 0.0, 100.0),
         ("max_tilt_rad", cfg.max_tilt_rad, 0.0, math.pi),

@@ -184,8 +184,12 @@ class HoverPolicy:
         return np.asarray(a, dtype=float) * self.action_scale
 
     def setpoint(self, state12: np.ndarray, target: np.ndarray | None = None) -> np.ndarray:
-        """Position setpoint pos + Δ (3,), m, world frame."""
-        return np.asarray(state12[:3], dtype=float) + self.delta(state12, target)
+        """Position setpoint pos + Δ (3,), m, world frame; for closed-loop and discrete raised
+        to at least ``min_setpoint_z_m``, exactly as in training."""
+        sp = np.asarray(state12[:3], dtype=float) + self.delta(state12, target)
+        if self.approach in ("closed-loop", "discrete"):
+            sp[2] = max(sp[2], self.env.min_setpoint_z_m)
+        return sp
 
     def motor_pwm(self, state12: np.ndarray, target: np.ndarray | None = None) -> np.ndarray:
         """pure-rl: motor commands m1..m4, PWM counts."""

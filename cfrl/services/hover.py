@@ -75,11 +75,19 @@ def final_evaluation(outcome: TrainOutcome) -> tuple[dict[str, Any], list[Episod
 
 def train_hover_job(approach: str = "closed-loop", config: str = "fast", timesteps: int | None = None,
                     seed: int = 0, root: Path | None = None, progress: Progress | None = None,
-                    keep_zip: bool = False) -> dict[str, Any]:
-    """Train, evaluate and write the next hover version; return the ``--json`` summary."""
+                    keep_zip: bool = False, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Train, evaluate and write the next hover version; return the ``--json`` summary.
+
+    ``overrides`` changes fields of the preset's learner config, and of its env config under
+    the key ``env`` (benchmarks and tests use it; the manifest records the result).
+    """
     if seed < 0:
         raise ConfigError("--seed must be >= 0")
     env, cfg = preset(config, approach, timesteps)
+    if overrides:
+        changes = dict(overrides)
+        env = env.replace(**changes.pop("env", {}))
+        cfg = cfg.replace(**changes)
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     outcome = train(env, cfg, seed=seed, progress=progress)
     evaluation, res = final_evaluation(outcome)
