@@ -40,7 +40,7 @@ def hover(
         return
     console.print(kv_table(f"hover {s['policy']} ({s['approach']}) to {tuple(s['target'])}", {
         "final distance [m]": s["final_distance_m"],
-        "time to within 10 cm [s]": s["time_to_reach_s"] if s["time_to_reach_s"] is not None else "never",
+        "time to within 5 cm [s]": s["time_to_reach_s"] if s["time_to_reach_s"] is not None else "never",
         "actions": s["actions"],
         **({"true final distance [m]": s["truth_final_distance_m"]} if "truth_final_distance_m" in s else {}),
     }))

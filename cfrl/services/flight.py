@@ -39,6 +39,8 @@ from cfrl.flight.streams import DroneStreams
 from cfrl.flight.trajectory import TrajectoryFlight, fly, helix_metrics, step_metrics
 
 FLIGHT_LOG_DIR = Path("flight_logs")
+ARRIVE_M = 0.05
+"""A hover counts as arrived within this distance of the target, m (as ``cfrl eval hover``)."""
 FLIGHT_DECKS = ("flow", "lighthouse")
 
 LogSpec = bool | str | Path | None
@@ -491,7 +493,7 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
     drone is, toward ``target`` (default: the policy's own), then land.
 
     The Mellinger runs the gain set the policy was trained with unless ``gains`` says
-    otherwise.  Reports the final distance, the time to come within 10 cm, and the per-axis
+    otherwise.  Reports the final distance, the time to come within 5 cm, and the per-axis
     RMSE and max error against the target over the last ``hold_s`` seconds."""
     from cfrl.rl.policy import load_policy
 
@@ -532,7 +534,7 @@ def _hover_summary(ctx: FlightContext, pf: PolicyFlight, goal: np.ndarray, durat
     pos = pf.states[:, :3]
     t = pf.t - pf.t0_host
     dist = np.linalg.norm(pos - goal, axis=1)
-    reach = np.flatnonzero(dist < 0.10)
+    reach = np.flatnonzero(dist <= ARRIVE_M)
     k = t >= duration - hold_s
     m = tracking(pos[k], np.asarray(ref.sample(t[k])[0]))
     last = t >= duration - 0.5
