@@ -128,6 +128,8 @@ class Firmware:
         self.rx_count = self.tx_count = 0
         self.rx_rate = self.tx_rate = 0
         self.console_lines: list[str] = []
+        self.errors: list[str] = []
+        """The last unexpected errors met while handling packets or ticking (for diagnosis)."""
         self._reset_pending = False
         self._acc_peak = 1.0
         self.controller_value = 0
@@ -257,8 +259,13 @@ class Firmware:
             self.last_rx_ms = self.now_ms
             try:
                 replies = self._dispatch(pk, client)
-            except (struct.error, ValueError, IndexError):
-                replies = []  # a malformed packet the handlers did not anticipate: ignored
+            except Exception as exc:
+                # a packet no handler anticipated: ignored, as the firmware would not crash on
+                # it either; kept for diagnosis
+                self.errors.append(f"{pk.port}:{pk.channel} {pk.data.hex()}: "
+                                   f"{type(exc).__name__}: {exc}")
+                del self.errors[:-20]
+                replies = []
             for r in replies:
                 self._send(r, client)
 
@@ -458,7 +465,15 @@ class Firmware:
             csp = for_pid(sp, self._yaw_deg())
         else:
             csp = for_mellinger(sp)
-        pwm = self.stabilizer.tick(csp, est.pos, est.vel, est.quat, est_mod.sens.gyro)
+        try:
+            pwm = self.stabilizer.tick(csp, est.pos, est.vel, est.quat, est_mod.sens.gyro)
+        except (ValueError, OverflowError) as exc:
+            # a non-finite setpoint or gain: the STM32 converts NaN to 0 where Python raises,
+            # so the motors get 0 and the controller restarts clean
+            self.errors.append(f"controller: {type(exc).__name__}: {exc}")
+            del self.errors[:-20]
+            self.stabilizer.reset()
+            pwm = (0.0, 0.0, 0.0, 0.0)
         self.control = self.stabilizer.last
         if not sup.motors_allowed or self.battery.state == STATE_SHUTDOWN or csp is STOP:
             self.pwm = [0, 0, 0, 0]

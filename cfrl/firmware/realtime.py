@@ -48,7 +48,14 @@ class RealtimeLoop(threading.Thread):
             self.late_ms_max = max(self.late_ms_max, behind)
             while behind > 0 and not self._stop_event.is_set():
                 n = min(behind, CHUNK_TICKS)
-                fw.advance(n)
+                try:
+                    fw.advance(n)
+                except Exception as exc:
+                    # a bug must not freeze the drone silently: record it, skip the tick
+                    fw.errors.append(f"tick {fw.now_ms}: {type(exc).__name__}: {exc}")
+                    del fw.errors[:-20]
+                    fw.now_ms += 1
+                    break  # the clock is read again before any further tick
                 behind -= n
             next_tick = t0 + (fw.now_ms + self.wake_s * 1000.0) / 1000.0
             delay = next_tick - time.monotonic()

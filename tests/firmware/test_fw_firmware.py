@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import random
 import struct
 from pathlib import Path
@@ -132,14 +133,29 @@ def test_a_hard_impact_is_a_crash_that_cuts_the_motors(tmp_path: Path) -> None:
 
 
 @pytest.mark.timeout(60)
-def test_garbage_never_crashes_and_the_firmware_keeps_answering(tmp_path: Path) -> None:
+@pytest.mark.parametrize("controller", [2] + ([1] if PID_AVAILABLE else []))
+def test_garbage_never_crashes_and_the_firmware_keeps_answering(tmp_path: Path,
+                                                                controller: int) -> None:
     r = Rig(tmp_path)
-    rng = random.Random(1234)
-    for _ in range(20000):
-        raw = bytes(rng.randrange(256) for _ in range(rng.randrange(0, 34)))
+    r.param("stabilizer.controller", "<B", controller)
+    r.run(300)
+    r.send(8, 0, takeoff(0.5, 1.0))  # the garbage meets a flying drone
+    r.run(1200)
+    rng = random.Random(1234 + controller)
+    specials = [math.nan, math.inf, -math.inf, 1e30, -1e30, 0.0, 2.0]
+    for i in range(4000):
+        if i % 2:  # anything at all
+            raw = bytes(rng.randrange(256) for _ in range(rng.randrange(0, 34)))
+        else:  # a plausible header and command with absurd floats
+            port = rng.choice([2, 3, 5, 6, 7, 8, 9, 13, 15])
+            floats = b"".join(struct.pack("<f", rng.choice(specials)) for _ in range(7))
+            raw = bytes(((port << 4) | rng.randrange(4), rng.randrange(16))) + floats
+            raw = raw[: rng.randrange(1, 32)]
         r.fw.receive(raw, "fuzz")
-        if rng.random() < 0.05:
-            r.fw.tick()
+        r.fw.tick()
+    # every packet was handled or ignored on purpose; a NaN that reached the controller gave
+    # zero motors (as the STM32's float-to-int conversion does) instead of an exception
+    assert [e for e in r.fw.errors if not e.startswith("controller:")] == []
     assert r.send(0xF, 0, b"ping") == [b"\xf0ping"]
     (info,) = r.send(5, 0, b"\x03")
     assert info[1] == 3

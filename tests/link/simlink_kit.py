@@ -20,11 +20,33 @@ STATE_VARS = ("stateEstimate.x", "stateEstimate.y", "stateEstimate.z", "motor.m1
               "motor.m3", "motor.m4")
 
 
-def connect(uri: str, cache: Path | None = None) -> tuple[SyncCrazyflie, float]:
-    """An open ``SyncCrazyflie`` and the seconds ``open_link`` took."""
+def connect(uri: str, cache: Path | None = None,
+            timeout: float = 30.0) -> tuple[SyncCrazyflie, float]:
+    """An open ``SyncCrazyflie`` and the seconds ``open_link`` took.
+
+    ``open_link`` has no timeout of its own; a connection that does not come up within
+    ``timeout`` s fails the test with cflib's connection state instead of hanging it.
+    """
     scf = SyncCrazyflie(uri, cf=Crazyflie(rw_cache=str(cache) if cache else None))
+    done = threading.Event()
+    errors: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            scf.open_link()
+        except Exception as exc:  # re-raised in the test's thread
+            errors.append(exc)
+        finally:
+            done.set()
+
     t0 = time.monotonic()
-    scf.open_link()
+    threading.Thread(target=run, name="test-open-link", daemon=True).start()
+    if not done.wait(timeout):
+        scf.cf.close_link()
+        raise AssertionError(f"open_link({uri}) did not return in {timeout:g} s "
+                             f"(cflib state {scf.cf.state})")
+    if errors:
+        raise errors[0]
     return scf, time.monotonic() - t0
 
 
@@ -162,6 +184,8 @@ def check_takeoff_and_land(scf: SyncCrazyflie) -> None:
     log = LogStream(cf)
     log.wait_for(lambda d: True, timeout=5.0)
     wait_can_fly(cf)
+    # a drone that saw streamed setpoints (cflib's close_link sends one) keeps their priority
+    cf.commander.send_notify_setpoint_stop()
     start = log.now_ms
     cf.high_level_commander.takeoff(0.5, 2.0)
     # within 3 s of onboard time the estimate is in the band and stays there
@@ -169,8 +193,9 @@ def check_takeoff_and_land(scf: SyncCrazyflie) -> None:
     at3 = log.between(start + 2800, start + 3500)
     assert at3 and all(abs(d["stateEstimate.z"] - 0.5) <= 0.05 for _, d in at3)
     assert not motors_off(at3[-1][1])
-    mid = [d["stateEstimate.z"] for _, d in log.between(start + 500, start + 1500)]
-    assert 0.02 < min(mid) < max(mid) < 0.48  # a smooth rise, not a jump
+    # a smooth 2 s rise, not a jump: half height is passed well after the command
+    half = next(ts for ts, d in log.between(start, start + 3500) if d["stateEstimate.z"] > 0.25)
+    assert 600 <= half - start <= 2000
     landing = log.now_ms
     cf.high_level_commander.land(0.0, 2.0)
     down = log.wait_for(lambda d: d["stateEstimate.z"] < 0.05, timeout=15.0, after_ms=landing)
@@ -224,6 +249,7 @@ def check_emergency_stop(scf: SyncCrazyflie, raw_localization: bool = False) -> 
     log = LogStream(cf)
     log.wait_for(lambda d: True, timeout=5.0)
     wait_can_fly(cf)
+    cf.commander.send_notify_setpoint_stop()
     cf.high_level_commander.takeoff(0.4, 1.0)
     log.wait_ms(1500, timeout=10.0)
     assert not motors_off(log.samples[-1][1])

@@ -1,0 +1,70 @@
+"""``cfrl sim serve``: a simulated Crazyflie for any cflib program at ``udp://HOST:PORT``."""
+
+from __future__ import annotations
+
+import signal
+import threading
+from pathlib import Path
+
+import typer
+
+from cfrl.cli.render import console, print_json
+from cfrl.errors import ConfigError
+
+
+def _wind(text: str) -> tuple[float, float, float]:
+    try:
+        parts = tuple(float(p) for p in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--wind {text!r}: give fx,fy,fz in newtons") from None
+    if len(parts) != 3:
+        raise ConfigError(f"--wind {text!r}: give fx,fy,fz in newtons")
+    return parts  # type: ignore[return-value]
+
+
+def serve(
+    host: str = typer.Option("127.0.0.1", "--host", help="Address to bind."),
+    port: int = typer.Option(19850, "--port", help="UDP port (cflib scans 19850-19859)."),
+    deck: str = typer.Option("flow", "--deck", help="Positioning deck: flow, lighthouse or none."),
+    loss: float = typer.Option(0.0, "--loss", help="Fraction of streamed packets lost each way."),
+    latency_ms: float = typer.Option(0.0, "--latency-ms", help="One-way delay added, ms."),
+    drop_after_s: float | None = typer.Option(None, "--drop-after-s",
+                                              help="Each client's link goes silent after this, s."),
+    vbat: float = typer.Option(4.1, "--vbat", help="Initial battery voltage, V."),
+    seed: int = typer.Option(0, "--seed", help="Seed of every noise source."),
+    backend: str = typer.Option("numpy", "--backend", help="Physics: numpy or pybullet."),
+    eeprom: Path | None = typer.Option(None, "--eeprom",
+                                       help="Persistent-parameter file (default "
+                                            "$CFRL_SIM_EEPROM or .cfrl/sim_eeprom.json)."),
+    wind: str = typer.Option("0,0,0", "--wind", help="Constant world-frame force fx,fy,fz, N."),
+    duration: float | None = typer.Option(None, "--duration",
+                                          help="Stop after this many seconds (default: Ctrl-C)."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object when stopped."),
+) -> None:
+    """Serve one simulated Crazyflie over UDP until Ctrl-C (it stays powered across client
+    connections); any cflib program reaches it at udp://HOST:PORT.
+
+    Example: cfrl sim serve --deck lighthouse   then   CFLIB_URI=udp://127.0.0.1:19850 python basicparam.py
+    """
+    from cfrl.firmware.options import SimOptions
+    from cfrl.link.udp_server import serve as run_server
+
+    options = SimOptions(deck=deck, loss=loss, latency_ms=latency_ms, drop_after_s=drop_after_s,
+                         vbat=vbat, seed=seed, backend=backend, eeprom=eeprom,
+                         wind=_wind(wind)).validated()
+    stop = threading.Event()
+    # a terminated server stops cleanly, as on Ctrl-C
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+
+    def ready(server: object) -> None:
+        if not json_out:
+            console.print(f"serving a simulated Crazyflie ({deck} deck) at "
+                          f"[bold]{server.uri}[/] - Ctrl-C to stop", highlight=False)  # type: ignore[attr-defined]
+
+    summary = run_server(options, host=host, port=port, duration_s=duration, stop=stop,
+                         on_ready=ready)
+    if json_out:
+        print_json(summary)
+    else:
+        console.print(f"stopped after {summary['served_s']:.1f} s "
+                      f"({summary['datagrams_in']} datagrams in, {summary['datagrams_out']} out)")

@@ -1,0 +1,212 @@
+"""``cfrl sim serve``: one simulated Crazyflie on a UDP port for any cflib program.
+
+cflib's stock UDP driver (cflib ≥ 0.1.32) sends one CRTP packet per datagram (header byte,
+up to 30 data bytes, no checksum, no handshake) from a fresh socket per connection.  The
+server answers each datagram to its sender; log data goes to the client that started the
+block, console text to the latest client.  The drone stays powered across connections (its
+state, flight and supervisor included) until the server stops or a client power-cycles it
+with cflib's ``PowerSwitch`` (``stm_power_cycle`` / ``reboot_to_fw``); the scan probe (one
+0xFF byte) is answered, so ``cflib.crtp.scan_interfaces()`` lists the server.
+
+Replies are paced: cflib's socket keeps the default receive buffer (about 256 small
+datagrams), so when many datagrams queue up for one client they leave ``PACE_S`` apart; each
+client has its own queue, served in turn, so one client's backlog never delays another's.
+Faults (:mod:`cfrl.link.faults`) apply per client address, the drop clock starting at its
+first datagram.  Garbage datagrams are ignored or answered as the firmware would; they never
+stop the server.
+"""
+
+from __future__ import annotations
+
+import collections
+import socket
+import threading
+import time
+from typing import Any
+
+from cfrl.errors import LinkError
+from cfrl.firmware.board import SimCrazyflie
+from cfrl.firmware.options import SimOptions
+from cfrl.link.faults import DOWN, UP, DelayLine, FaultyPipe, LinkFaults
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 19850
+PACE_S = 0.0002
+PACE_ABOVE = 32
+"""Queue depth (datagrams) above which sends are spaced by :data:`PACE_S`."""
+MAX_DATAGRAM = 64
+RCVBUF_BYTES = 4 << 20
+CLIENT_IDLE_S = 60.0
+
+
+class _Client:
+    def __init__(self, addr: Any, opts: SimOptions, index: int, server: SimServer) -> None:
+        self.addr = addr
+        self.faults = LinkFaults(opts.loss, opts.latency_ms, opts.drop_after_s, opts.seed + index)
+        self.last_seen = time.monotonic()
+        self.up = FaultyPipe(self.faults, UP, lambda raw: server.board.receive(raw, addr),
+                             server.delay)
+        self.down = FaultyPipe(self.faults, DOWN, lambda raw: server._queue(raw, addr),
+                               server.delay)
+
+
+class SimServer:
+    """A simulated Crazyflie behind a UDP socket: ``start()``, then ``stop()``."""
+
+    def __init__(self, options: SimOptions | None = None, host: str = DEFAULT_HOST,
+                 port: int = DEFAULT_PORT) -> None:
+        self.options = (options or SimOptions()).validated()
+        self.host, self.port = host, port
+        self._tx: dict[Any, collections.deque[bytes]] = {}
+        self._tx_cv = threading.Condition()
+        self.delay = DelayLine() if self.options.latency_ms > 0 else None
+        self.board = SimCrazyflie(self.options, emit=self._emit)
+        self._clients: dict[Any, _Client] = {}
+        self._clients_lock = threading.Lock()
+        self._sock: socket.socket | None = None
+        self._threads: list[threading.Thread] = []
+        self._stop = threading.Event()
+        self.datagrams_in = 0
+        self.datagrams_out = 0
+        self.errors: list[str] = []
+        """The last unexpected errors met while handling datagrams (for diagnosis)."""
+
+    @property
+    def uri(self) -> str:
+        return f"udp://{self.host}:{self.port}"
+
+    def start(self) -> SimServer:
+        """Bind, power the drone on and start serving (LinkError if the port is taken)."""
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.bind((self.host, self.port))
+        except OSError as exc:
+            sock.close()
+            raise LinkError(f"cannot serve on {self.host}:{self.port}: {exc.strerror}") from exc
+        sock.settimeout(0.2)
+        # a burst of datagrams (a flood of garbage, a client's backlog) must not overflow the
+        # kernel buffer and drop a later client's request, which cflib would wait for forever
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+        self._sock = sock
+        self.port = sock.getsockname()[1]
+        self.board.power_on()
+        for target, name in ((self._rx_loop, "cfrl-serve-rx"), (self._tx_loop, "cfrl-serve-tx")):
+            t = threading.Thread(target=target, name=name, daemon=True)
+            t.start()
+            self._threads.append(t)
+        return self
+
+    def stop(self) -> None:
+        """Stop serving and power the drone off."""
+        self._stop.set()
+        with self._tx_cv:
+            self._tx_cv.notify_all()
+        for t in self._threads:
+            t.join(2.0)
+        self.board.power_off()
+        if self.delay is not None:
+            self.delay.stop()
+        if self._sock is not None:
+            self._sock.close()
+
+    def __enter__(self) -> SimServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _client(self, addr: Any) -> _Client:
+        with self._clients_lock:
+            c = self._clients.get(addr)
+            if c is None:
+                now = time.monotonic()
+                for a in [a for a, old in self._clients.items()
+                          if now - old.last_seen > CLIENT_IDLE_S]:
+                    del self._clients[a]
+                c = _Client(addr, self.options, len(self._clients), self)
+                self._clients[addr] = c
+            c.last_seen = time.monotonic()
+            return c
+
+    def _emit(self, raw: bytes, addr: Any) -> None:
+        if addr is None:
+            return
+        with self._clients_lock:
+            c = self._clients.get(addr)
+        if c is not None:
+            c.down.send(raw)
+
+    def _rx_loop(self) -> None:
+        sock = self._sock
+        assert sock is not None
+        while not self._stop.is_set():
+            try:
+                data, addr = sock.recvfrom(MAX_DATAGRAM)
+            except TimeoutError:
+                continue
+            except OSError:
+                if self._stop.is_set():
+                    return
+                continue  # e.g. an ICMP port-unreachable from a client that went away
+            self.datagrams_in += 1
+            if not data:
+                continue
+            try:
+                self._client(addr).up.send(data)
+            except Exception as exc:  # the server must outlive any packet
+                self.errors.append(f"{type(exc).__name__}: {exc}")
+                del self.errors[:-20]
+
+    def _queue(self, raw: bytes, addr: Any) -> None:
+        with self._tx_cv:
+            self._tx.setdefault(addr, collections.deque()).append(raw)
+            self._tx_cv.notify()
+
+    def _tx_loop(self) -> None:
+        sock = self._sock
+        assert sock is not None
+        while True:
+            with self._tx_cv:
+                while not self._stop.is_set() and not any(self._tx.values()):
+                    self._tx_cv.wait(0.2)
+                if self._stop.is_set():
+                    return
+                # one datagram per client per round: a client with a backlog (or a dead one)
+                # never holds up the others
+                batch = [(addr, q.popleft(), len(q)) for addr, q in self._tx.items() if q]
+                for addr in [a for a, q in self._tx.items() if not q]:
+                    del self._tx[addr]
+            for addr, raw, _left in batch:
+                try:
+                    sock.sendto(raw, addr)
+                    self.datagrams_out += 1
+                except OSError:
+                    pass  # the client's socket is gone; it will not read replies anyway
+            if max(left for _, _, left in batch) > PACE_ABOVE:
+                time.sleep(PACE_S)  # let a client with a backlog drain its socket
+
+def serve(options: SimOptions, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
+          duration_s: float | None = None, stop: threading.Event | None = None,
+          on_ready: Any = None) -> dict[str, Any]:
+    """Serve until ``stop`` is set, ``duration_s`` passes or Ctrl-C; return a summary.
+
+    ``on_ready(server)`` is called once the port is bound and the drone powered on.
+    """
+    stop = stop or threading.Event()
+    server = SimServer(options, host, port).start()
+    started = time.monotonic()
+    try:
+        if on_ready is not None:
+            on_ready(server)
+        while not stop.is_set():
+            left = None if duration_s is None else duration_s - (time.monotonic() - started)
+            if left is not None and left <= 0:
+                break
+            stop.wait(0.2 if left is None else min(0.2, left))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+    return {"uri": server.uri, "served_s": round(time.monotonic() - started, 3),
+            "datagrams_in": server.datagrams_in, "datagrams_out": server.datagrams_out,
+            "boots": server.board.boots}

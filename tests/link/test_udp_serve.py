@@ -1,0 +1,233 @@
+"""Real cflib against ``cfrl sim serve`` in a subprocess (``udp://``), and the server's faults."""
+
+from __future__ import annotations
+
+import random
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import simlink_kit as kit
+from cflib.utils.power_switch import PowerSwitch
+
+from cfrl.firmware.options import SimOptions
+from cfrl.link.udp_server import SimServer
+
+pytestmark = pytest.mark.usefixtures("cflib_drivers")
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def probe(port: int, timeout: float = 0.2) -> bytes | None:
+    """The scan probe cflib sends (one 0xFF byte); the reply or None."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.settimeout(timeout)
+        s.sendto(b"\xff", ("127.0.0.1", port))
+        try:
+            return s.recv(64)
+        except TimeoutError:
+            return None
+
+
+class Served:
+    """``cfrl sim serve`` running in a subprocess."""
+
+    def __init__(self, port: int, eeprom: Path) -> None:
+        self.port, self.eeprom = port, eeprom
+        self.proc: subprocess.Popen[bytes] | None = None
+
+    @property
+    def uri(self) -> str:
+        return f"udp://127.0.0.1:{self.port}"
+
+    def start(self) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "cfrl.cli.main", "sim", "serve", "--port", str(self.port),
+             "--deck", "lighthouse", "--eeprom", str(self.eeprom)],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 60.0  # generous: imports on a loaded machine
+        while probe(self.port) != b"\xff":
+            assert self.proc.poll() is None, self.proc.stdout.read().decode()  # type: ignore[union-attr]
+            assert time.monotonic() < deadline, "cfrl sim serve did not come up"
+            time.sleep(0.1)
+
+    def stop(self) -> str:
+        assert self.proc is not None
+        self.proc.terminate()  # SIGTERM: the server stops cleanly
+        out, _ = self.proc.communicate(timeout=20)
+        assert self.proc.returncode == 0, out.decode()
+        return out.decode()
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
+    s = Served(free_port(), tmp_path_factory.mktemp("serve") / "eeprom.json")
+    s.start()
+    yield s
+    if s.proc is not None and s.proc.poll() is None:
+        s.stop()
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("udp_toc_cache")
+
+
+def power_cycle(served: Served) -> None:
+    """Reboot the served drone the way cflib does for a locked Crazyflie."""
+    ps = PowerSwitch(served.uri)
+    ps.stm_power_cycle()
+    ps.close()
+
+
+@pytest.mark.timeout(60)
+def test_connects_under_five_seconds_reads_and_writes_params(served: Served, cache: Path) -> None:
+    scf, took = kit.connect(served.uri, cache)
+    try:
+        assert took < 5.0
+        kit.check_toc(scf)
+        kit.check_set_value(scf, "ctrlMel.kp_xy", 0.45)
+        kit.check_set_value(scf, "pid_attitude.pitch_kd", 0.1234)
+    finally:
+        scf.close_link()
+
+
+@pytest.mark.timeout(60)
+def test_log_rate_and_flights(served: Served, cache: Path) -> None:
+    scf, _ = kit.connect(served.uri, cache)
+    try:
+        kit.check_log_rate(scf)
+        kit.check_takeoff_and_land(scf)
+        kit.check_position_setpoints(scf)
+    finally:
+        scf.close_link()
+
+
+@pytest.mark.timeout(60)
+def test_watchdog_locks_and_power_switch_reboots(served: Served, cache: Path) -> None:
+    scf, _ = kit.connect(served.uri, cache)
+    kit.check_watchdog(scf)
+    scf.close_link()
+    power_cycle(served)
+    scf, _ = kit.connect(served.uri, cache)  # the drone lived on across connections: rebooted
+    try:
+        kit.wait_can_fly(scf.cf)
+        assert not kit.supervisor_bits(scf.cf) & (1 << 6)
+    finally:
+        scf.close_link()
+
+
+@pytest.mark.timeout(60)
+def test_emergency_stop_then_reboot(served: Served, cache: Path) -> None:
+    scf, _ = kit.connect(served.uri, cache)
+    kit.check_emergency_stop(scf)
+    scf.close_link()
+    ps = PowerSwitch(served.uri)
+    ps.reboot_to_fw()
+    ps.close()
+    scf, _ = kit.connect(served.uri, cache)
+    try:
+        kit.wait_can_fly(scf.cf)
+    finally:
+        scf.close_link()
+
+
+@pytest.mark.timeout(60)
+def test_garbage_datagrams_leave_the_server_serving(served: Served, cache: Path) -> None:
+    rng = random.Random(7)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for _ in range(3000):
+            port_channel = rng.randrange(256)
+            body = bytes(rng.randrange(256) for _ in range(rng.randrange(0, 40)))
+            s.sendto(bytes((port_channel,)) + body, ("127.0.0.1", served.port))
+        s.sendto(b"", ("127.0.0.1", served.port))
+    assert served.proc is not None and served.proc.poll() is None
+    # the flood is worked through; then the server answers again
+    deadline = time.monotonic() + 20.0
+    while probe(served.port) != b"\xff":
+        assert time.monotonic() < deadline, "the server stopped answering"
+    scf, _ = kit.connect(served.uri, cache)
+    try:
+        scf.wait_for_params()
+        assert scf.cf.param.get_value("deck.bcLighthouse4") == "1"
+    finally:
+        scf.close_link()
+    power_cycle(served)  # the garbage may have stopped the motors or locked the drone
+
+
+@pytest.mark.timeout(90)
+def test_a_persisted_value_survives_a_server_restart(served: Served, cache: Path) -> None:
+    scf, _ = kit.connect(served.uri, cache)
+    scf.wait_for_params()
+    scf.cf.param.set_value("ctrlMel.kR_xy", 65000.0)
+    stored = threading.Event()
+    scf.cf.param.persistent_store("ctrlMel.kR_xy", lambda name, ok: ok and stored.set())
+    assert stored.wait(5.0)
+    scf.close_link()
+    assert "stopped after" in served.stop()
+    served.start()
+    scf, _ = kit.connect(served.uri, cache)
+    try:
+        scf.wait_for_params()
+        assert float(scf.cf.param.get_value("ctrlMel.kR_xy")) == 65000.0
+    finally:
+        scf.close_link()
+
+
+# -- the server's faults, in-process (no cflib needed to see them) ------------------------------
+
+def _ask(sock: socket.socket, raw: bytes, want_header: int, timeout: float = 0.5) -> bytes | None:
+    sock.sendto(raw, sock.getpeername())
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        sock.settimeout(max(deadline - time.monotonic(), 0.01))
+        try:
+            data = sock.recv(64)
+        except TimeoutError:
+            return None
+        if data and data[0] & 0xF3 == want_header:
+            return data
+    return None
+
+
+@pytest.mark.timeout(30)
+def test_server_drop_after_silences_each_client(tmp_path: Path) -> None:
+    opts = SimOptions(drop_after_s=1.0, eeprom=tmp_path / "e.json")
+    with SimServer(opts, port=0) as server, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.connect(("127.0.0.1", server.port))
+        assert _ask(s, b"\xf0hi", 0xF0) == b"\xf0hi"
+        time.sleep(1.1)
+        assert _ask(s, b"\xf0hi", 0xF0) is None
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:  # a new client, a new link
+            other.connect(("127.0.0.1", server.port))
+            assert _ask(other, b"\xf0hi", 0xF0) == b"\xf0hi"
+
+
+@pytest.mark.timeout(30)
+def test_server_loss_drops_log_data_but_answers_every_request(tmp_path: Path) -> None:
+    opts = SimOptions(loss=0.5, seed=3, eeprom=tmp_path / "e.json")
+    with SimServer(opts, port=0) as server, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.connect(("127.0.0.1", server.port))
+        for i in range(50):
+            assert _ask(s, b"\x20" + struct.pack("<BH", 2, i), 0x20) is not None  # TOC items
+        z = server.board.firmware.logs.table.toc.ids["stateEstimate.z"]
+        assert _ask(s, b"\x51" + struct.pack("<BBBH", 6, 1, 7, z), 0x51) == b"\x51\x06\x01\x00"
+        assert _ask(s, b"\x51\x03\x01\x01", 0x51) == b"\x51\x03\x01\x00"  # 100 Hz
+        s.settimeout(0.1)
+        got, end = 0, time.monotonic() + 2.0
+        while time.monotonic() < end:
+            try:
+                got += s.recv(64)[0] & 0xF3 == 0x52
+            except TimeoutError:
+                pass
+        assert 0.3 * 200 < got < 0.7 * 200
