@@ -49,8 +49,8 @@ def info(
     else:
         console.print(kv_table(f"flight log {file.name}", {
             "complete": "yes" if s["complete"] else "no (truncated or corrupt)",
-            escape("duration [s]"): s["duration_s"], "messages": s["messages"],
-            escape("size [bytes]"): f"{s['file_size']:,}"}))
+            "duration [s]": s["duration_s"], "messages": s["messages"],
+            "size [bytes]": f"{s['file_size']:,}"}))
         ch = Table(title="channels")
         for col in ("topic", "schema"):
             ch.add_column(col)
@@ -60,10 +60,10 @@ def info(
         console.print(ch)
         for name, record in s["metadata"].items():
             console.print(kv_table(f"metadata: {escape(name)}",
-                                   {escape(k): escape(v) for k, v in record.items()}))
+                                   dict(record)))
         if s["attachments"]:
             console.print(kv_table(escape("attachments [bytes]"),
-                                   {escape(a["name"]): a["size"] for a in s["attachments"]}))
+                                   {a["name"]: a["size"] for a in s["attachments"]}))
         ev = Table(title="events")
         ev.add_column(escape("t [s]"), justify="right")
         ev.add_column("phase")
