@@ -1,8 +1,9 @@
 """Runs a :class:`~cfrl.firmware.firmware.Firmware` at 1 kHz against the wall clock.
 
 A thread wakes about every 2 ms and runs the ticks that are due since the loop started, so
-onboard time follows wall time: when the host was busy it catches up (in chunks, releasing the
-firmware lock in between so links are served), and it never runs ahead of the clock.  After
+onboard time follows wall time: when the host was busy it catches up (two ticks at a time,
+releasing the firmware lock and the interpreter in between so links are served at once), and
+it never runs ahead of the clock.  After
 a stall longer than ``max_lag_s`` the missed time is skipped instead (counted in
 :attr:`RealtimeLoop.skipped_ms`), as a firmware that had been frozen would resume.
 """
@@ -14,7 +15,7 @@ import time
 
 from cfrl.firmware.firmware import Firmware
 
-CHUNK_TICKS = 10
+CHUNK_TICKS = 2
 
 
 class RealtimeLoop(threading.Thread):
@@ -57,6 +58,10 @@ class RealtimeLoop(threading.Thread):
                     fw.now_ms += 1
                     break  # the clock is read again before any further tick
                 behind -= n
+                if behind > 0:
+                    # catching up: hand the interpreter to the link threads between chunks,
+                    # rather than at the interpreter's 5 ms switch interval
+                    time.sleep(0)
             next_tick = t0 + (fw.now_ms + self.wake_s * 1000.0) / 1000.0
             delay = next_tick - time.monotonic()
             if delay > 0:

@@ -1,0 +1,183 @@
+"""A 100 Hz read-state → send-setpoint loop over ``sim://`` and ``udp://``: rate and jitter.
+
+The loop is what a policy or a tracking test runs against the drone: every 10 ms (absolute
+deadlines) it takes the newest state sample from a 100 Hz log block and sends a position
+setpoint (hover at 0.5 m).  It reports, per transport:
+
+- the loop's achieved rate and the p50/p99 of its period jitter |Δt − 10 ms|;
+- the arrival jitter of the state samples on the host (the link's delivery);
+- how many loop iterations found no new sample since the previous one (stale reads);
+- the same loop with no link at all (``none``): the host's own scheduling floor, so a loaded
+  machine's jitter is not blamed on the link.
+
+``udp://`` runs against ``cfrl sim serve`` in a subprocess, as any cflib program would.
+Target: 100 Hz held with p99 jitter under 5 ms.
+
+    .venv/bin/python bench/link_loop.py --seconds 10 [--transport sim|udp|both] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import cflib.crtp
+import numpy as np
+from cflib.crazyflie import Crazyflie
+from cflib.crazyflie.log import LogConfig
+from cflib.crazyflie.syncCrazyflie import SyncCrazyflie
+
+from cfrl.link import register
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_for_server(port: int, proc: subprocess.Popen, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.settimeout(0.2)
+        while time.monotonic() < deadline:
+            if proc.poll() is not None:
+                raise RuntimeError("cfrl sim serve exited")
+            s.sendto(b"\xff", ("127.0.0.1", port))
+            try:
+                if s.recv(64) == b"\xff":
+                    return
+            except TimeoutError:
+                pass
+    raise RuntimeError("cfrl sim serve did not come up")
+
+
+def _pct(x: np.ndarray, q: float) -> float:
+    return float(np.percentile(x, q)) if len(x) else float("nan")
+
+
+def run_loop(uri: str, seconds: float, rate_hz: float) -> dict[str, float]:
+    """Fly the loop for ``seconds`` over ``uri``; return its figures (ms, Hz)."""
+    period = 1.0 / rate_hz
+    latest: list[tuple[int, float]] = []
+    arrivals: list[float] = []
+    lock = threading.Lock()
+
+    def on_state(ts: int, data: dict, conf: LogConfig) -> None:
+        now = time.perf_counter()
+        with lock:
+            latest[:] = [(ts, now)]
+            arrivals.append(now)
+
+    with SyncCrazyflie(uri, cf=Crazyflie(rw_cache=tempfile.gettempdir())) as scf:
+        cf = scf.cf
+        conf = LogConfig("bench", period_in_ms=int(round(period * 1000)))
+        for v in ("stateEstimate.x", "stateEstimate.y", "stateEstimate.z"):
+            conf.add_variable(v, "float")
+        conf.data_received_cb.add_callback(on_state)
+        cf.log.add_config(conf)
+        conf.start()
+        time.sleep(0.5)
+        sends: list[float] = []
+        stale = 0
+        last_ts = -1
+        next_t = time.perf_counter()
+        end = next_t + seconds
+        while next_t < end:
+            delay = next_t - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            with lock:
+                ts = latest[0][0] if latest else -1
+            stale += ts == last_ts
+            last_ts = ts
+            cf.commander.send_position_setpoint(0.0, 0.0, 0.5, 0.0)
+            sends.append(time.perf_counter())
+            next_t += period
+        conf.stop()
+        cf.commander.send_stop_setpoint()
+    dt = np.diff(np.array(sends))
+    with lock:
+        arr = np.diff(np.array([a for a in arrivals if sends[0] <= a <= sends[-1]]))
+    jitter = np.abs(dt - period) * 1000.0
+    arr_jitter = np.abs(arr - period) * 1000.0
+    return {
+        "rate_hz": (len(sends) - 1) / (sends[-1] - sends[0]),
+        "loop_jitter_p50_ms": _pct(jitter, 50), "loop_jitter_p99_ms": _pct(jitter, 99),
+        "state_rate_hz": len(arr) / (sends[-1] - sends[0]),
+        "state_jitter_p50_ms": _pct(arr_jitter, 50), "state_jitter_p99_ms": _pct(arr_jitter, 99),
+        "stale_reads": int(stale), "iterations": len(sends),
+    }
+
+
+def run_baseline(seconds: float, rate_hz: float) -> dict[str, float]:
+    """The same deadline loop with no link at all: this host's own scheduling jitter."""
+    period = 1.0 / rate_hz
+    sends: list[float] = []
+    next_t = time.perf_counter()
+    end = next_t + seconds
+    while next_t < end:
+        delay = next_t - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        sends.append(time.perf_counter())
+        next_t += period
+    jitter = np.abs(np.diff(np.array(sends)) - period) * 1000.0
+    return {"rate_hz": (len(sends) - 1) / (sends[-1] - sends[0]),
+            "loop_jitter_p50_ms": _pct(jitter, 50), "loop_jitter_p99_ms": _pct(jitter, 99),
+            "state_rate_hz": float("nan"), "state_jitter_p50_ms": float("nan"),
+            "state_jitter_p99_ms": float("nan"), "stale_reads": 0, "iterations": len(sends)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--rate", type=float, default=100.0, help="loop rate, Hz")
+    ap.add_argument("--transport", choices=("sim", "udp", "both"), default="both")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    args = ap.parse_args()
+
+    cflib.crtp.init_drivers()
+    register()
+    results: dict[str, dict[str, float]] = {"none": run_baseline(args.seconds, args.rate)}
+    with tempfile.TemporaryDirectory() as tmp:
+        eeprom = Path(tmp) / "eeprom.json"
+        if args.transport in ("sim", "both"):
+            results["sim"] = run_loop(f"sim://?deck=lighthouse&eeprom={eeprom}", args.seconds,
+                                      args.rate)
+        if args.transport in ("udp", "both"):
+            port = _free_port()
+            proc = subprocess.Popen([sys.executable, "-m", "cfrl.cli.main", "sim", "serve",
+                                     "--port", str(port), "--deck", "lighthouse",
+                                     "--eeprom", str(eeprom)],
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            try:
+                _wait_for_server(port, proc)
+                results["udp"] = run_loop(f"udp://127.0.0.1:{port}", args.seconds, args.rate)
+            finally:
+                proc.terminate()
+                proc.wait(20)
+    if args.json:
+        print(json.dumps(results, indent=2))
+        return
+    print(f"{args.rate:g} Hz read-state -> send-setpoint loop, {args.seconds:g} s per transport")
+    print(f"{'':5} {'rate Hz':>8} {'jit p50':>8} {'jit p99':>8} {'state Hz':>9} "
+          f"{'st p50':>7} {'st p99':>7} {'stale':>6}")
+    for name, r in results.items():
+        print(f"{name:5} {r['rate_hz']:8.2f} {r['loop_jitter_p50_ms']:8.3f} "
+              f"{r['loop_jitter_p99_ms']:8.3f} {r['state_rate_hz']:9.2f} "
+              f"{r['state_jitter_p50_ms']:7.3f} {r['state_jitter_p99_ms']:7.3f} "
+              f"{r['stale_reads']:6d}")
+    print("(jitter: |period - 10 ms| in ms; st: state-sample arrival; stale: loop reads that "
+          "found no new sample; none: the same loop without a link, this host's floor)")
+
+
+if __name__ == "__main__":
+    main()
