@@ -28,6 +28,8 @@ class HoverTrainConfig:
     """Hidden layers of the actor and of each critic (or of the Q-network)."""
     timesteps: int
     """Transitions to collect at most (training stops earlier on convergence)."""
+    max_wall_s: float | None = None
+    """Stop after this much wall time, s (None: no limit); the benchmark's budget."""
     learning_rate: float = 1e-3
     noise_var: float = 0.5
     """Variance of the Gaussian exploration noise on the action (TD3), per axis."""
@@ -90,6 +92,8 @@ def validate_train(cfg: HoverTrainConfig) -> HoverTrainConfig:
         raise ConfigError("n_envs, batch_size, gradient_steps and train_freq must be positive")
     if not 0.0 < cfg.learning_rate < 1.0 or not 0.0 < cfg.gamma <= 1.0:
         raise ConfigError("learning_rate must lie in (0, 1) and gamma in (0, 1]")
+    if cfg.max_wall_s is not None and cfg.max_wall_s <= 0:
+        raise ConfigError("max_wall_s must be positive")
     if cfg.noise_var < 0 or cfg.eval_every < 1 or cfg.eval_steps < 1 or cfg.patience < 1:
         raise ConfigError("noise_var >= 0, eval_every, eval_steps and patience >= 1 required")
     if not cfg.net_arch or any(w < 1 for w in cfg.net_arch):

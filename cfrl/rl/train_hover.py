@@ -145,7 +145,8 @@ def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
                 p = curve[-1] if curve else None
                 progress(n, cfg.timesteps, {"eval_final_distance_max_m": p.eval_final_distance_max_m
                                             if p else None, "streak": state["streak"]})
-            return state["converged_at"] is None
+            out_of_time = cfg.max_wall_s is not None and time.perf_counter() - t0 > cfg.max_wall_s
+            return state["converged_at"] is None and not out_of_time
 
     model.learn(total_timesteps=cfg.timesteps, callback=_Loop(), progress_bar=False)
     done = int(model.num_timesteps)

@@ -1,0 +1,74 @@
+"""Policy export and loading: numpy actor = SB3 actor, safetensors round trip, refusals."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from safetensors.numpy import load
+
+from cfrl.errors import ArtifactError
+from cfrl.rl.hover_config import HoverEnvConfig
+from cfrl.rl.hover_train_config import preset
+from cfrl.rl.policy import WEIGHTS_FILE, Mlp, load_policy, mlp_from_sb3, policy_manifest
+from cfrl.rl.registry import write_version
+from cfrl.rl.train_hover import make_model
+from cfrl.rl.vec_hover import HoverVecEnv
+
+
+@pytest.mark.parametrize("approach", ["closed-loop", "pure-rl", "discrete"])
+def test_exported_network_predicts_like_sb3(approach: str) -> None:
+    env, cfg = preset("fast", approach)
+    venv = HoverVecEnv(env, 2, seed=0)
+    model = make_model(venv, cfg.replace(buffer_size=1000), seed=0)
+    net = mlp_from_sb3(model)
+    obs = np.random.default_rng(1).normal(scale=2.0, size=(64, 12)).astype(np.float32)
+    want, _ = model.predict(obs, deterministic=True)
+    out = net(obs)
+    if approach == "discrete":
+        assert net.output == "linear" and out.shape == (64, 7)
+        np.testing.assert_array_equal(np.argmax(out, axis=1), want)
+    else:
+        assert net.output == "tanh"
+        np.testing.assert_allclose(out, want, atol=1e-5)
+    again = Mlp.from_tensors(load(net.to_bytes()), net.output)
+    np.testing.assert_array_equal(again(obs), out)
+
+
+def _write(root: Path, env: HoverEnvConfig, net: Mlp) -> None:
+    manifest = {"config": {"env": env.to_dict(), "train": {}},
+                "policy": policy_manifest(env, net, hover_pwm=30000.0)}
+    write_version("hover", {WEIGHTS_FILE: net.to_bytes()}, manifest, root=root)
+
+
+def _net(sizes: list[int], output: str = "tanh") -> Mlp:
+    rng = np.random.default_rng(0)
+    ws = tuple(rng.normal(size=(o, i)).astype(np.float32) for i, o in zip(sizes[:-1], sizes[1:], strict=True))
+    return Mlp(ws, tuple(np.zeros(w.shape[0], np.float32) for w in ws), output)
+
+
+def test_a_network_that_does_not_fit_the_approach_is_refused(tmp_path: Path) -> None:
+    _write(tmp_path, HoverEnvConfig(approach="closed-loop"), _net([12, 8, 4]))
+    with pytest.raises(ArtifactError, match="does not fit"):
+        load_policy("v1", root=tmp_path)
+
+
+def test_pure_rl_policy_gives_motor_commands(tmp_path: Path) -> None:
+    _write(tmp_path, HoverEnvConfig(approach="pure-rl"), _net([12, 8, 4]))
+    pol = load_policy("latest", root=tmp_path)
+    pwm = pol.motor_pwm(np.zeros(12))
+    assert pwm.shape == (4,) and np.all((pwm >= 27000.0) & (pwm <= 33000.0))
+    with pytest.raises(ArtifactError):
+        pol.setpoint(np.zeros(12))
+
+
+def test_discrete_policy_moves_by_a_primitive_and_keeps_off_the_floor(tmp_path: Path) -> None:
+    _write(tmp_path, HoverEnvConfig(approach="discrete"), _net([12, 8, 7], output="linear"))
+    pol = load_policy("v1", root=tmp_path)
+    state = np.zeros(12)
+    state[2] = 1.0
+    step = pol.setpoint(state) - state[:3]
+    assert sorted(np.abs(step).tolist())[:2] == [0.0, 0.0]  # one axis at most
+    assert np.abs(step).max() in (0.0, pytest.approx(0.05))
+    assert pol.setpoint(np.zeros(12))[2] >= pol.env.min_setpoint_z_m
