@@ -181,6 +181,7 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
         trace = lr.trace
         extra = {"uri": lr.uri, "setpoints_sent": lr.setpoints_sent, "late_max_ms": lr.late_max_ms,
                  "late_median_ms": lr.late_median_ms, "sent_span_s": lr.sent_span_s,
+                 "host_span_s": lr.host_span_s,
                  "state_samples": lr.state_samples, "estimate_error_rms_m": lr.estimate_error_rms_m,
                  "converge_s": lr.converge_s}
     gap = _gap(flight, trace)

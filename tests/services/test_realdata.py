@@ -157,8 +157,8 @@ def _link_matches_fast(path, seconds, out):
     flight = link.flights[0]
     first, last = flight.setpoint.window
     assert s["setpoints_sent"] == min(last + 1, len(flight.t)) - first
-    # timed as recorded: paced by the wall clock (on a busy machine one setpoint may go out
-    # late, the stream as a whole keeps its times)
+    # timed as recorded on the drone's clock (a busy host slows the simulator; the stream
+    # follows it rather than running ahead)
     sent = min(last + 1, len(flight.t)) - 1
     assert s["sent_span_s"] == pytest.approx(flight.t[sent] - flight.t[first], abs=0.05)
     assert s["late_median_ms"] < 10.0, s["late_median_ms"]
