@@ -1,0 +1,47 @@
+"""The training loop: periodic evaluation, early stop on convergence, wall-time budget."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cfrl.rl.hover_train_config import preset
+from cfrl.rl.train_hover import train, training_eval_starts
+
+SMALL = {"n_envs": 8, "learning_starts": 16, "gradient_steps": 1, "eval_steps": 2,
+         "eval_random_starts": 2, "buffer_size": 10_000}
+
+
+def _cfgs(**changes: object):
+    env, cfg = preset("fast", "closed-loop")
+    return env.replace(step_timeout_s=0.1, max_steps=4), cfg.replace(**{**SMALL, **changes})
+
+
+def test_early_stop_once_every_evaluation_episode_is_within_tolerance() -> None:
+    # a tolerance no episode can miss: the first evaluation converges and training stops
+    env, cfg = _cfgs(timesteps=10_000, eval_every=32, goal_tol_m=50.0, patience=1)
+    out = train(env, cfg, seed=0)
+    assert out.converged and out.converged_at == 32 and out.timesteps == 32
+    assert len(out.curve) == 1 and len(out.last_eval) == 3
+
+
+def test_no_convergence_runs_the_budget_and_records_the_curve() -> None:
+    env, cfg = _cfgs(timesteps=48, eval_every=16, goal_tol_m=1e-6)
+    out = train(env, cfg, seed=0)
+    assert not out.converged and out.timesteps == 48
+    assert [p.timesteps for p in out.curve] == [16, 32, 48]
+    assert all(np.isfinite(p.eval_reward_per_step) for p in out.curve)
+
+
+def test_wall_time_budget_stops_training() -> None:
+    env, cfg = _cfgs(timesteps=1_000_000, eval_every=10_000_000, max_wall_s=0.5)
+    out = train(env, cfg, seed=0)
+    assert not out.converged and out.timesteps < 10_000
+
+
+def test_evaluation_starts_never_include_the_unseen_start() -> None:
+    env, _ = preset("fast", "closed-loop")
+    starts = training_eval_starts(env, 20, seed=0)
+    np.testing.assert_allclose(starts[0], env.start)
+    assert starts.shape == (21, 3)
+    assert (starts[1:] >= env.start_low).all() and (starts[1:] <= env.start_high).all()
+    assert not np.any(np.all(np.isclose(starts, 3.0), axis=1))
