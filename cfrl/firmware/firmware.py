@@ -63,6 +63,8 @@ from cfrl.sim.state import DroneState
 PROTOCOL_VERSION = 12
 FIRMWARE_VERSION = "2025.12 (cfrl sim)"
 DEVICE_TYPE = "Crazyflie 2.1"
+LINK_TIMEOUT_MS = 1000
+"""No packet for this long and the link counts as down (the radio link's activity timeout)."""
 
 Emit = Callable[[bytes, Any], None]
 
@@ -487,9 +489,17 @@ class Firmware:
         if now % 1000 == 0:
             self.rx_rate, self.tx_rate = self.rx_count, self.tx_count
             self.rx_count = self.tx_count = 0
+        if self.logs.blocks and not self.link_connected:
+            # as log.c: with the link down, logging stops and every block is forgotten
+            self.logs.reset()
         for pk, client in self.logs.due(now):
             self._send(pk, client)
         self.now_ms = now + 1
+
+    @property
+    def link_connected(self) -> bool:
+        """Whether a packet arrived within the last second (``crtpIsConnected``)."""
+        return self.last_rx_ms is not None and self.now_ms - self.last_rx_ms < LINK_TIMEOUT_MS
 
     def _announce(self, state: str) -> None:
         messages = {

@@ -150,7 +150,7 @@ def log_getters(fw: Firmware) -> dict[str, Getter]:
     g["sys.isFlying"] = lambda: int(sup.is_flying)
     g["sys.isTumbled"] = lambda: int(sup.tumbled)
     g["radio.rssi"] = lambda: 40
-    g["radio.isConnected"] = lambda: int(fw.last_rx_ms is not None and fw.now_ms - fw.last_rx_ms < 500)
+    g["radio.isConnected"] = lambda: int(fw.link_connected)
     g["crtp.rxRate"] = lambda: fw.rx_rate
     g["crtp.txRate"] = lambda: fw.tx_rate
 

@@ -9,7 +9,8 @@ ever sent).  Running blocks send
 milliseconds since power-on.  At most 16 blocks, 128 ops in all, 26 data bytes per block.
 
 A block that falls behind (the host stalled the simulation) sends one packet with fresh
-values and re-arms, rather than a burst of stale ones.
+values and re-arms, rather than a burst of stale ones.  When the link goes down (no packet
+for a second) the firmware forgets every block, as ``log.c`` does.
 """
 
 from __future__ import annotations

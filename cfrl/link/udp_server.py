@@ -6,14 +6,22 @@ server answers each datagram to its sender; log data goes to the client that sta
 block, console text to the latest client.  The drone stays powered across connections (its
 state, flight and supervisor included) until the server stops or a client power-cycles it
 with cflib's ``PowerSwitch`` (``stm_power_cycle`` / ``reboot_to_fw``); the scan probe (one
-0xFF byte) is answered, so ``cflib.crtp.scan_interfaces()`` lists the server.
+0xFF byte) is answered, so ``cflib.crtp.scan_interfaces()`` lists a server on ports
+19850–19859.
 
 Replies are paced: cflib's socket keeps the default receive buffer (about 256 small
 datagrams), so when many datagrams queue up for one client they leave ``PACE_S`` apart; each
 client has its own queue, served in turn, so one client's backlog never delays another's.
 Faults (:mod:`cfrl.link.faults`) apply per client address, the drop clock starting at its
-first datagram.  Garbage datagrams are ignored or answered as the firmware would; they never
-stop the server.
+first datagram.
+
+Because the drone outlives connections, two firmware rules a client meets on a real drone show
+here too: cflib's ``close_link`` sends a last zero setpoint at streaming priority, so the next
+client's high-level commands are ignored until it sends ``notify_setpoint_stop``; and a drone
+disconnected within 2 s of landing (still "flying" for the supervisor) trips the setpoint
+watchdog and locks (power-cycle it with ``PowerSwitch``).
+
+Garbage datagrams are ignored or answered as the firmware would; they never stop the server.
 """
 
 from __future__ import annotations

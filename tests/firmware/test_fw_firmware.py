@@ -171,3 +171,14 @@ def test_platform_and_link_replies(tmp_path: Path) -> None:
     (bits,) = r.send(9, 0, b"\x0c")
     assert bits[1] == 0x8C and struct.unpack("<H", bits[2:])[0] & 0b1110 == 0b1110
     assert r.send(9, 1, b"\x01\x01") == [b"\x91\x81\x01\x01"]
+
+
+def test_logging_stops_when_the_link_goes_quiet(tmp_path: Path) -> None:
+    r = Rig(tmp_path)
+    z = r.fw.logs.table.toc.ids["stateEstimate.z"]
+    assert r.send(5, 1, struct.pack("<BBBH", 6, 1, 7, z)) == [b"\x51\x06\x01\x00"]
+    r.send(5, 1, b"\x03\x01\x01")
+    r.run(500)
+    assert len([raw for raw, _ in r.out if raw[0] == 0x52]) >= 49
+    r.run(1000)  # a second without a packet: the link counts as down
+    assert r.fw.logs.blocks == {} and not r.fw.link_connected

@@ -223,9 +223,12 @@ def test_server_loss_drops_log_data_but_answers_every_request(tmp_path: Path) ->
         z = server.board.firmware.logs.table.toc.ids["stateEstimate.z"]
         assert _ask(s, b"\x51" + struct.pack("<BBBH", 6, 1, 7, z), 0x51) == b"\x51\x06\x01\x00"
         assert _ask(s, b"\x51\x03\x01\x01", 0x51) == b"\x51\x03\x01\x00"  # 100 Hz
-        s.settimeout(0.1)
-        got, end = 0, time.monotonic() + 2.0
+        s.settimeout(0.05)
+        got, end, ping = 0, time.monotonic() + 2.0, 0.0
         while time.monotonic() < end:
+            if time.monotonic() - ping > 0.1:  # keep the link up, as cflib's pings do
+                s.send(b"\xf0ping")
+                ping = time.monotonic()
             try:
                 got += s.recv(64)[0] & 0xF3 == 0x52
             except TimeoutError:
