@@ -16,6 +16,7 @@ app.add_typer(fly_app, name="fly")
 
 GAINS_HELP = "Gain set: firmware, report-default, report-tuned, a version (v1, latest) or a file."
 BACKEND_HELP = "Physics backend: pybullet (reference) or numpy (fast)."
+MODEL_HELP = "Airframe model: cf2x (built in) or a calibrated model under policies/models."
 
 
 @fly_app.command("helix")
@@ -26,6 +27,7 @@ def helix(
     radius: float = typer.Option(0.3, help="Radius, m."),
     turns: float = typer.Option(1.0, help="Number of turns."),
     duration: float = typer.Option(10.0, help="Flight time along the helix, s."),
+    model: str = typer.Option("cf2x", "--model", help=MODEL_HELP),
     plot: Path | None = typer.Option(None, "--plot", help="Write X/Y/Z-vs-time and 3D plot (PNG)."),
     ground_effect: bool = typer.Option(False, "--ground-effect", help="Simulate ground effect."),
     drag: bool = typer.Option(False, "--drag", help="Simulate rotor drag."),
@@ -40,8 +42,8 @@ def helix(
     from cfrl.services.sim_runs import sim_helix
 
     res = sim_helix(gains=gains, backend=backend, height=height, radius=radius, turns=turns,
-                    duration=duration, plot=plot, ground_effect=ground_effect, drag=drag, gui=gui,
-                    log=log)
+                    duration=duration, model=model, plot=plot, ground_effect=ground_effect,
+                    drag=drag, gui=gui, log=log)
     s = res.summary
     if json_out:
         print_json(s)
@@ -59,6 +61,7 @@ def step(
     size: float = typer.Option(0.5, help="Step size, m."),
     gains: str = typer.Option("firmware", "--gains", help=GAINS_HELP),
     backend: str = typer.Option("pybullet", "--backend", help=BACKEND_HELP),
+    model: str = typer.Option("cf2x", "--model", help=MODEL_HELP),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """The report's step test: rise time, settling time, overshoot, peak (python-control).
@@ -67,7 +70,7 @@ def step(
     """
     from cfrl.services.sim_runs import sim_step
 
-    s = sim_step(gains=gains, axis=axis, size=size, backend=backend).summary
+    s = sim_step(gains=gains, axis=axis, size=size, backend=backend, model=model).summary
     if json_out:
         print_json(s)
         return

@@ -12,11 +12,12 @@ from cfrl.analysis.metrics import step_response, tracking
 from cfrl.control.gains import MellingerGains
 from cfrl.control.trajectories import AXES, Helix, Step
 from cfrl.errors import ConfigError
-from cfrl.model import CF2X, DEFAULT_MODEL
+from cfrl.model import CF2X
 from cfrl.rl.registry import resolve_gains
 from cfrl.sim.aero import AeroOptions
 from cfrl.sim.backend import Physics, make_physics
 from cfrl.sim.closed_loop import FlightTrace, fly
+from cfrl.sim.models import load_named, model_sha256
 
 
 @dataclass
@@ -25,6 +26,14 @@ class SimResult:
 
     summary: dict[str, Any]
     trace: FlightTrace
+
+
+def _model(spec: str | CF2X) -> tuple[str, CF2X, AeroOptions]:
+    """A named model (built in or calibrated under policies/models) with its aero options."""
+    if isinstance(spec, CF2X):
+        return spec.name, spec, AeroOptions()
+    named = load_named(spec)
+    return named.name, named.model, named.aero
 
 
 def _gains(spec: str | MellingerGains | None) -> tuple[str, MellingerGains, str]:
@@ -40,7 +49,7 @@ def sim_helix(
     radius: float = 0.3,
     turns: float = 1.0,
     duration: float = 10.0,
-    model: CF2X = DEFAULT_MODEL,
+    model: str | CF2X = "cf2x",
     plot: Path | None = None,
     ground_effect: bool = False,
     drag: bool = False,
@@ -51,8 +60,9 @@ def sim_helix(
     if duration <= 0 or radius < 0 or turns <= 0:
         raise ConfigError("helix needs duration > 0, radius >= 0, turns > 0")
     gid, g, sha = _gains(gains)
+    mname, model, maero = _model(model)
     traj = Helix(radius=radius, height=height, turns=turns, duration=duration)
-    aero = AeroOptions(ground_effect=ground_effect, drag=drag)
+    aero = AeroOptions(ground_effect=ground_effect or maero.ground_effect, drag=drag or maero.drag)
     phys: str | Physics = backend
     if gui:
         if backend != "pybullet":
@@ -65,7 +75,8 @@ def sim_helix(
             phys.close()
     m = tracking(trace.pos, trace.ref)
     summary = {"command": "sim fly helix", "backend": backend, "gains": gid, "gains_sha256": sha,
-               "model": model.name, "ground_effect": ground_effect, "drag": drag, **m.to_dict(),
+               "model": mname, "model_sha256": model_sha256(model),
+               "ground_effect": aero.ground_effect, "drag": aero.drag, **m.to_dict(),
                "duration_s": duration, "speed_m_s": traj.speed}
     if plot is not None:
         from cfrl.analysis.plots import plot_tracking
@@ -98,7 +109,7 @@ def sim_step(
     start: tuple[float, float, float] = (0.0, 0.0, 0.5),
     settle_s: float = 1.0,
     duration: float = 5.0,
-    model: CF2X = DEFAULT_MODEL,
+    model: str | CF2X = "cf2x",
 ) -> SimResult:
     """The report's step test: step ``size`` m along ``axis``; python-control's step_info."""
     if axis not in AXES:
@@ -106,14 +117,15 @@ def sim_step(
     if size == 0 or abs(size) > 2.0:
         raise ConfigError("step size must be non-zero and at most 2 m")
     gid, g, sha = _gains(gains)
+    mname, model, aero = _model(model)
     a = AXES[axis]
     traj = Step(start=start, axis=a, size=size, t_step=settle_s, duration=settle_s + duration)
-    trace = fly(traj, gains=g, backend=backend, model=model)
+    trace = fly(traj, gains=g, backend=backend, model=model, aero=aero)
     k = trace.t >= settle_s
     y0 = start[a]
     sm = step_response(trace.t[k] - settle_s, trace.pos[k, a], y0, y0 + size)
     summary = {"command": "sim step", "backend": backend, "gains": gid, "gains_sha256": sha,
-               "axis": axis, "size_m": size, **sm.to_dict()}
+               "model": mname, "axis": axis, "size_m": size, **sm.to_dict()}
     return SimResult(summary=summary, trace=trace)
 
 

@@ -44,3 +44,19 @@ def test_sim_helix_log_is_a_flight_log_that_compare_reads(tmp_path, capsys):
     logs = {entry["path"]: entry for entry in json.loads(capsys.readouterr().out)["logs"]}
     assert logs[str(a)]["rank"] == 1 and logs[str(b)]["rank"] == 2
     assert logs[str(a)]["command"] == "sim fly helix"
+
+
+def test_model_option_selects_a_calibrated_model(tmp_path, monkeypatch, capsys):
+    from cfrl.model import DEFAULT_MODEL
+    from cfrl.sim.aero import AeroOptions
+    from cfrl.sim.models import save_model
+
+    monkeypatch.setenv("CFRL_POLICIES", str(tmp_path))
+    save_model("weak", DEFAULT_MODEL.replace(pwm2rpm_scale=0.2685 * 0.9), AeroOptions(), {})
+    assert run(["sim", "step", "--backend", "numpy", "--model", "weak", "--json"]) == 0
+    weak = json.loads(capsys.readouterr().out)
+    assert run(["sim", "step", "--backend", "numpy", "--json"]) == 0
+    base = json.loads(capsys.readouterr().out)
+    assert weak["model"] == "weak" and base["model"] == "cf2x"
+    assert weak["rise_time_s"] != base["rise_time_s"]
+    assert run(["sim", "step", "--model", "nope"]) == 2
