@@ -62,7 +62,8 @@ def run_policy(session: FlightSession, policy, target: np.ndarray, duration_s: f
     ts, states, sps = [], [], []
     start = time.monotonic()
     t0_host = time.time()
-    session.event("trajectory_start", f"policy {policy.name} to {tuple(np.round(target, 3))}")
+    goal = ", ".join(f"{v:+.2f}" for v in target)
+    session.event("trajectory_start", f"policy {policy.name} ({policy.approach}) to ({goal}) m")
     session.airborne = True  # streamed setpoints lift it: every rule applies from here on
     for i in range(n):
         due = start + i * period

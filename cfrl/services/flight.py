@@ -141,7 +141,8 @@ def _run_flight(*, command: str, command_line: str, uri: str | None, deck: str,
                 gains: str | MellingerGains | None, log: LogSpec, limits: FlightLimits | None,
                 progress: Progress | None, setpoints: str, rate_hz: float,
                 body: Callable[[FlightContext], dict[str, Any]], trajectory: str,
-                policy: tuple[str, str] | None = None) -> dict[str, Any]:
+                policy: tuple[str, str] | None = None,
+                extra_attachments: dict[str, bytes] | None = None) -> dict[str, Any]:
     """Connect, record, preflight, fly ``body`` in a session, land; the summary dict."""
     if deck not in DECKS:
         raise ConfigError(f"deck must be one of {', '.join(DECKS)}, got {deck!r}")
@@ -176,7 +177,7 @@ def _run_flight(*, command: str, command_line: str, uri: str | None, deck: str,
                     "policy_id": policy[0] if policy else "", "policy_sha256": policy[1] if policy else "",
                     "source": "sim" if target_uri.startswith("sim://") else target_uri.split(":", 1)[0],
                     "setpoints": setpoints}
-            attachments = {"gains.json": json.dumps(flown, indent=2).encode()}
+            attachments = {"gains.json": json.dumps(flown, indent=2).encode(), **(extra_attachments or {})}
             if path is not None:
                 from cfrl.telemetry import FlightRecorder
 
@@ -520,7 +521,9 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
     summary = _run_flight(command="hover", command_line=line, uri=uri, deck=deck, gains=gain_spec,
                           log=log, limits=lim, progress=progress, setpoints="position",
                           rate_hz=pol.control_hz, body=body, trajectory="hover",
-                          policy=(f"hover/{pol.name}", pol.weights_sha256))
+                          policy=(f"hover/{pol.name}", pol.weights_sha256),
+                          extra_attachments={"policy_manifest.json": json.dumps(
+                              pol.manifest, indent=2, sort_keys=True).encode()})
     summary["policy"] = f"hover/{pol.name}"
     summary["approach"] = pol.approach
     return FlightResult(summary=summary, flight=holder.get("flight"))
@@ -539,7 +542,7 @@ def _hover_summary(ctx: FlightContext, pf: PolicyFlight, goal: np.ndarray, durat
     m = tracking(pos[k], np.asarray(ref.sample(t[k])[0]))
     last = t >= duration - 0.5
     out: dict[str, Any] = {
-        "target": list(goal), **m.to_dict(),
+        "target": [float(v) for v in goal], **m.to_dict(),
         "final_distance_m": float(np.linalg.norm(pos[last].mean(axis=0) - goal)),
         "time_to_reach_s": float(t[reach[0]]) if reach.size else None,
         "actions": pf.actions, "ticks": pf.ticks, "late_ticks": pf.late_ticks, "duration_s": duration}
