@@ -14,6 +14,7 @@ setpoint (hover at 0.5 m).  It reports, per transport:
 Target: 100 Hz held with p99 jitter under 5 ms.
 
     .venv/bin/python bench/link_loop.py --seconds 10 [--transport sim|udp|both] [--json]
+    .venv/bin/python bench/link_loop.py --tick-cost   # CPU per firmware tick, per physics step
 """
 
 from __future__ import annotations
@@ -136,13 +137,50 @@ def run_baseline(seconds: float, rate_hz: float) -> dict[str, float]:
             "state_jitter_p99_ms": float("nan"), "stale_reads": 0, "iterations": len(sends)}
 
 
+def tick_cost(ticks: int = 3000) -> dict[str, float]:
+    """CPU per simulated millisecond of a hovering drone, µs, per backend and physics step.
+
+    The share of one core the real-time loop needs is this over 1000 µs.
+    """
+    import struct
+
+    from cfrl.firmware.firmware import Firmware
+    from cfrl.firmware.options import SimOptions
+
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for backend in ("numpy", "pybullet"):
+            for dt in (0.001, 0.002):
+                fw = Firmware(SimOptions(backend=backend, physics_dt=dt,
+                                         eeprom=Path(tmp) / "e.json"), lambda raw, c: None)
+                fw.advance(300)
+                fw.receive(b"\x80" + struct.pack("<BBff?f", 7, 0, 0.5, 0.0, False, 1.0), None)
+                fw.advance(1500)
+                t0 = time.perf_counter()
+                fw.advance(ticks)
+                out[f"{backend} physics {dt * 1000:g} ms"] = (time.perf_counter() - t0) / ticks * 1e6
+                fw.close()
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--rate", type=float, default=100.0, help="loop rate, Hz")
     ap.add_argument("--transport", choices=("sim", "udp", "both"), default="both")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--tick-cost", action="store_true",
+                    help="instead: CPU per firmware tick for each physics backend and step")
     args = ap.parse_args()
+    if args.tick_cost:
+        costs = tick_cost()
+        if args.json:
+            print(json.dumps(costs, indent=2))
+            return
+        print("CPU per simulated ms (hovering, 1 kHz firmware), and the real-time share of a core")
+        for name, us in costs.items():
+            print(f"  {name:24s} {us:7.1f} us/tick   {us / 10:5.1f} %")
+        return
 
     cflib.crtp.init_drivers()
     register()

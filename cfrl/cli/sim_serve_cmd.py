@@ -32,7 +32,7 @@ def serve(
                                               help="Each client's link goes silent after this, s."),
     vbat: float = typer.Option(4.1, "--vbat", help="Initial battery voltage, V."),
     seed: int = typer.Option(0, "--seed", help="Seed of every noise source."),
-    backend: str = typer.Option("numpy", "--backend", help="Physics: numpy or pybullet."),
+    backend: str = typer.Option("pybullet", "--backend", help="Physics: pybullet or numpy."),
     eeprom: Path | None = typer.Option(None, "--eeprom",
                                        help="Persistent-parameter file (default "
                                             "$CFRL_SIM_EEPROM or .cfrl/sim_eeprom.json)."),
@@ -53,16 +53,21 @@ def serve(
                          vbat=vbat, seed=seed, backend=backend, eeprom=eeprom,
                          wind=_wind(wind)).validated()
     stop = threading.Event()
-    # a terminated server stops cleanly, as on Ctrl-C
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    # a terminated server stops cleanly, as on Ctrl-C (signals reach the main thread only)
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set()) if in_main else None
 
     def ready(server: object) -> None:
         if not json_out:
             console.print(f"serving a simulated Crazyflie ({deck} deck) at "
                           f"[bold]{server.uri}[/] - Ctrl-C to stop", highlight=False)  # type: ignore[attr-defined]
 
-    summary = run_server(options, host=host, port=port, duration_s=duration, stop=stop,
-                         on_ready=ready)
+    try:
+        summary = run_server(options, host=host, port=port, duration_s=duration, stop=stop,
+                             on_ready=ready)
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
     if json_out:
         print_json(summary)
     else:

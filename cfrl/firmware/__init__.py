@@ -8,7 +8,8 @@ see :mod:`cfrl.link`.  The pieces:
   (:mod:`~cfrl.firmware.realtime`: a thread that follows the wall clock, catches up when
   behind, never runs ahead);
 - :mod:`~cfrl.firmware.firmware` — :class:`Firmware`: CRTP dispatch and the 1 kHz tick
-  (physics every 2 ms with two firmware ticks per physics step, sensors, estimator,
+  (physics: pybullet at 1 kHz by default; the numpy backend steps every 2 ms with two firmware
+  ticks per step, its 1 kHz step costing a quarter of a core in real time; sensors, estimator,
   high-level commander, commander priority, supervisor, controller, motors, battery, logs);
 - :mod:`~cfrl.firmware.params`, :mod:`~cfrl.firmware.logs` — parameter and log subsystems with
   the firmware's groups (:mod:`~cfrl.firmware.catalog`), content-based TOC CRCs, persistent

@@ -99,11 +99,11 @@ class Firmware:
         self.lock = threading.RLock()
         self.now_ms = 0
         self.model = DEFAULT_MODEL
-        self.physics = make_physics(self.options.backend, n=1, dt=self.options.physics_dt,
+        self.physics = make_physics(self.options.backend, n=1, dt=self.options.physics_step,
                                     model=self.model)
         self.physics.reset(DroneState.at_rest(1, np.array([0.0, 0.0, self.model.collision_half_height])))
         self.physics.external_force[:] = np.array(self.options.wind, dtype=float)
-        self._ticks_per_physics = int(round(self.options.physics_dt * 1000))
+        self._ticks_per_physics = int(round(self.options.physics_step * 1000))
         s = self.physics.state()
         self.truth_pos = s.pos[0].tolist()
         self.truth_vel = s.vel[0].tolist()
@@ -395,7 +395,7 @@ class Firmware:
         self.physics.step(np.array([self.pwm], dtype=float))
         s = self.physics.state()
         vel = s.vel[0].tolist()
-        dt = self.options.physics_dt
+        dt = self.options.physics_step
         self.truth_acc = [(vel[i] - self.truth_vel[i]) / dt for i in range(3)]
         self.truth_pos = s.pos[0].tolist()
         self.truth_vel = vel

@@ -10,7 +10,8 @@
   opened (see :mod:`cfrl.link.faults` for exactly what each fault touches);
 - ``vbat`` initial battery voltage, V (default 4.1; 3.3–4.2);
 - ``seed`` of every noise source (default 0: runs repeat);
-- ``backend`` physics, ``numpy`` (default) or ``pybullet``;
+- ``backend`` physics, ``pybullet`` (default: the reference, and for one drone the cheaper in
+  real time) or ``numpy``;
 - ``eeprom`` file of persistent parameters (default ``$CFRL_SIM_EEPROM`` or
   ``.cfrl/sim_eeprom.json`` in the working directory);
 - ``wind`` constant world-frame force ``fx,fy,fz`` on the drone, N.
@@ -44,11 +45,20 @@ class SimOptions:
     drop_after_s: float | None = None
     vbat: float = 4.1
     seed: int = 0
-    backend: str = "numpy"
+    backend: str = "pybullet"
     eeprom: Path | None = None
     wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    physics_dt: float = 0.002
-    """Physics step, s: 0.002 (two 1 kHz firmware ticks per step, the default) or 0.001."""
+    physics_dt: float | None = None
+    """Physics step, s: 0.001 (one per 1 kHz firmware tick) or 0.002 (two ticks per step);
+    None picks by cost: 1 ms for pybullet, 2 ms for numpy (whose 1 ms step costs a quarter of
+    a core in real time, see ``bench/link_loop.py --tick-cost``)."""
+
+    @property
+    def physics_step(self) -> float:
+        """The physics step in use, s."""
+        if self.physics_dt is not None:
+            return self.physics_dt
+        return 0.001 if self.backend == "pybullet" else 0.002
 
     def validated(self) -> SimOptions:
         """Self, after checking every value (ConfigError with the offending option)."""
@@ -66,7 +76,7 @@ class SimOptions:
             raise ConfigError(f"vbat={self.vbat:g}: a LiPo cell is between 3.3 and 4.2 V")
         if not all(math.isfinite(f) and abs(f) <= 1.0 for f in self.wind):
             raise ConfigError(f"wind={self.wind}: each component must be within ±1 N")
-        if self.physics_dt not in (0.001, 0.002):
+        if self.physics_dt not in (None, 0.001, 0.002):
             raise ConfigError(f"physics_dt={self.physics_dt:g}: 0.001 or 0.002 s")
         return self
 

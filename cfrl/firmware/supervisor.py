@@ -180,7 +180,7 @@ class Supervisor:
         self.acc_norm = 1.0
         self.info = 0
         self.transitions: list[tuple[int, SupState]] = []
-        """(ms, new state) of every change, for the console and for tests."""
+        """(ms, new state) of the last 100 changes, for the console and for tests."""
 
     # -- requests from CRTP ------------------------------------------------------------
     @property
@@ -292,6 +292,7 @@ class Supervisor:
     def _enter(self, new: SupState, now: int) -> None:
         self.state = new
         self.transitions.append((now, new))
+        del self.transitions[:-100]
         self.arming_start_ms = now if new == SupState.ARMING else None
         if new == SupState.READY_TO_FLY:
             self.latest_arming_ms = now

@@ -99,6 +99,7 @@ def test_gains_follow_parameter_writes_without_bounds(tmp_path: Path) -> None:
 def test_streamed_setpoints_override_the_high_level_commander_until_notify_stop(
         tmp_path: Path) -> None:
     r = Rig(tmp_path, deck="lighthouse")
+    r.param("stabilizer.controller", "<B", 2)
     r.run(300)
     r.send(8, 0, takeoff(0.4, 1.5))
     r.run(2000)
@@ -114,7 +115,7 @@ def test_streamed_setpoints_override_the_high_level_commander_until_notify_stop(
 
 @pytest.mark.timeout(60)
 def test_a_hard_impact_is_a_crash_that_cuts_the_motors(tmp_path: Path) -> None:
-    r = Rig(tmp_path)
+    r = Rig(tmp_path, backend="numpy")  # its rigid floor stops a falling drone in one step
     r.param("supervisor.crashDetectGs", "<f", 3.0)
     r.run(300)
     r.send(8, 0, takeoff(0.8, 1.0))
@@ -182,3 +183,27 @@ def test_logging_stops_when_the_link_goes_quiet(tmp_path: Path) -> None:
     assert len([raw for raw, _ in r.out if raw[0] == 0x52]) >= 49
     r.run(1000)  # a second without a packet: the link counts as down
     assert r.fw.logs.blocks == {} and not r.fw.link_connected
+
+
+@pytest.mark.timeout(60)
+def test_options_deck_battery_wind_and_backend(tmp_path: Path) -> None:
+    calm = Rig(tmp_path, deck="lighthouse", vbat=3.8)
+    assert calm.fw.battery.vbat == pytest.approx(3.8, abs=0.03)
+    assert calm.fw.params["deck.bcLighthouse4"] == 1 and calm.fw.params["deck.bcFlow2"] == 0
+    windy = Rig(tmp_path, deck="lighthouse", wind=(0.03, 0.0, 0.0), backend="numpy")
+    for r in (calm, windy):
+        r.run(300)
+        r.send(8, 0, takeoff(0.5, 1.0))
+        r.run(1200)
+        xs = []
+        for _ in range(10):
+            r.run(50)
+            xs.append(r.fw.truth_pos[0])
+        r.xs = xs  # type: ignore[attr-defined]
+    assert max(abs(x) for x in calm.xs) < 0.01  # type: ignore[attr-defined]
+    assert max(windy.xs) > 0.02  # type: ignore[attr-defined]  # blown downwind before the integrator catches up
+    assert windy.z == pytest.approx(0.5, abs=0.05)
+    windy.fw.close()
+    blind = Rig(tmp_path, deck="none")
+    blind.run(100)
+    assert blind.fw.params["deck.bcFlow2"] == 0 and blind.fw.params["stabilizer.estimator"] == 1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import random
 import socket
 import struct
@@ -182,6 +183,48 @@ def test_a_persisted_value_survives_a_server_restart(served: Served, cache: Path
         assert float(scf.cf.param.get_value("ctrlMel.kR_xy")) == 65000.0
     finally:
         scf.close_link()
+
+
+# -- the command line ------------------------------------------------------------------------
+
+@pytest.mark.timeout(30)
+def test_cli_serves_for_a_duration_and_prints_one_json_object(tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture) -> None:
+    from cfrl.cli.main import run
+
+    port = free_port()
+    code = run(["sim", "serve", "--port", str(port), "--duration", "0.5", "--json",
+                "--eeprom", str(tmp_path / "e.json"), "--deck", "none"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["uri"] == f"udp://127.0.0.1:{port}" and summary["boots"] == 1
+    assert 0.5 <= summary["served_s"] < 5.0
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("args, message", [
+    (["--deck", "loco"], "deck='loco'"),
+    (["--wind", "1,2"], "fx,fy,fz"),
+    (["--loss", "1.5"], "loss=1.5"),
+])
+def test_cli_refuses_bad_options_with_one_line(args: list[str], message: str,
+                                                capsys: pytest.CaptureFixture) -> None:
+    from cfrl.cli.main import run
+
+    assert run(["sim", "serve", "--port", "0", *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
+@pytest.mark.timeout(30)
+def test_cli_reports_a_taken_port(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from cfrl.cli.main import run
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        taken = s.getsockname()[1]
+        assert run(["sim", "serve", "--port", str(taken), "--eeprom", str(tmp_path / "e")]) == 4
+    assert "cannot serve on 127.0.0.1" in capsys.readouterr().err
 
 
 # -- the server's faults, in-process (no cflib needed to see them) ------------------------------
