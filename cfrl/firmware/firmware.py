@@ -4,7 +4,7 @@
 sent it) and answers through the ``emit(raw, client)`` callback, as the firmware's tasks do;
 :meth:`Firmware.tick` advances the firmware by one millisecond:
 
-physics (every ``physics_dt``) → sensors and deck estimator → high-level commander (100 Hz)
+physics (every physics step) → sensors and deck estimator → high-level commander (100 Hz)
 → commander slot (priority rule) → supervisor (25 Hz: arming, watchdog, tumble) and its
 setpoint override → controller on the *estimate* (:class:`~cfrl.control.stabilizer.Stabilizer`:
 gyro filter, Mellinger or PID, power distribution) → motors → battery → due log blocks.
@@ -12,10 +12,21 @@ gyro filter, Mellinger or PID, power distribution) → motors → battery → du
 Nothing here knows about time passing on its own: :class:`~cfrl.firmware.realtime.RealtimeLoop`
 calls :meth:`tick` against the wall clock.  Every call is serialised by :attr:`lock`.
 
+Parameters that act: ``ctrlMel.*`` (the Mellinger's gains, taken as sent, no bounds),
+``pid_attitude`` / ``pid_rate`` / ``velCtlPid`` / ``posCtlPid`` (routed to the PID port),
+``stabilizer.controller`` and ``stabilizer.stop``, ``kalman.resetEstimation`` and
+``kalman.initialX/Y/Z``, ``hlCommander.*``, ``flightmode.*`` (legacy commander), ``supervisor.*``,
+``pm.lowVoltage`` / ``pm.criticalLowVoltage``, ``motorPowerSet.*``, ``powerDist.idleThrust``;
+``deck.*`` are read-only and follow the deck option.  ``stabilizer.estimator`` reads 2 (Kalman)
+with a positioning deck and 1 without, and is stored when written: the estimate always
+follows the deck model.  The others hold what is written (subsystems not simulated).
+
 Controllers: ``stabilizer.controller`` 2 selects the Mellinger, 1 the PID, 0 (auto, the
 default) the PID, as the firmware; when :mod:`cfrl.control.pid` cannot be imported the
 simulation is Mellinger-only (1 and 0 fly the Mellinger and the console says so).  Values 3–5
-(INDI, Brescianini, Lee) are stored but not simulated: the controller in use stays.
+(INDI, Brescianini, Lee) are stored but not simulated: the controller in use stays.  A
+non-finite controller output (a NaN setpoint or gain) gives zero motors, as the STM32's
+float-to-integer conversion does, and restarts the controller.
 """
 
 from __future__ import annotations

@@ -11,7 +11,10 @@ A state machine updated at 25 Hz from condition bits, with the firmware's transi
   emergency-stop watchdog) → exception → locked;
 - tumbled (body z acceleration under 0.5 g for 1 s, or under −0.2 g for 0.1 s; crash
   detection above ``supervisor.crashDetectGs`` when set) while flying → crashed: motors
-  off until a crash-recovery request when no longer tumbled.
+  off until a crash-recovery request when no longer tumbled.  As on a real drone the
+  accelerometer reads the thrust in the air, so a tumble shows once the drone lies tilted or
+  upside down (the pybullet floor lets it tip over; the numpy floor sets a landed drone level)
+  or, with crash detection on, as the spike of an impact.
 
 :attr:`Supervisor.info` is the status bitfield of CRTP port 9 (bit 0 can be armed, 1 armed,
 2 auto-armed, 3 can fly, 4 flying, 5 tumbled, 6 locked, 7 crashed, 8 high-level commander

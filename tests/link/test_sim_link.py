@@ -153,3 +153,42 @@ def test_dropped_link_is_reported_lost_not_hung(tmp_path: Path, cache: Path) -> 
 def test_bad_uri_option_fails_the_connection_with_its_message(cflib_drivers: None) -> None:
     with pytest.raises(Exception, match="unknown sim:// option 'colour'"):
         SyncCrazyflie("sim://?colour=red", cf=Crazyflie(rw_cache=None)).open_link()
+
+
+@pytest.mark.timeout(30)
+def test_estimator_converges_after_a_reset_as_cflib_examples_test_it(link) -> None:
+    scf = link[0]
+    scf.wait_for_params()
+    log = kit.LogStream(scf.cf, ("kalman.varPX", "kalman.varPY", "kalman.varPZ"), period_ms=100)
+    log.wait_for(lambda d: True, timeout=5.0)
+    scf.cf.param.set_value("kalman.resetEstimation", 1)
+    time.sleep(0.1)
+    scf.cf.param.set_value("kalman.resetEstimation", 0)
+    reset = log.wait_for(lambda d: d["kalman.varPX"] > 0.5, timeout=5.0)
+    assert reset is not None  # the variances jump up at the reset ...
+    history: list[tuple[int, dict]] = []
+    converged = None
+    deadline = time.monotonic() + 15.0
+    while converged is None and time.monotonic() < deadline:
+        got = log.wait_for(lambda d: True, timeout=5.0, after_ms=history[-1][0] if history else
+                           reset[0])
+        assert got is not None
+        history.append(got)
+        last = history[-10:]
+        if len(last) == 10 and all(
+                max(d[k] for _, d in last) - min(d[k] for _, d in last) < 0.001
+                for k in ("kalman.varPX", "kalman.varPY", "kalman.varPZ")):
+            converged = got[0]
+    log.stop()
+    assert converged is not None and converged - reset[0] <= 3000  # ... and settle
+
+
+def test_the_driver_is_cflib_shaped() -> None:
+    from cflib.crtp.exceptions import WrongUriType
+
+    from cfrl.link import SimDriver
+
+    driver = SimDriver()  # constructible with no arguments, as cflib needs
+    with pytest.raises(WrongUriType):
+        driver.connect("udp://127.0.0.1:19850", None, None)
+    assert driver.get_name() == "sim" and driver.scan_interface()[0][0] == "sim://"
