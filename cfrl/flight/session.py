@@ -148,6 +148,9 @@ class FlightSession:
         self.event("takeoff", f"to {height:.2f} m in {duration_s:.1f} s")
         self.say(f"taking off to {height:.2f} m")
         self.record("hl_command", "takeoff", {"height": height, "duration": duration_s, "yaw": 0.0})
+        # A previous client's last streamed setpoint (cflib's close_link sends one) outranks the
+        # high-level commander until it is released.
+        self.cf.commander.send_notify_setpoint_stop()
         self.cf.high_level_commander.takeoff(height, duration_s, yaw=0.0)
         self.airborne = True
         t0 = time.monotonic()
@@ -246,6 +249,26 @@ class FlightSession:
         self.airborne = False
         self.ground_state = "landed"
         self.event("landed")
+        self.settle_on_ground()
+
+    def settle_on_ground(self, timeout_s: float = 3.5) -> None:
+        """Feed the setpoint watchdog with stop setpoints until the supervisor no longer counts
+        the drone as flying (2 s after the motors stop).
+
+        A drone that loses its setpoints while still "flying" trips the watchdog and locks
+        until it is power-cycled; this matters whenever the drone outlives the connection (a
+        real one, ``cfrl sim serve``).  Best effort: it never raises."""
+        if self.drone.protocol_version < 12:
+            return
+        deadline = time.monotonic() + timeout_s
+        try:
+            while time.monotonic() < deadline and not self.drone.lost.is_set():
+                self.cf.commander.send_stop_setpoint()
+                if not self.cf.supervisor.is_flying:
+                    return
+                time.sleep(0.1)
+        except Exception:  # noqa: BLE001 - the flight is over; a dying link must not mask its outcome
+            return
 
     def _motors_off(self) -> None:
         self.cf.high_level_commander.stop()
@@ -258,6 +281,7 @@ class FlightSession:
         self._motors_off()
         self.airborne = False
         self.event("emergency_stop", reason)
+        self.settle_on_ground()
 
     # -- the guaranteed exit -----------------------------------------------------------------
 
