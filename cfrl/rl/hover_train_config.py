@@ -30,6 +30,8 @@ class HoverTrainConfig:
     """Transitions to collect at most (training stops earlier on convergence)."""
     max_wall_s: float | None = None
     """Stop after this much wall time, s (None: no limit); the benchmark's budget."""
+    activation: str = "relu"
+    """Hidden activation of every network: ``relu`` (SB3's default) or ``tanh``."""
     learning_rate: float = 1e-3
     noise_var: float = 0.5
     """Variance of the Gaussian exploration noise on the action (TD3), per axis."""
@@ -54,6 +56,8 @@ class HoverTrainConfig:
     """DQN: env steps between target-network updates."""
     eval_every: int = 5_000
     """Timesteps between evaluations (learning curve, early stop)."""
+    first_eval: int | None = None
+    """Timestep of the first evaluation (None: ``eval_every``); earlier ones would only cost."""
     eval_steps: int = 150
     """Actions per evaluation episode (long enough to arrive from far starts)."""
     eval_settle_steps: int = 25
@@ -86,12 +90,16 @@ def validate_train(cfg: HoverTrainConfig) -> HoverTrainConfig:
     """Check ranges; return ``cfg`` or raise :class:`ConfigError`."""
     if cfg.algo not in ("td3", "dqn"):
         raise ConfigError(f"unknown algorithm {cfg.algo!r}")
+    if cfg.activation not in ("relu", "tanh"):
+        raise ConfigError(f"unknown activation {cfg.activation!r}; choose relu or tanh")
     if cfg.timesteps < 1:
         raise ConfigError("--timesteps must be at least 1")
     if cfg.n_envs < 1 or cfg.batch_size < 1 or cfg.gradient_steps < 1 or cfg.train_freq < 1:
         raise ConfigError("n_envs, batch_size, gradient_steps and train_freq must be positive")
     if not 0.0 < cfg.learning_rate < 1.0 or not 0.0 < cfg.gamma <= 1.0:
         raise ConfigError("learning_rate must lie in (0, 1) and gamma in (0, 1]")
+    if cfg.first_eval is not None and cfg.first_eval < 1:
+        raise ConfigError("first_eval must be positive")
     if cfg.max_wall_s is not None and cfg.max_wall_s <= 0:
         raise ConfigError("max_wall_s must be positive")
     if cfg.noise_var < 0 or cfg.eval_every < 1 or cfg.eval_steps < 1 or cfg.patience < 1:
@@ -103,32 +111,43 @@ def validate_train(cfg: HoverTrainConfig) -> HoverTrainConfig:
 
 _REPORT_NET = (50, 100, 500, 100, 50)
 
-# The fast presets were chosen by measurement (bench/hover_approaches.py and the notes in
-# the issue report), not guessed: many batched episodes make each numpy call pay for many
-# transitions, random starts in a box fill the replay buffer with the whole task at once,
-# a short horizon (gamma) suits a task whose reward already points at the goal, and small
-# nets keep each gradient step cheap on two cores.
-_FAST_START_BOX = {"start_low": (-1.5, -1.5, 0.0), "start_high": (1.5, 1.5, 2.5),
+# The fast presets were chosen by measurement (closed-loop runs of 50-75 k timesteps on the
+# loaded 2-core machine; figures in the issue report), not guessed:
+# - 1024 batched episodes: a batched numpy step costs ~1 µs per drone at N = 1024 against
+#   ~11 µs at N = 64, and a closed-loop step lasts until its slowest drone arrives anyway;
+# - random starts within ±1 m of the target (and the origin a quarter of the time) fill the
+#   replay buffer with the whole task at once; a ±1.5 m box made the Q-values span a wider
+#   range and left the policy ~8 cm off the target where ±1 m reached ~2-3 cm;
+# - gamma 0.9 (0.8 and 0.5 converged slower), exploration noise variance 0.1 (the report's
+#   0.5 ended further off), [64, 64] nets: a gradient step costs ~3 ms on one core;
+# - 128 gradient steps per batched step (one per 8 transitions).
+# [3, 3, 3] stays outside every training start box.
+_FAST_START_BOX = {"start_low": (-1.0, -1.0, 0.0), "start_high": (1.0, 1.0, 2.0),
                    "random_start_prob": 0.75}
+_AIR_START_BOX = {"start_low": (-1.0, -1.0, 0.5), "start_high": (1.0, 1.0, 2.0),
+                  "random_start_prob": 0.75}
 
 _FAST: dict[str, dict[str, Any]] = {
-    "closed-loop": dict(net_arch=(64, 64), timesteps=30_000, n_envs=64, batch_size=256,
-                        gamma=0.9, learning_starts=2_000, train_freq=1, gradient_steps=16,
-                        noise_var=0.1, eval_every=2_048, eval_steps=150, eval_random_starts=4,
+    "closed-loop": dict(net_arch=(64, 64), timesteps=80_000, n_envs=1024, batch_size=256,
+                        buffer_size=200_000, gamma=0.9, learning_starts=2_048, gradient_steps=128,
+                        noise_var=0.1, first_eval=30_000, eval_every=10_000, eval_steps=45,
+                        eval_settle_steps=15, eval_random_starts=4, final_eval_steps=150,
                         env=dict(_FAST_START_BOX, max_steps=60)),
-    "discrete": dict(algo="dqn", net_arch=(64, 64), timesteps=40_000, n_envs=64, batch_size=256,
-                     gamma=0.9, learning_starts=2_000, train_freq=1, gradient_steps=16,
-                     exploration_fraction=0.3, target_update_interval=1_000,
-                     eval_every=2_048, eval_steps=150, eval_random_starts=4,
-                     env=dict(_FAST_START_BOX, max_steps=60)),
-    "open-loop": dict(net_arch=(64, 64), timesteps=1_000_000, n_envs=128, batch_size=256,
-                      gamma=0.98, learning_starts=5_000, train_freq=1, gradient_steps=16,
-                      noise_var=0.1, eval_every=20_000, eval_steps=500, eval_random_starts=4,
-                      env=dict(_FAST_START_BOX, max_steps=300)),
-    "pure-rl": dict(net_arch=(64, 64), timesteps=2_000_000, n_envs=128, batch_size=256,
-                    gamma=0.98, learning_starts=5_000, train_freq=1, gradient_steps=16,
-                    noise_var=0.1, eval_every=20_000, eval_steps=500, eval_random_starts=4,
-                    env=dict(_FAST_START_BOX, max_steps=300)),
+    "discrete": dict(algo="dqn", net_arch=(64, 64), timesteps=80_000, n_envs=1024, batch_size=256,
+                     buffer_size=200_000, gamma=0.9, learning_starts=2_048, gradient_steps=128,
+                     exploration_fraction=0.3, target_update_interval=1_024, first_eval=30_000,
+                     eval_every=10_000, eval_steps=45, eval_settle_steps=15, eval_random_starts=4,
+                     final_eval_steps=150, env=dict(_FAST_START_BOX, max_steps=60)),
+    # open-loop and pure-rl steps last one 20 ms period: episodes are hundreds of steps
+    # long and transitions are cheap, so more of them per gradient step
+    "open-loop": dict(net_arch=(64, 64), timesteps=3_000_000, n_envs=1024, batch_size=256,
+                      buffer_size=1_000_000, gamma=0.9, learning_starts=10_240, gradient_steps=16,
+                      noise_var=0.1, eval_every=200_000, eval_steps=600, eval_random_starts=4,
+                      final_eval_steps=1_200, env=dict(_FAST_START_BOX, max_steps=400)),
+    "pure-rl": dict(net_arch=(64, 64), timesteps=5_000_000, n_envs=256, batch_size=256,
+                    buffer_size=1_000_000, gamma=0.98, learning_starts=10_240, gradient_steps=8,
+                    noise_var=0.1, eval_every=250_000, eval_steps=500, eval_random_starts=4,
+                    final_eval_steps=1_500, env=dict(_AIR_START_BOX, max_steps=500)),
 }
 
 

@@ -23,18 +23,22 @@ from cfrl.rl.registry import resolve, sha256_file
 
 WEIGHTS_FILE = "actor.safetensors"
 FORMAT = "cfrl-mlp-v1"
-"""Weights ``l{i}.weight`` (out, in) and ``l{i}.bias`` (out,) for layers i = 0, 1, …, ReLU
-between them; the output is tanh (TD3 actor) or linear Q-values (DQN, argmax acts)."""
+"""Weights ``l{i}.weight`` (out, in) and ``l{i}.bias`` (out,) for layers i = 0, 1, …, the
+hidden activation (ReLU or tanh) between them; the output is tanh (TD3 actor) or linear
+Q-values (DQN, argmax acts)."""
+HIDDEN = ("relu", "tanh")
 
 
 @dataclass(frozen=True)
 class Mlp:
-    """A ReLU multilayer perceptron in numpy (float32)."""
+    """A multilayer perceptron in numpy (float32)."""
 
     weights: tuple[np.ndarray, ...]
     biases: tuple[np.ndarray, ...]
     output: str
     """``tanh`` or ``linear``."""
+    hidden: str = "relu"
+    """Activation between layers: ``relu`` or ``tanh``."""
 
     @property
     def in_dim(self) -> int:
@@ -50,7 +54,7 @@ class Mlp:
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             h = h @ w.T + b
             if i < last:
-                h = np.maximum(h, 0.0)
+                h = np.maximum(h, 0.0) if self.hidden == "relu" else np.tanh(h)
         return np.tanh(h) if self.output == "tanh" else h
 
     def tensors(self) -> dict[str, np.ndarray]:
@@ -61,7 +65,7 @@ class Mlp:
         return out
 
     @classmethod
-    def from_tensors(cls, t: dict[str, np.ndarray], output: str) -> Mlp:
+    def from_tensors(cls, t: dict[str, np.ndarray], output: str, hidden: str = "relu") -> Mlp:
         n = len(t) // 2
         if n < 1 or set(t) != {f"l{i}.{k}" for i in range(n) for k in ("weight", "bias")}:
             raise ArtifactError(f"weights are not in the {FORMAT} layout: {sorted(t)[:6]}")
@@ -74,12 +78,15 @@ class Mlp:
                 raise ArtifactError(f"layer {i} does not fit layer {i - 1}")
             if not (np.isfinite(ws[i]).all() and np.isfinite(bs[i]).all()):
                 raise ArtifactError(f"layer {i} holds non-finite weights")
-        return cls(ws, bs, output)
+        if hidden not in HIDDEN or output not in ("tanh", "linear"):
+            raise ArtifactError(f"unknown activations: hidden {hidden!r}, output {output!r}")
+        return cls(ws, bs, output, hidden)
 
     def to_bytes(self) -> bytes:
         from safetensors.numpy import save
 
-        return save(self.tensors(), metadata={"format": FORMAT, "output": self.output})
+        return save(self.tensors(), metadata={"format": FORMAT, "output": self.output,
+                                              "hidden": self.hidden})
 
 
 def mlp_from_sb3(model: Any) -> Mlp:
@@ -92,14 +99,20 @@ def mlp_from_sb3(model: Any) -> Mlp:
         seq, output = model.q_net.q_net, "linear"
     else:
         raise ArtifactError(f"cannot export a {type(model).__name__}: no actor or Q-network")
-    ws, bs = [], []
+    ws, bs, acts = [], [], []
     for m in seq:
         if isinstance(m, nn.Linear):
             ws.append(m.weight.detach().cpu().numpy().astype(np.float32).copy())
             bs.append(m.bias.detach().cpu().numpy().astype(np.float32).copy())
-        elif not isinstance(m, nn.ReLU | nn.Tanh):
+        elif isinstance(m, nn.ReLU | nn.Tanh):
+            acts.append("relu" if isinstance(m, nn.ReLU) else "tanh")
+        else:
             raise ArtifactError(f"cannot export a network with a {type(m).__name__} layer")
-    return Mlp(tuple(ws), tuple(bs), output)
+    # between the linear layers: one hidden activation; a TD3 actor ends in one more tanh
+    hidden = acts[: len(ws) - 1]
+    if len(set(hidden)) > 1:
+        raise ArtifactError(f"cannot export mixed hidden activations {hidden}")
+    return Mlp(tuple(ws), tuple(bs), output, hidden[0] if hidden else "relu")
 
 
 @dataclass(frozen=True)
@@ -201,7 +214,7 @@ class HoverPolicy:
 
 def policy_manifest(env: HoverEnvConfig, net: Mlp, hover_pwm: float) -> dict[str, Any]:
     """The ``policy`` section of a version's manifest."""
-    return {"file": WEIGHTS_FILE, "format": FORMAT, "output": net.output,
+    return {"file": WEIGHTS_FILE, "format": FORMAT, "output": net.output, "hidden_activation": net.hidden,
             "approach": env.approach, "observation_layout": list(OBSERVATION_LAYOUT),
             "action_dim": net.out_dim, "action_scale": env.action_scale,
             "control_hz": env.control_hz, "target": list(env.target),
@@ -236,7 +249,7 @@ def load_policy(spec: str | Path, root: Path | None = None) -> HoverPolicy:
         tensors = load_file(str(path))
     except (SafetensorError, OSError, ValueError) as exc:
         raise ArtifactError(f"{path}: not a readable safetensors file ({exc})") from exc
-    net = Mlp.from_tensors(tensors, str(pol.get("output")))
+    net = Mlp.from_tensors(tensors, str(pol.get("output")), str(pol.get("hidden_activation", "relu")))
     want_out = len(PRIMITIVES) if env.approach == "discrete" else action_dim(env.approach)
     want_output = "linear" if env.approach == "discrete" else "tanh"
     if net.in_dim != 12 or net.out_dim != want_out or net.output != want_output:

@@ -33,7 +33,8 @@ class CurvePoint:
     timesteps: int
     wall_s: float
     train_reward_per_step: float
-    """Mean reward per step of the training episodes finished since the previous row."""
+    """Mean reward of the training transitions (exploration noise included) since the
+    previous row."""
     eval_reward_per_step: float
     eval_final_distance_max_m: float
     eval_final_distance_mean_m: float
@@ -82,16 +83,21 @@ def training_eval_starts(env: HoverEnvConfig, k: int, seed: int) -> np.ndarray:
 
 def make_model(venv: HoverVecEnv, cfg: HoverTrainConfig, seed: int) -> Any:
     """The SB3 learner for ``cfg`` on ``venv``."""
+    import torch.nn as nn
+
+    act = {"relu": nn.ReLU, "tanh": nn.Tanh}[cfg.activation]
     common = dict(learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
                   learning_starts=cfg.learning_starts, batch_size=cfg.batch_size, gamma=cfg.gamma,
                   train_freq=(cfg.train_freq, "step"), gradient_steps=cfg.gradient_steps,
-                  policy_kwargs={"net_arch": list(cfg.net_arch)}, seed=seed, device="cpu", verbose=0)
+                  policy_kwargs={"net_arch": list(cfg.net_arch), "activation_fn": act}, seed=seed,
+                  device="cpu", verbose=0)
     if cfg.algo == "dqn":
         from stable_baselines3 import DQN
 
         return DQN("MlpPolicy", venv, exploration_fraction=cfg.exploration_fraction,
                    exploration_final_eps=cfg.exploration_final_eps,
-                   target_update_interval=max(1, cfg.target_update_interval // venv.num_envs),
+                   # SB3 counts this in transitions and divides by the number of envs itself
+                   target_update_interval=cfg.target_update_interval,
                    **common)
     from stable_baselines3 import TD3
     from stable_baselines3.common.noise import NormalActionNoise
@@ -114,17 +120,17 @@ def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
     model = make_model(venv, cfg, seed)
     starts = training_eval_starts(env, cfg.eval_random_starts, seed)
     curve: list[CurvePoint] = []
-    state: dict[str, Any] = {"streak": 0, "converged_at": None, "next_eval": cfg.eval_every,
-                             "seen": 0, "last_eval": []}
+    state: dict[str, Any] = {"streak": 0, "converged_at": None, "next_eval": cfg.first_eval or cfg.eval_every,
+                             "seen": 0, "reward_sum": 0.0, "last_eval": []}
     t0 = time.perf_counter()
 
     def evaluate(timesteps: int) -> None:
         net = mlp_from_sb3(model)
         res = rollout(actor_of(net, env.approach), env, starts, cfg.eval_steps, cfg.goal_tol_m,
                       settle_steps=cfg.eval_settle_steps)
-        eps = venv.completed[state["seen"]:]
-        state["seen"] = len(venv.completed)
-        train_r = (float(np.mean([e.ret / max(e.length, 1) for e in eps])) if eps else float("nan"))
+        steps = venv.total_steps - state["seen"]
+        train_r = (venv.reward_sum - state["reward_sum"]) / steps if steps else float("nan")
+        state["seen"], state["reward_sum"] = venv.total_steps, venv.reward_sum
         finals = np.array([r.final_distance_m for r in res])
         curve.append(CurvePoint(timesteps, time.perf_counter() - t0, train_r,
                                 float(np.mean([r.reward_per_step for r in res])),

@@ -34,9 +34,10 @@ class Episode:
 class HoverVecEnv(VecEnv):
     """``n`` hover envs stepped together; ``completed`` lists finished episodes."""
 
-    def __init__(self, cfg: HoverEnvConfig, n: int, seed: int | None = None) -> None:
+    def __init__(self, cfg: HoverEnvConfig, n: int, seed: int | None = None, stagger: bool = True) -> None:
         self.core = HoverBatch(cfg, n=n, seed=seed)
         self.config = cfg
+        self.stagger = stagger
         self.render_mode = None
         super().__init__(n, observation_space(), action_space(cfg))
         self._actions: np.ndarray = np.zeros(0)
@@ -44,6 +45,8 @@ class HoverVecEnv(VecEnv):
         self._t0 = time.perf_counter()
         self.total_steps = 0
         self.completed: list[Episode] = []
+        self.reward_sum = 0.0
+        """Sum of all training rewards so far (with the count, a running mean per step)."""
 
     def reset(self) -> np.ndarray:
         if self._seeds[0] is not None:
@@ -51,7 +54,13 @@ class HoverVecEnv(VecEnv):
         self._reset_seeds()
         self._reset_options()
         self._ret[:] = 0.0
-        return self.core.reset(np.ones(self.num_envs, dtype=bool))
+        obs = self.core.reset(np.ones(self.num_envs, dtype=bool))
+        if self.stagger:
+            # Spread the first episodes' lengths so the envs do not all truncate (and restart
+            # their approach from afar) on the same step: the replay buffer then always holds
+            # a mix of arrivals and hovering, not waves of one then the other.
+            self.core.steps[:] = self.core.rng.integers(0, self.config.max_steps, self.num_envs)
+        return obs
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions)
@@ -59,6 +68,7 @@ class HoverVecEnv(VecEnv):
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         obs, reward, term, trunc, info = self.core.step(self._actions)
         self.total_steps += self.num_envs
+        self.reward_sum += float(reward.sum())
         self._ret += reward
         done = term | trunc
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]

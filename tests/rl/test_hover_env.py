@@ -110,7 +110,8 @@ def test_disturbance_pushes_through_external_force() -> None:
 
 
 def test_vec_env_resets_finished_episodes_as_sb3_expects() -> None:
-    venv = HoverVecEnv(HoverEnvConfig(approach="pure-rl", start=(0.0, 0.0, 1.0), max_steps=2), n=3, seed=0)
+    venv = HoverVecEnv(HoverEnvConfig(approach="pure-rl", start=(0.0, 0.0, 1.0), max_steps=2), n=3, seed=0,
+                       stagger=False)
     venv.reset()
     venv.step(np.zeros((3, 4)))
     obs, rew, done, infos = venv.step(np.full((3, 4), 0.5))
@@ -144,3 +145,13 @@ def test_config_round_trips_through_a_manifest_dict() -> None:
     cfg = HoverEnvConfig(approach="discrete", start_low=(-1.0, -1.0, 0.0), start_high=(1.0, 1.0, 2.0),
                          disturbance=(ForceStep(1.0, 0.5, (0.01, 0.0, -0.01)),))
     assert HoverEnvConfig.from_dict(cfg.to_dict()) == cfg
+
+
+def test_vec_env_staggers_the_first_episodes() -> None:
+    venv = HoverVecEnv(HoverEnvConfig(approach="pure-rl", start=(0.0, 0.0, 1.0), max_steps=50), n=64, seed=0)
+    venv.reset()
+    ends = []
+    for _ in range(50):
+        _, _, done, _ = venv.step(np.zeros((64, 4)))
+        ends.append(int(done.sum()))
+    assert sum(ends) == 64 and max(ends) < 10  # every env finished once, not all together

@@ -17,12 +17,15 @@ from cfrl.rl.train_hover import make_model
 from cfrl.rl.vec_hover import HoverVecEnv
 
 
-@pytest.mark.parametrize("approach", ["closed-loop", "pure-rl", "discrete"])
-def test_exported_network_predicts_like_sb3(approach: str) -> None:
+@pytest.mark.parametrize(("approach", "activation"), [
+    ("closed-loop", "relu"), ("closed-loop", "tanh"), ("pure-rl", "relu"), ("discrete", "relu"),
+    ("discrete", "tanh")])
+def test_exported_network_predicts_like_sb3(approach: str, activation: str) -> None:
     env, cfg = preset("fast", approach)
     venv = HoverVecEnv(env, 2, seed=0)
-    model = make_model(venv, cfg.replace(buffer_size=1000), seed=0)
+    model = make_model(venv, cfg.replace(buffer_size=1000, activation=activation), seed=0)
     net = mlp_from_sb3(model)
+    assert net.hidden == activation
     obs = np.random.default_rng(1).normal(scale=2.0, size=(64, 12)).astype(np.float32)
     want, _ = model.predict(obs, deterministic=True)
     out = net(obs)
@@ -32,7 +35,7 @@ def test_exported_network_predicts_like_sb3(approach: str) -> None:
     else:
         assert net.output == "tanh"
         np.testing.assert_allclose(out, want, atol=1e-5)
-    again = Mlp.from_tensors(load(net.to_bytes()), net.output)
+    again = Mlp.from_tensors(load(net.to_bytes()), net.output, net.hidden)
     np.testing.assert_array_equal(again(obs), out)
 
 

@@ -19,8 +19,9 @@ from cfrl.services.hover import eval_hover_job, train_hover_job
 
 # A few hundred transitions, two gradient phases' worth of evaluation, short episodes: the
 # run is about the artifact, not about learning.
-TINY = {"n_envs": 16, "learning_starts": 32, "gradient_steps": 2, "eval_every": 64, "eval_steps": 4,
-        "eval_random_starts": 1, "final_eval_steps": 4, "env": {"step_timeout_s": 0.1, "max_steps": 3}}
+TINY = {"n_envs": 16, "learning_starts": 32, "gradient_steps": 2, "first_eval": None, "eval_every": 64,
+        "eval_steps": 4, "eval_random_starts": 1, "final_eval_steps": 4,
+        "env": {"step_timeout_s": 0.1, "max_steps": 3}}
 
 
 @pytest.fixture(scope="module")
