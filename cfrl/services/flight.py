@@ -15,7 +15,7 @@ import shlex
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, nullcontext
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -134,7 +134,17 @@ class FlightResult:
 
     summary: dict[str, Any]
     flight: TrajectoryFlight | PolicyFlight | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _flown_gains(drone: Drone, gset: MellingerGains | None, gid: str | None, gsha: str | None
+                 ) -> tuple[dict[str, float], str, str]:
+    """The gains a flight flies, with their id and sha256: the set to push, or (none given) the
+    drone's own, read back so the log says what flew."""
+    if gset is not None:
+        return gset.to_params(), gid or "custom", gsha or gset.sha256()
+    current = fparams.read_values(drone, fparams.gain_param_names())
+    own = MellingerGains(**{k.split(".", 1)[1]: v for k, v in current.items()})
+    return current, "current", own.sha256()
 
 
 def _run_flight(*, command: str, command_line: str, uri: str | None, deck: str,
@@ -163,17 +173,9 @@ def _run_flight(*, command: str, command_line: str, uri: str | None, deck: str,
     with InterruptGuard() as guard:
         say(f"connecting to {target_uri}", None)
         with _link(target_uri, lim) as drone:
-            if gset is None:
-                # Fly the drone's own gains: read them so the log says (and attaches) what flew.
-                current = fparams.read_values(drone, fparams.gain_param_names())
-                flown = current
-                gid_log, gsha_log = "current", MellingerGains(
-                    **{k.split(".", 1)[1]: v for k, v in current.items()}).sha256()
-            else:
-                flown, gid_log, gsha_log = gset.to_params(), gid, gsha
-            summary["gains"], summary["gains_sha256"] = gid_log, gsha_log
+            flown, summary["gains"], summary["gains_sha256"] = _flown_gains(drone, gset, gid, gsha)
             meta = {"command": command_line, "uri": target_uri, "deck": deck, "trajectory": trajectory,
-                    "gains_id": gid_log, "gains_sha256": gsha_log,
+                    "gains_id": summary["gains"], "gains_sha256": summary["gains_sha256"],
                     "policy_id": policy[0] if policy else "", "policy_sha256": policy[1] if policy else "",
                     "source": "sim" if target_uri.startswith("sim://") else target_uri.split(":", 1)[0],
                     "setpoints": setpoints}
