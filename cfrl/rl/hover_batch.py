@@ -92,6 +92,9 @@ class HoverBatch:
         self.start = np.zeros((n, 3))
         self.disturbance = cfg.disturbance
         """The force schedule; replaceable between episodes (robustness studies)."""
+        self.wind_n: np.ndarray | None = None
+        """A constant world-frame force (n, 3), N, on each drone on top of the schedule: a
+        robustness sweep flies many step-disturbance magnitudes in one batch this way."""
         self._zeros3 = np.zeros((n, 3))
         self.reset(np.ones(n, dtype=bool))
 
@@ -168,10 +171,12 @@ class HoverBatch:
     # --- execution ---------------------------------------------------------------------
     def _forces(self, t: np.ndarray) -> None:
         if not self.disturbance:
-            if self.phys.external_force.any():
+            if self.wind_n is not None:
+                self.phys.external_force = self.wind_n
+            elif self.phys.external_force.any():
                 self.phys.external_force = np.zeros((self.n, 3))
             return
-        f = np.zeros((self.n, 3))
+        f = np.zeros((self.n, 3)) if self.wind_n is None else np.array(self.wind_n, dtype=float)
         for s in self.disturbance:
             on = (t >= s.start_s) & (t < s.start_s + s.duration_s)
             f[on] += s.force_n

@@ -41,10 +41,12 @@ class EpisodeResult:
 
 
 def rollout(actor: Actor, env: HoverEnvConfig, starts: np.ndarray, steps: int,
-            arrive_m: float = 0.05, settle_steps: int = 0) -> list[EpisodeResult]:
+            arrive_m: float = 0.05, settle_steps: int = 0,
+            wind_n: np.ndarray | None = None) -> list[EpisodeResult]:
     """Fly one episode of ``steps`` actions from each start (K, 3) at once.
 
-    No disturbance beyond ``env.disturbance``, no exploration noise.  An episode that
+    No disturbance beyond ``env.disturbance`` and ``wind_n`` (a constant world-frame force
+    (K, 3), N, on each episode), no exploration noise.  An episode that
     crashes stops there (its reward per step counts the steps it flew).  With
     ``settle_steps`` > 0 an episode also ends once the drone has stayed within ``arrive_m``
     for that many consecutive actions (a cheaper check used during training).
@@ -52,6 +54,8 @@ def rollout(actor: Actor, env: HoverEnvConfig, starts: np.ndarray, steps: int,
     starts = np.atleast_2d(np.asarray(starts, dtype=float))
     k = starts.shape[0]
     batch = HoverBatch(env.replace(max_steps=steps, start_low=None, start_high=None), n=k, seed=0)
+    if wind_n is not None:
+        batch.wind_n = np.array(np.broadcast_to(np.asarray(wind_n, dtype=float), (k, 3)))
     obs = batch.reset(np.ones(k, dtype=bool), starts)
     target = np.asarray(env.target, dtype=float)
     alive = np.ones(k, dtype=bool)
