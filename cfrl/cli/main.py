@@ -41,6 +41,7 @@ _SUBAPPS: list[tuple[str, str | None]] = [
     ("train_cmd", "train"),
     ("eval_cmd", "eval"),
     ("policies_cmd", "policies"),
+    ("robustness_cmd", None),
 ]
 
 
