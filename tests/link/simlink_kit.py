@@ -6,6 +6,7 @@ made on the drone's own (onboard millisecond) timestamps.
 
 from __future__ import annotations
 
+import struct
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -18,6 +19,8 @@ from cflib.crazyflie.syncCrazyflie import SyncCrazyflie
 
 STATE_VARS = ("stateEstimate.x", "stateEstimate.y", "stateEstimate.z", "motor.m1", "motor.m2",
               "motor.m3", "motor.m4")
+TARGET_VARS = ("ctrltarget.z", "ctrltarget.vz", "ctrltarget.mode_z", "motion.std")
+"""What the drone is commanded to do: to read on its clock when it took a command."""
 
 
 def connect(uri: str, cache: Path | None = None,
@@ -106,14 +109,6 @@ def motors_off(d: dict[str, Any]) -> bool:
     return all(d[f"motor.m{i}"] == 0 for i in range(1, 5))
 
 
-def stream(send: Callable[[], None], seconds: float, rate_hz: float = 50.0) -> None:
-    """Call ``send`` at ``rate_hz`` for ``seconds`` of wall time."""
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        send()
-        time.sleep(1.0 / rate_hz)
-
-
 def supervisor_bits(cf: Crazyflie) -> int:
     """The supervisor bitfield, asked afresh (cflib caches it for 0.1 s)."""
     time.sleep(0.15)
@@ -173,37 +168,59 @@ def check_log_rate(scf: SyncCrazyflie) -> None:
     stamps = [ts for ts, _ in log.between(0, 1 << 24)]
     assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
     assert len(window) >= 3 * 95
+    # and the drone kept real time meanwhile: the packets came at that rate on the host too
     wall = [w for ts, _, w in log.samples if first <= ts <= first + 3000]
-    assert len(wall) / (wall[-1] - wall[0]) >= 95
+    assert len(wall) / (wall[-1] - wall[0] + 0.01) >= 95
     assert 3.3 < window[-1][1]["pm.vbat"] < 4.25 and window[-1][1]["pm.state"] == 0
 
 
 def check_takeoff_and_land(scf: SyncCrazyflie) -> None:
-    """``takeoff(0.5, 2.0)`` puts z at 0.5 ± 0.05 m within 3 s; ``land`` brings it down."""
+    """``takeoff(0.5, 2.0)`` puts z at 0.5 ± 0.05 m within 3 s; ``land`` brings it down.
+
+    Times are measured from when the drone took each command (its setpoint log), so a busy
+    host delaying the command does not count against the drone.
+    """
     cf = scf.cf
-    log = LogStream(cf)
+    log, tgt = LogStream(cf), LogStream(cf, TARGET_VARS)
     log.wait_for(lambda d: True, timeout=5.0)
+    tgt.wait_for(lambda d: True, timeout=5.0)
     wait_can_fly(cf)
     # a drone that saw streamed setpoints (cflib's close_link sends one) keeps their priority
     cf.commander.send_notify_setpoint_stop()
-    start = log.now_ms
+    before = tgt.now_ms
     cf.high_level_commander.takeoff(0.5, 2.0)
-    # within 3 s of onboard time the estimate is in the band and stays there
-    log.wait_ms(3500, timeout=15.0)
-    at3 = log.between(start + 2800, start + 3500)
+    took = tgt.wait_for(lambda d: d["ctrltarget.mode_z"] == 1, timeout=10.0, after_ms=before)
+    assert took is not None, "the take-off was not taken"
+    t0 = took[0]
+    log.wait_for(lambda d: True, timeout=15.0, after_ms=t0 + 3500)
+    at3 = log.between(t0 + 3000, t0 + 3500)
     assert at3 and all(abs(d["stateEstimate.z"] - 0.5) <= 0.05 for _, d in at3)
     assert not motors_off(at3[-1][1])
     # a smooth 2 s rise, not a jump: half height is passed well after the command
-    half = next(ts for ts, d in log.between(start, start + 3500) if d["stateEstimate.z"] > 0.25)
-    assert 600 <= half - start <= 2000
-    landing = log.now_ms
+    half = next(ts for ts, d in log.between(t0, t0 + 3500) if d["stateEstimate.z"] > 0.25)
+    assert 600 <= half - t0 <= 2000
+    before = tgt.now_ms
     cf.high_level_commander.land(0.0, 2.0)
-    down = log.wait_for(lambda d: d["stateEstimate.z"] < 0.05, timeout=15.0, after_ms=landing)
-    assert down is not None and down[0] - landing <= 2600
+    going = tgt.wait_for(lambda d: d["ctrltarget.vz"] < -0.01, timeout=10.0, after_ms=before)
+    assert going is not None, "the landing was not taken"
+    down = log.wait_for(lambda d: d["stateEstimate.z"] < 0.05, timeout=15.0, after_ms=going[0])
+    assert down is not None and down[0] - going[0] <= 2600
     off = log.wait_for(motors_off, timeout=10.0, after_ms=down[0])
-    assert off is not None and off[0] - landing <= 3000  # the landing move ends stopped
+    assert off is not None and off[0] - going[0] <= 3000  # the landing move ends stopped
     cf.high_level_commander.stop()
     log.stop()
+    tgt.stop()
+
+
+def stream_onboard(send: Callable[[], None], log: LogStream, ms: int,
+                   rate_hz: float = 50.0) -> None:
+    """Call ``send`` at ``rate_hz`` until ``ms`` of onboard time have passed."""
+    start = log.now_ms
+    deadline = time.monotonic() + ms / 1000.0 * 3 + 5.0  # generous: a loaded host
+    while log.now_ms < start + ms:
+        assert time.monotonic() < deadline, "the drone's clock stalled"
+        send()
+        time.sleep(1.0 / rate_hz)
 
 
 def check_position_setpoints(scf: SyncCrazyflie) -> None:
@@ -212,8 +229,8 @@ def check_position_setpoints(scf: SyncCrazyflie) -> None:
     log = LogStream(cf)
     log.wait_for(lambda d: True, timeout=5.0)
     wait_can_fly(cf)
-    stream(lambda: cf.commander.send_position_setpoint(0.0, 0.0, 0.4, 0.0), 2.0)
-    stream(lambda: cf.commander.send_position_setpoint(0.3, -0.2, 0.6, 0.0), 3.0)
+    stream_onboard(lambda: cf.commander.send_position_setpoint(0.0, 0.0, 0.4, 0.0), log, 2000)
+    stream_onboard(lambda: cf.commander.send_position_setpoint(0.3, -0.2, 0.6, 0.0), log, 3000)
     _, d = log.samples[-1][:2]
     assert abs(d["stateEstimate.x"] - 0.3) < 0.05 and abs(d["stateEstimate.y"] + 0.2) < 0.05
     assert abs(d["stateEstimate.z"] - 0.6) < 0.05
@@ -226,44 +243,64 @@ def check_position_setpoints(scf: SyncCrazyflie) -> None:
 
 
 def check_watchdog(scf: SyncCrazyflie) -> None:
-    """Setpoints stop: level out after 500 ms, motors off 2 s after (then locked)."""
+    """Setpoints stop: level out after 500 ms, motors off 2 s after (then locked).
+
+    The last setpoint carries a distinct z, so its onboard arrival is read from the drone's
+    own setpoint log (the level-out keeps z).
+    """
     cf = scf.cf
-    log = LogStream(cf)
+    log, tgt = LogStream(cf), LogStream(cf, TARGET_VARS)
     log.wait_for(lambda d: True, timeout=5.0)
+    tgt.wait_for(lambda d: True, timeout=5.0)
     wait_can_fly(cf)
-    stream(lambda: cf.commander.send_position_setpoint(0.0, 0.0, 0.5, 0.0), 2.5)
-    last = log.now_ms  # no setpoint after this onboard time
-    off = log.wait_for(motors_off, timeout=10.0, after_ms=last)
+    stream_onboard(lambda: cf.commander.send_position_setpoint(0.0, 0.0, 0.5, 0.0), log, 2500)
+    before = tgt.now_ms
+    cf.commander.send_position_setpoint(0.0, 0.0, 0.55, 0.0)  # the last one
+    last = tgt.wait_for(lambda d: abs(d["ctrltarget.z"] - 0.55) < 1e-4, timeout=5.0,
+                        after_ms=before)
+    assert last is not None
+    off = log.wait_for(motors_off, timeout=10.0, after_ms=last[0])
     assert off is not None
-    spinning = log.between(last + 100, last + 1900)
+    spinning = log.between(last[0] + 100, last[0] + 1900)
     assert spinning and not any(motors_off(d) for _, d in spinning)
-    # 2 s of silence, checked on the supervisor's 25 Hz clock (and this client's send lag)
-    assert 1950 <= off[0] - last <= 2150
+    # the supervisor checks at 25 Hz and both logs sample every 10 ms
+    assert 1990 < off[0] - last[0] < 2050
     assert supervisor_bits(cf) & (1 << 6)  # locked: a reboot is required
     log.stop()
+    tgt.stop()
 
 
 def check_emergency_stop(scf: SyncCrazyflie, raw_localization: bool = False) -> None:
-    """An emergency stop in flight cuts the motors at once and locks the drone."""
+    """An emergency stop in flight cuts the motors at once and locks the drone.
+
+    Right before the stop a raw parameter write (``motion.flowStdFixed``, mirrored by the log
+    variable ``motion.std``) marks on the drone's clock when the stop arrived.
+    """
+    from cflib.crtp.crtpstack import CRTPPacket
+
     cf = scf.cf
-    log = LogStream(cf)
+    log, tgt = LogStream(cf), LogStream(cf, TARGET_VARS)
     log.wait_for(lambda d: True, timeout=5.0)
+    tgt.wait_for(lambda d: True, timeout=5.0)
     wait_can_fly(cf)
     cf.commander.send_notify_setpoint_stop()
     cf.high_level_commander.takeoff(0.4, 1.0)
     log.wait_ms(1500, timeout=10.0)
     assert not motors_off(log.samples[-1][1])
-    t = log.now_ms
+    ident = cf.param.toc.get_element_id("motion.flowStdFixed")
+    cf.send_packet(CRTPPacket(0x22, struct.pack("<Hf", ident, 2.5)))
     if raw_localization:
-        from cflib.crtp.crtpstack import CRTPPacket
-
         cf.send_packet(CRTPPacket(0x61, [3]))  # localization port, generic channel: stop
     else:
         cf.supervisor.send_emergency_stop()
-    off = log.wait_for(motors_off, timeout=5.0, after_ms=t)
-    assert off is not None and off[0] - t <= 100
+    mark = tgt.wait_for(lambda d: d["motion.std"] == 2.5, timeout=5.0)
+    assert mark is not None
+    off = log.wait_for(motors_off, timeout=5.0, after_ms=mark[0] - 20)
+    # motors off at the supervisor's next 25 Hz update, seen at the next 10 ms log sample
+    assert off is not None and off[0] - mark[0] <= 50
     assert supervisor_bits(cf) & (1 << 6)
     cf.high_level_commander.takeoff(0.4, 1.0)  # refused: locked
     log.wait_ms(500, timeout=5.0)
     assert motors_off(log.samples[-1][1])
     log.stop()
+    tgt.stop()

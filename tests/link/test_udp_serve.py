@@ -267,13 +267,19 @@ def test_server_loss_drops_log_data_but_answers_every_request(tmp_path: Path) ->
         assert _ask(s, b"\x51" + struct.pack("<BBBH", 6, 1, 7, z), 0x51) == b"\x51\x06\x01\x00"
         assert _ask(s, b"\x51\x03\x01\x01", 0x51) == b"\x51\x03\x01\x00"  # 100 Hz
         s.settimeout(0.05)
-        got, end, ping = 0, time.monotonic() + 2.0, 0.0
-        while time.monotonic() < end:
+        stamps: list[int] = []
+        deadline, ping = time.monotonic() + 20.0, 0.0
+        # 2 s of the drone's clock (a loaded host may take longer to deliver them)
+        while not stamps or stamps[-1] - stamps[0] < 2000:
+            assert time.monotonic() < deadline
             if time.monotonic() - ping > 0.1:  # keep the link up, as cflib's pings do
                 s.send(b"\xf0ping")
                 ping = time.monotonic()
             try:
-                got += s.recv(64)[0] & 0xF3 == 0x52
+                data = s.recv(64)
             except TimeoutError:
-                pass
-        assert 0.3 * 200 < got < 0.7 * 200
+                continue
+            if data[0] & 0xF3 == 0x52:
+                stamps.append(data[2] | data[3] << 8 | data[4] << 16)
+        got = sum(1 for ts in stamps if ts <= stamps[0] + 2000)
+        assert 0.3 * 200 < got < 0.7 * 200  # half of the 200 packets of 2 s lost
