@@ -18,7 +18,7 @@ app = typer.Typer(help="Fly test trajectories on a drone: preflight, take off, f
 DECK_HELP = "Positioning deck the test needs (a bare sim:// URI gets this deck): flow or lighthouse."
 GAINS_HELP = ("Push and verify this gain set first (v1, latest, firmware, report-tuned, a file); "
               "default: fly the drone's current gains.")
-LOG_HELP = "Record the flight to flight_logs/<UTC time>-<command>.mcap, or to LOG_PATH when given."
+LOG_HELP = "Record the flight to flight_logs/UTCTIME-COMMAND.mcap, or to LOG_PATH when given."
 LOG_PATH_HELP = "Where --log writes (optional; after --log)."
 SETPOINTS_HELP = ("How references are streamed: shaped (position setpoints with the velocity "
                   "feed-forward folded in), position (plain), full_state (firmware that decodes it).")

@@ -14,7 +14,7 @@ def import_log(
     file: Path = typer.Argument(..., help="A NanoBench flight CSV or a cfclient log folder (or CSV)."),
     fmt: str | None = typer.Option(None, "--format", help="nanobench or cfclient (default: detected)."),
     out: Path | None = typer.Option(None, "--out",
-                                    help="The MCAP to write (default: flight_logs/<name>.mcap)."),
+                                    help="The MCAP to write (default: flight_logs/NAME.mcap)."),
     state: str = typer.Option("truth", "--state",
                               help="What /cf/state holds: truth (motion capture when the file has it) "
                                    "or estimate (the onboard state estimate)."),
