@@ -8,9 +8,12 @@ how long an episode can last, which the env config says.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any
 
+from cfrl.errors import ConfigError
 from cfrl.rl.hover_config import ForceStep, HoverEnvConfig
-from cfrl.sim.disturbances import Disturbance
+from cfrl.sim.disturbances import Disturbance, StepDisturbance, SwitchingDisturbance, parse_axes
 
 
 def episode_horizon_s(env: HoverEnvConfig, steps: int | None = None) -> float:
@@ -40,3 +43,58 @@ def force_steps(d: Disturbance | None, env: HoverEnvConfig, steps: int | None = 
 def with_disturbance(env: HoverEnvConfig, d: Disturbance | None, steps: int | None = None) -> HoverEnvConfig:
     """``env`` with its disturbance replaced by ``d`` (validated)."""
     return env.replace(disturbance=force_steps(d, env, steps))
+
+
+TRAIN_KINDS: tuple[str, ...] = ("switching", "step")
+"""Disturbances ``cfrl train hover --disturbance`` offers."""
+
+
+@dataclass(frozen=True)
+class TrainingWind:
+    """The training wind of the report's study, as ``cfrl train hover`` takes it.
+
+    ``switching``: ``magnitude_n`` (N) along one of ``axes``, the axis changed every
+    ``switch_every`` control periods (50 at 50 Hz: every second of flight), at random from
+    the training seed or in the given ``order``.  ``step``: a constant force along the single
+    axis in ``axes`` for the whole episode.  The schedule runs on episode time and is the
+    same for every episode; a batch of training envs is at every stage of its episodes at
+    once, so the replay buffer still holds every axis at every moment of an episode.
+    """
+
+    kind: str = "switching"
+    magnitude_n: float = 0.02
+    axes: tuple[str, ...] = ("x", "z", "xyz")
+    switch_every: int = 50
+    order: str = "random"
+
+    def validated(self) -> TrainingWind:
+        names = parse_axes(self.axes)
+        if self.kind not in TRAIN_KINDS:
+            raise ConfigError(f"unknown training disturbance {self.kind!r}; choose {', '.join(TRAIN_KINDS)}")
+        if self.kind == "switching" and len(names) < 2:
+            raise ConfigError("a switching disturbance needs at least two axes to switch between")
+        if self.kind == "step" and len(names) != 1:
+            raise ConfigError("a step disturbance pushes along one axis: give one with --axes")
+        if not isinstance(self.switch_every, int) or self.switch_every < 1:
+            raise ConfigError("--switch-every must be at least 1 control step")
+        out = TrainingWind(self.kind, float(self.magnitude_n), names, self.switch_every, self.order)
+        out.schedule(HoverEnvConfig(), 0)  # checks the magnitude and the order
+        return out
+
+    def schedule(self, env: HoverEnvConfig, seed: int) -> Disturbance:
+        """The schedule for ``env`` (its control rate), random order drawn from ``seed``."""
+        if self.kind == "step":
+            return StepDisturbance(self.axes[0], self.magnitude_n)
+        return SwitchingDisturbance.every_control_steps(self.magnitude_n, self.switch_every, env.control_hz,
+                                                        axes=self.axes, order=self.order, seed=seed)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "magnitude_n": self.magnitude_n, "axes": list(self.axes),
+                "switch_every_steps": self.switch_every, "order": self.order}
+
+    def cli_flags(self) -> str:
+        """The ``cfrl train hover`` options that give this wind."""
+        flags = f"--disturbance {self.kind} --magnitude {self.magnitude_n:g} --axes {','.join(self.axes)}"
+        if self.kind == "switching":
+            flags += f" --switch-every {self.switch_every} --switch-order {self.order}"
+        return flags
