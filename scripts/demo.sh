@@ -1,10 +1,44 @@
 #!/usr/bin/env bash
-# `make demo`: the main job on the simulated Crazyflie, end to end.
+# `make demo`: the main job on the simulated Crazyflie, end to end, through the real cflib.
 set -euo pipefail
 VENV=${1:-.venv}
 CFRL="$VENV/bin/cfrl"
 OUT=${CFRL_DEMO_OUT:-flight_logs/demo}
 mkdir -p "$OUT"
+# the simulated drone's EEPROM lives beside the demo's logs, so the demo leaves nothing else behind
+export CFRL_SIM_EEPROM="$OUT/sim_eeprom.json"
+rm -f "$CFRL_SIM_EEPROM"
 
-echo "== cfrl sim fly helix: the report's helix in the closed-loop simulation (pybullet)"
-"$CFRL" sim fly helix --gains firmware --plot "$OUT/sim_helix.png"
+step() { printf '\n\033[1m== %s\033[0m\n' "$*"; }
+
+step "cfrl sim fly helix: the report's helix in the closed-loop simulation (pybullet, no link)"
+"$CFRL" sim fly helix --gains v1 --plot "$OUT/sim_helix.png"
+
+step "cfrl connect: the simulated Crazyflie at sim://, through cflib"
+"$CFRL" connect --uri "sim://?deck=lighthouse"
+
+step "cfrl params push v1 --persist: the TD3-tuned gain set, verified and stored in EEPROM"
+"$CFRL" params push v1 --persist --uri "sim://?deck=lighthouse"
+
+step "cfrl fly helix --deck lighthouse --log: flies the stored v1 gains"
+"$CFRL" fly helix --deck lighthouse --log "$OUT/helix_v1_lighthouse.mcap"
+
+step "cfrl fly helix --deck lighthouse --gains firmware --log: the firmware defaults, for comparison"
+"$CFRL" fly helix --deck lighthouse --gains firmware --log "$OUT/helix_firmware_lighthouse.mcap"
+
+step "cfrl fly helix --deck flow --log: the Flow deck's relative estimate drifts"
+"$CFRL" fly helix --deck flow --gains firmware --log "$OUT/helix_firmware_flow.mcap"
+
+if [ -d policies/hover/v1 ]; then
+  step "cfrl hover --policy v1 --log: the learned closed-loop hover policy flies the drone to [0, 0, 1]"
+  "$CFRL" hover --policy v1 --uri "sim://?deck=lighthouse" --log "$OUT/hover_v1.mcap"
+fi
+
+step "cfrl params reset: gains back to the firmware defaults, EEPROM cleared"
+"$CFRL" params reset --uri "sim://?deck=lighthouse"
+
+step "cfrl compare-logs: which flight tracked best?"
+"$CFRL" compare-logs "$OUT/helix_v1_lighthouse.mcap" "$OUT/helix_firmware_lighthouse.mcap" \
+  "$OUT/helix_firmware_flow.mcap" --plot "$OUT/compare.png"
+
+printf '\nlogs and plots in %s\n' "$OUT"

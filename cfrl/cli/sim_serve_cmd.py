@@ -37,6 +37,8 @@ def serve(
                                        help="Persistent-parameter file (default "
                                             "$CFRL_SIM_EEPROM or .cfrl/sim_eeprom.json)."),
     wind: str = typer.Option("0,0,0", "--wind", help="Constant world-frame force fx,fy,fz, N."),
+    model: str = typer.Option("cf2x", "--model",
+                              help="Airframe: cf2x or a calibrated model under policies/models."),
     duration: float | None = typer.Option(None, "--duration",
                                           help="Stop after this many seconds (default: Ctrl-C)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object when stopped."),
@@ -51,7 +53,7 @@ def serve(
 
     options = SimOptions(deck=deck, loss=loss, latency_ms=latency_ms, drop_after_s=drop_after_s,
                          vbat=vbat, seed=seed, backend=backend, eeprom=eeprom,
-                         wind=_wind(wind)).validated()
+                         wind=_wind(wind), model=model).validated()
     stop = threading.Event()
     # a terminated server stops cleanly, as on Ctrl-C (signals reach the main thread only)
     in_main = threading.current_thread() is threading.main_thread()

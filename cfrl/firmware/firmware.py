@@ -67,8 +67,8 @@ from cfrl.firmware.options import SimOptions
 from cfrl.firmware.params import ParamService, ParamTable
 from cfrl.firmware.setpoints import STOP, for_mellinger, for_pid, level_out
 from cfrl.firmware.supervisor import Supervisor
-from cfrl.model import DEFAULT_MODEL
 from cfrl.sim.backend import make_physics
+from cfrl.sim.models import load_named
 from cfrl.sim.state import DroneState
 
 PROTOCOL_VERSION = 12
@@ -109,9 +109,10 @@ class Firmware:
         self.emit = emit
         self.lock = threading.RLock()
         self.now_ms = 0
-        self.model = DEFAULT_MODEL
+        named = load_named(self.options.model)
+        self.model = named.model
         self.physics = make_physics(self.options.backend, n=1, dt=self.options.physics_step,
-                                    model=self.model)
+                                    model=self.model, aero=named.aero)
         self.physics.reset(DroneState.at_rest(1, np.array([0.0, 0.0, self.model.collision_half_height])))
         self.physics.external_force[:] = np.array(self.options.wind, dtype=float)
         self._ticks_per_physics = int(round(self.options.physics_step * 1000))

@@ -14,7 +14,9 @@
   real time) or ``numpy``;
 - ``eeprom`` file of persistent parameters (default ``$CFRL_SIM_EEPROM`` or
   ``.cfrl/sim_eeprom.json`` in the working directory);
-- ``wind`` constant world-frame force ``fx,fy,fz`` on the drone, N.
+- ``wind`` constant world-frame force ``fx,fy,fz`` on the drone, N;
+- ``model`` the airframe: ``cf2x`` (default) or a calibrated model under ``policies/models``
+  (``cfrl sim calibrate``), flown with the aero effects it was fitted with.
 
 cflib's radio options that tools append (``safelink``, ``autoping``, ``ackfilter``) are
 accepted and ignored; any other name is an error.
@@ -48,6 +50,7 @@ class SimOptions:
     backend: str = "pybullet"
     eeprom: Path | None = None
     wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    model: str = "cf2x"
     physics_dt: float | None = None
     """Physics step, s: 0.001 (one per 1 kHz firmware tick) or 0.002 (two ticks per step);
     None picks by cost: 1 ms for pybullet, 2 ms for numpy (whose 1 ms step costs a quarter of
@@ -76,6 +79,9 @@ class SimOptions:
             raise ConfigError(f"vbat={self.vbat:g}: a LiPo cell is between 3.3 and 4.2 V")
         if not all(math.isfinite(f) and abs(f) <= 1.0 for f in self.wind):
             raise ConfigError(f"wind={self.wind}: each component must be within ±1 N")
+        from cfrl.sim.models import check_name
+
+        check_name(self.model)
         if self.physics_dt not in (None, 0.001, 0.002):
             raise ConfigError(f"physics_dt={self.physics_dt:g}: 0.001 or 0.002 s")
         return self
@@ -104,7 +110,7 @@ def parse_uri(uri: str) -> SimOptions:
     for key, text in parse_qsl(parts.query, keep_blank_values=True):
         if key in _IGNORED:
             continue
-        if key in ("deck", "backend"):
+        if key in ("deck", "backend", "model"):
             fields[key] = text
         elif key in ("loss", "latency_ms", "vbat", "drop_after_s"):
             fields[key] = _number(key, text)
@@ -125,5 +131,5 @@ def parse_uri(uri: str) -> SimOptions:
         else:
             raise ConfigError(
                 f"unknown sim:// option {key!r}; known: deck, loss, latency_ms, drop_after_s, "
-                "vbat, seed, backend, eeprom, wind")
+                "vbat, seed, backend, eeprom, wind, model")
     return SimOptions(**fields).validated()  # type: ignore[arg-type]

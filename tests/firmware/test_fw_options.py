@@ -34,3 +34,20 @@ def test_defaults_and_every_option() -> None:
 def test_bad_options_are_clear_errors(uri: str, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         parse_uri(uri)
+
+
+def test_model_option_builds_the_drone_from_a_named_model(tmp_path: Path, monkeypatch) -> None:
+    from cfrl.firmware.firmware import Firmware
+    from cfrl.model import DEFAULT_MODEL
+    from cfrl.sim.aero import AeroOptions
+    from cfrl.sim.models import save_model
+
+    monkeypatch.setenv("CFRL_POLICIES", str(tmp_path))
+    heavy = DEFAULT_MODEL.replace(mass=0.031)
+    save_model("heavy", heavy, AeroOptions(drag=True), {})
+    o = parse_uri("sim://?model=heavy")
+    assert o.model == "heavy" and SimOptions().model == "cf2x"
+    fw = Firmware(o.with_changes(eeprom=tmp_path / "e.json"), lambda *_: None)
+    assert fw.model.mass == 0.031 and fw.physics.aero.drag
+    with pytest.raises(ConfigError, match="unknown model 'nope'"):
+        Firmware(parse_uri("sim://?model=nope"), lambda *_: None)
