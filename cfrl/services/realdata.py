@@ -144,11 +144,6 @@ def _link_uri(uri: str | None, named: NamedModel) -> str:
     base = uri or DEFAULT_URI
     if named.name == "cf2x":
         return base
-    from cfrl.firmware.options import SimOptions
-
-    if "model" not in SimOptions.__dataclass_fields__:
-        raise ConfigError(f"the simulated Crazyflie cannot fly model {named.name!r} yet (sim:// has no "
-                          "model option); replay it with --fast")
     return f"{base}{'&' if '?' in base else '?'}model={named.name}"
 
 
