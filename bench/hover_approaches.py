@@ -33,6 +33,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--approaches", nargs="+", default=list(APPROACHES), choices=APPROACHES)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--config", default="fast", choices=("fast", "report"),
+                    help="report: the report's setup (one env, 100 000 timesteps) under the same "
+                         "wall budgets, to measure how far it gets")
     ap.add_argument("--ship", action="store_true", help="write the versions under policies/")
     ap.add_argument("--json", action="store_true", help="print the rows as one JSON object")
     args = ap.parse_args(argv)
@@ -41,12 +44,13 @@ def main(argv: list[str] | None = None) -> int:
     root = None if tmp is None else Path(tmp.name)
     rows = []
     for approach in args.approaches:
-        _, cfg = preset("fast", approach)
+        _, cfg = preset(args.config, approach)
         budget = BUDGET_S[approach]
-        s = train_hover_job(approach=approach, config="fast", seed=args.seed, root=root,
+        s = train_hover_job(approach=approach, config=args.config, seed=args.seed, root=root,
                             overrides={"max_wall_s": budget})
         origin, unseen = s["evaluation"]
-        rows.append({"approach": approach, "timesteps": s["timesteps"], "timestep_budget": cfg.timesteps,
+        rows.append({"approach": approach, "config": args.config, "timesteps": s["timesteps"],
+                     "timestep_budget": cfg.timesteps, "job_wall_s": round(s["job_wall_time_s"], 1),
                      "wall_s": round(s["wall_time_s"], 1), "wall_budget_s": budget,
                      "reward_per_step": round(origin["reward_per_step"], 4),
                      "final_distance_start_m": round(origin["final_distance_m"], 4),
@@ -62,12 +66,13 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps({"rows": rows, "loadavg_before": load_before, "loadavg_after": load_after,
                           "cpus": os.cpu_count()}, indent=2))
         return 0
-    head = ("approach", "timesteps", "wall [s]", "reward/step", "final [cm]", "from 3,3,3 [cm]",
-            "converged", "budget")
+    head = ("approach", "config", "timesteps", "train wall [s]", "job wall [s]", "reward/step",
+            "final [cm]", "from 3,3,3 [cm]", "converged", "budget")
     print(" | ".join(head))
     print(" | ".join("---" for _ in head))
     for r in rows:
-        print(" | ".join([r["approach"], f"{r['timesteps']}", f"{r['wall_s']:.1f}",
+        print(" | ".join([r["approach"], r["config"], f"{r['timesteps']}", f"{r['wall_s']:.1f}",
+                          f"{r['job_wall_s']:.1f}",
                           f"{r['reward_per_step']:.4f}", f"{100 * r['final_distance_start_m']:.1f}",
                           f"{100 * r['final_distance_333_m']:.1f}", "yes" if r["converged"] else "no",
                           f"{r['timestep_budget']} steps / {r['wall_budget_s']:.0f} s"]))

@@ -33,6 +33,8 @@ class HoverTrainConfig:
     activation: str = "relu"
     """Hidden activation of every network: ``relu`` (SB3's default) or ``tanh``."""
     learning_rate: float = 1e-3
+    final_learning_rate: float | None = None
+    """If set, the learning rate falls linearly to this over the timestep budget."""
     noise_var: float = 0.5
     """Variance of the Gaussian exploration noise on the action (TD3), per axis."""
     n_envs: int = 1
@@ -98,6 +100,8 @@ def validate_train(cfg: HoverTrainConfig) -> HoverTrainConfig:
         raise ConfigError("n_envs, batch_size, gradient_steps and train_freq must be positive")
     if not 0.0 < cfg.learning_rate < 1.0 or not 0.0 < cfg.gamma <= 1.0:
         raise ConfigError("learning_rate must lie in (0, 1) and gamma in (0, 1]")
+    if cfg.final_learning_rate is not None and not 0.0 < cfg.final_learning_rate < 1.0:
+        raise ConfigError("final_learning_rate must lie in (0, 1)")
     if cfg.first_eval is not None and cfg.first_eval < 1:
         raise ConfigError("first_eval must be positive")
     if cfg.max_wall_s is not None and cfg.max_wall_s <= 0:

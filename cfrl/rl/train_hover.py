@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -62,7 +62,23 @@ class TrainOutcome:
     hover_pwm: float
     gains_id: str
     gains_sha256: str
-    extra: dict[str, Any] = field(default_factory=dict)
+    best_at: int
+    """Timestep of the evaluation whose network ``net`` is (the best: smallest worst-case
+    final distance, later ones winning ties); ``model`` is the last, for resuming."""
+    export_check: float
+    """Largest difference between ``net`` and its SB3 model's own prediction."""
+
+
+def _export_diff(model: Any, net: Mlp, approach: str, starts: np.ndarray) -> float:
+    """How far the exported network's actions are from SB3's own, on probe observations."""
+    rng = np.random.default_rng(0)
+    probe = np.concatenate([np.c_[starts, np.zeros((len(starts), 9))],
+                            rng.normal(scale=[1.0] * 3 + [0.1] * 9, size=(32, 12))]).astype(np.float32)
+    theirs, _ = model.predict(probe, deterministic=True)
+    ours = actor_of(net, approach)(probe)
+    if approach == "discrete":
+        return float(np.max(ours != theirs))
+    return float(np.max(np.abs(ours - theirs)))
 
 
 def actor_of(net: Mlp, approach: str) -> Callable[[np.ndarray], np.ndarray]:
@@ -86,7 +102,11 @@ def make_model(venv: HoverVecEnv, cfg: HoverTrainConfig, seed: int) -> Any:
     import torch.nn as nn
 
     act = {"relu": nn.ReLU, "tanh": nn.Tanh}[cfg.activation]
-    common = dict(learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
+    lr: Any = cfg.learning_rate
+    if cfg.final_learning_rate is not None:
+        hi, lo = cfg.learning_rate, cfg.final_learning_rate
+        lr = lambda remaining: lo + (hi - lo) * remaining  # noqa: E731  (SB3 passes 1 → 0)
+    common = dict(learning_rate=lr, buffer_size=cfg.buffer_size,
                   learning_starts=cfg.learning_starts, batch_size=cfg.batch_size, gamma=cfg.gamma,
                   train_freq=(cfg.train_freq, "step"), gradient_steps=cfg.gradient_steps,
                   policy_kwargs={"net_arch": list(cfg.net_arch), "activation_fn": act}, seed=seed,
@@ -121,7 +141,7 @@ def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
     starts = training_eval_starts(env, cfg.eval_random_starts, seed)
     curve: list[CurvePoint] = []
     state: dict[str, Any] = {"streak": 0, "converged_at": None, "next_eval": cfg.first_eval or cfg.eval_every,
-                             "seen": 0, "reward_sum": 0.0, "last_eval": []}
+                             "seen": 0, "reward_sum": 0.0, "best": None}
     t0 = time.perf_counter()
 
     def evaluate(timesteps: int) -> None:
@@ -135,9 +155,14 @@ def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
         curve.append(CurvePoint(timesteps, time.perf_counter() - t0, train_r,
                                 float(np.mean([r.reward_per_step for r in res])),
                                 float(finals.max()), float(finals.mean())))
-        ok = bool(finals.max() < cfg.goal_tol_m) and not any(r.crashed for r in res)
+        crashed = any(r.crashed for r in res)
+        ok = bool(finals.max() < cfg.goal_tol_m) and not crashed
         state["streak"] = state["streak"] + 1 if ok else 0
-        state["last_eval"] = res
+        score = float("inf") if crashed else float(finals.max())
+        if state["best"] is None or score <= state["best"][0]:
+            # keep the best evaluated network (as SB3's EvalCallback keeps its best model),
+            # checked against the model it came from while that model still exists
+            state["best"] = (score, timesteps, net, _export_diff(model, net, env.approach, starts), res)
         if state["streak"] >= cfg.patience and state["converged_at"] is None:
             state["converged_at"] = timesteps
 
@@ -159,8 +184,9 @@ def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
     if not curve or curve[-1].timesteps != done:
         evaluate(done)
     wall = time.perf_counter() - t0
-    return TrainOutcome(model=model, net=mlp_from_sb3(model), env=env, train=cfg, seed=seed,
-                        timesteps=done, wall_s=wall, converged=state["converged_at"] is not None,
-                        converged_at=state["converged_at"], curve=curve, eval_starts=starts,
-                        last_eval=state["last_eval"], hover_pwm=venv.core.hover_pwm,
-                        gains_id=venv.core.gains_id, gains_sha256=venv.core.gains_sha256)
+    _, best_at, net, diff, res = state["best"]
+    return TrainOutcome(model=model, net=net, env=env, train=cfg, seed=seed, timesteps=done, wall_s=wall,
+                        converged=state["converged_at"] is not None, converged_at=state["converged_at"],
+                        curve=curve, eval_starts=starts, last_eval=res, hover_pwm=venv.core.hover_pwm,
+                        gains_id=venv.core.gains_id, gains_sha256=venv.core.gains_sha256,
+                        best_at=best_at, export_check=diff)

@@ -49,15 +49,6 @@ def _episode_dicts(res: Sequence[EpisodeResult]) -> list[dict[str, Any]]:
     return [r.summary() for r in res]
 
 
-def _export_check(outcome: TrainOutcome, obs: np.ndarray) -> float:
-    """Largest difference between the exported numpy network and SB3's own prediction."""
-    ours = actor_of(outcome.net, outcome.env.approach)(obs)
-    theirs, _ = outcome.model.predict(obs, deterministic=True)
-    if outcome.env.approach == "discrete":
-        return float(np.max(ours != theirs))
-    return float(np.max(np.abs(ours - theirs)))
-
-
 def final_evaluation(outcome: TrainOutcome) -> tuple[dict[str, Any], list[EpisodeResult]]:
     """The origin-style start and the unseen start [3, 3, 3], full-length episodes."""
     env, cfg = outcome.env, outcome.train
@@ -83,6 +74,7 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
     """
     if seed < 0:
         raise ConfigError("--seed must be >= 0")
+    job_t0 = time.perf_counter()
     env, cfg = preset(config, approach, timesteps)
     if overrides:
         changes = dict(overrides)
@@ -91,9 +83,7 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     outcome = train(env, cfg, seed=seed, progress=progress)
     evaluation, res = final_evaluation(outcome)
-    obs = np.concatenate([np.asarray(outcome.eval_starts, np.float32),
-                          np.zeros((len(outcome.eval_starts), 9), np.float32)], axis=1)
-    check = _export_check(outcome, obs)
+    check = outcome.export_check
     if check > 1e-4:
         raise ConfigError(f"exported network disagrees with the trained one by {check:g}")
 
@@ -118,7 +108,9 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
     return {"command": "train hover", "version": v.name, "path": str(v.path), "approach": approach,
             "config": config, "seed": seed, "timesteps": outcome.timesteps,
             "timestep_budget": cfg.timesteps, "wall_time_s": outcome.wall_s,
+            "job_wall_time_s": time.perf_counter() - job_t0,
             "training_converged": outcome.converged, "training_converged_at": outcome.converged_at,
+            "weights_from_timestep": outcome.best_at,
             "converged": evaluation["converged"],
             "evaluation": evaluation["episodes"], "files": sorted(v.manifest["files"])}
 
@@ -137,11 +129,13 @@ def _manifest(outcome: TrainOutcome, evaluation: dict[str, Any], started: str, c
         "wall_time_s": round(outcome.wall_s, 3),
         "training_converged": outcome.converged,
         "training_converged_at": outcome.converged_at,
+        "weights_from_timestep": outcome.best_at,
         "evaluation": evaluation,
         "policy": policy_manifest(outcome.env, outcome.net, outcome.hover_pwm),
         "gains": {"id": outcome.gains_id, "sha256": outcome.gains_sha256},
         "export_check_max_abs_diff": check,
-        "resume_zip": "sb3_model.zip (for resuming training only, never loaded to fly)" if keep_zip else None,
+        "resume_zip": ("sb3_model.zip: the last model, for resuming training only, never loaded to fly"
+                       if keep_zip else None),
         "created_utc": started,
         "software": {"cfrl": __version__, "stable_baselines3": stable_baselines3.__version__,
                      "torch": torch.__version__, "numpy": np.__version__,

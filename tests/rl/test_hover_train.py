@@ -30,6 +30,11 @@ def test_no_convergence_runs_the_budget_and_records_the_curve() -> None:
     assert not out.converged and out.timesteps == 48
     assert [p.timesteps for p in out.curve] == [16, 32, 48]
     assert all(np.isfinite(p.eval_reward_per_step) for p in out.curve)
+    # the kept network is the one with the smallest worst final distance (later wins ties)
+    worst = [p.eval_final_distance_max_m for p in out.curve]
+    best = max(i for i, w in enumerate(worst) if w == min(worst))
+    assert out.best_at == out.curve[best].timesteps
+    assert out.export_check < 1e-5
 
 
 def test_wall_time_budget_stops_training() -> None:

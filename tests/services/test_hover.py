@@ -17,9 +17,9 @@ from cfrl.errors import ArtifactError
 from cfrl.rl.policy import WEIGHTS_FILE, load_policy
 from cfrl.services.hover import eval_hover_job, train_hover_job
 
-# A few hundred transitions, two gradient phases' worth of evaluation, short episodes: the
-# run is about the artifact, not about learning.
-TINY = {"n_envs": 16, "learning_starts": 32, "gradient_steps": 2, "first_eval": None, "eval_every": 64,
+# A hundred transitions, one evaluation at the end, short episodes: the run is about the
+# artifact, not about learning.
+TINY = {"n_envs": 16, "learning_starts": 32, "gradient_steps": 2, "first_eval": None, "eval_every": 128,
         "eval_steps": 4, "eval_random_starts": 1, "final_eval_steps": 4,
         "env": {"step_timeout_s": 0.1, "max_steps": 3}}
 
@@ -61,7 +61,8 @@ def test_training_writes_a_complete_version(trained: tuple[Path, dict]) -> None:
     assert m["policy"]["control_hz"] == 50.0 and m["policy"]["action_scale"] == 0.05
     assert m["export_check_max_abs_diff"] < 1e-5
     rows = list(csv.DictReader((vdir / "learning_curve.csv").open()))
-    assert [int(r["timesteps"]) for r in rows] == [64, 128]
+    assert [int(r["timesteps"]) for r in rows] == [128]
+    assert m["weights_from_timestep"] == 128
     assert (vdir / "learning_curve.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -90,16 +91,14 @@ def test_load_policy_resolves_and_acts_without_unpickling(policies_env: Path,
     np.testing.assert_allclose(shifted, a, atol=1e-6)
 
 
-def test_exported_weights_act_like_the_sb3_model(trained: tuple[Path, dict]) -> None:
-    """The resume zip (never used to fly) predicts what the safetensors actor does."""
+def test_resume_zip_holds_the_last_model(trained: tuple[Path, dict]) -> None:
+    """The SB3 zip (never used to fly) resumes where training ended."""
     from stable_baselines3 import TD3
 
-    root, _ = trained
-    pol = load_policy("v1", root=root)
+    root, s = trained
     model = TD3.load(root / "hover" / "v1" / "sb3_model.zip", device="cpu")
-    obs = np.random.default_rng(0).normal(size=(32, 12)).astype(np.float32)
-    want, _ = model.predict(obs, deterministic=True)
-    np.testing.assert_allclose(pol.act_batch(obs), want, atol=1e-5)
+    assert model.num_timesteps == s["timesteps"]
+    assert model.policy.actor.mu[0].in_features == 12 and model.policy.actor.mu[-2].out_features == 3
 
 
 def test_tampered_weights_are_refused(trained: tuple[Path, dict], tmp_path: Path,
