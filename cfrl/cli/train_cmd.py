@@ -24,6 +24,16 @@ def hover(
     seed: int = typer.Option(0, "--seed", help="Random seed."),
     keep_zip: bool = typer.Option(False, "--keep-zip",
                                   help="Also store the SB3 zip, for resuming training only."),
+    disturbance: str | None = typer.Option(None, "--disturbance", help="Train under wind: switching "
+                                           "(the axis changes every K control steps) or step."),
+    magnitude: float = typer.Option(0.02, "--magnitude", help="Wind force with --disturbance, N "
+                                    "(the CF2X weighs 0.265 N)."),
+    axes: str = typer.Option("x,z,xyz", "--axes", help="Wind axes with --disturbance: x, y, z, xyz "
+                             "(one for step)."),
+    switch_every: int = typer.Option(50, "--switch-every", help="switching: control steps between "
+                                     "axis changes (50 = 1 s at 50 Hz)."),
+    switch_order: str = typer.Option("random", "--switch-order", help="switching: random (seeded by "
+                                     "--seed) or given (the --axes order)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a hover policy (target [0, 0, 1]) and write the next policies/hover/vN.
@@ -31,9 +41,20 @@ def hover(
     Training stops early once every evaluation episode ends within 5 cm of the target;
     the version's evaluation adds the unseen start [3, 3, 3].
 
+    With --disturbance the policy trains, and is evaluated, under that wind (the report's
+    robustness study; the wind is recorded in the manifest).
+
     Example: cfrl train hover --approach closed-loop --config fast --seed 0
+
+    Example: cfrl train hover --disturbance switching --magnitude 0.02 --axes x,z,xyz --switch-every 50
     """
+    from cfrl.rl.wind import TrainingWind
     from cfrl.services.hover import train_hover_job
+
+    wind = None
+    if disturbance is not None:
+        wind = TrainingWind(kind=disturbance, magnitude_n=magnitude, axes=tuple(axes.split(",")),
+                            switch_every=switch_every, order=switch_order).validated()
 
     columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                TimeElapsedColumn())
@@ -46,7 +67,7 @@ def hover(
             bar.update(task, completed=done, total=total, description=f"train {approach}{note}")
 
         s = train_hover_job(approach=approach, config=config, timesteps=timesteps, seed=seed,
-                            progress=progress, keep_zip=keep_zip)
+                            progress=progress, keep_zip=keep_zip, disturbance=wind)
     if json_out:
         print_json(s)
         return

@@ -27,6 +27,7 @@ from cfrl.rl.hover_train_config import preset
 from cfrl.rl.policy import WEIGHTS_FILE, load_policy, policy_manifest
 from cfrl.rl.registry import write_version
 from cfrl.rl.train_hover import Progress, TrainOutcome, actor_of, train
+from cfrl.rl.wind import TrainingWind, force_steps
 
 UNSEEN_START = (3.0, 3.0, 3.0)
 """The report's generalisation start, never used for training or early stopping."""
@@ -66,11 +67,13 @@ def final_evaluation(outcome: TrainOutcome) -> tuple[dict[str, Any], list[Episod
 
 def train_hover_job(approach: str = "closed-loop", config: str = "fast", timesteps: int | None = None,
                     seed: int = 0, root: Path | None = None, progress: Progress | None = None,
-                    keep_zip: bool = False, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+                    keep_zip: bool = False, overrides: dict[str, Any] | None = None,
+                    disturbance: TrainingWind | None = None) -> dict[str, Any]:
     """Train, evaluate and write the next hover version; return the ``--json`` summary.
 
     ``overrides`` changes fields of the preset's learner config, and of its env config under
     the key ``env`` (benchmarks and tests use it; the manifest records the result).
+    ``disturbance`` trains (and evaluates) under that wind, recorded in the manifest.
     """
     if seed < 0:
         raise ConfigError("--seed must be >= 0")
@@ -80,6 +83,11 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
         changes = dict(overrides)
         env = env.replace(**changes.pop("env", {}))
         cfg = cfg.replace(**changes)
+    wind = None
+    if disturbance is not None:
+        wind = disturbance.validated()
+        # a schedule as long as this env's longest episode; a random order follows the seed
+        env = env.replace(disturbance=force_steps(wind.schedule(env, seed), env))
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     outcome = train(env, cfg, seed=seed, progress=progress)
     evaluation, res = final_evaluation(outcome)
@@ -103,7 +111,7 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
         if keep_zip:
             outcome.model.save(t / "sb3_model.zip")
             files["sb3_model.zip"] = t / "sb3_model.zip"
-        manifest = _manifest(outcome, evaluation, started, check, keep_zip)
+        manifest = _manifest(outcome, evaluation, started, check, keep_zip, wind)
         v = write_version("hover", files, manifest, root=root)
     return {"command": "train hover", "version": v.name, "path": str(v.path), "approach": approach,
             "config": config, "seed": seed, "timesteps": outcome.timesteps,
@@ -112,11 +120,12 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
             "training_converged": outcome.converged, "training_converged_at": outcome.converged_at,
             "weights_from_timestep": outcome.best_at,
             "converged": evaluation["converged"],
+            "disturbance": v.manifest.get("disturbance"),
             "evaluation": evaluation["episodes"], "files": sorted(v.manifest["files"])}
 
 
 def _manifest(outcome: TrainOutcome, evaluation: dict[str, Any], started: str, check: float,
-              keep_zip: bool) -> dict[str, Any]:
+              keep_zip: bool, wind: TrainingWind | None = None) -> dict[str, Any]:
     import stable_baselines3
     import torch
 
@@ -141,7 +150,12 @@ def _manifest(outcome: TrainOutcome, evaluation: dict[str, Any], started: str, c
                      "torch": torch.__version__, "numpy": np.__version__,
                      "python": platform.python_version()},
         "reproduce": f"cfrl train hover --approach {outcome.env.approach} --config {outcome.train.name} "
-                     f"--timesteps {outcome.train.timesteps} --seed {outcome.seed}",
+                     f"--timesteps {outcome.train.timesteps} --seed {outcome.seed}"
+                     + (f" {wind.cli_flags()}" if wind else ""),
+        # the training wind (its force steps are under config.env.disturbance): None = calm
+        "disturbance": None if wind is None else {
+            **wind.to_dict(), "seed": outcome.seed,
+            "schedule": wind.schedule(outcome.env, outcome.seed).to_dict()},
     }
 
 
