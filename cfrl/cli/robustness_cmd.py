@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -69,15 +70,15 @@ def results_table(s: dict) -> Table:
     pols = [p["policy"] for p in s["policies"]]
     t = Table(title=f"step disturbance, {s['sweep']['episodes']} episode(s) per point")
     t.add_column("axis")
-    t.add_column("force [N]", justify="right")
+    t.add_column(escape("force [N]"), justify="right")
     for p in pols:
-        t.add_column(f"{p} reward/step", justify="right")
-        t.add_column(f"{p} final [cm]", justify="right")
+        t.add_column(escape(f"{p} reward/step"), justify="right")
+        t.add_column(escape(f"{p} final [cm]"), justify="right")
     cells: dict[tuple[str, float], dict[str, dict]] = {}
     for r in s["results"]:
         cells.setdefault((r["axis"], r["magnitude_n"]), {})[r["policy"]] = r
     for (axis, mag), by in cells.items():
-        row = [axis, f"{mag:g}"]
+        row = [escape(axis), f"{mag:g}"]
         for p in pols:
             r = by.get(p)
             row += ["—", "—"] if r is None else [f"{r['reward_per_step']:.4f}",
