@@ -74,4 +74,6 @@ def hover(
     state = "converged" if s["converged"] else "not converged"
     console.print(f"[bold]{s['version']}[/] {s['approach']} ({s['config']}): {state}, "
                   f"{s['timesteps']} timesteps in {s['wall_time_s']:.1f} s → {s['path']}")
+    if wind is not None:
+        console.print(f"trained and evaluated under wind: {wind.cli_flags()}", highlight=False)
     console.print(episodes_table("evaluation", s["evaluation"]))
