@@ -132,13 +132,13 @@ _AIR_START_BOX = {"start_low": (-1.0, -1.0, 0.5), "start_high": (1.0, 1.0, 2.0),
                   "random_start_prob": 0.75}
 
 _FAST: dict[str, dict[str, Any]] = {
-    "closed-loop": dict(net_arch=(64, 64), timesteps=80_000, n_envs=1024, batch_size=256,
-                        buffer_size=200_000, gamma=0.9, learning_starts=2_048, gradient_steps=128,
+    "closed-loop": dict(net_arch=(64, 64), timesteps=80_000, n_envs=1024, batch_size=1024,
+                        buffer_size=200_000, gamma=0.9, learning_starts=2_048, gradient_steps=64,
                         noise_var=0.1, first_eval=30_000, eval_every=10_000, eval_steps=45,
                         eval_settle_steps=15, eval_random_starts=4, final_eval_steps=150,
                         env=dict(_FAST_START_BOX, max_steps=60)),
-    "discrete": dict(algo="dqn", net_arch=(64, 64), timesteps=80_000, n_envs=1024, batch_size=256,
-                     buffer_size=200_000, gamma=0.9, learning_starts=2_048, gradient_steps=128,
+    "discrete": dict(algo="dqn", net_arch=(64, 64), timesteps=80_000, n_envs=1024, batch_size=1024,
+                     buffer_size=200_000, gamma=0.9, learning_starts=2_048, gradient_steps=64,
                      exploration_fraction=0.3, target_update_interval=1_024, first_eval=30_000,
                      eval_every=10_000, eval_steps=45, eval_settle_steps=15, eval_random_starts=4,
                      final_eval_steps=150, env=dict(_FAST_START_BOX, max_steps=60)),

@@ -89,16 +89,21 @@ class Mlp:
                                               "hidden": self.hidden})
 
 
-def mlp_from_sb3(model: Any) -> Mlp:
+def sb3_network(model: Any, target: bool = False) -> tuple[Any, str]:
+    """The torch ``Sequential`` that acts (TD3 actor or DQN Q-network; with ``target`` its
+    Polyak-averaged target copy) and its output kind."""
+    if getattr(model, "actor", None) is not None:
+        return (model.actor_target if target else model.actor).mu, "tanh"
+    if getattr(model, "q_net", None) is not None:
+        return (model.q_net_target if target else model.q_net).q_net, "linear"
+    raise ArtifactError(f"cannot export a {type(model).__name__}: no actor or Q-network")
+
+
+def mlp_from_sb3(model: Any, target: bool = False) -> Mlp:
     """The deterministic actor of an SB3 TD3 model (or the Q-network of a DQN) as an Mlp."""
     import torch.nn as nn
 
-    if hasattr(model, "actor") and model.actor is not None:
-        seq, output = model.actor.mu, "tanh"
-    elif hasattr(model, "q_net"):
-        seq, output = model.q_net.q_net, "linear"
-    else:
-        raise ArtifactError(f"cannot export a {type(model).__name__}: no actor or Q-network")
+    seq, output = sb3_network(model, target)
     ws, bs, acts = [], [], []
     for m in seq:
         if isinstance(m, nn.Linear):

@@ -1,7 +1,9 @@
 """Train a hover policy with TD3 (or DQN for the discrete approach) on batched envs.
 
-Periodic deterministic evaluation builds the learning curve and stops training early once
-every evaluation episode ends within ``goal_tol_m`` of the target ``patience`` times in a row.
+Periodic deterministic evaluation builds the learning curve, keeps the best network seen
+(the one being trained or its Polyak-averaged target copy, whichever ends its worst episode
+closer to the target) and stops training early once every evaluation episode ends within
+``goal_tol_m`` of the target in ``patience`` consecutive evaluations.
 The evaluation starts are the training start and a few seeded draws from the training start
 box, never the unseen starts the final evaluation adds.
 """
@@ -19,7 +21,7 @@ import numpy as np
 from cfrl.rl.hover_config import HoverEnvConfig
 from cfrl.rl.hover_eval import EpisodeResult, rollout
 from cfrl.rl.hover_train_config import HoverTrainConfig
-from cfrl.rl.policy import Mlp, mlp_from_sb3
+from cfrl.rl.policy import Mlp, mlp_from_sb3, sb3_network
 from cfrl.rl.vec_hover import HoverVecEnv
 
 Progress = Callable[[int, int, dict[str, Any]], None]
@@ -65,20 +67,38 @@ class TrainOutcome:
     best_at: int
     """Timestep of the evaluation whose network ``net`` is (the best: smallest worst-case
     final distance, later ones winning ties); ``model`` is the last, for resuming."""
+    best_network: str
+    """``current`` (the network being trained) or ``target`` (its Polyak-averaged copy)."""
     export_check: float
     """Largest difference between ``net`` and its SB3 model's own prediction."""
 
 
-def _export_diff(model: Any, net: Mlp, approach: str, starts: np.ndarray) -> float:
-    """How far the exported network's actions are from SB3's own, on probe observations."""
+def _export_diff(model: Any, target: bool, net: Mlp, starts: np.ndarray) -> float:
+    """Largest difference between the exported network's outputs and the torch network's."""
+    import torch
+
     rng = np.random.default_rng(0)
     probe = np.concatenate([np.c_[starts, np.zeros((len(starts), 9))],
                             rng.normal(scale=[1.0] * 3 + [0.1] * 9, size=(32, 12))]).astype(np.float32)
-    theirs, _ = model.predict(probe, deterministic=True)
-    ours = actor_of(net, approach)(probe)
-    if approach == "discrete":
-        return float(np.max(ours != theirs))
-    return float(np.max(np.abs(ours - theirs)))
+    seq, _ = sb3_network(model, target)
+    with torch.no_grad():
+        theirs = seq(torch.as_tensor(probe)).numpy()
+    return float(np.max(np.abs(net(probe) - theirs)))
+
+
+def _rollout_candidates(nets: dict[str, Mlp], approach: str, env: HoverEnvConfig, starts: np.ndarray,
+                        steps: int, arrive_m: float, settle: int) -> dict[str, list[EpisodeResult]]:
+    """Evaluate several networks in one batch (a batched step costs about the same for 10
+    drones as for 5), each from every start."""
+    names = list(nets)
+    k = len(starts)
+    acts = [actor_of(nets[n], approach) for n in names]
+
+    def actor(obs: np.ndarray) -> np.ndarray:
+        return np.concatenate([a(obs[i * k:(i + 1) * k]) for i, a in enumerate(acts)])
+
+    res = rollout(actor, env, np.tile(starts, (len(names), 1)), steps, arrive_m, settle_steps=settle)
+    return {n: res[i * k:(i + 1) * k] for i, n in enumerate(names)}
 
 
 def actor_of(net: Mlp, approach: str) -> Callable[[np.ndarray], np.ndarray]:
@@ -145,9 +165,12 @@ def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
     t0 = time.perf_counter()
 
     def evaluate(timesteps: int) -> None:
-        net = mlp_from_sb3(model)
-        res = rollout(actor_of(net, env.approach), env, starts, cfg.eval_steps, cfg.goal_tol_m,
-                      settle_steps=cfg.eval_settle_steps)
+        # the current network and its Polyak-averaged target copy (a smoothed policy) are
+        # both candidates for the weights kept; the curve follows the current one
+        nets = {"current": mlp_from_sb3(model), "target": mlp_from_sb3(model, target=True)}
+        runs = _rollout_candidates(nets, env.approach, env, starts, cfg.eval_steps, cfg.goal_tol_m,
+                                   cfg.eval_settle_steps)
+        res = runs["current"]
         steps = venv.total_steps - state["seen"]
         train_r = (venv.reward_sum - state["reward_sum"]) / steps if steps else float("nan")
         state["seen"], state["reward_sum"] = venv.total_steps, venv.reward_sum
@@ -155,14 +178,18 @@ def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
         curve.append(CurvePoint(timesteps, time.perf_counter() - t0, train_r,
                                 float(np.mean([r.reward_per_step for r in res])),
                                 float(finals.max()), float(finals.mean())))
-        crashed = any(r.crashed for r in res)
-        ok = bool(finals.max() < cfg.goal_tol_m) and not crashed
+        scores = {}
+        for name, r in runs.items():
+            worst = max(e.final_distance_m for e in r)
+            scores[name] = float("inf") if any(e.crashed for e in r) else worst
+        pick = min(scores, key=lambda n: scores[n])
+        ok = scores[pick] < cfg.goal_tol_m
         state["streak"] = state["streak"] + 1 if ok else 0
-        score = float("inf") if crashed else float(finals.max())
-        if state["best"] is None or score <= state["best"][0]:
+        if state["best"] is None or scores[pick] <= state["best"][0]:
             # keep the best evaluated network (as SB3's EvalCallback keeps its best model),
-            # checked against the model it came from while that model still exists
-            state["best"] = (score, timesteps, net, _export_diff(model, net, env.approach, starts), res)
+            # checked against the torch network it came from while that still exists
+            diff = _export_diff(model, pick == "target", nets[pick], starts)
+            state["best"] = (scores[pick], timesteps, nets[pick], diff, runs[pick], pick)
         if state["streak"] >= cfg.patience and state["converged_at"] is None:
             state["converged_at"] = timesteps
 
@@ -184,9 +211,9 @@ def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
     if not curve or curve[-1].timesteps != done:
         evaluate(done)
     wall = time.perf_counter() - t0
-    _, best_at, net, diff, res = state["best"]
+    _, best_at, net, diff, res, which = state["best"]
     return TrainOutcome(model=model, net=net, env=env, train=cfg, seed=seed, timesteps=done, wall_s=wall,
                         converged=state["converged_at"] is not None, converged_at=state["converged_at"],
                         curve=curve, eval_starts=starts, last_eval=res, hover_pwm=venv.core.hover_pwm,
                         gains_id=venv.core.gains_id, gains_sha256=venv.core.gains_sha256,
-                        best_at=best_at, export_check=diff)
+                        best_at=best_at, best_network=which, export_check=diff)

@@ -139,6 +139,7 @@ def _manifest(outcome: TrainOutcome, evaluation: dict[str, Any], started: str, c
         "training_converged": outcome.converged,
         "training_converged_at": outcome.converged_at,
         "weights_from_timestep": outcome.best_at,
+        "weights_from_network": outcome.best_network,
         "evaluation": evaluation,
         "policy": policy_manifest(outcome.env, outcome.net, outcome.hover_pwm),
         "gains": {"id": outcome.gains_id, "sha256": outcome.gains_sha256},

@@ -30,10 +30,10 @@ def test_no_convergence_runs_the_budget_and_records_the_curve() -> None:
     assert not out.converged and out.timesteps == 48
     assert [p.timesteps for p in out.curve] == [16, 32, 48]
     assert all(np.isfinite(p.eval_reward_per_step) for p in out.curve)
-    # the kept network is the one with the smallest worst final distance (later wins ties)
-    worst = [p.eval_final_distance_max_m for p in out.curve]
-    best = max(i for i, w in enumerate(worst) if w == min(worst))
-    assert out.best_at == out.curve[best].timesteps
+    # the kept network is one of the evaluated ones, exported exactly
+    assert out.best_at in (16, 32, 48) and out.best_network in ("current", "target")
+    assert max(e.final_distance_m for e in out.last_eval) <= min(p.eval_final_distance_max_m
+                                                                for p in out.curve) + 1e-12
     assert out.export_check < 1e-5
 
 
