@@ -40,8 +40,13 @@ class RobustnessResult:
     points: list[PointResult]
 
 
-def _labelled(specs: Sequence[str], root: Path | None) -> list[tuple[str, HoverPolicy]]:
+def _labelled(specs: Sequence[str], root: Path | None, labels: Sequence[str] | None
+              ) -> list[tuple[str, HoverPolicy]]:
     pols = [load_policy(s, root) for s in specs]
+    if labels is not None:
+        if len(labels) != len(pols):
+            raise ConfigError("give one label per policy")
+        return list(zip(labels, pols, strict=True))
     names = [p.name for p in pols]
     # two folders can both be called v1: then the row labels are the specs as given
     labels = names if len(set(names)) == len(names) else [str(s) for s in specs]
@@ -65,18 +70,20 @@ def robustness_job(policies: Sequence[str], axes: str | Sequence[str] = DEFAULT_
                    magnitudes: str | Sequence[float] = DEFAULT_MAGNITUDES, episodes: int = 3,
                    steps: int | None = None, plot: Path | None = None, workers: int | None = None,
                    ray: str | None = None, seed: int = 0, root: Path | None = None,
-                   progress: TaskProgress | None = None) -> RobustnessResult:
+                   progress: TaskProgress | None = None, labels: Sequence[str] | None = None
+                   ) -> RobustnessResult:
     """Sweep ``policies`` (``vN``, ``latest`` or folders) over step disturbances along
     ``axes`` at ``magnitudes`` (N; a list or ``START:STOP:STEP``).
 
     ``workers`` local processes (default: every core) or, with ``ray`` (an address such as
-    ``auto``, ``ray://head:10001`` or ``local``), a Ray cluster; the rows are the same."""
+    ``auto``, ``ray://head:10001`` or ``local``), a Ray cluster; the rows are the same.
+    ``labels`` name the policies in the rows (default: their version names)."""
     if not policies:
         raise ConfigError("give at least one --policy")
     cfg = SweepConfig(axes=tuple(axes.split(",")) if isinstance(axes, str) else tuple(axes),
                       magnitudes_n=parse_magnitudes(magnitudes), episodes=episodes, steps=steps,
                       seed=seed).validated()
-    labelled = _labelled(policies, root)
+    labelled = _labelled(policies, root, labels)
     n_groups = len(plan(labelled, cfg))
     # Ray workers get the policies root as an absolute path: a stored gain set under it is
     # read there (and checked against the policy's sha256)
@@ -87,7 +94,7 @@ def robustness_job(policies: Sequence[str], axes: str | Sequence[str] = DEFAULT_
     wall = time.perf_counter() - t0
     summary: dict[str, Any] = {
         "command": "robustness",
-        "policies": [{"policy": lab, "path": str(p.path), "approach": p.approach,
+        "policies": [{"policy": lab, "version": p.name, "path": str(p.path), "approach": p.approach,
                       "weights_sha256": p.weights_sha256, "target": p.target.tolist(),
                       "start": list(p.env.start), "trained_with_disturbance": training_disturbance(p)}
                      for lab, p in labelled],
