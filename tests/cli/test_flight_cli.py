@@ -216,3 +216,55 @@ def test_connect_json(env: Path):
 def test_every_command_has_help_with_an_example(argv: list[str], capsys):
     assert run([*argv, "--help"]) == 0
     assert "Example: cfrl " in capsys.readouterr().out
+
+
+def _proportional_policy(root: Path) -> Path:
+    """A closed-loop hover policy version whose network is a saturated proportional law,
+    Δ = 0.05 m · tanh(20 · (target − pos)), written through the registry like a trained one.
+
+    It isolates the flight loop (state conversion, 50 Hz timing, hold-until-reached, landing,
+    logging) from how well a training run converged: its behaviour is known in advance.
+    """
+    import numpy as np
+
+    from cfrl.rl.hover_config import HoverEnvConfig, validate
+    from cfrl.rl.policy import WEIGHTS_FILE, Mlp, policy_manifest
+    from cfrl.rl.registry import write_version
+
+    env = validate(HoverEnvConfig(approach="closed-loop", target=(0.0, 0.0, 1.0)))
+    gain = 20.0
+    w = np.zeros((3, 12), dtype=np.float32)
+    w[:, :3] = -gain * np.eye(3)
+    b = (gain * np.asarray(env.target)).astype(np.float32)
+    net = Mlp((w,), (b,), "tanh")
+    manifest = {"policy": policy_manifest(env, net, hover_pwm=0.0), "config": {"env": env.to_dict()}}
+    return write_version("hover", {WEIGHTS_FILE: net.to_bytes()}, manifest, root=root).path
+
+
+@pytest.mark.timeout(90)
+def test_hover_flies_a_verified_policy_to_the_target_and_lands(env: Path, tmp_path: Path,
+                                                               monkeypatch: pytest.MonkeyPatch, capsys):
+    root = tmp_path / "policies"
+    version = _proportional_policy(root)
+    monkeypatch.setenv("CFRL_POLICIES", str(root))
+    log_path = env / "hover.mcap"
+    rc, s = _run_json(["hover", "--policy", "v1", "--target", "0.2", "-0.1", "0.8", "--duration", "8",
+                       "--deck", "lighthouse", "--log", str(log_path), "--json"])
+    assert rc == 0, s
+    assert s["policy"] == "hover/v1" and s["approach"] == "closed-loop" and s["target"] == [0.2, -0.1, 0.8]
+    assert s["final_distance_m"] < 0.10 and s["truth_final_distance_m"] < 0.10, s
+    assert s["time_to_reach_s"] is not None and s["actions"] > 10
+    assert s["late_ticks"] < 0.05 * s["ticks"]  # the loop held its 50 Hz
+    log = read_flight(log_path)
+    assert log.info["policy_id"] == "hover/v1" and len(log.info["policy_sha256"]) == 64
+    assert "policy_manifest.json" in log.attachments
+    assert [e.phase for e in log.events][-2:] == ["landing", "landed"]
+    assert log.state.pos[-1, 2] < 0.1
+    # A tampered weights file is refused before anything connects.
+    weights = version / "actor.safetensors"
+    data = bytearray(weights.read_bytes())
+    data[-1] ^= 0xFF
+    weights.write_bytes(bytes(data))
+    assert run(["hover", "--policy", "v1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "fails its sha256 check" in err[-1]
