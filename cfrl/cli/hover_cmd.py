@@ -16,7 +16,8 @@ def hover(
     target: tuple[float, float, float] | None = typer.Option(
         None, "--target", help="Hover point x y z, m (default: the policy's own target)."),
     duration: float = typer.Option(10.0, "--duration", help="Time the policy flies, s."),
-    deck: str = typer.Option("flow", "--deck", help="Positioning deck the flight needs: flow or lighthouse."),
+    deck: str = typer.Option("any", "--deck", help="Positioning deck the flight needs: flow, lighthouse, "
+                             "or any (whichever the drone has; a bare sim:// has flow)."),
     gains: str | None = typer.Option(None, "--gains", help="Mellinger gain set under the policy "
                                      "(default: the one it was trained with)."),
     log: bool = typer.Option(False, "--log", help=LOG_HELP),

@@ -23,8 +23,9 @@ from cflib.crazyflie import Crazyflie
 
 from cfrl.errors import ConfigError, LinkError
 
-DECKS = ("flow", "lighthouse", "none")
-"""Positioning decks a flight command can ask for."""
+DECKS = ("flow", "lighthouse", "none", "any")
+"""Positioning decks a flight command can ask for (``any``: whichever of Flow or Lighthouse the
+drone has, at least one)."""
 
 DECK_PARAMS = {"flow": "deck.bcFlow2", "lighthouse": "deck.bcLighthouse4"}
 """The firmware's read-only deck-presence parameters (1 when the deck is detected)."""
@@ -56,7 +57,7 @@ def uri_for_deck(uri: str, deck: str | None) -> str:
     explicit ``sim://?deck=flow`` is left alone (and preflight then refuses the mismatch).
     Other URIs are returned unchanged: a real drone has the deck it has.
     """
-    if deck is None or not uri.startswith("sim://"):
+    if deck is None or deck == "any" or not uri.startswith("sim://"):
         return uri
     if deck not in DECKS:
         raise ConfigError(f"deck must be one of {', '.join(DECKS)}, got {deck!r}")

@@ -83,6 +83,11 @@ def check_deck(drone: Drone, deck: str, report: PreflightReport) -> None:
     if deck == "none":
         report.checks.append("no positioning deck asked for")
         return
+    if deck == "any":
+        if not report.decks:
+            raise PreflightError(f"the drone at {drone.uri} has no positioning deck (Flow or Lighthouse)")
+        report.checks.append(f"{', '.join(report.decks)} deck present")
+        return
     param = DECK_PARAMS[deck]
     if not paramio.has_param(drone, param):
         raise PreflightError(f"the firmware has no {param} parameter; cannot confirm the {deck} deck")

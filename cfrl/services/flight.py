@@ -143,8 +143,31 @@ def _flown_gains(drone: Drone, gset: MellingerGains | None, gid: str | None, gsh
     if gset is not None:
         return gset.to_params(), gid or "custom", gsha or gset.sha256()
     current = fparams.read_values(drone, fparams.gain_param_names())
+    known = _known_set(drone, current)
+    if known is not None:
+        return current, f"current (= {known[0]})", known[1]
     own = MellingerGains(**{k.split(".", 1)[1]: v for k, v in current.items()})
     return current, "current", own.sha256()
+
+
+def _known_set(drone: Drone, current: dict[str, float]) -> tuple[str, str] | None:
+    """(id, sha256) of the named set or gains version the drone holds, if it holds one: the
+    firmware stores float32, so a set is recognised at that precision."""
+    from cfrl.control.gains import NAMED_SETS
+    from cfrl.errors import ArtifactError
+    from cfrl.rl.registry import list_versions, resolve_gains
+
+    candidates: list[tuple[str, MellingerGains, str]] = [
+        (name, g, g.sha256()) for name, g in NAMED_SETS.items() if name != "default"]
+    for v in list_versions("gains"):
+        try:
+            candidates.append(resolve_gains(v))
+        except (ArtifactError, GainError):
+            continue  # a broken version is not a match; `params push` would say why
+    for ident, g, sha in candidates:
+        if all(paramio.as_firmware(drone, n, x) == current[n] for n, x in g.to_params().items()):
+            return ident, sha
+    return None
 
 
 def _run_flight(*, command: str, command_line: str, uri: str | None, deck: str,
@@ -489,7 +512,7 @@ def fly_step(*, axis: str = "z", size: float = 0.5, deck: str = "flow", z0: floa
 
 
 def hover(*, policy: str, target: tuple[float, float, float] | None = None, duration: float = 10.0,
-          deck: str = "flow", gains: str | MellingerGains | None = None, log: LogSpec = None,
+          deck: str = "any", gains: str | MellingerGains | None = None, log: LogSpec = None,
           uri: str | None = None, limits: FlightLimits | None = None, hold_s: float = 2.0,
           progress: Progress | None = None) -> FlightResult:
     """Fly a learned hover policy on the host at its control rate (50 Hz) from wherever the

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from cfrl.cli.main import run
-from cfrl.control.gains import REPORT_TUNED
+from cfrl.control.gains import FIRMWARE_DEFAULTS, REPORT_TUNED
 from cfrl.errors import CfrlError
 from cfrl.telemetry import read_flight
 
@@ -90,7 +90,9 @@ def test_helix_log_opens_with_channels_and_metadata(lighthouse_helix):
     assert log.complete and not log.warnings
     assert CHANNELS <= {c.topic for c in log.channels}
     assert META <= set(log.info)
-    assert log.info["deck"] == "lighthouse" and log.info["gains_id"] == "current"
+    # No --gains: the drone's own gains flew, recognised as the firmware defaults.
+    assert log.info["deck"] == "lighthouse" and log.info["gains_id"] == "current (= firmware)"
+    assert log.info["gains_sha256"] == FIRMWARE_DEFAULTS.sha256()
     assert log.info["command"].startswith("cfrl fly helix --deck lighthouse")
     gains = json.loads(log.attachments["gains.json"])
     assert gains["ctrlMel.kp_xy"] == f32(0.4)
