@@ -15,6 +15,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from cfrl.analysis.plots import save_figure  # noqa: E402
+
 
 def plot_tracking_error(traces: Mapping[str, Any], out: Path, title: str = "") -> Path:
     """X, Y, Z error (mm) against time (s) for each trace (objects with ``t``, ``pos`` and
@@ -30,9 +32,4 @@ def plot_tracking_error(traces: Mapping[str, Any], out: Path, title: str = "") -
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("t [s]")
     axes[0].legend(fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, title, dpi=90)
