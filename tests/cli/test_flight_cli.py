@@ -262,6 +262,9 @@ def test_hover_flies_a_verified_policy_to_the_target_and_lands(env: Path, tmp_pa
     assert "policy_manifest.json" in log.attachments
     assert [e.phase for e in log.events][-2:] == ["landing", "landed"]
     assert log.state.pos[-1, 2] < 0.1
+    # Any positioning deck will do for a hover, but one there must be.
+    assert run(["hover", "--policy", "v1", "--uri", "sim://?deck=none"]) == 5
+    assert "has no positioning deck (Flow or Lighthouse)" in capsys.readouterr().err
     # A tampered weights file is refused before anything connects.
     weights = version / "actor.safetensors"
     data = bytearray(weights.read_bytes())
