@@ -19,6 +19,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from cfrl.analysis.plots import label_3d, save_figure  # noqa: E402
+
 
 def plot_robustness(points: Sequence[Any], target: Sequence[float], out: Path, title: str = "") -> Path:
     """Write the figure for ``points`` (objects with ``policy``, ``axis``, ``magnitude_n``,
@@ -56,13 +58,6 @@ def plot_robustness(points: Sequence[Any], target: Sequence[float], out: Path, t
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=8)
         ax_3.set_title(f"paths at {strongest:g} N along {axis.upper()} (start red)", fontsize=9)
-        ax_3.set_xlabel("x [m]")
-        ax_3.set_ylabel("y [m]")
-        ax_3.set_zlabel("z [m]")
+        label_3d(ax_3)
         ax_3.legend(fontsize=7)
-    fig.suptitle(title)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, title, dpi=90)
