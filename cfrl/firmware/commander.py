@@ -118,12 +118,50 @@ def _manual(d: bytes) -> FwSetpoint:
     return sp
 
 
+_FULL_STATE = struct.Struct("<hhhhhhhhhIhhh")
+_MILLIRAD_TO_DEG = 180.0 / (math.pi * 1000.0)
+
+
+def quat_decompress(comp: int) -> tuple[float, float, float, float]:
+    """``quatdecompress`` of ``quatcompress.h``: x, y, z, w from the 32-bit smallest-three
+    encoding (2 bits index of the largest, then 10 bits sign+magnitude for each other one)."""
+    mask = (1 << 9) - 1
+    largest = comp >> 30
+    q = [0.0, 0.0, 0.0, 0.0]
+    sum_sq = 0.0
+    for i in range(3, -1, -1):
+        if i != largest:
+            mag = comp & mask
+            neg = (comp >> 9) & 1
+            comp >>= 10
+            q[i] = -math.sqrt(0.5) * mag / mask if neg else math.sqrt(0.5) * mag / mask
+            sum_sq += q[i] * q[i]
+    q[largest] = math.sqrt(max(0.0, 1.0 - sum_sq))
+    return q[0], q[1], q[2], q[3]
+
+
+def _full_state(d: bytes) -> FwSetpoint:
+    """``fullStateDecoder``: mm, mm/s, mm/s² as int16, a compressed attitude quaternion and
+    body rates in milliradians/s (the firmware reads them so, whatever the sender meant)."""
+    x, y, z, vx, vy, vz, ax, ay, az, quat, rr, pr, yr = _FULL_STATE.unpack(d)
+    qx, qy, qz, qw = quat_decompress(quat)
+    yaw = math.degrees(math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)))
+    a = StabMode.ABS
+    return FwSetpoint(pos=[x / 1000.0, y / 1000.0, z / 1000.0],
+                      vel=[vx / 1000.0, vy / 1000.0, vz / 1000.0],
+                      acc=[ax / 1000.0, ay / 1000.0, az / 1000.0],
+                      roll_rate=rr * _MILLIRAD_TO_DEG, pitch_rate=pr * _MILLIRAD_TO_DEG,
+                      yaw_rate=yr * _MILLIRAD_TO_DEG, yaw=yaw,
+                      mode_x=a, mode_y=a, mode_z=a, mode_quat=a)
+
+
 # type → (payload size, decoder)
 _GENERIC = {
     0: (None, lambda d: FwSetpoint()),
     1: (16, lambda d: _velocity(d, -1.0)),
     2: (16, lambda d: _zdistance(d, -1.0)),
     5: (16, lambda d: _hover(d, -1.0)),
+    6: (_FULL_STATE.size, _full_state),
     7: (16, _position),
     8: (16, lambda d: _velocity(d, 1.0)),
     9: (16, lambda d: _zdistance(d, 1.0)),
@@ -135,7 +173,7 @@ _GENERIC = {
 def decode_generic(data: bytes) -> FwSetpoint | None:
     """The setpoint in a port-7 channel-0 payload; None for a malformed one (ignored).
 
-    Types the simulation does not decode (CPPM emulation, alt-hold, full state) and unknown
+    Types the simulation does not decode (CPPM emulation, alt-hold) and unknown
     types give the all-zero setpoint, as the firmware's zeroed setpoint without a decoder.
     """
     if not data:

@@ -4,7 +4,7 @@ A position setpoint (CRTP generic type 7) carries no velocity or acceleration, s
 firmware's Mellinger sees the trajectory as a string of targets with zero velocity and lags
 it: on the report's helix (0.3 m radius, 10 s a turn, firmware gains) the steady-state lag is
 about 9 cm.  Full-state setpoints (type 6) carry the feed-forward, but not every firmware
-decodes them (cfrl's simulator does not).
+decodes them, and cflib sends their rates in other units than the firmware reads.
 
 The Mellinger's position loop is, per axis (``controller_mellinger.c``)::
 

@@ -183,9 +183,6 @@ def _run_flight(*, command: str, command_line: str, uri: str | None, deck: str,
         raise ConfigError(f"setpoints must be one of {', '.join(SETPOINT_MODES)}, got {setpoints!r}")
     lim = _limits(limits)
     target_uri = _uri(uri, deck)
-    if setpoints == "full_state" and target_uri.startswith("sim://"):
-        raise ConfigError("the simulator does not decode full-state setpoints (CRTP generic type 6): "
-                          "it would stop the motors; use --setpoints shaped")
     # Resolve and validate the gain set before connecting: a bad set never reaches a drone.
     gid, gset, gsha = _gains(gains) if gains is not None else (None, None, None)
     path = _log_path(log, command)

@@ -61,3 +61,26 @@ def test_priority_streamed_over_high_level_until_relaxed() -> None:
     c.relax()
     assert c.set(FwSetpoint(thrust=4.0), PRIORITY_HIGHLEVEL, 40)
     assert c.setpoint.thrust == 4.0
+
+
+def test_full_state_setpoint_decodes_as_the_firmware() -> None:
+    import math
+
+    from cflib.utils.encoding import compress_quaternion
+
+    from cfrl.firmware.commander import StabMode, decode_generic, quat_decompress
+
+    half = math.radians(30.0) / 2
+    q = (0.0, 0.0, math.sin(half), math.cos(half))
+    assert quat_decompress(compress_quaternion(q)) == pytest.approx(q, abs=2e-3)
+    data = struct.pack("<BhhhhhhhhhIhhh", 6, 100, -200, 500, 10, 20, 30, 1, 2, 3,
+                       compress_quaternion(q), 1000, 0, -500)
+    sp = decode_generic(data)
+    assert sp.pos == pytest.approx([0.1, -0.2, 0.5]) and sp.vel == pytest.approx([0.01, 0.02, 0.03])
+    assert sp.acc == pytest.approx([0.001, 0.002, 0.003])
+    assert sp.yaw == pytest.approx(30.0, abs=0.3)
+    # the firmware reads the rates as milliradians/s
+    assert sp.roll_rate == pytest.approx(math.degrees(1.0))
+    assert sp.yaw_rate == pytest.approx(-math.degrees(0.5))
+    assert sp.mode_x == sp.mode_z == sp.mode_quat == StabMode.ABS and sp.mode_yaw == StabMode.DISABLE
+    assert decode_generic(data[:-1]) is None

@@ -132,6 +132,11 @@ def test_helix_outside_the_geofence_is_refused_before_connecting():
         fly_helix(deck="lighthouse", uri="udp://127.0.0.1:1", limits=lim)
 
 
-def test_full_state_setpoints_are_refused_on_the_simulator():
-    with pytest.raises(ConfigError, match="does not decode full-state setpoints"):
-        fly_helix(deck="lighthouse", uri="sim://", setpoints="full_state")
+@pytest.mark.timeout(90)
+def test_full_state_setpoints_carry_the_feed_forward(sim_env: Path):
+    # cflib's send_full_state_setpoint (CRTP generic type 6) decoded as fullStateDecoder does
+    res = fly_helix(deck="lighthouse", setpoints="full_state", gains="firmware", duration=5.0,
+                    log=sim_env / "full_state.mcap")
+    assert all(v < 0.03 for v in res.summary["rmse_m"].values()), res.summary["rmse_m"]
+    log = read_flight(sim_env / "full_state.mcap")
+    assert any(s.kind == "full_state" for s in log.setpoints)
