@@ -115,16 +115,19 @@ def validate_train(cfg: HoverTrainConfig) -> HoverTrainConfig:
 
 _REPORT_NET = (50, 100, 500, 100, 50)
 
-# The fast presets were chosen by measurement (closed-loop runs of 50-75 k timesteps on the
-# loaded 2-core machine; figures in the issue report), not guessed:
+# The fast presets were chosen by measurement (single runs on the shared 2-core machine;
+# figures in the issue report), not guessed:
 # - 1024 batched episodes: a batched numpy step costs ~1 µs per drone at N = 1024 against
 #   ~11 µs at N = 64, and a closed-loop step lasts until its slowest drone arrives anyway;
-# - random starts within ±1 m of the target (and the origin a quarter of the time) fill the
-#   replay buffer with the whole task at once; a ±1.5 m box made the Q-values span a wider
-#   range and left the policy ~8 cm off the target where ±1 m reached ~2-3 cm;
-# - gamma 0.9 (0.8 and 0.5 converged slower), exploration noise variance 0.1 (the report's
-#   0.5 ended further off), [64, 64] nets: a gradient step costs ~3 ms on one core;
-# - 128 gradient steps per batched step (one per 8 transitions).
+# - random starts within ±1 m of the target (the origin a quarter of the time) fill the
+#   replay buffer with the whole task at once; with ±1.5 m the closed-loop policy ended ~8 cm
+#   off the target, with ±0.5 m 5-7 cm, with ±1 m 2-3 cm; for DQN ±2 m was far worse;
+# - gamma 0.9 (0.5, 0.8 and 0.95 ended further off), exploration noise variance 0.1 (the
+#   report's 0.5 ended 5 cm off against 2 cm), ReLU (tanh ended 18 cm off), [64, 64] nets;
+# - 1024-transition minibatches, 64 gradient steps per batched step: 1.6-3.4 cm where
+#   256 x 128 gave 4-8 cm for the same seed; 2048 x 32 learnt too slowly; a decaying
+#   learning rate did not help;
+# - evaluation of the trained and the target network together (one batch), keeping the best.
 # [3, 3, 3] stays outside every training start box.
 _FAST_START_BOX = {"start_low": (-1.0, -1.0, 0.0), "start_high": (1.0, 1.0, 2.0),
                    "random_start_prob": 0.75}
@@ -135,23 +138,25 @@ _FAST: dict[str, dict[str, Any]] = {
     "closed-loop": dict(net_arch=(64, 64), timesteps=80_000, n_envs=1024, batch_size=1024,
                         buffer_size=200_000, gamma=0.9, learning_starts=2_048, gradient_steps=64,
                         noise_var=0.1, first_eval=30_000, eval_every=10_000, eval_steps=45,
-                        eval_settle_steps=15, eval_random_starts=4, final_eval_steps=150,
+                        eval_settle_steps=15, eval_random_starts=4, patience=1, final_eval_steps=120,
                         env=dict(_FAST_START_BOX, max_steps=60)),
     "discrete": dict(algo="dqn", net_arch=(64, 64), timesteps=80_000, n_envs=1024, batch_size=1024,
                      buffer_size=200_000, gamma=0.9, learning_starts=2_048, gradient_steps=64,
                      exploration_fraction=0.3, target_update_interval=1_024, first_eval=30_000,
                      eval_every=10_000, eval_steps=45, eval_settle_steps=15, eval_random_starts=4,
-                     final_eval_steps=150, env=dict(_FAST_START_BOX, max_steps=60)),
+                     patience=1, final_eval_steps=120, env=dict(_FAST_START_BOX, max_steps=60)),
     # open-loop and pure-rl steps last one 20 ms period: episodes are hundreds of steps
     # long and transitions are cheap, so more of them per gradient step
-    "open-loop": dict(net_arch=(64, 64), timesteps=3_000_000, n_envs=1024, batch_size=256,
+    "open-loop": dict(net_arch=(64, 64), timesteps=3_000_000, n_envs=1024, batch_size=1024,
                       buffer_size=1_000_000, gamma=0.9, learning_starts=10_240, gradient_steps=16,
-                      noise_var=0.1, eval_every=200_000, eval_steps=600, eval_random_starts=4,
-                      final_eval_steps=1_200, env=dict(_FAST_START_BOX, max_steps=400)),
-    "pure-rl": dict(net_arch=(64, 64), timesteps=5_000_000, n_envs=256, batch_size=256,
+                      noise_var=0.1, eval_every=200_000, eval_steps=800, eval_settle_steps=50,
+                      eval_random_starts=4, final_eval_steps=2_500,
+                      env=dict(_FAST_START_BOX, max_steps=500)),
+    "pure-rl": dict(net_arch=(64, 64), timesteps=5_000_000, n_envs=256, batch_size=1024,
                     buffer_size=1_000_000, gamma=0.98, learning_starts=10_240, gradient_steps=8,
-                    noise_var=0.1, eval_every=250_000, eval_steps=500, eval_random_starts=4,
-                    final_eval_steps=1_500, env=dict(_AIR_START_BOX, max_steps=500)),
+                    noise_var=0.1, eval_every=250_000, eval_steps=500, eval_settle_steps=50,
+                    eval_random_starts=4, final_eval_steps=1_500,
+                    env=dict(_AIR_START_BOX, max_steps=500)),
 }
 
 

@@ -37,6 +37,10 @@ def test_observation_layout_at_start() -> None:
     # on the floor: the report's origin start rests on the collision box
     obs, _ = HoverEnv().reset(seed=1)
     np.testing.assert_allclose(obs[:3], [0.0, 0.0, 0.01])
+    # a reset option overrides the start (the unseen [3, 3, 3] of the report)
+    obs, info = env.reset(seed=2, options={"start": (3.0, 3.0, 3.0)})
+    np.testing.assert_allclose(obs[:3], [3.0, 3.0, 3.0])
+    np.testing.assert_allclose(info["start"], [3.0, 3.0, 3.0])
 
 
 def test_closed_loop_reward_is_the_reports_equation_and_step_arrives() -> None:
