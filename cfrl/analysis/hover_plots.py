@@ -21,14 +21,19 @@ def plot_learning_curve(rows: Sequence[Mapping[str, float]], out: Path, title: s
     """Reward per step (training episodes and deterministic evaluation) and the evaluation's
     final distance (m) against timesteps; PNG to ``out``."""
     t = np.array([r["timesteps"] for r in rows], dtype=float)
+
+    def col(key: str) -> np.ndarray:
+        return np.array([r[key] for r in rows], dtype=float)
+
+    ev = np.isfinite(col("eval_reward_per_step"))  # rows between evaluations have none
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    ax1.plot(t, [r["train_reward_per_step"] for r in rows], ".-", label="training episodes")
-    ax1.plot(t, [r["eval_reward_per_step"] for r in rows], ".-", label="evaluation")
+    ax1.plot(t, col("train_reward_per_step"), ".-", label="training (with exploration noise)")
+    ax1.plot(t[ev], col("eval_reward_per_step")[ev], "o-", label="evaluation")
     ax1.set_ylabel("expected reward per step [m²]")
     ax1.legend(fontsize=8)
     ax1.grid(True, alpha=0.3)
-    ax2.semilogy(t, [max(r["eval_final_distance_max_m"], 1e-4) for r in rows], ".-", label="worst")
-    ax2.semilogy(t, [max(r["eval_final_distance_mean_m"], 1e-4) for r in rows], ".-", label="mean")
+    ax2.semilogy(t[ev], np.maximum(col("eval_final_distance_max_m")[ev], 1e-4), "o-", label="worst")
+    ax2.semilogy(t[ev], np.maximum(col("eval_final_distance_mean_m")[ev], 1e-4), "o-", label="mean")
     ax2.set_ylabel("final distance [m]")
     ax2.set_xlabel("timesteps")
     ax2.legend(fontsize=8)
@@ -53,6 +58,13 @@ def plot_trajectories_3d(paths: Sequence[Any], target: Sequence[float], out: Pat
         ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], color="tab:blue", lw=1.5)
         ax.scatter(*pos[0], color="red", s=50, label="start")
         ax.scatter(*target, color="green", s=50, label="goal")
+        # equal spans on all axes (at least 1 m), so centimetre jitter looks like centimetres
+        pts = np.vstack([pos, np.asarray(target, dtype=float)[None]])
+        mid = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+        half = max(0.5, 0.5 * float(np.max(pts.max(axis=0) - pts.min(axis=0))))
+        ax.set_xlim(mid[0] - half, mid[0] + half)
+        ax.set_ylim(mid[1] - half, mid[1] + half)
+        ax.set_zlim(max(0.0, mid[2] - half), max(0.0, mid[2] - half) + 2 * half)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_zlabel("z [m]")

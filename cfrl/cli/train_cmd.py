@@ -38,8 +38,9 @@ def hover(
 ) -> None:
     """Train a hover policy (target [0, 0, 1]) and write the next policies/hover/vN.
 
-    Training stops early once every evaluation episode ends within 5 cm of the target;
-    the version's evaluation adds the unseen start [3, 3, 3].
+    Periodic evaluations keep the best network and stop training early once every
+    evaluation episode ends within 5 cm of the target; the version's final evaluation
+    adds the unseen start [3, 3, 3] (converged: < 5 cm from the start, < 10 cm from it).
 
     With --disturbance the policy trains, and is evaluated, under that wind (the report's
     robustness study; the wind is recorded in the manifest).

@@ -58,6 +58,9 @@ class HoverTrainConfig:
     """DQN: env steps between target-network updates."""
     eval_every: int = 5_000
     """Timesteps between evaluations (learning curve, early stop)."""
+    curve_every: int = 4_096
+    """Timesteps between training-only rows of the learning curve (mean training reward per
+    step, no evaluation: they cost nothing)."""
     first_eval: int | None = None
     """Timestep of the first evaluation (None: ``eval_every``); earlier ones would only cost."""
     eval_steps: int = 150
@@ -102,6 +105,8 @@ def validate_train(cfg: HoverTrainConfig) -> HoverTrainConfig:
         raise ConfigError("learning_rate must lie in (0, 1) and gamma in (0, 1]")
     if cfg.final_learning_rate is not None and not 0.0 < cfg.final_learning_rate < 1.0:
         raise ConfigError("final_learning_rate must lie in (0, 1)")
+    if cfg.curve_every < 1:
+        raise ConfigError("curve_every must be positive")
     if cfg.first_eval is not None and cfg.first_eval < 1:
         raise ConfigError("first_eval must be positive")
     if cfg.max_wall_s is not None and cfg.max_wall_s <= 0:
@@ -149,12 +154,14 @@ _FAST: dict[str, dict[str, Any]] = {
     # long and transitions are cheap, so more of them per gradient step
     "open-loop": dict(net_arch=(64, 64), timesteps=3_000_000, n_envs=1024, batch_size=1024,
                       buffer_size=1_000_000, gamma=0.9, learning_starts=10_240, gradient_steps=16,
-                      noise_var=0.1, eval_every=200_000, eval_steps=800, eval_settle_steps=50,
+                      noise_var=0.1, eval_every=200_000, curve_every=50_000, eval_steps=800,
+                      eval_settle_steps=50,
                       eval_random_starts=4, final_eval_steps=2_500,
                       env=dict(_FAST_START_BOX, max_steps=500)),
     "pure-rl": dict(net_arch=(64, 64), timesteps=5_000_000, n_envs=256, batch_size=1024,
                     buffer_size=1_000_000, gamma=0.98, learning_starts=10_240, gradient_steps=8,
-                    noise_var=0.1, eval_every=250_000, eval_steps=500, eval_settle_steps=50,
+                    noise_var=0.1, eval_every=250_000, curve_every=50_000, eval_steps=500,
+                    eval_settle_steps=50,
                     eval_random_starts=4, final_eval_steps=1_500,
                     env=dict(_AIR_START_BOX, max_steps=500)),
 }

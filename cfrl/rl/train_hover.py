@@ -161,21 +161,29 @@ def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
     starts = training_eval_starts(env, cfg.eval_random_starts, seed)
     curve: list[CurvePoint] = []
     state: dict[str, Any] = {"streak": 0, "converged_at": None, "next_eval": cfg.first_eval or cfg.eval_every,
-                             "seen": 0, "reward_sum": 0.0, "best": None}
+                             "next_row": cfg.curve_every, "seen": 0, "reward_sum": 0.0, "best": None,
+                             "last_eval_at": None}
     t0 = time.perf_counter()
+    nan = float("nan")
 
-    def evaluate(timesteps: int) -> None:
+    def train_reward() -> float:
+        """Mean training reward per transition since the previous curve row."""
+        steps = venv.total_steps - state["seen"]
+        r = (venv.reward_sum - state["reward_sum"]) / steps if steps else nan
+        state["seen"], state["reward_sum"] = venv.total_steps, venv.reward_sum
+        return r
+
+    def evaluate(timesteps: int, row: CurvePoint | None = None) -> None:
         # the current network and its Polyak-averaged target copy (a smoothed policy) are
         # both candidates for the weights kept; the curve follows the current one
         nets = {"current": mlp_from_sb3(model), "target": mlp_from_sb3(model, target=True)}
         runs = _rollout_candidates(nets, env.approach, env, starts, cfg.eval_steps, cfg.goal_tol_m,
                                    cfg.eval_settle_steps)
         res = runs["current"]
-        steps = venv.total_steps - state["seen"]
-        train_r = (venv.reward_sum - state["reward_sum"]) / steps if steps else float("nan")
-        state["seen"], state["reward_sum"] = venv.total_steps, venv.reward_sum
+        state["last_eval_at"] = timesteps
         finals = np.array([r.final_distance_m for r in res])
-        curve.append(CurvePoint(timesteps, time.perf_counter() - t0, train_r,
+        curve.append(CurvePoint(timesteps, time.perf_counter() - t0,
+                                train_reward() if row is None else row.train_reward_per_step,
                                 float(np.mean([r.reward_per_step for r in res])),
                                 float(finals.max()), float(finals.mean())))
         scores = {}
@@ -198,9 +206,15 @@ def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
             n = self.num_timesteps
             if n >= state["next_eval"]:
                 state["next_eval"] += cfg.eval_every
+                state["next_row"] = n + cfg.curve_every
                 evaluate(n)
+            elif n >= state["next_row"]:
+                # a training-only row: cheap, so the curve is not limited to the evaluations
+                state["next_row"] = n + cfg.curve_every
+                curve.append(CurvePoint(n, time.perf_counter() - t0, train_reward(), nan, nan, nan))
             if progress is not None:
-                p = curve[-1] if curve else None
+                evals = [c for c in curve if np.isfinite(c.eval_final_distance_max_m)]
+                p = evals[-1] if evals else None
                 progress(n, cfg.timesteps, {"eval_final_distance_max_m": p.eval_final_distance_max_m
                                             if p else None, "streak": state["streak"]})
             out_of_time = cfg.max_wall_s is not None and time.perf_counter() - t0 > cfg.max_wall_s
@@ -208,8 +222,9 @@ def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
 
     model.learn(total_timesteps=cfg.timesteps, callback=_Loop(), progress_bar=False)
     done = int(model.num_timesteps)
-    if not curve or curve[-1].timesteps != done:
-        evaluate(done)
+    if state["last_eval_at"] != done:
+        # the last row may be a training-only one at this very timestep: evaluate into it
+        evaluate(done, curve.pop() if curve and curve[-1].timesteps == done else None)
     wall = time.perf_counter() - t0
     _, best_at, net, diff, res, which = state["best"]
     return TrainOutcome(model=model, net=net, env=env, train=cfg, seed=seed, timesteps=done, wall_s=wall,

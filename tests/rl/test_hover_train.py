@@ -50,3 +50,12 @@ def test_evaluation_starts_never_include_the_unseen_start() -> None:
     assert starts.shape == (21, 3)
     assert (starts[1:] >= env.start_low).all() and (starts[1:] <= env.start_high).all()
     assert not np.any(np.all(np.isclose(starts, 3.0), axis=1))
+
+
+def test_training_rows_fill_the_curve_between_evaluations() -> None:
+    env, cfg = _cfgs(timesteps=48, eval_every=32, curve_every=8, goal_tol_m=1e-6)
+    out = train(env, cfg, seed=0)
+    assert [p.timesteps for p in out.curve] == [8, 16, 24, 32, 40, 48]
+    evaluated = [p.timesteps for p in out.curve if np.isfinite(p.eval_final_distance_max_m)]
+    assert evaluated == [32, 48]
+    assert all(np.isfinite(p.train_reward_per_step) and p.train_reward_per_step < 0 for p in out.curve)
