@@ -49,7 +49,10 @@ class Mlp:
         return int(self.weights[-1].shape[0])
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        h = np.asarray(x, dtype=np.float32)
+        # float64 arithmetic: a float32 matmul rounds differently with the batch size
+        # (measured 6e-8), which a closed-loop rollout amplified into centimetres, so an
+        # episode's result depended on which other episodes shared its batch
+        h = np.asarray(x, dtype=np.float64)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             h = h @ w.T + b

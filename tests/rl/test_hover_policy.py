@@ -75,3 +75,15 @@ def test_discrete_policy_moves_by_a_primitive_and_keeps_off_the_floor(tmp_path: 
     assert sorted(np.abs(step).tolist())[:2] == [0.0, 0.0]  # one axis at most
     assert np.abs(step).max() in (0.0, pytest.approx(0.05))
     assert pol.setpoint(np.zeros(12))[2] >= pol.env.min_setpoint_z_m
+
+
+def test_an_episode_does_not_depend_on_the_other_episodes_in_its_batch() -> None:
+    """float64 inference: the same start gives the same flight alone or in a batch (to
+    rounding: float32 inference differed by 6e-8 in the actions, which grew to centimetres)."""
+    from cfrl.rl.hover_eval import rollout
+
+    net = _net([12, 16, 3])
+    env = HoverEnvConfig(step_timeout_s=0.2)
+    alone = rollout(net, env, np.array([[0.0, 0.0, 1.0]]), 6)[0]
+    shared = rollout(net, env, np.array([[0.0, 0.0, 1.0], [1.0, -1.0, 2.0], [0.3, 0.2, 0.5]]), 6)[0]
+    np.testing.assert_allclose(alone.pos, shared.pos, rtol=0, atol=1e-12)
