@@ -143,7 +143,7 @@ def test_emergency_stop_then_reboot(served: Served, cache: Path) -> None:
         scf.close_link()
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(120)
 def test_garbage_datagrams_leave_the_server_serving(served: Served, cache: Path) -> None:
     rng = random.Random(7)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
@@ -153,8 +153,9 @@ def test_garbage_datagrams_leave_the_server_serving(served: Served, cache: Path)
             s.sendto(bytes((port_channel,)) + body, ("127.0.0.1", served.port))
         s.sendto(b"", ("127.0.0.1", served.port))
     assert served.proc is not None and served.proc.poll() is None
-    # the flood is worked through; then the server answers again
-    deadline = time.monotonic() + 20.0
+    # the flood is worked through (about 2 s alone; it took over 20 s once on a loaded host);
+    # then the server answers again
+    deadline = time.monotonic() + 60.0
     while probe(served.port) != b"\xff":
         assert time.monotonic() < deadline, "the server stopped answering"
     scf, _ = kit.connect(served.uri, cache)
