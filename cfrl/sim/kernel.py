@@ -17,8 +17,10 @@ in the :class:`~cfrl.control.setpoint.Setpoint`) and external force.  Rows can b
 new state (:meth:`ClosedLoop.reset`) or frozen by restoring a snapshot (:meth:`snapshot`,
 :meth:`restore`), so a batch is N independent flights.
 
-One drone runs the controller on Python floats (``SCALAR``, fastest for N = 1), a batch on
-numpy arrays (``BATCH``); the PID controller, a scalar port, runs one instance per drone.
+With numba installed the Mellinger's ticks run compiled, drone by drone, in one call per step
+(:mod:`cfrl.sim.fused`, the same arithmetic), for one drone as for a batch; without it (or with
+``fused=False``) one drone runs the controller on Python floats (``SCALAR``) and a batch on
+numpy arrays (``BATCH``).  The PID controller, a scalar port, runs one instance per drone.
 """
 
 from __future__ import annotations
@@ -35,11 +37,12 @@ from cfrl.control.batch_gains import BatchGains
 from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
 from cfrl.control.mellinger import MellingerState
 from cfrl.control.ops import BATCH, SCALAR
-from cfrl.control.setpoint import Setpoint
-from cfrl.control.stabilizer import CONTROLLERS, Stabilizer
+from cfrl.control.setpoint import Mode, Setpoint
+from cfrl.control.stabilizer import _ZERO_SETPOINT, CONTROLLERS, Stabilizer
 from cfrl.errors import ConfigError
 from cfrl.geometry import RAD2DEG
 from cfrl.model import CF2X, DEFAULT_MODEL
+from cfrl.sim import fused as _fused
 from cfrl.sim.aero import AeroOptions
 from cfrl.sim.backend import Physics
 from cfrl.sim.numpy_backend import NumpyPhysics
@@ -101,11 +104,14 @@ class ClosedLoop:
         ticks_per_step: firmware ticks (1 ms each) per physics step, 1 or 2.
         physics: a physics to fly instead of the numpy one (the pybullet backend, n = 1); it
             must step ``ticks_per_step`` ms.
+        fused: run the Mellinger (and the numpy physics) compiled (:mod:`cfrl.sim.fused`);
+            default: when numba is installed.  ``False`` runs the numpy/Python code.
     """
 
     def __init__(self, n: int = 1, controller: str = "mellinger", gains: Gains = FIRMWARE_DEFAULTS,
                  model: CF2X | Sequence[CF2X] = DEFAULT_MODEL, aero: AeroOptions | None = None,
-                 ticks_per_step: int = 2, physics: Physics | None = None) -> None:
+                 ticks_per_step: int = 2, physics: Physics | None = None,
+                 fused: bool | None = None) -> None:
         if n < 1:
             raise ConfigError("a closed loop needs at least one drone")
         if ticks_per_step not in (1, 2):
@@ -116,8 +122,9 @@ class ClosedLoop:
         self.controller = controller
         self.ticks_per_step = ticks_per_step
         self.dt = ticks_per_step * TICK_S
+        self.fused = _fused.AVAILABLE if fused is None else bool(fused) and _fused.AVAILABLE
         if physics is None:
-            physics = NumpyPhysics(n=n, dt=self.dt, model=model, aero=aero)
+            physics = NumpyPhysics(n=n, dt=self.dt, model=model, aero=aero, fused=self.fused)
         elif abs(physics.dt - self.dt) > 1e-12 or physics.n != n:
             raise ConfigError(f"the physics steps {physics.dt} s for {physics.n} drones; "
                               f"the loop needs {self.dt} s for {n}")
@@ -125,7 +132,14 @@ class ClosedLoop:
         self.scalar = n == 1
         self._slots: list[tuple[Any, str]] = []
         if controller == "pid":
+            self.fused = False
             self.stabs = [Stabilizer("pid") for _ in range(n)]
+        elif self.fused:
+            self.scalar = False  # one drone is a batch of one here
+            bg = gains if isinstance(gains, BatchGains) else BatchGains(
+                [gains] if isinstance(gains, MellingerGains) and n == 1 else gains, n)
+            self.stabs = [Stabilizer("mellinger", bg, ops=BATCH)]
+            self._init_fused_memory()
         elif self.scalar:
             g = gains if isinstance(gains, MellingerGains) else _one_set(gains)
             self.stabs = [Stabilizer("mellinger", g, ops=SCALAR)]
@@ -159,6 +173,30 @@ class ClosedLoop:
         lpf.d2 = np.zeros((self.n, 3))
         self._slots += [(lpf, "d1"), (lpf, "d2")]
 
+    def _init_fused_memory(self) -> None:
+        # one (N, 16) array the compiled ticks update in place; the controller's fields and
+        # the filter's delay elements are views of its columns (restore/reset write into them)
+        stab = self.stabs[0]
+        self._mem = np.zeros((self.n, _fused.MEMORY_COLUMNS))
+        for k, name in enumerate(_fused.MEL_MEMORY):
+            setattr(stab.mel, name, self._mem[:, k])
+            self._slots.append((stab.mel, name))
+        lpf = stab.gyro_lpf_xyz
+        lpf.d1, lpf.d2 = self._mem[:, 10:13], self._mem[:, 13:16]
+        self._slots += [(lpf, "d1"), (lpf, "d2")]
+        self._held = np.zeros((self.n, 4))
+        """The PWM of the last controller update, held between updates (N, 4)."""
+        self._gains_of: Any = None
+        self._gains = np.empty((self.n, len(_fused.GAIN_NAMES)))
+        self._sp_of: Setpoint | None = None
+        self._sp_arrays: tuple = ()
+
+    def _put(self, obj: Any, attr: str, value: np.ndarray) -> None:
+        if self.fused:
+            getattr(obj, attr)[...] = value  # a view of the fused memory
+        else:
+            setattr(obj, attr, value)
+
     def snapshot(self) -> Snapshot:
         """A copy of every drone's state and controller memory."""
         if self.scalar or self.controller == "pid":
@@ -182,7 +220,7 @@ class ClosedLoop:
                 self.stabs[i] = copy.deepcopy(saved[i])
             return
         for (obj, attr), old in zip(self._slots, snap.memory, strict=True):
-            setattr(obj, attr, np.where(_rows_for(rows, old), old, getattr(obj, attr)))
+            self._put(obj, attr, np.where(_rows_for(rows, old), old, getattr(obj, attr)))
 
     def reset(self, rows: np.ndarray, state: DroneState) -> None:
         """New flights for the drones selected by ``rows``: their physical state from the
@@ -202,7 +240,7 @@ class ClosedLoop:
             return
         for obj, attr in self._slots:
             old = self._column(getattr(obj, attr))
-            setattr(obj, attr, np.where(_rows_for(rows, old), 0.0, old))
+            self._put(obj, attr, np.where(_rows_for(rows, old), 0.0, old))
 
     def _column(self, v: Any) -> np.ndarray:
         """Per-drone memory as an array with the drone axis first (a copy); some memory
@@ -217,6 +255,8 @@ class ClosedLoop:
         ``sp`` is read, not copied, and the PID's per-drone split of it is kept while the
         same object comes again: give a new setpoint rather than changing one in place."""
         s = self.physics.state()
+        if self.fused:
+            return self._command_fused(sp, s)
         gyro = s.omega * RAD2DEG
         if self.controller == "pid":
             out = np.empty((self.n, 4))
@@ -243,6 +283,28 @@ class ClosedLoop:
             return np.stack(pwm, axis=-1)
         # a stopped motor's command can be a plain 0.0 for the whole batch
         return np.stack([np.broadcast_to(np.asarray(m, dtype=float), (self.n,)) for m in pwm], axis=-1)
+
+    def _command_fused(self, sp: Setpoint, s: DroneState) -> np.ndarray:
+        stab = self.stabs[0]
+        if sp.mode == Mode.STOP:
+            sp = _ZERO_SETPOINT  # as Stabilizer._control: the zeroed setpoint, hold-z branch
+        if sp is not self._sp_of:
+            # a setpoint of tuples and floats cannot change: keep its arrays while it comes again
+            self._sp_arrays, frozen = _setpoint_arrays(sp, self.n)
+            self._sp_of = sp if frozen else None
+        if stab.gains is not self._gains_of:
+            g = stab.gains
+            for c, name in enumerate(_fused.GAIN_NAMES):
+                self._gains[:, c] = getattr(g, name)
+            self._gains_of = g
+        mode = (_fused.MODE_POSITION if sp.mode == Mode.POSITION else
+                _fused.MODE_MANUAL if sp.mode == Mode.MANUAL else _fused.MODE_HOLD)
+        _fused.mellinger_ticks(self.ticks_per_step, stab.tick_count, *self._sp_arrays, mode,
+                               bool(sp.yaw_rate_mode), bool(sp.thrust_given), self._gains,
+                               _c(s.pos), _c(s.vel), _c(s.quat), s.omega * RAD2DEG, self._mem,
+                               _fused.LPF, self._held)
+        stab.tick_count += self.ticks_per_step
+        return self._held.copy()
 
     def step(self, sp: Setpoint | None, force: np.ndarray | None = None,
              pwm: np.ndarray | None = None) -> np.ndarray:
@@ -277,6 +339,43 @@ class ClosedLoop:
 
     def close(self) -> None:
         self.physics.close()
+
+
+def _setpoint_arrays(sp: Setpoint, n: int) -> tuple[tuple, bool]:
+    """``sp`` as the compiled Mellinger reads it: position, velocity, acceleration (N or 1, 3),
+    the scalars (N or 1, 7) and the row steps (see :func:`cfrl.sim.fused.mellinger_ticks`);
+    and whether ``sp`` holds no arrays (so that it cannot change in place)."""
+    out: list[np.ndarray] = []
+    rows = np.zeros(4, dtype=np.int64)
+    frozen = True
+    for c, name in enumerate(("pos", "vel", "acc")):
+        v = getattr(sp, name)
+        if isinstance(v, np.ndarray):
+            frozen = False
+            if v.ndim == 2 and v.shape[0] == n:  # one row per drone
+                rows[c] = 1
+                out.append(_c(v))
+                continue
+        out.append(np.array(v, dtype=np.float64).reshape(1, 3))
+    vals = [getattr(sp, name) for name in _fused.SP_SCALARS]
+    if any(isinstance(v, np.ndarray) for v in vals):
+        frozen = False
+        if any(np.ndim(v) > 0 for v in vals):
+            rows[3] = 1
+            scal = np.empty((n, len(vals)))
+            for c, v in enumerate(vals):
+                scal[:, c] = v
+            out.append(scal)
+            return (*out, rows), frozen
+    out.append(np.array([vals], dtype=np.float64))
+    return (*out, rows), frozen
+
+
+def _c(a: np.ndarray) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array (itself when it is one)."""
+    if a.dtype == np.float64 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def _rows_for(rows: np.ndarray, like: np.ndarray) -> np.ndarray:

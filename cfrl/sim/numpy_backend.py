@@ -14,6 +14,7 @@ import numpy as np
 from cfrl.control.power import pwm_to_rpm
 from cfrl.geometry import rotation_matrices, yaw_from_quat
 from cfrl.model import CF2X, DEFAULT_MODEL, GRAVITY
+from cfrl.sim import fused
 from cfrl.sim.aero import AeroOptions, body_torques, drag_body, motor_step, rotor_thrusts
 from cfrl.sim.model_batch import ModelBatch, column, models_for
 from cfrl.sim.state import DroneState
@@ -56,10 +57,12 @@ class NumpyPhysics:
     ``model`` is one airframe for all drones or a sequence of one per drone (per-drone mass,
     inertia, thrust map, motor lag, drag: :class:`~cfrl.sim.model_batch.ModelBatch`).
     ``model`` as an attribute is the first drone's; ``params`` what the integrator reads.
+    With numba (:mod:`cfrl.sim.fused`) a step is one compiled loop over the drones, the same
+    arithmetic as the numpy code below (``fused=False`` runs that).
     """
 
     def __init__(self, n: int = 1, dt: float = 0.002, model: CF2X | Sequence[CF2X] = DEFAULT_MODEL,
-                 aero: AeroOptions | None = None) -> None:
+                 aero: AeroOptions | None = None, fused: bool | None = None) -> None:
         self.n = n
         self.dt = dt
         self.params: CF2X | ModelBatch = models_for(model, n)
@@ -70,6 +73,9 @@ class NumpyPhysics:
         self._inertia = np.array(self.params.inertia)
         self._weight = column(self.params.mass) * GRAVITY
         self._s = DroneState.at_rest(n)
+        self.fused = _fused_default() if fused is None else bool(fused) and _fused_default()
+        self._mp: np.ndarray | None = None
+        self._mp_of: object = None
 
     def reset(self, state: DroneState) -> None:
         self._s = state.copy()
@@ -82,6 +88,9 @@ class NumpyPhysics:
         pass
 
     def step(self, pwm: np.ndarray) -> None:
+        if self.fused:
+            self._step_fused(pwm)
+            return
         m, dt, s = self.params, self.dt, self._s
         s.rpm = motor_step(s.rpm, pwm_to_rpm(pwm, m), m, dt)
         rot = rotation_matrices(s.quat)
@@ -103,6 +112,26 @@ class NumpyPhysics:
         self._ground_contact()
         self.time += dt
 
+    def _step_fused(self, pwm: np.ndarray) -> None:
+        if self._mp_of is not self.params:  # the model constants as one (N, 15) array
+            self._mp, self._mp_of = fused.model_array(self.params, self.n), self.params
+        s, n = self._s, self.n
+        # new arrays, as the numpy step makes: a state taken before the step stays as it was
+        out = DroneState(np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)),
+                         np.empty((n, 4)))
+        ext = self.external_force
+        if not (isinstance(ext, np.ndarray) and ext.shape == (n, 3) and ext.dtype == np.float64
+                and ext.flags.c_contiguous):
+            ext = np.ascontiguousarray(np.broadcast_to(np.asarray(ext, dtype=float), (n, 3)))
+        if not (isinstance(pwm, np.ndarray) and pwm.dtype == np.float64 and pwm.flags.c_contiguous):
+            pwm = np.ascontiguousarray(pwm, dtype=float)
+        fused.physics_step(self.dt, pwm, self._mp, self.aero.ground_effect, self.aero.drag, ext,
+                           _c(s.pos), _c(s.vel), _c(s.quat), _c(s.omega), _c(s.rpm), fused.ROTOR_X,
+                           fused.ROTOR_Y, fused.YAW_SIGN, GRAVITY, out.pos, out.vel, out.quat,
+                           out.omega, out.rpm)
+        self._s = out
+        self.time += self.dt
+
     def _ground_contact(self) -> None:
         s, h = self._s, column(self.params.collision_half_height)
         hit = s.pos[:, 2] < h
@@ -121,3 +150,14 @@ class NumpyPhysics:
         level[:, 2] = np.sin(yaw / 2)
         level[:, 3] = np.cos(yaw / 2)
         s.quat[hit] = level
+
+
+def _fused_default() -> bool:
+    return fused.AVAILABLE
+
+
+def _c(a: np.ndarray) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array (itself when it is one)."""
+    if a.dtype == np.float64 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=np.float64)
