@@ -16,31 +16,21 @@ numba is optional: without it (or with ``CFRL_NUMBA=0``) the kernel runs the num
 from __future__ import annotations
 
 import math
-import os
 from typing import Any
 
 import numpy as np
 
-try:  # pragma: no cover - exercised by the fallback test with CFRL_NUMBA=0
-    if os.environ.get("CFRL_NUMBA", "1") == "0":
-        raise ImportError("disabled by CFRL_NUMBA=0")
-    from numba import njit
-
-    AVAILABLE = True
-except ImportError:  # pragma: no cover
-    AVAILABLE = False
-
-    def njit(*args: Any, **kwargs: Any) -> Any:  # the plain Python functions (unused)
-        return args[0] if args and callable(args[0]) else (lambda f: f)
-
-
+from cfrl.control import jit
 from cfrl.control.filters import Lpf2p
 from cfrl.control.gains import MellingerGains
+from cfrl.control.jit import njit
 from cfrl.geometry import DEG2RAD
 from cfrl.model import GRAVITY
 from cfrl.sim.aero import ROTOR_XY
 from cfrl.sim.aero import YAW_SIGN as _YAW
 
+AVAILABLE: bool = jit.AVAILABLE
+"""Whether the kernel runs these loops (numba installed and not turned off); tests turn it off."""
 GAIN_NAMES = tuple(MellingerGains().to_dict())
 """Columns of the gains array, in :class:`MellingerGains` order."""
 MEL_MEMORY = ("i_error_x", "i_error_y", "i_error_z", "i_error_m_x", "i_error_m_y", "i_error_m_z",

@@ -20,7 +20,8 @@ new state (:meth:`ClosedLoop.reset`) or frozen by restoring a snapshot (:meth:`s
 With numba installed the Mellinger's ticks run compiled, drone by drone, in one call per step
 (:mod:`cfrl.sim.fused`, the same arithmetic), for one drone as for a batch; without it (or with
 ``fused=False``) one drone runs the controller on Python floats (``SCALAR``) and a batch on
-numpy arrays (``BATCH``).  The PID controller, a scalar port, runs one instance per drone.
+numpy arrays (``BATCH``).  The PID controller likewise: compiled for the batch
+(:mod:`cfrl.control.pid_fused`), else its scalar port, one instance per drone.
 """
 
 from __future__ import annotations
@@ -33,10 +34,13 @@ from typing import Any
 
 import numpy as np
 
+from cfrl.control import pid_fused
 from cfrl.control.batch_gains import BatchGains
 from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
 from cfrl.control.mellinger import MellingerState
 from cfrl.control.ops import BATCH, SCALAR
+from cfrl.control.pid import setpoint_modes
+from cfrl.control.pid_params import PidParams
 from cfrl.control.setpoint import Mode, Setpoint
 from cfrl.control.stabilizer import _ZERO_SETPOINT, CONTROLLERS, Stabilizer
 from cfrl.errors import ConfigError
@@ -131,9 +135,18 @@ class ClosedLoop:
         self.physics = physics
         self.scalar = n == 1
         self._slots: list[tuple[Any, str]] = []
+        self._pid_fused = False
         if controller == "pid":
-            self.fused = False
-            self.stabs = [Stabilizer("pid") for _ in range(n)]
+            params = PidParams()  # the firmware's defaults, as Stabilizer("pid") has
+            self._pid_fused = self.fused and pid_fused.supported(params)
+            self.stabs = [] if self._pid_fused else [Stabilizer("pid") for _ in range(n)]
+            if self._pid_fused:
+                self._pid_prm = pid_fused.param_array(params)
+                self._pid_mem = np.zeros((n, pid_fused.MEMORY_COLUMNS))
+                self._pid_tick = np.zeros(n, dtype=np.int64)
+                self._held = np.zeros((n, 4))
+                self._sp_of = None
+                self._sp_arrays = ()
         elif self.fused:
             self.scalar = False  # one drone is a batch of one here
             bg = gains if isinstance(gains, BatchGains) else BatchGains(
@@ -199,7 +212,9 @@ class ClosedLoop:
 
     def snapshot(self) -> Snapshot:
         """A copy of every drone's state and controller memory."""
-        if self.scalar or self.controller == "pid":
+        if self._pid_fused:
+            memory: list[Any] = [self._pid_mem.copy(), self._pid_tick.copy()]
+        elif self.scalar or self.controller == "pid":
             memory: list[Any] = [copy.deepcopy(self.stabs)]
         else:
             memory = [self._column(getattr(o, a)) for o, a in self._slots]
@@ -214,6 +229,11 @@ class ClosedLoop:
         merged = [np.where(rows.reshape(-1, *([1] * (getattr(s, f).ndim - 1))),
                            getattr(snap.state, f), getattr(s, f)) for f in _STATE_FIELDS]
         self.physics.reset(DroneState(*merged))
+        if self._pid_fused:
+            mem, tick = snap.memory
+            self._pid_mem[...] = np.where(rows[:, None], mem, self._pid_mem)
+            self._pid_tick[...] = np.where(rows, tick, self._pid_tick)
+            return
         if self.scalar or self.controller == "pid":
             saved = snap.memory[0]
             for i in np.flatnonzero(rows):
@@ -232,6 +252,9 @@ class ClosedLoop:
         merged = [np.where(rows.reshape(-1, *([1] * (getattr(s, f).ndim - 1))),
                            getattr(state, f), getattr(s, f)) for f in _STATE_FIELDS]
         self.physics.reset(DroneState(*merged))
+        if self._pid_fused:
+            self._pid_mem[rows] = 0.0  # power-on memory; the tick counter runs on
+            return
         if self.controller == "pid" or self.scalar:
             for i in np.flatnonzero(rows):
                 self.stabs[i].reset()
@@ -255,6 +278,8 @@ class ClosedLoop:
         ``sp`` is read, not copied, and the PID's per-drone split of it is kept while the
         same object comes again: give a new setpoint rather than changing one in place."""
         s = self.physics.state()
+        if self._pid_fused:
+            return self._command_pid_fused(sp, s)
         if self.fused:
             return self._command_fused(sp, s)
         gyro = s.omega * RAD2DEG
@@ -306,6 +331,23 @@ class ClosedLoop:
         stab.tick_count += self.ticks_per_step
         return self._held.copy()
 
+    def _command_pid_fused(self, sp: Setpoint, s: DroneState) -> np.ndarray:
+        if sp is not self._sp_of:
+            # the PID reads a stopped setpoint as all zeros (PidController.update)
+            spx = _PID_STOP if sp.mode == Mode.STOP else sp
+            (pos, vel, _, scal, rows), frozen = _setpoint_arrays(spx, self.n)
+            modes = setpoint_modes(spx)
+            m = np.array([modes.x, modes.y, modes.z, modes.roll, modes.pitch, modes.yaw, modes.quat],
+                         dtype=np.int64)
+            self._sp_arrays = (pos, vel, scal, rows[[0, 1, 3]], m, pid_fused.modes_code(modes),
+                               bool(spx.velocity_body))
+            self._sp_of = sp if frozen else None
+        pid_fused.pid_ticks(self.ticks_per_step, self._pid_tick, *self._sp_arrays, self._pid_prm,
+                            pid_fused.FILTERS, pid_fused.D_FILTER_ON, pid_fused.I_LIMITS,
+                            _c(s.pos), _c(s.vel), _c(s.quat), s.omega * RAD2DEG, self._pid_mem,
+                            self._held)
+        return self._held.copy()
+
     def step(self, sp: Setpoint | None, force: np.ndarray | None = None,
              pwm: np.ndarray | None = None) -> np.ndarray:
         """One physics step: the controller's ticks on setpoint ``sp``, then the physics with
@@ -339,6 +381,9 @@ class ClosedLoop:
 
     def close(self) -> None:
         self.physics.close()
+
+
+_PID_STOP = Setpoint(mode=Mode.STOP)
 
 
 def _setpoint_arrays(sp: Setpoint, n: int) -> tuple[tuple, bool]:

@@ -129,3 +129,57 @@ def test_reference_flights_on_the_numpy_fallback(monkeypatch: pytest.MonkeyPatch
     ref.test_hover_batch_equals_the_loop_before("closed-loop")
     ref.test_replay_at_2ms_equals_the_fast_path_before()
     ref.test_frozen_rows_stay_and_reset_rows_start_over()
+
+
+def _pid_setpoint(k: int) -> Setpoint:
+    """A schedule through the PID's setpoint modes (each change re-initialises its PIDs)."""
+    ramp = np.linspace(0.0, 0.3, N)
+    if k < 80:
+        return Setpoint(pos=(0.2, -0.1, 1.1), yaw_deg=170.0)
+    if k < 120:  # per-drone positions, yaw by rate across ±180°
+        return Setpoint(pos=np.column_stack([ramp, -ramp, 1.0 + ramp]), yaw_rate_deg=400.0,
+                        yaw_rate_mode=True)
+    if k < 150:  # velocities, in the world frame then the body frame
+        return Setpoint(vel=(0.3, -0.2, 0.1), xy_velocity_mode=True, z_velocity_mode=True)
+    if k < 170:
+        return Setpoint(vel=(0.1, 0.2, 0.0), pos=(0.0, 0.0, 1.0), xy_velocity_mode=True,
+                        velocity_body=True)
+    if k < 200:  # attitude and thrust given, then rates
+        return Setpoint(mode=Mode.MANUAL, roll_deg=4.0, pitch_deg=-3.0, yaw_deg=10.0,
+                        thrust=38000.0 + 1000.0 * ramp)
+    if k < 220:
+        return Setpoint(mode=Mode.MANUAL, roll_rate_deg=20.0, pitch_rate_deg=-10.0, rp_rate_mode=True,
+                        thrust=37000.0)
+    if k < 240:
+        return Setpoint(mode=Mode.HOLD_Z, pos=(0.0, 0.0, 0.9), roll_deg=2.0)
+    if k < 255:
+        return Setpoint(mode=Mode.STOP)
+    return Setpoint(pos=(0.0, 0.0, 1.0))
+
+
+@pytest.mark.parametrize("ticks", [1, 2])
+def test_compiled_pid_flies_as_one_scalar_pid_per_drone(ticks: int) -> None:
+    out = []
+    for on in (True, False):
+        loop = ClosedLoop(N, "pid", model=_models(), ticks_per_step=ticks, fused=on)
+        assert loop._pid_fused is on
+        loop.set_state(_start())
+        forces = np.random.default_rng(4).normal(0.0, 0.02, (300, N, 3))
+        pos, pwm = [], []
+        for k in range(300):
+            pwm.append(loop.step(_pid_setpoint(k), forces[k]))
+            pos.append(loop.state().pos.copy())
+            if k == 60:
+                snap = loop.snapshot()
+            if k == 95:  # one row frozen back, one started over (its tick count runs on)
+                loop.restore(snap, np.array([False, True, False, False, False]))
+                loop.reset(np.array([False, False, False, True, False]),
+                           hover_state(np.array([0.0, 0.0, 0.5]), n=N))
+        out.append((np.array(pos), np.array(pwm), loop.state()))
+    (p1, u1, s1), (p2, u2, s2) = out
+    np.testing.assert_allclose(p1, p2, rtol=0.0, atol=TOL_M)
+    np.testing.assert_array_equal(u1, u2)
+    np.testing.assert_allclose(s1.quat, s2.quat, rtol=0.0, atol=1e-12)
+    # the schedule flew: the drones moved, the stop stopped the motors
+    assert np.ptp(p2[:, :, 0]) > 1e-3
+    assert np.all(u2[250] == 0.0)
