@@ -130,3 +130,24 @@ def test_objective_is_the_3d_path_rms_of_each_candidate():
     assert np.allclose(path_rms_3d(real, sims, np.array([True, False, True, False])), [0.3, 0.0])
     with pytest.raises(ConfigError):
         path_rms_3d(real, sims[:, 0], mask)
+
+
+@pytest.mark.parametrize("controller", ["pid", "mellinger"])
+def test_a_round_of_candidates_flies_as_one_batch_each_as_alone(takeoff, controller):
+    """A calibration round flies its candidate models as one batch of the kernel (per-drone
+    model constants; the PID compiled for the batch as the Mellinger is).  Each row is its own
+    drone: the batch flies each candidate as a batch of one of that model flies it, to the
+    kernel's 1e-12 m (the same operations on the same numbers)."""
+    from cfrl.sim.calibrate import FITTED_AERO, fly_models, target
+
+    tg = target(takeoff)
+    cands = [model_for({"thrust_map_scale": s, "drag_scale": d})
+             for s, d in ((0.7, 0.0), (0.8, 1.5), (1.0, 3.0))]
+    both = fly_models(tg, cands, controller, aero=FITTED_AERO)
+    for j, m in enumerate(cands):
+        alone = fly_models(tg, [m], controller, aero=FITTED_AERO)
+        np.testing.assert_allclose(both.pos[:, j], alone.pos[:, 0], rtol=0.0, atol=1e-12)
+        np.testing.assert_array_equal(both.pwm[:, j], alone.pwm[:, 0])
+    # and the candidates differ: the weak thrust map climbs later than the strong one
+    k = int(np.searchsorted(takeoff.t, 4.0))
+    assert both.pos[k, 0, 2] < both.pos[k, 2, 2] - 0.05
