@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from cfrl.errors import LogFileError
+from cfrl.geometry import quat_from_rpy
 from cfrl.realdata.flight import Attitude, RealFlight, SetpointStream, held_heading
 
 FORMAT = "cfclient"
@@ -114,14 +115,6 @@ def _start_unix(folder: Path, files: list[Path]) -> tuple[float, str]:
     return min(f.stat().st_mtime for f in files), "file modification time"
 
 
-def _quat_from_rpy(rpy: np.ndarray) -> np.ndarray:
-    """ZYX Euler (roll, pitch, yaw) rad, right-handed, to quaternions x, y, z, w."""
-    cr, cp, cy = (np.cos(rpy[:, i] / 2) for i in range(3))
-    sr, sp, sy = (np.sin(rpy[:, i] / 2) for i in range(3))
-    return np.stack([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy], axis=1)
-
-
 def read_cfclient(path: str | Path) -> RealFlight:
     """Read a cfclient log folder (or a single cfclient CSV) as one flight."""
     path = Path(path)
@@ -190,7 +183,7 @@ def read_cfclient(path: str | Path) -> RealFlight:
         # the firmware's stateEstimate.pitch has the legacy sign (+ nose up)
         rpy = np.radians(np.stack([raw["stateEstimate.roll"], -raw["stateEstimate.pitch"],
                                    raw["stateEstimate.yaw"]], axis=1))
-        quat = _quat_from_rpy(rpy)
+        quat = quat_from_rpy(rpy)
     else:
         quat = np.tile([0.0, 0.0, 0.0, 1.0], (len(t), 1))
     quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
