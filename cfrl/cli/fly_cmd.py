@@ -11,7 +11,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from cfrl.cli.connect_cmd import URI_HELP
-from cfrl.cli.live_opt import announce_live, live_option, log_config_option
+from cfrl.cli.live_opt import LiveCommand, announce_live, live_option, log_config_option
 from cfrl.cli.render import console, err_console, kv_table, print_json, print_sim_lateness, xyz_table
 
 app = typer.Typer(help="Fly test trajectories on a drone: preflight, take off, fly, land, report.",
@@ -71,7 +71,7 @@ def render_tracking(s: dict, title: str) -> None:
     console.print(xyz_table(title, rows))
 
 
-@app.command("helix")
+@app.command("helix", cls=LiveCommand)
 def helix(
     deck: str = typer.Option("flow", "--deck", help=DECK_HELP),
     height: float = typer.Option(0.5, help="Rise of the helix, m."),
@@ -117,7 +117,7 @@ def helix(
     log_failed(s)
 
 
-@app.command("step")
+@app.command("step", cls=LiveCommand)
 def step(
     axis: str = typer.Option("z", help="Axis of the step: x, y or z."),
     size: float = typer.Option(0.5, help="Step size, m."),

@@ -9,7 +9,7 @@ from rich.markup import escape
 
 from cfrl.cli.connect_cmd import URI_HELP
 from cfrl.cli.fly_cmd import LOG_HELP, LOG_PATH_HELP, live, log_failed, log_spec
-from cfrl.cli.live_opt import announce_live, live_option, log_config_option
+from cfrl.cli.live_opt import LiveCommand, announce_live, live_option, log_config_option
 from cfrl.cli.render import console, kv_table, print_json, print_sim_lateness, xyz_table
 
 
@@ -63,4 +63,4 @@ def hover(
 
 def register(app: typer.Typer) -> None:
     """Add ``hover`` to the top-level app."""
-    app.command("hover")(hover)
+    app.command("hover", cls=LiveCommand)(hover)

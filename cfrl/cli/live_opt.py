@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import typer
+from typer.core import TyperCommand
 
 DEFAULT_LIVE_PORT = 8765
 LIVE_HELP = (f"Stream the flight to Foxglove while it flies: a WebSocket server on PORT "
@@ -12,9 +13,36 @@ LIVE_HELP = (f"Stream the flight to Foxglove while it flies: a WebSocket server 
 
 
 def live_option() -> Any:
-    """``--live`` alone means port 8765; ``--live 9000`` picks the port."""
-    return typer.Option(None, "--live", help=LIVE_HELP, is_flag=False, flag_value=str(DEFAULT_LIVE_PORT),
-                        metavar="[PORT]", show_default=False)
+    """``--live`` alone means port 8765; ``--live 9000`` picks the port (the command must be
+    registered with ``cls=LiveCommand``, which supplies the port when none is given)."""
+    return typer.Option(None, "--live", help=LIVE_HELP, metavar="[PORT]", show_default=False)
+
+
+def fill_bare_live(args: list[str]) -> list[str]:
+    """``args`` with a bare ``--live`` (last, or followed by another option) written as
+    ``--live=8765``.  That is click's rule for an option whose value may be left out: the next
+    word is the value unless it starts with ``-`` and is more than ``-``; after ``--`` nothing
+    is an option."""
+    out: list[str] = []
+    for i, word in enumerate(args):
+        if word == "--":
+            return out + args[i:]
+        nxt = args[i + 1] if i + 1 < len(args) else None
+        if word == "--live" and (nxt is None or (nxt.startswith("-") and len(nxt) > 1)):
+            word = f"--live={DEFAULT_LIVE_PORT}"
+        out.append(word)
+    return out
+
+
+class LiveCommand(TyperCommand):
+    """A command with a ``--live [PORT]`` option.
+
+    Typer no longer takes click's ``is_flag=False, flag_value=…`` (an option whose value may
+    be left out: deprecated, and ignored since 0.2x, so a bare ``--live`` ate the next word or
+    failed), so the default port is filled in before parsing instead."""
+
+    def parse_args(self, ctx: Any, args: list[str]) -> list[str]:
+        return super().parse_args(ctx, fill_bare_live(list(args)))
 
 
 def announce_live(port: int | None, quiet: bool) -> None:

@@ -81,9 +81,10 @@ def step(
 
 
 # The CRTP simulator server registers itself here (cfrl.cli.sim_serve_cmd).
+from cfrl.cli.live_opt import LiveCommand  # noqa: E402
 from cfrl.cli.sim_serve_cmd import serve  # noqa: E402
 
-app.command("serve")(serve)
+app.command("serve", cls=LiveCommand)(serve)
 
 # cfrl sim replay / cfrl sim calibrate (cfrl.cli.sim_replay_cmd): the sim against real flights.
 from cfrl.cli.sim_replay_cmd import register as _register_replay  # noqa: E402
