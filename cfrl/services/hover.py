@@ -104,7 +104,7 @@ def training_wind(kind: str, magnitude_n: float, axes: str | Sequence[str], swit
     (``axes`` a comma list such as ``x,z,xyz``)."""
     names = tuple(axes.split(",")) if isinstance(axes, str) else tuple(axes)
     return TrainingWind(kind=kind, magnitude_n=magnitude_n, axes=names, switch_every=switch_every,
-                        order=order).validated()
+                        order=order)
 
 
 def train_hover_job(approach: str = "closed-loop", config: str = "fast", timesteps: int | None = None,

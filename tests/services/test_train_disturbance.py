@@ -13,7 +13,7 @@ from cfrl.cli.main import run
 from cfrl.rl.common.policy import load_policy
 from cfrl.rl.hover.config import HoverEnvConfig
 from cfrl.rl.hover.wind import TrainingWind
-from cfrl.services.hover import train_hover_job
+from cfrl.services.hover import train_hover_job, training_wind
 from cfrl.services.robustness import training_disturbance
 from cfrl.sim.disturbances import force_at, from_dict
 
@@ -72,3 +72,9 @@ def test_bad_wind_is_refused_before_training(argv: list[str], message: str,
     assert run(["train", "hover", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
+
+
+def test_cli_wind_options_make_the_training_wind() -> None:
+    # what `cfrl train hover --disturbance switching --magnitude 0.03 --axes x,z` hands the job
+    wind = training_wind("switching", 0.03, "x,z", 25, "random")
+    assert wind == TrainingWind(kind="switching", magnitude_n=0.03, axes=("x", "z"), switch_every=25)
