@@ -59,8 +59,8 @@ class FlightLimits:
         """The tilt limit in radians."""
         return math.radians(self.max_tilt_deg)
 
-    def validated(self) -> FlightLimits:
-        """Return self after checking every limit is sensible; raise :class:`ConfigError`."""
+    def __post_init__(self) -> None:
+        """Check every limit is sensible on construction; raise :class:`ConfigError`."""
         if not 3.0 <= self.min_battery_v <= 4.3:
             raise ConfigError(f"min_battery_v must be in [3.0, 4.3] V, got {self.min_battery_v}")
         if not 5.0 <= self.max_tilt_deg <= 90.0:
@@ -71,7 +71,6 @@ class FlightLimits:
         for name in ("link_timeout_s", "converge_timeout_s", "connect_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name} must be positive")
-        return self
 
 
 @dataclass(frozen=True)
@@ -112,7 +111,7 @@ def _flight_from(table: Any, where: str) -> FlightLimits:
         else:
             value = float(value)
         changes[key] = value
-    return replace(FlightLimits(), **changes).validated()
+    return replace(FlightLimits(), **changes)
 
 
 def load_config(path: Path | None = None) -> CfrlConfig:

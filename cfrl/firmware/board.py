@@ -63,7 +63,7 @@ class SimCrazyflie:
     """A simulated drone that can be powered on, off and rebooted; thread-safe."""
 
     def __init__(self, options: SimOptions, emit: Emit, emit_now: Emit | None = None) -> None:
-        self.options = options.validated()
+        self.options = options
         self._emit = emit
         self._emit_now = emit_now or emit
         self._lock = threading.Lock()

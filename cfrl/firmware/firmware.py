@@ -127,7 +127,7 @@ class Firmware:
     """One powered-on simulated Crazyflie (see the module docstring)."""
 
     def __init__(self, options: SimOptions, emit: Emit) -> None:
-        self.options = options.validated()
+        self.options = options
         self.emit = emit
         self.lock = threading.RLock()
         self.now_ms = 0

@@ -63,8 +63,8 @@ class SimOptions:
             return self.physics_dt
         return 0.001 if self.backend == "pybullet" else 0.002
 
-    def validated(self) -> SimOptions:
-        """Self, after checking every value (ConfigError with the offending option)."""
+    def __post_init__(self) -> None:
+        """Check every value on construction (ConfigError with the offending option)."""
         if self.deck not in DECKS:
             raise ConfigError(f"deck={self.deck!r}: choose one of {', '.join(DECKS)}")
         if self.backend not in BACKENDS:
@@ -84,11 +84,10 @@ class SimOptions:
         check_name(self.model)
         if self.physics_dt not in (None, 0.001, 0.002):
             raise ConfigError(f"physics_dt={self.physics_dt:g}: 0.001 or 0.002 s")
-        return self
 
     def with_changes(self, **changes: object) -> SimOptions:
         """A validated copy with some options changed."""
-        return replace(self, **changes).validated()  # type: ignore[arg-type]
+        return replace(self, **changes)  # type: ignore[arg-type]
 
 
 def _number(key: str, text: str) -> float:
@@ -132,4 +131,4 @@ def parse_uri(uri: str) -> SimOptions:
             raise ConfigError(
                 f"unknown sim:// option {key!r}; known: deck, loss, latency_ms, drop_after_s, "
                 "vbat, seed, backend, eeprom, wind, model")
-    return SimOptions(**fields).validated()  # type: ignore[arg-type]
+    return SimOptions(**fields)  # type: ignore[arg-type]

@@ -95,7 +95,7 @@ class SimServer:
 
     def __init__(self, options: SimOptions | None = None, host: str = DEFAULT_HOST,
                  port: int = DEFAULT_PORT) -> None:
-        self.options = (options or SimOptions()).validated()
+        self.options = options or SimOptions()
         self.host, self.port = host, port
         self._tx: dict[Any, collections.deque[bytes]] = {}
         self._tx_cv = threading.Condition()

@@ -43,7 +43,7 @@ LogSpec = bool | str | Path | None
 
 
 def flight_limits(limits: FlightLimits | None) -> FlightLimits:
-    return (limits or load_config().flight).validated()
+    return limits or load_config().flight
 
 
 def target_uri(uri: str | None, deck: str | None = None) -> str:

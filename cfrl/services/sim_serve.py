@@ -15,5 +15,5 @@ def serve_sim(*, host: str, port: int, duration_s: float | None, stop: threading
     from cfrl.firmware.options import SimOptions
     from cfrl.link.udp_server import serve
 
-    opts = SimOptions(**options).validated()
+    opts = SimOptions(**options)
     return serve(opts, host=host, port=port, duration_s=duration_s, stop=stop, on_ready=on_ready)

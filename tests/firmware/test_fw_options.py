@@ -51,3 +51,17 @@ def test_model_option_builds_the_drone_from_a_named_model(tmp_path: Path, monkey
     assert fw.model.mass == 0.031 and fw.physics.aero.drag
     with pytest.raises(ConfigError, match="unknown model 'nope'"):
         Firmware(parse_uri("sim://?model=nope"), lambda *_: None)
+
+
+@pytest.mark.parametrize(("changes", "message"), [
+    ({"loss": 1.5}, "loss=1.5"),
+    ({"deck": "radar"}, "deck='radar'"),
+    ({"physics_dt": 0.005}, "physics_dt=0.005"),
+])
+def test_options_are_checked_on_construction(changes: dict, message: str) -> None:
+    # however the options are made (flags of `cfrl sim serve`, a copy with changes), not only
+    # through a sim:// URI
+    with pytest.raises(ConfigError, match=message):
+        SimOptions(**changes)
+    with pytest.raises(ConfigError, match=message):
+        SimOptions().with_changes(**changes)

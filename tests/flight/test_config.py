@@ -68,7 +68,7 @@ def test_bad_config_is_refused(tmp_path: Path, body: str, match: str):
 
 def test_limits_validation():
     with pytest.raises(ConfigError, match="geofence"):
-        FlightLimits(geofence_min=(0, 0, 0), geofence_max=(1, -1, 1)).validated()
+        FlightLimits(geofence_min=(0, 0, 0), geofence_max=(1, -1, 1))
 
 
 def test_bare_sim_uri_gets_the_deck():
