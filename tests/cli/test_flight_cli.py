@@ -180,7 +180,9 @@ def test_push_then_pull_over_udp_through_cfrl_sim_serve(env: Path):
         rc, diff = _run_json(["params", "diff", "report-tuned", "--uri", uri, "--json"])
         assert rc == 0 and diff["changed"] == 0
     finally:
-        server.send_signal(signal.SIGINT)
+        # SIGTERM, not SIGINT: a suite run as a background job hands its children SIGINT
+        # ignored (POSIX), and the server would then only stop when killed.
+        server.send_signal(signal.SIGTERM)
         try:
             server.communicate(timeout=10)
         except subprocess.TimeoutExpired:

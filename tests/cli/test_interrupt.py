@@ -15,12 +15,22 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 
+# A terminal's Ctrl-C reaches a *foreground* job, whose SIGINT a shell has set to its default.
+# This suite may itself run as a background job of a non-interactive shell (`.ci/run &`, a CI
+# runner), where POSIX has SIGINT set to SIG_IGN; that disposition survives fork and exec, and a
+# Python started with SIGINT ignored never installs its KeyboardInterrupt handler, so the job
+# would ignore the signal.  The child is therefore started as a shell starts a foreground job:
+# SIGINT back to its default, then exec.
+_AS_FOREGROUND = ("import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+                  "os.execv(sys.argv[1], sys.argv[1:])")
+
 
 def _interrupt_when(argv: list[str], marker: str, tmp_path: Path) -> tuple[int, str]:
     env = {**os.environ, "PYTHONPATH": str(REPO), "CFRL_POLICIES": str(tmp_path / "policies"),
            "CFRL_CONFIG": str(tmp_path / "empty.toml")}
     (tmp_path / "empty.toml").write_text("")
-    proc = subprocess.Popen([sys.executable, "-m", "cfrl.cli.main", "-v", *argv], cwd=tmp_path, env=env,
+    cmd = [sys.executable, "-c", _AS_FOREGROUND, sys.executable, "-m", "cfrl.cli.main", "-v", *argv]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     assert proc.stderr is not None
@@ -42,13 +52,6 @@ def _interrupt_when(argv: list[str], marker: str, tmp_path: Path) -> tuple[int, 
     return proc.returncode, rest
 
 
-# Deselected from `make test` (slow) with the bug stated: run alone or beside other tests
-# (tests/analysis, tests/cli's other modules, backgrounded with nohup) it passes every time,
-# but inside the whole clean-clone suite both cases fail in every run (3 of 3): the child
-# logs "loop running", gets SIGINT and goes on as if SIGINT were ignored (train runs past the
-# 60 s wait; tune finishes with exit 0).  The cause is not found yet; run it by hand with
-# `pytest -m slow tests/cli/test_interrupt.py`.
-@pytest.mark.slow
 @pytest.mark.timeout(180)
 @pytest.mark.parametrize("argv,marker", [
     (["train", "hover", "--approach", "closed-loop", "--config", "fast"], "training hover: loop running"),
