@@ -168,9 +168,9 @@ def load_any_policy(spec: str, root: Path | None = None) -> Any:
     v = resolve("hover", spec, root)
     if is_lowlevel(v.manifest):
         return policy_from_version(v)
-    from cfrl.rl.common.policy import load_policy
+    from cfrl.rl.common.policy import policy_from_version as hover_policy_from_version
 
-    return load_policy(v.path)
+    return hover_policy_from_version(v)
 
 
 def default_steps(pol: Any) -> int:

@@ -87,3 +87,44 @@ def test_an_episode_does_not_depend_on_the_other_episodes_in_its_batch() -> None
     alone = rollout(net, env, np.array([[0.0, 0.0, 1.0]]), 6)[0]
     shared = rollout(net, env, np.array([[0.0, 0.0, 1.0], [1.0, -1.0, 2.0], [0.3, 0.2, 0.5]]), 6)[0]
     np.testing.assert_allclose(alone.pos, shared.pos, rtol=0, atol=1e-12)
+
+
+def _write_lowlevel(root: Path, env, net: Mlp) -> None:
+    from cfrl.rl.hover.lowlevel_policy import lowlevel_manifest
+
+    manifest = {"config": {"env": env.to_dict(), "train": {}},
+                "policy": lowlevel_manifest(env, net, hover_pwm=30000.0)}
+    write_version("hover", {WEIGHTS_FILE: net.to_bytes()}, manifest, root=root)
+
+
+def test_one_loader_reads_both_formats_and_keeps_them_apart(tmp_path: Path) -> None:
+    # read_stored_policy serves both loaders: each gets its own format's weights, env config
+    # and the manifest's hash of the weights file, and refuses the other format's version
+    from cfrl.rl.common.registry import resolve, sha256_file
+    from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig
+    from cfrl.rl.hover.lowlevel_policy import load_lowlevel_policy
+
+    hover_root, low_root = tmp_path / "h", tmp_path / "l"
+    _write(hover_root, HoverEnvConfig(approach="closed-loop"), _net([12, 8, 3]))
+    low_env = LowLevelEnvConfig(approach="rates")
+    _write_lowlevel(low_root, low_env, _net([low_env.obs_dim, 8, 4]))
+    hover, low = load_policy("v1", root=hover_root), load_lowlevel_policy("v1", root=low_root)
+    assert hover.net.in_dim == 12 and hover.approach == "closed-loop"
+    assert low.net.in_dim == low_env.obs_dim and low.env == low_env and low.hover_pwm == 30000.0
+    for pol, root in ((hover, hover_root), (low, low_root)):
+        v = resolve("hover", "v1", root)
+        assert pol.weights_sha256 == sha256_file(v.path / WEIGHTS_FILE) and pol.version_id == v.id
+    with pytest.raises(ArtifactError, match="cfrl-mlp-v1 policy section"):
+        load_policy("v1", root=low_root)
+    with pytest.raises(ArtifactError, match="cfrl-lowlevel-v1 policy section"):
+        load_lowlevel_policy("v1", root=hover_root)
+
+
+def test_a_lowlevel_network_that_does_not_fit_is_refused(tmp_path: Path) -> None:
+    from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig
+    from cfrl.rl.hover.lowlevel_policy import load_lowlevel_policy
+
+    env = LowLevelEnvConfig(approach="pure-rl")
+    _write_lowlevel(tmp_path, env, _net([env.obs_dim + 1, 8, 4]))
+    with pytest.raises(ArtifactError, match="does not fit the pure-rl approach"):
+        load_lowlevel_policy("v1", root=tmp_path)

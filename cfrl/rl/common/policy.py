@@ -11,14 +11,15 @@ manifest is the one the version id was computed over, first.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Generic, Protocol, TypeVar
 
 import numpy as np
 
 from cfrl.errors import ArtifactError
-from cfrl.rl.common.registry import resolve
+from cfrl.rl.common.registry import Version, resolve
 from cfrl.rl.hover.batch import OBS_LIMIT, action_dim
 from cfrl.rl.hover.config import OBSERVATION_LAYOUT, PRIMITIVES, HoverEnvConfig
 
@@ -234,38 +235,88 @@ def policy_manifest(env: HoverEnvConfig, net: Mlp, hover_pwm: float) -> dict[str
             "hidden": [int(w.shape[0]) for w in net.weights[:-1]]}
 
 
-def load_policy(spec: str | Path, root: Path | None = None) -> HoverPolicy:
-    """A verified hover policy from ``vN``, ``latest`` or a version folder.
+class _HasApproach(Protocol):
+    approach: str
 
-    Raises :class:`ArtifactError` if a file is missing or fails its sha256, if the weights
-    are not listed in the manifest, or if they do not fit the approach.
+
+EnvT = TypeVar("EnvT", bound=_HasApproach)
+
+
+@dataclass(frozen=True)
+class StoredPolicy(Generic[EnvT]):
+    """A version's policy as stored: its manifest section, env config and network, read and
+    checked by :func:`read_stored_policy`."""
+
+    version: Version
+    section: dict[str, Any]
+    """The manifest's ``policy`` section."""
+    env: EnvT
+    net: Mlp
+    weights_path: Path
+
+    @property
+    def weights_sha256(self) -> str:
+        """The weights file's sha256, as the manifest lists it (the registry checked it)."""
+        return str(self.version.manifest["files"][self.section["file"]])
+
+
+def read_stored_policy(v: Version, fmt: str, parse_env: Callable[[dict[str, Any]], EnvT],
+                       fits: Callable[[EnvT], tuple[int, int, str]],
+                       env_what: str = "env config") -> StoredPolicy[EnvT]:
+    """The weights of a verified version whose manifest's ``policy.format`` is ``fmt``.
+
+    ``parse_env`` builds the env config from the manifest's ``config.env``; ``fits`` gives the
+    network the approach needs, ``(inputs, outputs, output activation)``.  Raises
+    :class:`ArtifactError` if the policy section is not ``fmt``, the weights are not listed in
+    the manifest, the env config or the safetensors file cannot be read, or the network does
+    not fit.
     """
     from safetensors import SafetensorError
     from safetensors.numpy import load_file
 
-    v = resolve("hover", str(spec), root)
     m = v.manifest
     pol = m.get("policy")
-    if not isinstance(pol, dict) or pol.get("format") != FORMAT:
-        raise ArtifactError(f"{v.path}: manifest has no {FORMAT} policy section")
+    if not isinstance(pol, dict) or pol.get("format") != fmt:
+        raise ArtifactError(f"{v.path}: manifest has no {fmt} policy section")
     fname = pol.get("file")
     if fname not in m.get("files", {}):
         raise ArtifactError(f"{v.path}: the weights file {fname!r} is not covered by the manifest's hashes")
     try:
-        env = HoverEnvConfig.from_dict(m["config"]["env"])
+        env = parse_env(m["config"]["env"])
     except (KeyError, TypeError) as exc:
-        raise ArtifactError(f"{v.path}: manifest has no usable env config ({exc})") from exc
+        raise ArtifactError(f"{v.path}: manifest has no usable {env_what} ({exc})") from exc
     path = v.path / fname
     try:
         tensors = load_file(str(path))
     except (SafetensorError, OSError, ValueError) as exc:
         raise ArtifactError(f"{path}: not a readable safetensors file ({exc})") from exc
     net = Mlp.from_tensors(tensors, str(pol.get("output")), str(pol.get("hidden_activation", "relu")))
-    want_out = len(PRIMITIVES) if env.approach == "discrete" else action_dim(env.approach)
-    want_output = "linear" if env.approach == "discrete" else "tanh"
-    if net.in_dim != 12 or net.out_dim != want_out or net.output != want_output:
+    want_in, want_out, want_output = fits(env)
+    if net.in_dim != want_in or net.out_dim != want_out or net.output != want_output:
         raise ArtifactError(f"{path}: a {net.in_dim}→{net.out_dim} {net.output} network does not fit "
-                            f"the {env.approach} approach (12→{want_out} {want_output})")
-    return HoverPolicy(name=v.name, path=v.path, env=env, net=net,
-                       hover_pwm=float(pol.get("hover_pwm", 0.0)),
-                       weights_sha256=str(m["files"][fname]), manifest=m, version_id=v.id)
+                            f"the {env.approach} approach ({want_in}→{want_out} {want_output})")
+    return StoredPolicy(v, pol, env, net, path)
+
+
+def _hover_fits(env: HoverEnvConfig) -> tuple[int, int, str]:
+    if env.approach == "discrete":
+        return 12, len(PRIMITIVES), "linear"
+    return 12, action_dim(env.approach), "tanh"
+
+
+def policy_from_version(v: Version) -> HoverPolicy:
+    """A hover policy (position deltas or motors, format ``cfrl-mlp-v1``) from a verified
+    registry version; see :func:`read_stored_policy` for what is checked."""
+    s = read_stored_policy(v, FORMAT, HoverEnvConfig.from_dict, _hover_fits)
+    return HoverPolicy(name=v.name, path=v.path, env=s.env, net=s.net,
+                       hover_pwm=float(s.section.get("hover_pwm", 0.0)),
+                       weights_sha256=s.weights_sha256, manifest=v.manifest, version_id=v.id)
+
+
+def load_policy(spec: str | Path, root: Path | None = None) -> HoverPolicy:
+    """A verified hover policy from ``vN``, ``latest``, an id or a version folder.
+
+    Raises :class:`ArtifactError` if a file is missing or fails its sha256, if the weights
+    are not listed in the manifest, or if they do not fit the approach.
+    """
+    return policy_from_version(resolve("hover", str(spec), root))

@@ -22,8 +22,8 @@ import numpy as np
 from cfrl.control.power import PWM_MAX
 from cfrl.errors import ArtifactError
 from cfrl.geometry import quat_from_rpy, rotation_matrices
-from cfrl.rl.common.policy import WEIGHTS_FILE, Mlp
-from cfrl.rl.common.registry import Version, resolve, sha256_file
+from cfrl.rl.common.policy import WEIGHTS_FILE, Mlp, read_stored_policy
+from cfrl.rl.common.registry import Version, resolve
 from cfrl.rl.hover.lowlevel_config import LOWLEVEL_FORMAT, LowLevelEnvConfig
 from cfrl.rl.hover.lowlevel_env import MANUAL_THRUST_MAX, MANUAL_THRUST_MIN, actor_observation
 
@@ -119,33 +119,13 @@ def lowlevel_manifest(env: LowLevelEnvConfig, net: Mlp, hover_pwm: float) -> dic
 
 
 def policy_from_version(v: Version) -> LowLevelPolicy:
-    """A low-level policy from a verified registry version."""
-    from safetensors import SafetensorError
-    from safetensors.numpy import load_file
-
-    m = v.manifest
-    if not is_lowlevel(m):
-        raise ArtifactError(f"{v.path}: not a {LOWLEVEL_FORMAT} policy")
-    pol = m["policy"]
-    fname = pol.get("file")
-    if fname not in m.get("files", {}):
-        raise ArtifactError(f"{v.path}: the weights file {fname!r} is not covered by the manifest's hashes")
-    try:
-        env = LowLevelEnvConfig.from_dict(m["config"]["env"])
-    except (KeyError, TypeError) as exc:
-        raise ArtifactError(f"{v.path}: manifest has no usable low-level env config ({exc})") from exc
-    path = v.path / fname
-    try:
-        tensors = load_file(str(path))
-    except (SafetensorError, OSError, ValueError) as exc:
-        raise ArtifactError(f"{path}: not a readable safetensors file ({exc})") from exc
-    net = Mlp.from_tensors(tensors, str(pol.get("output")), str(pol.get("hidden_activation", "relu")))
-    if net.in_dim != env.obs_dim or net.out_dim != 4 or net.output != "tanh":
-        raise ArtifactError(f"{path}: a {net.in_dim}→{net.out_dim} {net.output} network does not fit "
-                            f"the {env.approach} policy ({env.obs_dim}→4 tanh)")
-    return LowLevelPolicy(name=v.name, path=v.path, env=env, net=net,
-                          hover_pwm=float(pol["hover_pwm"]), weights_sha256=sha256_file(path), manifest=m,
-                          version_id=getattr(v, "id", ""))
+    """A low-level policy from a verified registry version; see
+    :func:`~cfrl.rl.common.policy.read_stored_policy` for what is checked."""
+    s = read_stored_policy(v, LOWLEVEL_FORMAT, LowLevelEnvConfig.from_dict,
+                           lambda env: (env.obs_dim, 4, "tanh"), env_what="low-level env config")
+    return LowLevelPolicy(name=v.name, path=v.path, env=s.env, net=s.net,
+                          hover_pwm=float(s.section["hover_pwm"]), weights_sha256=s.weights_sha256,
+                          manifest=v.manifest, version_id=v.id)
 
 
 def load_lowlevel_policy(spec: str | Path, root: Path | None = None) -> LowLevelPolicy:
