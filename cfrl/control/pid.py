@@ -17,7 +17,11 @@ as the stabilizer's ``control_t`` does.  Other firmware conventions kept:
 - ``control->yaw = −yaw``; a zero thrust zeroes all commands, re-initialises the PIDs and
   takes the estimated yaw as the yaw setpoint.
 
-Scalar only (one drone on Python floats), double precision where the firmware uses float32.
+Scalar only (one drone on Python floats), double precision where the firmware uses float32,
+except the yaw target (``attitudeDesired.yaw``): it integrates the yaw rate over whole
+segments, so its float32 rounding accumulates instead of staying at one rounding, and it is
+kept in float32 step by step as the firmware computes it (the rate times the float32 dt, the
+sum, the yawMaxDelta clamp each rounded).
 The quaternion-attitude setpoint mode (``mode.quat``) has no :class:`Setpoint` field and is
 never active here.
 """
@@ -29,6 +33,7 @@ from collections.abc import Sequence
 
 from cfrl.control.mellinger import ControlOutput
 from cfrl.control.pid_attitude import ATTITUDE_UPDATE_DT, AttitudePid, AttitudeRates
+from cfrl.control.pid_core import f32
 from cfrl.control.pid_params import (
     ATTITUDE_RATE_HZ,
     PARAM_TABLE,
@@ -42,6 +47,9 @@ from cfrl.control.setpoint import Mode, Setpoint
 from cfrl.geometry import legacy_rpy_deg
 
 MAIN_LOOP_HZ = 1000
+
+_ATTITUDE_UPDATE_DT_F32 = f32(ATTITUDE_UPDATE_DT)
+"""``ATTITUDE_UPDATE_DT``, ``(float)(1.0f/ATTITUDE_RATE)``: 0.002 as a float32, s."""
 
 _STOP = Setpoint(mode=Mode.STOP)
 """The firmware's stopped setpoint is all zeros: every mode disabled, thrust 0."""
@@ -174,20 +182,26 @@ class PidController:
             self._reinitialize(p, roll, pitch, yaw)
         self._previous_modes = modes
 
+        # the yaw target is an integrator kept in float32, each step rounded as the
+        # firmware's float arithmetic rounds it: in double, a steady yaw rate drifts from the
+        # firmware's target by up to half a float32 spacing a step (7.6e-6° near ±180°),
+        # 2e-3° after 300 steps, which the yaw gains (6 × 120) turn into 2 int16 units
+        yaw32 = f32(yaw)  # state->attitude.yaw is a float
         attitude_tick = rate_do_execute(ATTITUDE_RATE_HZ, tick)
         if attitude_tick:
             if modes.yaw == StabMode.VELOCITY:
-                self.yaw_desired = cap_angle(self.yaw_desired + float(sp.yaw_rate_deg) * ATTITUDE_UPDATE_DT)
-                max_delta = self.config.yaw_max_delta
+                step = f32(f32(float(sp.yaw_rate_deg)) * _ATTITUDE_UPDATE_DT_F32)
+                self.yaw_desired = cap_angle(f32(self.yaw_desired + step))
+                max_delta = f32(self.config.yaw_max_delta)
                 if max_delta != 0.0:
-                    delta = cap_angle(self.yaw_desired - yaw)
+                    delta = cap_angle(f32(self.yaw_desired - yaw32))
                     if delta > max_delta:
-                        self.yaw_desired = yaw + max_delta
+                        self.yaw_desired = f32(yaw32 + max_delta)
                     elif delta < -max_delta:
-                        self.yaw_desired = yaw - max_delta
+                        self.yaw_desired = f32(yaw32 - max_delta)
             elif modes.yaw == StabMode.ABS or modes.quat == StabMode.ABS:
                 # a quaternion setpoint (full state) carries its yaw in yaw_deg
-                self.yaw_desired = float(sp.yaw_deg)
+                self.yaw_desired = f32(float(sp.yaw_deg))
             self.yaw_desired = cap_angle(self.yaw_desired)
 
         if rate_do_execute(POSITION_RATE_HZ, tick):
@@ -225,7 +239,7 @@ class PidController:
             self._roll = self._pitch = self._yaw = 0
             self._cmd = (0.0, 0.0, 0.0, 0.0)
             self._reinitialize(p, roll, pitch, yaw)
-            self.yaw_desired = yaw
+            self.yaw_desired = yaw32
         return ControlOutput(thrust=self._thrust, roll=float(self._roll), pitch=float(self._pitch),
                              yaw=float(self._yaw))
 

@@ -18,6 +18,7 @@ results agree to float32 rounding.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 
 from cfrl.control.filters import Lpf2p
@@ -36,6 +37,18 @@ class PidGains:
     ki: float
     kd: float
     kff: float = 0.0
+
+
+_FLOAT32 = struct.Struct("<f")
+
+
+def f32(value: float) -> float:
+    """``value`` rounded to the nearest float32, as a C ``float`` stores it (±inf beyond
+    float32's range, NaN kept)."""
+    try:
+        return _FLOAT32.unpack(_FLOAT32.pack(value))[0]
+    except OverflowError:  # finite but beyond ±FLT_MAX: the C conversion gives ±inf
+        return math.copysign(math.inf, value)
 
 
 def constrain(value: float, low: float, high: float) -> float:

@@ -41,6 +41,8 @@ from cfrl.errors import ConfigError
 from cfrl.geometry import RAD2DEG, yaw_from_quat
 
 _INT16 = 32767.0
+_DT_F32 = np.float32(ATTITUDE_UPDATE_DT)
+"""``ATTITUDE_UPDATE_DT`` as the firmware's float, s."""
 
 
 def _wrap180_once(a: np.ndarray) -> np.ndarray:
@@ -114,8 +116,9 @@ class BatchRateController:
         self.yaw_rate = _Pid(g.kp, g.ki, g.kd, g.kff, YAW_RATE_INTEGRATION_LIMIT, n)
         g = p.yaw
         self.yaw = _Pid(g.kp, g.ki, g.kd, g.kff, YAW_INTEGRATION_LIMIT, n)
-        self.yaw_max_delta = float(p.yaw_max_delta)
-        self.yaw_desired = np.zeros(n)
+        self.yaw_max_delta = np.float32(p.yaw_max_delta)
+        self.yaw_desired = np.zeros(n, dtype=np.float32)
+        """deg, float32 as the firmware's ``attitudeDesired.yaw``."""
         self._fresh = np.ones(n, dtype=bool)
         """Drones whose next step is the first in rate mode: the firmware re-initialises its
         PIDs on a change of setpoint modes, from the attitude of that tick."""
@@ -156,11 +159,15 @@ class BatchRateController:
             self.reset_pids(self._fresh, quat, keep_target=True)
             self._fresh[:] = False
         yaw = legacy_yaw_deg(quat)
-        yd = _cap_angle(self.yaw_desired + rates_dps[:, 2] * ATTITUDE_UPDATE_DT)
+        # the yaw target in float32, each step rounded as the firmware's (and the scalar
+        # port's): in double its rounding would accumulate over a flight
+        yaw32 = yaw.astype(np.float32)
+        step = rates_dps[:, 2].astype(np.float32) * _DT_F32
+        yd = _cap_angle(self.yaw_desired + step)
         if self.yaw_max_delta != 0.0:
-            d = _cap_angle(yd - yaw)
-            yd = np.where(d > self.yaw_max_delta, yaw + self.yaw_max_delta,
-                          np.where(d < -self.yaw_max_delta, yaw - self.yaw_max_delta, yd))
+            d = _cap_angle(yd - yaw32)
+            yd = np.where(d > self.yaw_max_delta, yaw32 + self.yaw_max_delta,
+                          np.where(d < -self.yaw_max_delta, yaw32 - self.yaw_max_delta, yd))
         self.yaw_desired = _cap_angle(yd)
         yaw_rate_des = self.yaw.update(self.yaw_desired, yaw, yaw=True)
         # legacy pitch sign in the rate loop: desired −q against −gyro y

@@ -215,6 +215,51 @@ def test_yaw_rate_integrates_caps_and_respects_yaw_max_delta():
     assert c.yaw_desired == pytest.approx(170.5)
 
 
+def _f32(x: float) -> float:
+    return float(np.float32(x))
+
+
+def test_yaw_target_integrates_in_float32_as_the_firmware():
+    """The inputs of the tick that bench/pid_firmware_crosscheck.py once failed on (run
+    filters_on_yawMaxDelta30, tick 38042, yaw torque 2 units off): the yaw target was last set
+    from the estimate by a zero-thrust tick (bench tick 37629, its quaternion below), then
+    integrated 165 attitude ticks at 23.067…°/s (a velocity setpoint) and 42 at 12.065…°/s (the
+    carefree rpyt setpoint, roll −5.546°, pitch 5.640°, thrust 26728), never clamped by
+    yawMaxDelta.  The state after the reset is ours: pure yaw 2° behind the ideal target,
+    turning at the setpoint's rate.  Expected values: the firmware's controller_pid.c & co
+    (crazyflie-firmware 2026.08-2-g2a18fc29) compiled with gcc by the bench's harness, fed
+    these rows, printing pidYaw.desired (= attitudeDesired.yaw) and control.yaw.  Integrating
+    in double instead puts the target 1.4e-3° off at tick 414 and the yaw torque 12 units off
+    at the end (each float32 addition near 150° rounds by up to 7.6e-6°)."""
+    stab = Stabilizer("pid")
+    for name, value in (("pid_attitude.attFiltEn", 1), ("pid_rate.rateFiltEn", 1),
+                        ("pid_attitude.yawMaxDelta", 30.0)):
+        stab.pid.set_param(name, value)
+    stab.pid.reset()
+    q0 = (0.02987419255077839, -0.05596454069018364, 0.9476243853569031, 0.3130231499671936)
+    r1, r2 = _f32(23.067195892333984), _f32(12.065237998962402)
+    zero = Setpoint(mode=Mode.MANUAL, yaw_rate_mode=True, yaw_rate_deg=r1, thrust=0.0)
+    seg1 = Setpoint(mode=Mode.MANUAL, yaw_rate_mode=True, yaw_rate_deg=r1, thrust=30000.0)
+    seg2 = Setpoint(mode=Mode.MANUAL, yaw_rate_mode=True, yaw_rate_deg=r2, thrust=26728.0,
+                    roll_deg=_f32(-5.546372698123179), pitch_deg=_f32(5.6396218569686685))
+    yaw = 143.672028 - 2.0
+    for tick in range(2 + 330 + 3000):
+        stab.tick_count = tick
+        if tick < 2:
+            stab.tick(zero, (0.0, 0.0, 1.0), ZERO, q0, ZERO)
+            continue
+        sp = seg1 if tick < 2 + 330 else seg2
+        yaw += sp.yaw_rate_deg / 1000.0
+        h = math.radians(yaw) / 2
+        quat = (0.0, 0.0, _f32(math.sin(h)), _f32(math.cos(h)))
+        stab.tick(sp, (0.0, 0.0, 1.0), ZERO, quat, (0.0, 0.0, sp.yaw_rate_deg))
+        if tick == 414:  # the bench's tick 38042: its firmware yaw target, as a float32
+            assert stab.pid.yaw_desired == 152.29624938964844
+            assert abs(stab.last.yaw - 500.0) <= 1.0  # the firmware's 500, to 1 int16 unit
+    assert stab.pid.yaw_desired == _f32(-172.530746)  # the firmware's, printed to 9 digits
+    assert abs(stab.last.yaw - -170.0) <= 1.0  # the bench's tolerance, 1 int16 unit
+
+
 # --- parameters ----------------------------------------------------------------------------
 
 
