@@ -212,3 +212,16 @@ def mellinger_step(
                  "i_error_m_x", "i_error_m_y", "i_error_m_z"):
         setattr(s, name, ops.where(on, getattr(s, name), 0.0))
     return ControlOutput(thrust=thrust, roll=roll, pitch=pitch, yaw=yaw)
+
+
+def position_loop_axes(g: MellingerGains) -> tuple[tuple[float, float, float], ...]:
+    """The position loop's gains per axis (x, y, z) as :func:`mellinger_step` applies them,
+    ``(kp, kd, ki, i_range)``: the ``_xy`` gains on x and y, the ``_z`` gains on z.
+
+    Per axis the loop's force is ``m·a_sp + kp·e + kd·ė + ki·I`` (plus ``m·g`` on z), N, with
+    ``e`` the position error (m), ``ė`` the velocity error (m/s) and ``I = clip(I + e·DT,
+    ±i_range)`` (m·s) updated before use.  For code that must agree with that loop without
+    running it (setpoint shaping).
+    """
+    return ((g.kp_xy, g.kp_xy, g.kp_z), (g.kd_xy, g.kd_xy, g.kd_z), (g.ki_xy, g.ki_xy, g.ki_z),
+            (g.i_range_xy, g.i_range_xy, g.i_range_z))

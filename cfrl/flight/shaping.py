@@ -15,38 +15,45 @@ kp·(p_ref − p) + kd·(v_ref − v) + ki·∫(p_ref − p)``.  A position-only
 ``p_sp = p_ref + u`` gives the same force when ``kp·u + ki·∫u = kd·v_ref + m·a_ref``; this
 module solves that for ``u`` step by step (the running integral mirrors the firmware's), so
 the drone flies as if it had received the feed-forward.  It needs the gains the drone runs,
-read from it before the flight, and holds while the integral stays inside the firmware's
-``i_range`` clamp (it does for any sensible trajectory: a few centimetre-seconds).
+read from it before the flight, and takes the per-axis gains and the integrator clamp from
+the controller's own position loop (:func:`cfrl.control.mellinger.position_loop_axes`).  Where
+the running integral would pass the firmware's ``i_range`` clamp the integrator holds there
+and the proportional term makes up the rest (any sensible trajectory stays well inside it: a
+few centimetre-seconds against 0.4 m·s on z).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from cfrl.control.gains import GROUP, MellingerGains, from_mapping
+from cfrl.control.mellinger import position_loop_axes
+
+_NEEDED = ("kp_xy", "kd_xy", "ki_xy", "i_range_xy", "kp_z", "kd_z", "ki_z", "i_range_z", "mass")
+
 
 @dataclass(frozen=True)
-class PositionLoopGains:
-    """The Mellinger position-loop gains that shape the setpoints (firmware units: N/m,
-    N·s/m, N/(m·s), kg)."""
+class PositionLoopGains(MellingerGains):
+    """The Mellinger gains the drone runs (firmware units, as :class:`MellingerGains`), for
+    shaping: its position loop must have kp > 0, the shaper divides by it."""
 
-    kp_xy: float
-    kd_xy: float
-    ki_xy: float
-    kp_z: float
-    kd_z: float
-    ki_z: float
-    mass: float
+    def __post_init__(self) -> None:
+        if self.kp_xy <= 0 or self.kp_z <= 0:
+            raise ValueError("setpoint shaping needs kp_xy > 0 and kp_z > 0")
 
     @classmethod
-    def from_params(cls, values: dict[str, float]) -> PositionLoopGains:
-        """From ``{"ctrlMel.kp_xy": …}`` as pulled from the drone."""
-        g = {k.split(".", 1)[1]: float(v) for k, v in values.items() if k.startswith("ctrlMel.")}
-        gains = cls(g["kp_xy"], g["kd_xy"], g["ki_xy"], g["kp_z"], g["kd_z"], g["ki_z"], g["mass"])
-        if gains.kp_xy <= 0 or gains.kp_z <= 0:
-            raise ValueError("setpoint shaping needs kp_xy > 0 and kp_z > 0")
-        return gains
+    def from_params(cls, values: Mapping[str, float]) -> PositionLoopGains:
+        """From ``{"ctrlMel.kp_xy": …}`` as pulled from the drone (other groups ignored),
+        parsed and bounds-checked as every gain set is (:func:`cfrl.control.gains.from_mapping`);
+        the position loop's gains and the mass must be among them."""
+        mel = {k: v for k, v in values.items() if k.startswith(GROUP + ".")}
+        missing = [n for n in _NEEDED if f"{GROUP}.{n}" not in mel]
+        if missing:
+            raise ValueError(f"setpoint shaping needs {', '.join(f'{GROUP}.{n}' for n in missing)}")
+        return cls(**from_mapping(mel).to_dict())
 
 
 @dataclass
@@ -54,24 +61,30 @@ class SetpointShaper:
     """Turns (p_ref, v_ref, a_ref) into a position-only setpoint with the feed-forward folded
     in; call :meth:`shape` once per setpoint sent, ``dt`` s apart."""
 
-    gains: PositionLoopGains
+    gains: MellingerGains
     dt: float
     _integral: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def shape(self, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> np.ndarray:
         """The position setpoint, m, for reference ``pos`` m, ``vel`` m/s, ``acc`` m/s²."""
-        g = self.gains
-        kp = np.array([g.kp_xy, g.kp_xy, g.kp_z])
-        kd = np.array([g.kd_xy, g.kd_xy, g.kd_z])
-        ki = np.array([g.ki_xy, g.ki_xy, g.ki_z])
-        force = kd * np.asarray(vel, dtype=float) + g.mass * np.asarray(acc, dtype=float)
+        kp, kd, ki, i_range = (np.asarray(a, dtype=float) for a in position_loop_axes(self.gains))
+        force = kd * np.asarray(vel, dtype=float) + self.gains.mass * np.asarray(acc, dtype=float)
         # kp·u + ki·(I + u·dt) = force, with I the integral of u so far (the firmware updates
-        # its integrator before using it).
+        # its integrator before using it) ...
         u = (force - ki * self._integral) / (kp + ki * self.dt)
-        self._integral = self._integral + u * self.dt
+        integral = self._integral + u * self.dt
+        # ... unless that integral passes the firmware's clamp: there the integrator holds
+        # ±i_range and kp alone must make up the rest, kp·u + ki·(±i_range) = force.
+        clamped = np.abs(integral) > i_range
+        if clamped.any():
+            held = np.clip(integral, -i_range, i_range)
+            u = np.where(clamped, (force - ki * held) / kp, u)
+            integral = np.where(clamped, held, integral)
+        self._integral = integral
         return np.asarray(pos, dtype=float) + u
 
     @property
     def offset_integral(self) -> np.ndarray:
-        """∫u dt so far, m·s (what the firmware's integrators hold on top of their own)."""
+        """∫u dt so far, m·s, clamped as the firmware clamps its integrators (what they hold
+        on top of their own)."""
         return self._integral.copy()

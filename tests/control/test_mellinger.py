@@ -100,3 +100,27 @@ def test_scalar_and_batch_paths_agree():
                              q[i].tolist(), gyro[i].tolist(), SCALAR)
         assert batch.thrust[i] == pytest.approx(one.thrust, rel=1e-12)
         assert (batch.roll[i], batch.pitch[i], batch.yaw[i]) == (one.roll, one.pitch, one.yaw)
+
+
+def test_position_loop_axes_are_the_gains_the_position_loop_applies():
+    # Level drone, one step from a state whose z integrator sits just under its clamp: the
+    # desired force vector (thrust / massThrust along z_B, z_B_des its direction) must be
+    # m·(a + g·e_z) + kp·e + kd·ė + ki·clip(I + e·dt, ±i_range) with the helper's gains.
+    from cfrl.control.gains import MellingerGains
+    from cfrl.control.mellinger import DT, position_loop_axes
+
+    g = MellingerGains(kp_xy=0.5, kd_xy=0.3, ki_xy=0.07, kp_z=1.1, kd_z=0.45, ki_z=0.09,
+                       i_range_xy=1.5, i_range_z=0.3)
+    kp, kd, ki, i_range = (np.array(a) for a in position_loop_axes(g))
+    e, ev, acc = np.array([0.2, -0.1, 0.3]), np.array([0.05, 0.1, -0.2]), np.array([0.4, -0.3, 0.1])
+    i0 = np.array([0.01, -0.02, 0.2995])
+    s = MellingerState(i_error_x=i0[0], i_error_y=i0[1], i_error_z=i0[2])
+    out = mellinger_step(g, s, Setpoint(pos=tuple(e), vel=tuple(ev), acc=tuple(acc)), ZERO, ZERO,
+                         LEVEL, ZERO, SCALAR)
+    integral = np.clip(i0 + e * DT, -i_range, i_range)
+    assert integral[2] == 0.3  # the clamp binds on z
+    want = g.mass * (acc + [0.0, 0.0, GRAVITY]) + kp * e + kd * ev + ki * integral
+    tz = out.thrust / g.massThrust
+    zd = np.array(s.z_axis_desired)
+    np.testing.assert_allclose(zd * tz / zd[2], want, rtol=1e-12)
+    np.testing.assert_allclose([s.i_error_x, s.i_error_y, s.i_error_z], integral, rtol=1e-12)

@@ -101,3 +101,33 @@ def test_shaper_refuses_a_zero_proportional_gain():
     params = {**FIRMWARE_DEFAULTS.to_params(), "ctrlMel.kp_xy": 0.0}
     with pytest.raises(ValueError, match="kp_xy"):
         PositionLoopGains.from_params(params)
+
+
+def test_shaper_integral_holds_at_the_firmwares_clamp():
+    # A long constant push (3 m/s² on z for 10 s at 50 Hz) drives ∫u past i_range_z (0.4 m·s):
+    # unclamped, ∫u would rise as (m·a/ki)(1 − e^(−ki·t/kp)), 1.74 m·s × (1 − e^(−0.04 t)),
+    # past 0.4 at t ≈ 6.5 s.  The firmware's integrator stops at the clamp, so the shaper's
+    # must too, and the offset must still give the feed-forward's force, kp·u + ki·i_range.
+    g = PositionLoopGains.from_params(FIRMWARE_DEFAULTS.to_params())
+    dt = 0.02
+    sh = SetpointShaper(g, dt)
+    acc = np.array([0.0, 0.0, 3.0])
+    for _ in range(500):
+        u = sh.shape(np.zeros(3), np.zeros(3), acc)
+    assert sh.offset_integral[2] == g.i_range_z
+    np.testing.assert_allclose(g.kp_z * u[2] + g.ki_z * g.i_range_z, g.mass * acc[2], rtol=1e-12)
+    np.testing.assert_array_equal(u[:2], 0.0)
+
+
+def test_shaping_gains_are_read_as_every_gain_set_is():
+    # out-of-bounds values from the drone are refused as a gain file's would be, and the
+    # position loop's gains must all be there
+    from cfrl.errors import GainError
+
+    with pytest.raises(GainError, match="kd_xy"):
+        PositionLoopGains.from_params({**FIRMWARE_DEFAULTS.to_params(), "ctrlMel.kd_xy": float("nan")})
+    partial = {k: v for k, v in FIRMWARE_DEFAULTS.to_params().items() if k != "ctrlMel.ki_z"}
+    with pytest.raises(ValueError, match="ctrlMel.ki_z"):
+        PositionLoopGains.from_params(partial)
+    g = PositionLoopGains.from_params({**FIRMWARE_DEFAULTS.to_params(), "stabilizer.controller": 2})
+    assert g.to_dict() == FIRMWARE_DEFAULTS.to_dict()
