@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cfrl.rl.hover.eval import EpisodeResult
+from cfrl.rl.hover.eval import EpisodeResult, fly_episodes
 from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig
 from cfrl.rl.hover.lowlevel_env import LowLevelBatch
 
@@ -53,41 +53,5 @@ def rollout(actor: Actor, env: LowLevelEnvConfig, starts: np.ndarray, steps: int
     if wind_n is not None:
         batch.wind_n = np.array(np.broadcast_to(np.asarray(wind_n, dtype=float), (k, 3)))
     batch.reset(np.ones(k, dtype=bool), starts)
-    target = batch.target
-    obs = batch.observe()
-    alive = np.ones(k, dtype=bool)
-    crashed = np.zeros(k, dtype=bool)
-    total = np.zeros(k)
-    flown = np.zeros(k, dtype=np.int64)
-    reach = np.full(k, np.nan)
-    inside = np.zeros(k, dtype=np.int64)
-    t_log = [np.zeros(k)]
-    p_log = [np.array(batch.phys.state().pos)]
-    reach[np.linalg.norm(p_log[0] - target, axis=1) <= arrive_m] = 0.0
-    for _ in range(steps):
-        obs, _, term, _, info = batch.step(actor(obs))
-        total[alive] += info["report_reward"][alive]
-        flown[alive] += 1
-        crashed |= alive & term
-        pos = np.array(batch.phys.state().pos)
-        t_log.append(np.where(alive, batch.time_s, t_log[-1]))
-        p_log.append(np.where(alive[:, None], pos, p_log[-1]))
-        first = alive & np.isnan(reach) & (info["distance_m"] <= arrive_m)
-        reach[first] = batch.time_s[first]
-        alive &= ~term
-        inside = np.where(info["distance_m"] <= arrive_m, inside + 1, 0)
-        if settle_steps > 0:
-            alive &= inside < settle_steps
-        if not alive.any():
-            break
-    t_arr = np.stack(t_log, axis=1)
-    p_arr = np.stack(p_log, axis=1)
-    out = []
-    for i in range(k):
-        out.append(EpisodeResult(
-            start=tuple(float(v) for v in starts[i]),  # type: ignore[arg-type]
-            final_distance_m=float(np.linalg.norm(p_arr[i, -1] - target)),
-            time_to_reach_s=None if np.isnan(reach[i]) else float(reach[i]),
-            reward_per_step=float(total[i] / max(flown[i], 1)),
-            steps=int(flown[i]), crashed=bool(crashed[i]), t=t_arr[i], pos=p_arr[i]))
-    return out
+    return fly_episodes(batch, batch.observe(), starts, batch.target, actor, steps, arrive_m,
+                        settle_steps, reward_of=lambda _, info: info["report_reward"])
