@@ -7,7 +7,8 @@ of 1 ms ticks) slow.  :func:`pid_ticks` runs the same update drone by drone in o
 loop: the stabilizer's 1 kHz gyro low-pass, the position and velocity PIDs at 100 Hz (their
 20 Hz D-term filters included), the attitude and rate PIDs at 500 Hz, the mode-change and
 zero-thrust re-initialisations, and the power distribution, each expression as the Python
-code writes it (``tests/control/test_pid_fused.py`` flies both side by side).
+code writes it, the yaw target's float32 rounding included (``tests/control/test_pid_fused.py``
+flies both side by side).
 
 Every drone has the same parameters (:class:`~cfrl.control.pid_params.PidParams`, the firmware
 defaults in the kernel) and the same setpoint modes (one :class:`Setpoint` per tick, whose
@@ -240,6 +241,12 @@ def _sat16(v: float) -> float:
 
 
 @njit(cache=True, inline="always")
+def _f32(x: float) -> float:
+    # cfrl.control.pid_core.f32: rounded to the nearest float32, as a C float stores it
+    return np.float64(np.float32(x))
+
+
+@njit(cache=True, inline="always")
 def _ftrunc(x: float) -> float:
     return float(math.trunc(x))
 
@@ -281,6 +288,7 @@ def pid_ticks(ticks: int, tick: np.ndarray, spp: np.ndarray, spv: np.ndarray, sp
         pitch_r = math.asin(s)
         roll_r = math.atan2(2.0 * (y * z + w * x), w * w - x * x - y * y + z * z)
         roll, pitch, yaw = roll_r * RAD2DEG, -pitch_r * RAD2DEG, yaw_r * RAD2DEG
+        yaw32 = _f32(yaw)  # state->attitude.yaw is a float
         for _ in range(ticks):
             t = tick[i]
             g0 = _biquad(mem, i, _GYRO_D1, _GYRO_D2, filt, 6, gyro_raw[i, 0])
@@ -291,18 +299,20 @@ def pid_ticks(ticks: int, tick: np.ndarray, spp: np.ndarray, spv: np.ndarray, sp
             mem[i, _MODES] = code
             attitude_tick = t % 2 == 0
             if attitude_tick:
+                # the yaw target in float32, each step rounded as the firmware's (PidController)
                 if modes[5] == 2:
-                    yd = _cap_angle(mem[i, _YAW_DES] + sc[1] * adt)
-                    max_delta = prm[_P_YAWMAX]
+                    step = _f32(_f32(sc[1]) * _f32(adt))
+                    yd = _cap_angle(_f32(mem[i, _YAW_DES] + step))
+                    max_delta = _f32(prm[_P_YAWMAX])
                     if max_delta != 0.0:
-                        delta = _cap_angle(yd - yaw)
+                        delta = _cap_angle(_f32(yd - yaw32))
                         if delta > max_delta:
-                            yd = yaw + max_delta
+                            yd = _f32(yaw32 + max_delta)
                         elif delta < -max_delta:
-                            yd = yaw - max_delta
+                            yd = _f32(yaw32 - max_delta)
                     mem[i, _YAW_DES] = yd
                 elif modes[5] == 1 or modes[6] == 1:
-                    mem[i, _YAW_DES] = sc[0]
+                    mem[i, _YAW_DES] = _f32(sc[0])
                 mem[i, _YAW_DES] = _cap_angle(mem[i, _YAW_DES])
             if t % 10 == 0:
                 # positionController, then velocityController
@@ -376,7 +386,7 @@ def pid_ticks(ticks: int, tick: np.ndarray, spp: np.ndarray, spv: np.ndarray, sp
                 mem[i, _THRUST] = 0.0
                 mem[i, _CMD_R] = mem[i, _CMD_P] = mem[i, _CMD_Y] = 0.0
                 _reinitialize(mem, i, px, py, pz, roll, pitch, yaw, dfilt_on)
-                mem[i, _YAW_DES] = yaw
+                mem[i, _YAW_DES] = yaw32
             tick[i] = t + 1
         # the power distribution of the last tick's output (cfrl.control.power, floats)
         _power(i, mem[i, _THRUST], mem[i, _CMD_R], mem[i, _CMD_P], mem[i, _CMD_Y], pwm)
