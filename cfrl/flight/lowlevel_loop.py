@@ -22,7 +22,6 @@ pure-rl the override is released before the session responds.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -30,6 +29,7 @@ import numpy as np
 
 from cfrl.errors import ConfigError, FlightError
 from cfrl.flight import paramio
+from cfrl.flight.policy_loop import PolicyTicks, start_event
 from cfrl.flight.session import FlightSession
 
 MANUAL_PWM_MIN = 10001.0
@@ -79,36 +79,18 @@ def _queue_param(session: FlightSession, name: str, value: int) -> None:
 def run_lowlevel_policy(session: FlightSession, policy, target: np.ndarray, duration_s: float
                         ) -> LowLevelFlight:
     """Fly ``policy`` toward ``target`` (m) for ``duration_s`` at its control rate."""
-    rate = float(policy.control_hz)
-    period = 1.0 / rate
-    n = int(math.floor(duration_s * rate + 1e-9))
-    target = np.asarray(target, dtype=float)
+    clock = PolicyTicks(session, policy, target, duration_s, say_every=20)
+    target = clock.target
     policy.reset()
     motors = policy.approach == "pure-rl"
-    ts, states, cmds = [], [], []
-    late = 0
-    goal = ", ".join(f"{v:+.2f}" for v in target)
-    session.event("trajectory_start", f"policy {policy.name} ({policy.approach}) to ({goal}) m")
+    cmds = []
+    start_event(session, policy, target)
     if not motors:
         _set_param(session, "stabilizer.controller", 1)  # the firmware's PID: its rate loop
-    start = time.monotonic()
-    t0_host = time.time()
     session.airborne = True
     try:
-        for i in range(n):
-            due = start + i * period
-            delay = due - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-            elif delay < -period:
-                late += 1
-            session.check(True)
-            s = session.streams.latest()
-            if s is None:
-                raise FlightError("no state from the drone for the policy")
-            x = s.state12()
+        for i, _, x in clock:
             a = policy.act(x, target)
-            tt = i * period
             if motors:
                 pwm = policy.motor_pwm(a)
                 for k in range(4):
@@ -127,13 +109,8 @@ def run_lowlevel_policy(session: FlightSession, policy, target: np.ndarray, dura
                     "roll_rate": float(rates[0]), "pitch_rate": float(rates[1]),
                     "yaw_rate": float(rates[2]), "thrust": thrust}, host_t=sent)
                 cmd = np.r_[thrust, rates]
-            session.record("reference", tt, target, np.zeros(3), host_t=sent)
-            ts.append(sent)
-            states.append(x)
+            clock.sent(i, x, sent)
             cmds.append(np.asarray(cmd, dtype=float))
-            if i % 20 == 0:
-                d = float(np.linalg.norm(x[:3] - target))
-                session.say(f"policy {policy.name}: {d:.3f} m from the target", tt / duration_s)
     finally:
         if motors:
             # release the override first: whatever comes next (landing, an abort's
@@ -150,6 +127,8 @@ def run_lowlevel_policy(session: FlightSession, policy, target: np.ndarray, dura
                     session.send(np.asarray(s.pos, dtype=float))
                 except Exception:  # noqa: BLE001 - as above
                     pass
-    session.event("trajectory_end", f"{len(ts)} actions")
-    return LowLevelFlight(t0_host=t0_host, t=np.asarray(ts), states=np.asarray(states),
-                          commands=np.asarray(cmds), actions=len(ts), ticks=n, late_ticks=late)
+    actions = len(clock.host_t)
+    session.event("trajectory_end", f"{actions} actions")
+    return LowLevelFlight(t0_host=clock.t0_host, t=np.asarray(clock.host_t),
+                          states=np.asarray(clock.states), commands=np.asarray(cmds), actions=actions,
+                          ticks=clock.ticks, late_ticks=clock.late)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,49 +50,81 @@ def check_flyable(approach: str) -> None:
                           f"can carry; cfrl flies {', '.join(FLYABLE_APPROACHES)} policies")
 
 
+class PolicyTicks:
+    """The clock every policy flight runs on: ``ticks`` ticks at the policy's control rate.
+
+    Iterating waits for each tick's due time (a tick more than a period late is counted in
+    ``late``), applies the session's safety rules, and yields ``(tick, t, state12)`` with ``t``
+    the tick's time since the first one, s, and the drone's latest 12-D state (FlightError
+    when there is none).  After sending, the loop calls :meth:`sent`, which records the
+    reference (the target, still) and the state, and says how far the drone is from the
+    target every ``say_every`` ticks.  The clock starts at the first tick.
+    """
+
+    def __init__(self, session: FlightSession, policy, target: np.ndarray, duration_s: float,
+                 say_every: int) -> None:
+        self.session, self.policy, self.duration_s, self.say_every = session, policy, duration_s, say_every
+        self.target = np.asarray(target, dtype=float)
+        self.period = 1.0 / float(policy.control_hz)
+        self.ticks = int(math.floor(duration_s * float(policy.control_hz) + 1e-9))
+        self.late = 0
+        self.t0_host = time.time()
+        self.host_t: list[float] = []
+        self.states: list[np.ndarray] = []
+
+    def __iter__(self) -> Iterator[tuple[int, float, np.ndarray]]:
+        start = time.monotonic()
+        self.t0_host = time.time()
+        for i in range(self.ticks):
+            delay = start + i * self.period - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -self.period:
+                self.late += 1
+            self.session.check(True)
+            s = self.session.streams.latest()
+            if s is None:
+                raise FlightError("no state from the drone for the policy")
+            yield i, i * self.period, s.state12()
+
+    def sent(self, i: int, x: np.ndarray, host_t: float) -> None:
+        """Tick ``i`` (state ``x``) was sent at host time ``host_t`` s."""
+        tt = i * self.period
+        self.session.record("reference", tt, self.target, np.zeros(3), host_t=host_t)
+        self.host_t.append(host_t)
+        self.states.append(x)
+        if i % self.say_every == 0:
+            d = float(np.linalg.norm(x[:3] - self.target))
+            self.session.say(f"policy {self.policy.name}: {d:.3f} m from the target", tt / self.duration_s)
+
+
+def start_event(session: FlightSession, policy, target: np.ndarray) -> None:
+    """The ``trajectory_start`` event of a policy flight."""
+    goal = ", ".join(f"{v:+.2f}" for v in np.asarray(target, dtype=float))
+    session.event("trajectory_start", f"policy {policy.name} ({policy.approach}) to ({goal}) m")
+
+
 def run_policy(session: FlightSession, policy, target: np.ndarray, duration_s: float) -> PolicyFlight:
     """Fly ``policy`` toward ``target`` (m) for ``duration_s`` at the policy's control rate."""
     check_flyable(policy.approach)
-    rate = float(policy.control_hz)
-    period = 1.0 / rate
-    n = int(math.floor(duration_s * rate + 1e-9))
-    target = np.asarray(target, dtype=float)
+    clock = PolicyTicks(session, policy, target, duration_s, say_every=10)
+    target = clock.target
     sp: np.ndarray | None = None
     step_started = 0.0
-    actions = late = 0
-    ts, states, sps = [], [], []
-    start = time.monotonic()
-    t0_host = time.time()
-    goal = ", ".join(f"{v:+.2f}" for v in target)
-    session.event("trajectory_start", f"policy {policy.name} ({policy.approach}) to ({goal}) m")
+    actions = 0
+    sps = []
+    start_event(session, policy, target)
     session.airborne = True  # streamed setpoints lift it: every rule applies from here on
-    for i in range(n):
-        due = start + i * period
-        delay = due - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
-        elif delay < -period:
-            late += 1
-        session.check(True)
-        s = session.streams.latest()
-        if s is None:
-            raise FlightError("no state from the drone for the policy")
-        x = s.state12()
-        tt = i * period
+    for i, tt, x in clock:
         reached = sp is not None and float(np.linalg.norm(x[:3] - sp)) < policy.reach_tol_m
         timed_out = sp is not None and tt - step_started >= policy.step_timeout_s
         if sp is None or policy.approach == "open-loop" or reached or timed_out:
             sp = np.asarray(policy.setpoint(x, target), dtype=float)
             step_started = tt
             actions += 1
-        sent = session.send(sp)
-        session.record("reference", tt, target, np.zeros(3), host_t=sent)
-        ts.append(sent)
-        states.append(x)
+        clock.sent(i, x, session.send(sp))
         sps.append(sp.copy())
-        if i % 10 == 0:
-            d = float(np.linalg.norm(x[:3] - target))
-            session.say(f"policy {policy.name}: {d:.3f} m from the target", tt / duration_s)
     session.event("trajectory_end", f"{actions} actions")
-    return PolicyFlight(t0_host=t0_host, t=np.asarray(ts), states=np.asarray(states),
-                        setpoints=np.asarray(sps), actions=actions, ticks=n, late_ticks=late)
+    return PolicyFlight(t0_host=clock.t0_host, t=np.asarray(clock.host_t), states=np.asarray(clock.states),
+                        setpoints=np.asarray(sps), actions=actions, ticks=clock.ticks,
+                        late_ticks=clock.late)

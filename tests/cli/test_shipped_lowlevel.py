@@ -60,3 +60,23 @@ def test_shipped_pure_rl_evaluation_reruns_to_1e_6(shipped: Path) -> None:
         assert got["start"] == want["start"] and got["crashed"] == want["crashed"]
         for key in ("final_distance_m", "reward_per_step", "mean_distance_10s_m"):
             assert abs(got[key] - want[key]) <= 1e-6, (want["start"], key, got[key], want[key])
+
+
+@pytest.mark.timeout(120)  # 5 s of flight plus connect, preflight and landing: ~12 s idle
+def test_shipped_pure_rl_policy_flies_sim(shipped: Path, capsys: pytest.CaptureFixture) -> None:
+    """Flown from the floor on sim:// through the firmware's motor-power path at 100 Hz, the
+    policy arrives as its recorded evaluation from the origin does (within 5 cm, at 2.3 s)."""
+    name = _latest("pure-rl")
+    recorded = json.loads((shipped / "hover" / name / "manifest.json").read_text())["evaluation"]["origin"]
+    assert recorded["time_to_reach_s"] is not None and recorded["time_to_reach_s"] < 4.0
+    assert run(["hover", "--policy", name, "--uri", "sim://?backend=numpy", "--duration", "5",
+                "--json"]) == 0
+    out = _json(capsys)
+    assert out["approach"] == "pure-rl" and out["controller"].startswith("motor-power override")
+    # one command per tick of the policy's own 100 Hz clock, none skipped
+    assert out["ticks"] == 500 and out["actions"] == 500
+    assert out["time_to_reach_s"] is not None
+    # The evaluation ends 3.9 cm from the target; the flight adds the estimator's error and a
+    # tick of link delay on each command, which the policy (trained on the true state) holds
+    # to within the same few centimetres: 10 cm by ground truth is a generous bound.
+    assert out["truth_final_distance_m"] < 0.10, out
