@@ -1,5 +1,5 @@
-"""``cfrl hover``: a learned hover policy flown on a drone (training and evaluation in
-simulation are :mod:`cfrl.services.hover`)."""
+"""``cfrl hover``: a learned hover policy of any approach flown on a drone (training and
+evaluation in simulation are :mod:`cfrl.services.hover`)."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from cfrl.config import FlightLimits
 from cfrl.control.gains import MellingerGains
 from cfrl.control.trajectories import Hover
 from cfrl.errors import ConfigError
+from cfrl.flight.lowlevel_loop import LowLevelFlight, check_lowlevel_uri, run_lowlevel_policy
 from cfrl.flight.policy_loop import PolicyFlight, check_flyable, run_policy
 from cfrl.flight.session import Progress
 from cfrl.services.flight_run import (
@@ -23,6 +24,7 @@ from cfrl.services.flight_run import (
     command_line,
     flight_limits,
     run_flight,
+    target_uri,
 )
 
 ARRIVE_M = 0.05
@@ -34,42 +36,50 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
           uri: str | None = None, limits: FlightLimits | None = None, hold_s: float = 2.0,
           progress: Progress | None = None, live: int | None = None,
           log_configs: list[Path] | None = None) -> FlightResult:
-    """Fly a learned hover policy on the host at its control rate (50 Hz) from wherever the
-    drone is, toward ``target`` (default: the policy's own), then land.
+    """Fly a learned hover policy on the host at its control rate from wherever the drone is,
+    toward ``target`` (default: the policy's own), then land.
 
-    The Mellinger runs the gain set the policy was trained with unless ``gains`` says
-    otherwise.  Reports the final distance, the time to come within 5 cm, and the per-axis
-    RMSE and max error against the target over the last ``hold_s`` seconds."""
+    Position-delta policies (50 Hz) stream position setpoints to the Mellinger, which runs
+    the gain set the policy was trained with unless ``gains`` says otherwise.  Low-level
+    policies (100 Hz) fly ``rates`` through any URI (cflib's manual rate setpoint, the
+    firmware's PID rate loop) and ``pure-rl`` through ``sim://`` only (the firmware's
+    motor-power path), refused with one line on any other URI before anything connects;
+    ``gains`` does not apply to them.  Reports the final distance, the time to come within
+    5 cm, and the per-axis RMSE and max error against the target over the last ``hold_s``
+    seconds."""
     from cfrl.rl.hover.lowlevel_policy import LowLevelPolicy
     from cfrl.services.hover_lowlevel import load_any_policy
 
     pol = load_any_policy(policy)  # verified (sha256 of every file) before anything else
-    if isinstance(pol, LowLevelPolicy):
-        from cfrl.services.lowlevel_flight import hover_lowlevel
-
-        return hover_lowlevel(pol, spec=policy, target=target, duration=duration, deck=deck, log=log,
-                              uri=uri, limits=limits, hold_s=hold_s, progress=progress, live=live,
-                              log_configs=log_configs)
-    check_flyable(pol.approach)
+    lowlevel = isinstance(pol, LowLevelPolicy)
+    if not lowlevel:
+        check_flyable(pol.approach)
     if duration <= 0:
         raise ConfigError("duration must be positive")
+    if lowlevel:
+        check_lowlevel_uri(pol.approach, target_uri(uri, deck))
     goal = np.asarray(target if target is not None else pol.target, dtype=float)
     lim = flight_limits(limits)
     check_inside(goal[None], lim, "target")
     if goal[2] < 0.2:
         raise ConfigError("the hover target must be at least 0.2 m above the floor")
-    gain_spec = gains if gains is not None else pol.env.gains
+    gain_spec = None if lowlevel else (gains if gains is not None else pol.env.gains)
     line = command_line(["hover"], {"policy": policy, "target": list(goal) if target else None,
                                      "duration": duration, "deck": deck, "uri": uri, "log": bool(log),
-                                     "gains": gains if isinstance(gains, str) else None})
-    holder: dict[str, PolicyFlight] = {}
+                                     "gains": gains if isinstance(gains, str) and not lowlevel else None})
+    holder: dict[str, PolicyFlight | LowLevelFlight] = {}
 
     def body(ctx: FlightContext) -> dict[str, Any]:
         if ctx.recorder is not None:
             ctx.recorder.target(goal)  # drawn in Foxglove beside the drone
-        pf = run_policy(ctx.session, pol, goal, duration)
-        holder["flight"] = pf
-        return _hover_summary(ctx, pf, goal, duration, hold_s)
+        fly = run_lowlevel_policy if lowlevel else run_policy
+        flown = fly(ctx.session, pol, goal, duration)
+        holder["flight"] = flown
+        out = _hover_summary(ctx, flown, goal, duration, hold_s)
+        if lowlevel:
+            out["controller"] = ("PID rate loop (stabilizer.controller = 1)" if pol.approach == "rates"
+                                 else "motor-power override (motorPowerSet)")
+        return out
 
     summary = run_flight(command="hover", command_line=line, uri=uri, deck=deck, gains=gain_spec,
                          log=log, limits=lim, progress=progress, setpoints="position",
@@ -81,10 +91,10 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
     summary["policy"] = f"hover/{pol.name}"
     summary["policy_version_id"] = pol.version_id
     summary["approach"] = pol.approach
-    return FlightResult(summary=summary, flight=holder.get("flight"))
+    return FlightResult(summary=summary, flight=holder.get("flight"))  # type: ignore[arg-type]
 
 
-def _hover_summary(ctx: FlightContext, pf: PolicyFlight, goal: np.ndarray, duration: float,
+def _hover_summary(ctx: FlightContext, pf: PolicyFlight | LowLevelFlight, goal: np.ndarray, duration: float,
                    hold_s: float) -> dict[str, Any]:
     from cfrl.analysis.metrics import tracking
 
