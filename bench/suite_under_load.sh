@@ -27,9 +27,14 @@ cleanup() {
 trap cleanup EXIT
 
 git clone -q "$SRC" "$WORK/cfrl" || exit 1
-# the real flights are shared data, not in the repository: a clone must be told where they are
-if [ -z "${CFRL_REAL_FLIGHTS:-}" ] && [ -d /work/shared/data/real_flights ]; then
-  export CFRL_REAL_FLIGHTS=/work/shared/data/real_flights
+# The shared data (real flights, the reference report) are not in the repository: the suite
+# finds them at ../shared beside the checkout, as CI's clean clone of main has them. Give the
+# clone the same neighbour: a link to the source checkout's ../shared (or $CFRL_SHARED).
+SHARED="${CFRL_SHARED:-$(cd "$SRC/.." && pwd)/shared}"
+if [ -d "$SHARED" ]; then
+  ln -s "$SHARED" "$WORK/shared"
+else
+  echo "warning: no shared data at $SHARED: the real-data tests will fail" >&2
 fi
 COMMIT="$(git -C "$WORK/cfrl" rev-parse --short HEAD)"
 cd "$WORK/cfrl" || exit 1

@@ -97,6 +97,8 @@ LINK_TIMEOUT_MS = 1000
 INBOX_MAX = 1024
 """Packets queued for the firmware's thread at most (a flood beyond it drops the oldest)."""
 ERRORS_KEPT = 20
+SETPOINT_JOURNAL_MAX = 30_000
+"""Streamed setpoints kept in :attr:`Firmware.setpoint_journal` (10 min at 50 Hz)."""
 
 Emit = Callable[[bytes, Any], None]
 log = logging.getLogger("cfrl.sim")
@@ -161,6 +163,11 @@ class Firmware:
         self.pwm = [0, 0, 0, 0]
         self.control = ControlOutput(0.0, 0.0, 0.0, 0.0)
         self.active_setpoint = FwSetpoint()
+        self.setpoint_journal: collections.deque[tuple[int, tuple[float, ...]]] = \
+            collections.deque(maxlen=SETPOINT_JOURNAL_MAX)
+        """(tick ms, position m) of every setpoint the CRTP commander accepted, in order: when
+        the drone got what, on its own clock (a flight is judged against it, not the host's
+        clock; a simulation aid, the STM32 keeps no such record)."""
         self.ext_pos = [0.0, 0.0, 0.0]
         self.ext_quat = [0.0, 0.0, 0.0, 1.0]
         self.last_client: Any = None
@@ -424,6 +431,7 @@ class Firmware:
         if self.commander.set(sp, PRIORITY_CRTP, self.now_ms):
             # a streamed setpoint makes the high-level planner forget its move
             self.hlc.planner.stop()
+            self.setpoint_journal.append((self.now_ms, tuple(sp.pos)))
 
     def _generic_setpoint(self, pk: Packet) -> None:
         if pk.channel == 0:

@@ -101,6 +101,13 @@ class Drone:
         """The firmware's CRTP protocol version."""
         return int(self.cf.platform.get_protocol_version())
 
+    def received_setpoints(self) -> list[tuple[int, tuple[float, ...]]] | None:
+        """On ``sim://``: (onboard ms, position m) of each streamed setpoint the drone took, in
+        order, as the simulated firmware recorded it on its own clock; None on other links."""
+        import cfrl.link as sim_link
+
+        return sim_link.sim_setpoint_journal(self.cf)
+
     def check_link(self) -> None:
         """Raise :class:`LinkError` if cflib reported the link lost."""
         if self.lost.is_set():

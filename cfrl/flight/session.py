@@ -71,6 +71,11 @@ class FlightSession:
         self.monitor = SafetyMonitor(drone, streams, limits, interrupt)
         self.airborne = False
         self.streaming = False
+        self.received: np.ndarray = np.zeros(3)
+        """The position (m) the drone decodes from the last setpoint sent (see :meth:`send`)."""
+        self.streamed: list[tuple[float, np.ndarray]] = []
+        """(trajectory time s, position the drone decodes) of each setpoint of the last
+        :meth:`stream`, in the order sent."""
         self.armed_by_us = False
         self.outcome = ""
         self.ground_state = "the drone was on the ground"
@@ -180,12 +185,15 @@ class FlightSession:
         if self.setpoints == "full_state":
             q = (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
             self.cf.commander.send_full_state_setpoint(list(pos), list(vel), list(acc), q, 0.0, 0.0, 0.0)
+            # cflib packs the position as int(x * 1000) mm (truncated), the firmware reads mm
+            self.received = np.trunc(np.asarray(pos, dtype=float) * 1000.0) / 1000.0
             self.record("setpoint", "full_state", {
                 "x": pos[0], "y": pos[1], "z": pos[2], "vx": vel[0], "vy": vel[1], "vz": vel[2],
                 "ax": acc[0], "ay": acc[1], "az": acc[2], "yaw": yaw}, host_t=t)
         else:
             self.cf.commander.send_position_setpoint(float(pos[0]), float(pos[1]), float(pos[2]),
                                                      units.yaw_to_firmware(yaw))
+            self.received = np.asarray(pos, dtype=np.float32).astype(float)  # as packed: float32
             self.record("setpoint", "position", {"x": pos[0], "y": pos[1], "z": pos[2], "yaw": yaw},
                       host_t=t)
         self.streaming = True
@@ -196,12 +204,15 @@ class FlightSession:
         """Stream ``sample(t)`` → (pos, vel, acc) at :attr:`rate_hz` for ``duration_s``.
 
         Returns the host time of t = 0.  Each setpoint's reference is recorded at the host time
-        it was sent.  The safety monitor runs before every setpoint."""
+        it was sent, and (t, what the drone decodes) kept in :attr:`streamed`.  The safety
+        monitor runs before every setpoint."""
         period = 1.0 / self.rate_hz
         n = int(math.floor(duration_s * self.rate_hz + 1e-9)) + 1
         start_mono = time.monotonic()
         t_host0 = time.time()
         last_say = -1.0
+        self.streamed = []
+        tt_sent = 0.0
         for i in range(n):
             target = start_mono + i * period
             delay = target - time.monotonic()
@@ -214,8 +225,11 @@ class FlightSession:
             tt = i * period
             if time.monotonic() - target >= period:
                 tt = min(time.monotonic() - start_mono, duration_s)
+            # nor back in time: the slots a late one overtook carry its time, not their own
+            tt = tt_sent = max(tt, tt_sent)
             pos, vel, acc = sample(tt)
             sent = self.send(pos, vel, acc)
+            self.streamed.append((tt, self.received))
             if record_reference:
                 self.record("reference", tt, pos, vel, host_t=sent)
             if tt - last_say >= 0.25:

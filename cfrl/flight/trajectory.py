@@ -9,6 +9,15 @@ trajectory, each beside the reference at that time; on the simulator the ``simTr
 samples are kept the same way, so an estimator's drift (Flow deck) shows as the gap between
 the two.  The metrics over them are computed by the caller (``cfrl.services.fly``), which
 joins this layer to ``cfrl.analysis``.
+
+Which time is "that time" is the drone's, where the drone can say: the simulated drone records
+when (on its own clock) it took each setpoint (:meth:`Drone.received_setpoints
+<cfrl.flight.connection.Drone.received_setpoints>`), so each sample's trajectory time comes
+from the setpoints the drone had received by its onboard timestamp (:func:`drone_clock`), not
+from when the host meant to send them.  A host starved of CPU that sends late, or a simulated
+drone whose clock fell behind the wall clock, then does not count against the drone; a drone
+that tracks what it received badly still does.  Elsewhere (a real drone, ``cfrl sim serve``)
+the onboard clock is mapped onto the host's, once over the whole series.
 """
 
 from __future__ import annotations
@@ -43,23 +52,94 @@ class Judged:
 
 @dataclass
 class TrajectoryFlight:
-    """What a trajectory flight measured (estimate and, when offered, ground truth)."""
+    """What a trajectory flight measured (estimate and, when offered, ground truth).
+
+    ``clock``: ``"drone"`` when the samples were dated by the setpoints the drone received on
+    its own clock (:func:`drone_clock`), ``"host"`` when by the host's."""
 
     t0_host: float
     duration_s: float
     estimate: Judged
     truth: Judged | None
+    clock: str = "host"
 
 
-def judge(streams: DroneStreams, which: str, traj, t0_host: float, duration_s: float) -> Judged:
-    """The ``which`` series (``state`` or ``truth``) inside [0, duration] of ``traj`` started at
-    host time ``t0_host``, against the reference."""
+MATCH_M = 1e-6
+"""A recorded setpoint is the one sent when their decoded positions agree this closely, m
+(both sides hold the same float32 or whole-millimetre value; this only absorbs rounding)."""
+MIN_MATCHED = 0.9
+"""Below this fraction of a stream's setpoints found in the drone's record (a lossy link),
+the drone's clock is not trusted and the host's is used."""
+
+
+def drone_clock(streamed: list[tuple[float, np.ndarray]],
+                received: list[tuple[int, tuple[float, ...]]] | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """(onboard ms, trajectory time s) of the streamed setpoints the drone took, in order.
+
+    ``streamed``: (trajectory time, decoded position) of each setpoint sent, in order
+    (:attr:`FlightSession.streamed`); ``received``: (onboard ms, position) of every setpoint
+    the drone accepted, in order.  The stream is found in the record where the most of its
+    positions line up one after another (a stream that starts or ends like its neighbours,
+    a step's flat start, is pinned by the positions that change), then walked forward so a
+    setpoint the link lost only skips itself.  None when the record is missing or holds too
+    few of them (under :data:`MIN_MATCHED`)."""
+    if not received or not streamed:
+        return None
+    sent = np.array([q for _, q in streamed], dtype=float).reshape(-1, 3)
+    tt = np.array([t for t, _ in streamed], dtype=float)
+    ticks = np.array([r[0] for r in received], dtype=float)
+    got = np.array([r[1] for r in received], dtype=float).reshape(-1, 3)
+    n, m = len(sent), len(got)
+    best, offset = -1, 0
+    for c in range(-n + 1, m):
+        lo, hi = max(0, -c), min(n, m - c)
+        score = int(np.count_nonzero(np.all(np.abs(got[lo + c:hi + c] - sent[lo:hi]) <= MATCH_M, axis=1)))
+        if score > best:
+            best, offset = score, c
+    ms: list[float] = []
+    ts: list[float] = []
+    k = offset
+    for j in range(n):
+        # a lost setpoint leaves the record one short: look a few entries ahead, no further
+        for kk in range(max(k, 0), min(k + 4, m)):
+            if np.all(np.abs(got[kk] - sent[j]) <= MATCH_M):
+                ms.append(ticks[kk])
+                ts.append(tt[j])
+                k = kk + 1
+                break
+    if len(ms) < MIN_MATCHED * n:
+        return None
+    a, t = np.asarray(ms), np.asarray(ts)
+    # setpoints taken in one tick (a burst after a stall): the drone holds only the last
+    last = np.append(a[1:] != a[:-1], True)
+    return a[last], t[last]
+
+
+def _trajectory_times(onboard_ms: np.ndarray, clock: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Trajectory time (s) at each onboard time: between two setpoints the drone took,
+    interpolated; before the first and after the last, onboard time runs on from it."""
+    ms, tt = clock
+    t = np.interp(onboard_ms, ms, tt)
+    before, after = onboard_ms < ms[0], onboard_ms > ms[-1]
+    t[before] = tt[0] - (ms[0] - onboard_ms[before]) / 1000.0
+    t[after] = tt[-1] + (onboard_ms[after] - ms[-1]) / 1000.0
+    return t
+
+
+def judge(streams: DroneStreams, which: str, traj, t0_host: float, duration_s: float,
+          clock: tuple[np.ndarray, np.ndarray] | None = None) -> Judged:
+    """The ``which`` series (``state`` or ``truth``) inside [0, duration] of ``traj``, against
+    the reference: dated by ``clock`` (:func:`drone_clock`) when given, else by the host's
+    clock from ``t0_host``, the host time the trajectory started."""
     host, onboard, vals = streams.snapshot(which)
     if len(host) == 0:
         return Judged(np.empty(0), np.empty((0, 3)), np.empty((0, 3)))
-    # The onboard clock, mapped onto host time once over the whole series, dates each sample
-    # when it was measured rather than when it arrived.
-    t = units.host_times(host, onboard) - t0_host
+    if clock is not None:
+        t = _trajectory_times(units.unwrap_onboard_ms(onboard), clock)
+    else:
+        # The onboard clock, mapped onto host time once over the whole series, dates each
+        # sample when it was measured rather than when it arrived.
+        t = units.host_times(host, onboard) - t0_host
     k = (t >= 0.0) & (t <= duration_s)
     pos = vals[k, :3]
     ref = traj.sample(t[k])[0] if k.any() else np.empty((0, 3))
@@ -90,13 +170,17 @@ def fly(session: FlightSession, traj: Helix | Step, duration_s: float, label: st
         session.record("reference_path", path)
     session.event("trajectory_start", label)
     t0 = session.stream(traj.sample, duration_s, label)
+    streamed = session.streamed
     session.event("trajectory_end", label)
     end = np.asarray(traj.sample(duration_s)[0], dtype=float)
     session.stream(lambda t: (end, np.zeros(3), np.zeros(3)), HOLD_END_S, "holding",
                    record_reference=False)
-    est = judge(session.streams, "state", traj, t0, duration_s)
-    truth = judge(session.streams, "truth", traj, t0, duration_s) if session.streams.has_truth else None
+    clock = drone_clock(streamed, session.drone.received_setpoints())
+    est = judge(session.streams, "state", traj, t0, duration_s, clock)
+    truth = (judge(session.streams, "truth", traj, t0, duration_s, clock)
+             if session.streams.has_truth else None)
     if len(est) < 0.5 * duration_s * (1000.0 / session.streams.period_ms):
         raise FlightError(f"only {len(est)} state samples during the {duration_s:g} s trajectory; "
                           "telemetry too sparse to judge it")
-    return TrajectoryFlight(t0_host=t0, duration_s=duration_s, estimate=est, truth=truth)
+    return TrajectoryFlight(t0_host=t0, duration_s=duration_s, estimate=est, truth=truth,
+                            clock="drone" if clock is not None else "host")

@@ -28,10 +28,18 @@ def sim_lateness(cf: object) -> dict[str, int] | None:
     return link.lateness() if isinstance(link, SimDriver) else None
 
 
+def sim_setpoint_journal(cf: object) -> list[tuple[int, tuple[float, ...]]] | None:
+    """For a Crazyflie (cflib) connected over ``sim://``: (tick ms, position m) of every
+    streamed setpoint the simulated drone accepted, in order, on its own clock; None on any
+    other link."""
+    link = getattr(cf, "link", None)
+    return link.setpoint_journal() if isinstance(link, SimDriver) else None
+
+
 def register() -> None:
     """Put the ``sim://`` driver into cflib's driver list (once)."""
     if SimDriver not in cflib.crtp.CLASSES:
         cflib.crtp.CLASSES.append(SimDriver)
 
 
-__all__ = ["SimDriver", "register", "sim_lateness"]
+__all__ = ["SimDriver", "register", "sim_lateness", "sim_setpoint_journal"]

@@ -103,6 +103,19 @@ class SimDriver(CRTPDriver):
         board = self.board
         return board.lateness().as_dict() if board is not None else None
 
+    def setpoint_journal(self, timeout_s: float = 1.0) -> list[tuple[int, tuple[float, ...]]] | None:
+        """The powered-on firmware's (tick ms, position m) of each streamed setpoint it
+        accepted (:attr:`Firmware.setpoint_journal`); None when it is off or its lock stays
+        held for ``timeout_s`` (a tick that does not end)."""
+        board = self.board
+        fw = board.firmware if board is not None else None
+        if fw is None or not fw.lock.acquire(timeout=timeout_s):
+            return None
+        try:
+            return list(fw.setpoint_journal)
+        finally:
+            fw.lock.release()
+
     def get_status(self) -> str:
         return "simulated Crazyflie (cfrl)"
 

@@ -51,7 +51,7 @@ def step_metrics(flight: TrajectoryFlight, step: Step) -> tuple[StepMetrics, Ste
 
 def _tracking_summary(flight: TrajectoryFlight) -> dict[str, Any]:
     est, tru = helix_metrics(flight)
-    out: dict[str, Any] = {**est.to_dict(), "samples": len(flight.estimate)}
+    out: dict[str, Any] = {**est.to_dict(), "samples": len(flight.estimate), "clock": flight.clock}
     if tru is not None:
         out["truth_rmse_m"] = tru.rmse_m
         out["truth_max_error_m"] = tru.max_error_m
@@ -146,7 +146,7 @@ def fly_step(*, axis: str = "z", size: float = 0.5, deck: str = "flow", z0: floa
         flight = fly(ctx.session, step, step.duration, f"step {size:+g} m along {axis}")
         holder["flight"] = flight
         est, tru = step_metrics(flight, step)
-        out: dict[str, Any] = {**est.to_dict(), "axis": axis, "size_m": size}
+        out: dict[str, Any] = {**est.to_dict(), "axis": axis, "size_m": size, "clock": flight.clock}
         if tru is not None:
             out["truth"] = tru.to_dict()
         return out

@@ -67,6 +67,7 @@ def test_default_gain_lighthouse_helix_tracks_under_3cm(lighthouse_helix):
     rc, s = lighthouse_helix
     assert rc == 0, s
     assert s["uri"] == "sim://?deck=lighthouse"  # the bare sim:// got the deck asked for
+    assert s["clock"] == "drone"  # the reference: what the drone took, when, on its clock
     for a in "xyz":
         assert s["rmse_m"][a] < 0.03, s["rmse_m"]
         assert s["truth_rmse_m"][a] < 0.03, s["truth_rmse_m"]

@@ -267,6 +267,9 @@ def check_watchdog(scf: SyncCrazyflie) -> None:
     assert spinning and not any(motors_off(d) for _, d in spinning)
     # the supervisor checks at 25 Hz and both logs sample every 10 ms
     assert 1990 < off[0] - last[0] < 2050
+    # the free-fall exception locks it at the supervisor's next 25 Hz update: asked once the
+    # drone's own clock is 100 ms (two updates) past the stop, however slow the host was
+    assert log.wait_for(lambda d: True, timeout=10.0, after_ms=off[0] + 100) is not None
     assert supervisor_bits(cf) & (1 << 6)  # locked: a reboot is required
     log.stop()
     tgt.stop()
@@ -300,6 +303,8 @@ def check_emergency_stop(scf: SyncCrazyflie, raw_localization: bool = False) -> 
     off = log.wait_for(motors_off, timeout=5.0, after_ms=mark[0] - 20)
     # motors off at the supervisor's next 25 Hz update, seen at the next 10 ms log sample
     assert off is not None and off[0] - mark[0] <= 50
+    # locked by then, or at the next update: asked once the drone's clock is 100 ms on
+    assert log.wait_for(lambda d: True, timeout=10.0, after_ms=off[0] + 100) is not None
     assert supervisor_bits(cf) & (1 << 6)
     cf.high_level_commander.takeoff(0.4, 1.0)  # refused: locked
     log.wait_ms(500, timeout=5.0)

@@ -75,12 +75,14 @@ def test_step_test_flown(sim_env: Path):
 
     # The firmware Mellinger's altitude loop, worked as kp/(m s² + kd s + kp) from its gains
     # (tests/physics_kit.py): 0.56 s rise, no overshoot; the fast simulation gives 0.59 s, 0 %.
-    # Through CRTP the step is a position setpoint streamed at the link's rate on the host's
-    # clock and the estimate carries the Lighthouse noise: measured 0.64–0.65 s and 4 %
-    # overshoot at load 12 (the 4 % is not explained yet).  Thrust saturation only slows the
-    # climb: the linear rise is a lower bound; allow 30 % above it and 8 % overshoot.
+    # Through CRTP the step is shaped position setpoints streamed at 50 Hz, timed from when
+    # the drone took the step's first one (on its own clock, not the host's), and the
+    # estimate carries the Lighthouse noise: measured 0.64–0.66 s and 4–5 % overshoot at load
+    # 2 to 12 (the 4 % is not explained yet).  Thrust saturation only slows the climb: the
+    # linear rise is a lower bound; allow 30 % above it and 8 % overshoot.
     lin = linear_z_step(G.kp_z, G.kd_z, DEFAULT_MODEL.mass)
     clock = s.get("sim_realtime")
+    assert s["clock"] == "drone"
     for key in ("", "truth"):
         m = s[key] if key else s
         assert lin["rise_time_s"] - 0.02 <= m["rise_time_s"] <= 1.3 * lin["rise_time_s"], (key, m, clock)
@@ -148,6 +150,9 @@ def test_full_state_setpoints_carry_the_feed_forward(sim_env: Path):
     # cflib's send_full_state_setpoint (CRTP generic type 6) decoded as fullStateDecoder does
     res = fly_helix(deck="lighthouse", setpoints="full_state", gains="firmware", duration=5.0,
                     log=sim_env / "full_state.mcap")
+    # judged against what the drone took and when, on its own clock (a busy host that sent
+    # late is not the drone's error)
+    assert res.summary["clock"] == "drone"
     assert all(v < 0.03 for v in res.summary["rmse_m"].values()), res.summary["rmse_m"]
     log = read_flight(sim_env / "full_state.mcap")
     assert any(s.kind == "full_state" for s in log.setpoints)
