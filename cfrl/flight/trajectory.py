@@ -73,7 +73,8 @@ the drone's clock is not trusted and the host's is used."""
 
 
 def drone_clock(streamed: list[tuple[float, np.ndarray]],
-                received: list[tuple[int, tuple[float, ...]]] | None) -> tuple[np.ndarray, np.ndarray] | None:
+                received: list[tuple[int, tuple[float, ...]]] | None,
+                sent_after: int | None = None) -> tuple[np.ndarray, np.ndarray] | None:
     """(onboard ms, trajectory time s) of the streamed setpoints the drone took, in order.
 
     ``streamed``: (trajectory time, decoded position) of each setpoint sent, in order
@@ -81,8 +82,10 @@ def drone_clock(streamed: list[tuple[float, np.ndarray]],
     the drone accepted, in order.  The stream is found in the record where the most of its
     positions line up one after another (a stream that starts or ends like its neighbours,
     a step's flat start, is pinned by the positions that change), then walked forward so a
-    setpoint the link lost only skips itself.  None when the record is missing or holds too
-    few of them (under :data:`MIN_MATCHED`)."""
+    setpoint the link lost only skips itself.  ``sent_after``: how many setpoints were sent
+    after the stream, when known: the stream is then looked for only near the record's end
+    (its place moves by what the link lost or has not delivered yet).  None when the record
+    is missing or holds too few of them (under :data:`MIN_MATCHED`)."""
     if not received or not streamed:
         return None
     sent = np.array([q for _, q in streamed], dtype=float).reshape(-1, 3)
@@ -91,7 +94,11 @@ def drone_clock(streamed: list[tuple[float, np.ndarray]],
     got = np.array([r[1] for r in received], dtype=float).reshape(-1, 3)
     n, m = len(sent), len(got)
     best, offset = -1, 0
-    for c in range(-n + 1, m):
+    first, last = -n + 1, m - 1
+    if sent_after is not None:
+        expected = m - n - sent_after
+        first, last = max(first, expected - 2), min(last, expected + n // 10 + sent_after + 10)
+    for c in range(first, last + 1):
         lo, hi = max(0, -c), min(n, m - c)
         score = int(np.count_nonzero(np.all(np.abs(got[lo + c:hi + c] - sent[lo:hi]) <= MATCH_M, axis=1)))
         if score > best:
@@ -175,7 +182,7 @@ def fly(session: FlightSession, traj: Helix | Step, duration_s: float, label: st
     end = np.asarray(traj.sample(duration_s)[0], dtype=float)
     session.stream(lambda t: (end, np.zeros(3), np.zeros(3)), HOLD_END_S, "holding",
                    record_reference=False)
-    clock = drone_clock(streamed, session.drone.received_setpoints())
+    clock = drone_clock(streamed, session.drone.received_setpoints(), len(session.streamed))
     est = judge(session.streams, "state", traj, t0, duration_s, clock)
     truth = (judge(session.streams, "truth", traj, t0, duration_s, clock)
              if session.streams.has_truth else None)

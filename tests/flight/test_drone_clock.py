@@ -93,11 +93,14 @@ def test_a_flat_start_like_the_settling_before_it_is_pinned_by_the_step():
     received = [sent[0]] * 25 + list(sent) + [sent[-1]] * 25
     ticks = 3000 + 20 * np.arange(len(received)) + np.arange(len(received)) % 3  # jittered
     record = [(int(t), tuple(q)) for t, q in zip(ticks, received, strict=True)]
-    clock = drone_clock([(float(t), q) for t, q in zip(tt, sent, strict=True)], record)
-    assert clock is not None
-    ms, when = clock
-    np.testing.assert_array_equal(ms, ticks[25:76])  # the stream's own 51, not the settling's
-    assert when[np.searchsorted(ms, ticks[50])] == pytest.approx(step.t_step)
+    streamed = [(float(t), q) for t, q in zip(tt, sent, strict=True)]
+    # searched all through, near the end (25 sent after it), or with those 25 not taken yet
+    for rec, after in ((record, None), (record, 25), (record[:-25], 25)):
+        clock = drone_clock(streamed, rec, after)
+        assert clock is not None
+        ms, when = clock
+        np.testing.assert_array_equal(ms, ticks[25:76])  # the stream's own 51, not the settling's
+        assert when[np.searchsorted(ms, ticks[50])] == pytest.approx(step.t_step)
 
 
 def test_a_setpoint_the_link_lost_leaves_only_itself_out():
@@ -108,7 +111,7 @@ def test_a_setpoint_the_link_lost_leaves_only_itself_out():
     lost = 25 + 70
     record = [(int(t), tuple(q)) for i, (t, q) in enumerate(zip(ticks, received, strict=True))
               if i != lost]
-    clock = drone_clock([(float(t), q) for t, q in zip(tt, sent, strict=True)], record)
+    clock = drone_clock([(float(t), q) for t, q in zip(tt, sent, strict=True)], record, 25)
     assert clock is not None
     ms, when = clock
     np.testing.assert_array_equal(ms, np.delete(ticks[25:126], 70))

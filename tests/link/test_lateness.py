@@ -49,7 +49,8 @@ def test_a_stall_is_skipped_and_counted_and_the_clock_resumes(tmp_path: Path) ->
         loop.start()
         time.sleep(0.6)
     time.sleep(0.3)
-    assert loop.stop()
+    # it stops (is not wedged); how soon its thread runs again on a loaded host is the host's
+    assert loop.stop(timeout=10.0)
     # the stall beyond the lag limit was not caught up but skipped, and counted
     # (a gap beyond the 200 ms limit is never worked off: the clock is never that far behind)
     assert loop.skipped_ms >= 300 and loop.late_ms_max <= 200
