@@ -155,11 +155,14 @@ SEGMENT_KINDS = (
     "position", "velocity_world", "hover", "zdistance", "manual_angle", "manual_rate",
     "manual_zero", "manual_rate_zero", "legacy_velocity", "legacy_zdistance", "legacy_hover", "full_state",
     "highlevel", "highlevel_yawrate", "level_out", "cannot_fly", "unknown_type",
-    "rpyt_angle", "rpyt_rate", "rpyt_carefree", "rpyt_althold", "stop",
+    "rpyt_angle", "rpyt_rate", "rpyt_plus", "rpyt_althold", "stop",
 )
+"""``rpyt_plus`` is the plus yaw mode (roll/pitch rotated 45°).  The carefree mode is not a
+segment: in 2026.08 it fails ``ASSERT(false)`` in ``yawModeUpdate`` before any setpoint reaches
+the controller (``pid_firmware_crosscheck.py`` checks the decoder against the C for it)."""
 
 
-def segment_setpoint(kind: str, rng: np.random.Generator, yaw_deg: float) -> FwSetpoint:
+def segment_setpoint(kind: str, rng: np.random.Generator) -> FwSetpoint:
     """One setpoint of a kind, decoded from its CRTP payload as the simulated firmware does."""
     c = [_f32(v) for v in rng.normal(0, 0.4, 3) + [0, 0, 1.0]]
     v = [_f32(x) for x in rng.normal(0, 0.5, 4)]
@@ -214,11 +217,11 @@ def segment_setpoint(kind: str, rng: np.random.Generator, yaw_deg: float) -> FwS
         m = dec.modes
         if kind == "rpyt_rate":
             m.roll_angle = m.pitch_angle = False
-        elif kind == "rpyt_carefree":
-            m.yaw_mode = 0
+        elif kind == "rpyt_plus":
+            m.yaw_mode = 1
         elif kind == "rpyt_althold":
             m.althold = True
-        out = dec.decode(struct.pack("<fffH", ang[0], ang[1], yr, thrust), 2, yaw_deg)
+        out = dec.decode(struct.pack("<fffH", ang[0], ang[1], yr, thrust), 2)
         assert out is not None
         return out
     return FwSetpoint()  # stop: type 0
@@ -246,7 +249,7 @@ def scenario(n_ticks: int, seed: int, kinds: tuple[str, ...] = SEGMENT_KINDS) ->
         if rng.random() < 0.33:
             plan.append(("stop", int(rng.integers(1, 40))))
         for seg_kind, length in plan:
-            sp = segment_setpoint(seg_kind, rng, yaw)
+            sp = segment_setpoint(seg_kind, rng)
             for _ in range(length):
                 vel = 0.995 * vel + rng.normal(0, 0.02, 3)
                 pos = pos + vel * 0.001

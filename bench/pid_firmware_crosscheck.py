@@ -7,19 +7,32 @@ tick, the legacy power distribution and cap.  The Python side is
 :class:`cfrl.control.stabilizer.Stabilizer` ("pid") fed through
 :func:`cfrl.firmware.setpoints.for_pid`.  Both see the same chained scenario of
 ``crosscheck_common`` (every setpoint kind the commander decodes — position, velocity, hover,
-z-distance, manual attitude and rate modes, legacy rpyt in angle/rate/carefree/althold,
+z-distance, manual attitude and rate modes, legacy rpyt in angle/rate/plus-mode/althold,
 full state, high-level, level-out — every yaw mode, STOP/restart transitions), once at the
 defaults and once with the attitude/rate filters on and yawMaxDelta 30.  Tolerances as in
 ``firmware_crosscheck.py``: 1 int16 unit, 1e-5 relative thrust (to the larger of the thrust
-and the base thrust), 2 motor counts.  The result goes to
-``bench/results/pid_firmware_crosscheck.json``.
+and the base thrust), 2 motor counts.
+
+The legacy decoder itself (``rpyt_decoder``) is checked against ``crtp_commander_rpyt.c``
+compiled the same way: random packets over every ``flightmode`` setting (yaw mode carefree,
+plus, X and an unknown value; angle/rate per axis; althold, poshold, posSet) and commander
+priority, one decoder state carried from packet to packet as on the drone, each packet
+decoded into a zeroed ``setpoint_t``.  Where the C fails its ``ASSERT`` (the harness's
+``assertFail`` prints the line and jumps back; both sides then restart as a reset does),
+:class:`~cfrl.firmware.commander.LegacyDecoder` must raise ``FirmwareAssert`` at the same line;
+elsewhere every mode must match and every float be within 1 float32 ulp.  Carefree has no
+controller segment: in 2026.08 no carefree setpoint ever reaches a controller.  The result
+goes to ``bench/results/pid_firmware_crosscheck.json``.
 
 Run: .venv/bin/python bench/pid_firmware_crosscheck.py --firmware PATH [--ticks 40000]
+[--packets 20000]
 """
 
 import argparse
 import math
 import os
+import struct
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -29,6 +42,8 @@ from crosscheck_common import build, firmware_version, per_kind, run_c, scenario
 from results_io import write_result
 
 from cfrl.control.stabilizer import Stabilizer
+from cfrl.firmware.cfassert import RPYT_CAREFREE_LINE, FirmwareAssert
+from cfrl.firmware.commander import FwSetpoint, LegacyDecoder
 from cfrl.firmware.setpoints import for_pid
 
 FILES = {
@@ -78,6 +93,131 @@ int main(void) {
   return 0;
 }
 """
+
+
+RPYT_FILES = {
+    **FILES,
+    "crtp_commander_rpyt.c": "src/modules/src/crtp_commander_rpyt.c",
+    "crtp_commander.h": "src/modules/interface/crtp_commander.h",
+    "crtp.h": "src/modules/interface/crtp.h",
+    "commander.h": "src/modules/interface/commander.h",
+    "cfassert.h": "src/utils/interface/cfassert.h",
+}
+RPYT_HARNESS = r"""
+#include <setjmp.h>
+#include <string.h>
+#include "FreeRTOS.h"
+static int priority;
+int commanderGetActivePriority(void) { return priority; }
+void positionControllerResetAllPID(float x, float y, float z) {}
+void positionControllerResetAllfilters() {}
+static jmp_buf failed;
+void assertFail(char *exp, char *file, int line) { printf("A %d\n", line); longjmp(failed, 1); }
+#include "crtp_commander_rpyt.c"
+int main(void) {
+  double v[12];
+  while (1) {
+    for (int n = 0; n < 12; n++) if (scanf("%lf", &v[n]) != 1) return 0;
+    struct CommanderCrtpLegacyValues in = {(float)v[0], (float)v[1], (float)v[2], (uint16_t)v[3]};
+    CRTPPacket pk; memset(&pk, 0, sizeof(pk));
+    pk.size = sizeof(in); memcpy(pk.data, &in, sizeof(in));
+    yawMode = (YawModeType)v[4]; stabilizationModeRoll = (RPYType)v[5];
+    stabilizationModePitch = (RPYType)v[6]; stabilizationModeYaw = (RPYType)v[7];
+    altHoldMode = v[8] != 0; posHoldMode = v[9] != 0; posSetMode = v[10] != 0;
+    priority = (int)v[11];
+    setpoint_t sp; memset(&sp, 0, sizeof(sp));
+    if (setjmp(failed)) { thrustLocked = true; modeSet = false; continue; }  /* the reset */
+    crtpCommanderRpytDecodeSetpoint(&sp, &pk);
+    printf("S %d %d %d %d %d %d %.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g\n",
+           sp.mode.x, sp.mode.y, sp.mode.z, sp.mode.roll, sp.mode.pitch, sp.mode.yaw,
+           sp.position.x, sp.position.y, sp.position.z, sp.velocity.x, sp.velocity.y,
+           sp.velocity.z, sp.attitude.roll, sp.attitude.pitch, sp.attitude.yaw,
+           sp.attitudeRate.roll, sp.attitudeRate.pitch, sp.attitudeRate.yaw, sp.thrust);
+  }
+}
+"""
+RPYT_STUBS = {"FreeRTOS.h": '#include "cfassert.h"\n', "param.h": (
+    "#define PARAM_GROUP_START(x)\n#define PARAM_GROUP_STOP(x)\n#define PARAM_ADD(...)\n"
+    "#define PARAM_ADD_CORE(...)\n")}
+YAW_MODES = (0, 1, 2, 7)
+"""Carefree, plus, X and a value no case names (the C's default: X)."""
+
+
+def _ulps(a: float, b: float) -> float:
+    """|a − b| in float32 ulps of the larger magnitude (0 when equal)."""
+    if a == b:
+        return 0.0
+    m = max(abs(a), abs(b))
+    return abs(a - b) / float(np.spacing(np.float32(m)))
+
+
+def _py_row(sp: FwSetpoint) -> list[float]:
+    return [int(sp.mode_x), int(sp.mode_y), int(sp.mode_z), int(sp.mode_roll),
+            int(sp.mode_pitch), int(sp.mode_yaw), *sp.pos, *sp.vel, sp.roll, sp.pitch, sp.yaw,
+            sp.roll_rate, sp.pitch_rate, sp.yaw_rate, sp.thrust]
+
+
+def compare_decoder(firmware: Path, packets: int, seed: int) -> dict:
+    """``LegacyDecoder`` against the compiled ``crtpCommanderRpytDecodeSetpoint`` (module doc)."""
+    work = Path(tempfile.mkdtemp(prefix="pidxc-rpyt-"))
+    for name, text in RPYT_STUBS.items():
+        (work / name).write_text(text)
+    files = {k: v for k, v in RPYT_FILES.items() if k not in RPYT_STUBS}
+    exe = build(firmware, work, files, [], RPYT_HARNESS)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for _ in range(packets):
+        roll, pitch, yaw = (float(np.float32(x)) for x in rng.normal(0, 20, 3))
+        thrust = int(rng.choice([0, 500, int(rng.integers(1000, 65536))], p=[0.2, 0.1, 0.7]))
+        rows.append([roll, pitch, yaw, thrust, int(rng.choice(YAW_MODES)),
+                     *(int(x) for x in rng.integers(0, 2, 3)),
+                     *(int(x) for x in rng.random(3) < 0.2), int(rng.choice([0, 1, 2]))])
+    out = subprocess.run([str(exe)], input="\n".join(" ".join(str(x) for x in r) for r in rows),
+                         capture_output=True, text=True, check=True).stdout.splitlines()
+    dec = LegacyDecoder()
+    by_mode = {m: {"packets": 0, "c_asserts": 0, "py_asserts": 0, "mismatches": 0}
+               for m in YAW_MODES}
+    max_ulps = 0.0
+    first_mismatch = None
+    for r, line in zip(rows, out, strict=True):
+        m = dec.modes
+        m.yaw_mode, m.roll_angle, m.pitch_angle, m.yaw_angle = r[4], r[5] == 1, r[6] == 1, r[7] == 1
+        m.althold, m.poshold, m.pos_set = bool(r[8]), bool(r[9]), bool(r[10])
+        k = by_mode[r[4]]
+        k["packets"] += 1
+        c = line.split()
+        try:
+            sp = dec.decode(struct.pack("<fffH", r[0], r[1], r[2], r[3]), r[11])
+            py_line = None
+        except FirmwareAssert as exc:
+            sp, py_line = None, exc.line
+            k["py_asserts"] += 1
+            dec = LegacyDecoder()  # the reset: the decoder's state starts over, as the C's
+        if c[0] == "A":
+            k["c_asserts"] += 1
+            ok = py_line == int(c[1])
+        elif sp is None:
+            ok = False
+        else:
+            cv = [float(x) for x in c[1:]]
+            pv = _py_row(sp)
+            ok = cv[:6] == pv[:6]
+            worst = max(_ulps(float(np.float32(p)), float(np.float32(x)))
+                        for p, x in zip(pv[6:], cv[6:], strict=True))
+            max_ulps = max(max_ulps, worst)
+            ok = ok and worst <= 1.0
+        if not ok:
+            k["mismatches"] += 1
+            if first_mismatch is None:
+                first_mismatch = {"row": r, "c": line,
+                                  "python": "assert" if sp is None else _py_row(sp)}
+    result = {"packets": packets, "assert_line": int(RPYT_CAREFREE_LINE),
+              "by_yaw_mode": {str(m): v for m, v in by_mode.items()},
+              "max_float_diff_ulps": max_ulps,
+              "mismatches": sum(v["mismatches"] for v in by_mode.values())}
+    if first_mismatch is not None:
+        result["first_mismatch"] = first_mismatch
+    return result
 
 
 SOURCES = ["controller_pid.c", "position_controller_pid.c", "attitude_pid_controller.c", "pid.c",
@@ -132,6 +272,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--firmware", type=Path, required=True, help="crazyflie-firmware git dir")
     ap.add_argument("--ticks", type=int, default=40000)
+    ap.add_argument("--packets", type=int, default=20000, help="legacy packets for rpyt_decoder")
     ap.add_argument("--no-write", action="store_true", help="print only, write no result file")
     args = ap.parse_args()
     load = os.getloadavg()
@@ -154,13 +295,19 @@ def main() -> int:
               f"over tolerance {r['ticks_over_tolerance']}")
         if "first_mismatch" in r:
             print("  first mismatch:", r["first_mismatch"])
-    ok = all(r["ticks_over_tolerance"] == 0 for r in runs.values())
+    decoder = compare_decoder(args.firmware, args.packets, seed=7)
+    print(f"rpyt_decoder: {decoder['packets']} packets, by yaw mode {decoder['by_yaw_mode']}, "
+          f"max float diff {decoder['max_float_diff_ulps']:.1f} ulp, "
+          f"mismatches {decoder['mismatches']}")
+    if "first_mismatch" in decoder:
+        print("  first mismatch:", decoder["first_mismatch"])
+    ok = all(r["ticks_over_tolerance"] == 0 for r in runs.values()) and decoder["mismatches"] == 0
     if not args.no_write:
         path = write_result("pid_firmware_crosscheck", {
             "firmware": firmware_version(args.firmware),
             "tolerance": {"torque_int16": TORQUE_TOL, "thrust_rel": THRUST_REL_TOL,
                           "motor_pwm": MOTOR_TOL},
-            "passed": ok, "runs": runs}, load_before=load)
+            "passed": ok, "runs": runs, "rpyt_decoder": decoder}, load_before=load)
         print("wrote", path)
     return 0 if ok else 1
 

@@ -7,7 +7,12 @@ notify_setpoint_stop.  A packet whose size does not match its type (the firmware
 is ignored; an unknown type becomes the all-zero setpoint, as in the firmware, which stops the
 motors.  The legacy commander (port 3, ``<fffH`` roll, pitch, yaw rate, thrust) follows
 ``crtp_commander_rpyt.c``: thrust stays locked until a zero-thrust packet, the ``flightmode``
-parameters select angle or rate per axis, altitude hold, position hold and position set.
+parameters select angle or rate per axis, altitude hold, position hold and position set, and
+``yawMode`` what is front: X mode (2, the default ``DEFAULT_YAW_MODE``, and any unknown value)
+leaves roll and pitch as sent, plus mode (1) rotates them by 45°, carefree (0) fails the
+firmware's ``ASSERT(false)`` in ``yawModeUpdate`` (:class:`~cfrl.firmware.cfassert.FirmwareAssert`)
+on every packet that takes the yaw-rate path (yaw in rate mode, ``posSet`` off), whatever its
+thrust.
 
 Priorities (``commander.c``): the high-level commander writes at 1, streamed setpoints at 2;
 a lower priority cannot overwrite a higher one until notify_setpoint_stop relaxes it, and a
@@ -22,6 +27,9 @@ import struct
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
+import numpy as np
+
+from cfrl.firmware.cfassert import RPYT_CAREFREE_LINE, RPYT_FILE, FirmwareAssert
 from cfrl.geometry import RAD2DEG, yaw_from_quat
 
 PRIORITY_DISABLE = 0
@@ -198,7 +206,7 @@ class LegacyModes:
     poshold: bool = False
     pos_set: bool = False
     yaw_mode: int = 2
-    """0 carefree (yaw locked to world), 1 plus mode, 2 X mode."""
+    """``YawModeType``: 0 carefree (asserts in 2026.08), 1 plus mode, 2 X mode."""
     roll_angle: bool = True
     pitch_angle: bool = True
     yaw_angle: bool = False
@@ -211,8 +219,12 @@ class LegacyDecoder:
         self.thrust_locked = True
         self.modes = LegacyModes()
 
-    def decode(self, data: bytes, active_priority: int, yaw_deg: float) -> FwSetpoint | None:
-        """Decode one ``<fffH`` packet; ``yaw_deg`` is the estimated yaw (carefree mode)."""
+    def decode(self, data: bytes, active_priority: int) -> FwSetpoint | None:
+        """Decode one ``<fffH`` packet (None for a wrong size).
+
+        Raises :class:`~cfrl.firmware.cfassert.FirmwareAssert` in carefree mode, as
+        ``yawModeUpdate``'s ``ASSERT(false)``: after the thrust lock is updated, before the
+        setpoint reaches the commander."""
         if len(data) != 14:
             return None
         roll, pitch, yaw, thrust = struct.unpack("<fffH", data)
@@ -245,21 +257,30 @@ class LegacyDecoder:
                 sp.mode_pitch, sp.pitch = StabMode.ABS, pitch
             else:
                 sp.mode_pitch, sp.pitch_rate = StabMode.VELOCITY, pitch
-        if not (m.pos_set and thrust != 0):
+        if not m.pos_set:  # posSet skips the yaw block whatever the thrust (unlike roll/pitch)
             if m.yaw_angle:
                 sp.mode_yaw, sp.yaw = StabMode.ABS, yaw
             else:
-                sp.mode_yaw, sp.yaw_rate = StabMode.VELOCITY, -yaw  # legacy rate is inverted
+                sp.yaw_rate = -yaw  # legacy rate input is inverted
                 if m.yaw_mode == 0:
-                    _rotate(sp, -math.radians(yaw_deg))
-                elif m.yaw_mode == 1:
-                    _rotate(sp, math.radians(45.0))
+                    raise FirmwareAssert(RPYT_FILE, RPYT_CAREFREE_LINE)
+                if m.yaw_mode == 1:
+                    _rotate_plus(sp)
+                sp.mode_yaw = StabMode.VELOCITY
         return sp
 
 
-def _rotate(sp: FwSetpoint, angle: float) -> None:
-    c, s = math.cos(angle), math.sin(angle)
-    sp.roll, sp.pitch = sp.roll * c - sp.pitch * s, sp.pitch * c + sp.roll * s
+_F32 = np.float32
+_PLUS_RAD = _F32(45 * math.pi / 180)
+_PLUS_COS, _PLUS_SIN = _F32(math.cos(_PLUS_RAD)), _F32(math.sin(_PLUS_RAD))
+
+
+def _rotate_plus(sp: FwSetpoint) -> None:
+    """``rotateYaw(setpoint, 45°)``: the attitude (not the rates) in float32, as the C does
+    (``cosf``/``sinf`` of the float angle; each product and difference rounded to float)."""
+    r, p = _F32(sp.roll), _F32(sp.pitch)
+    sp.roll = float(_F32(_F32(r * _PLUS_COS) - _F32(p * _PLUS_SIN)))
+    sp.pitch = float(_F32(_F32(p * _PLUS_COS) + _F32(r * _PLUS_SIN)))
 
 
 class Commander:

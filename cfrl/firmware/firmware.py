@@ -32,6 +32,17 @@ Parameters that act: ``ctrlMel.*`` (the Mellinger's gains, taken as sent, no bou
 with a positioning deck and 1 without, and is stored when written: the estimate always
 follows the deck model.  The others hold what is written (subsystems not simulated).
 
+A failed ``ASSERT`` (:mod:`cfrl.firmware.cfassert`: the carefree ``flightmode.yawMode`` 0 on a
+legacy setpoint, ``system.doAssert``) does what ``assertFail`` does: motors stopped at once, the
+packet's reply and every queued one lost, the STM32 silent for :data:`~cfrl.firmware.cfassert.REBOOT_MS`
+(physics goes on: a flying drone falls), then an STM32 reset in place — parameters back to their
+defaults plus the EEPROM, log blocks and trajectories forgotten, the onboard clock of the log
+packets from 0 — that keeps the body, the battery, the EEPROM, the link's client and the assert
+snapshot.  Its boot prints the assert on the console and fails the self test
+(``system.selftestPassed`` 0): from then on the drone answers its link but its stabilizer,
+estimator and supervisor never run and its motors stay off, until a power cycle
+(:class:`~cfrl.firmware.board.SimCrazyflie`'s power switch or a new ``sim://`` connection).
+
 Controllers: ``stabilizer.controller`` 2 selects the Mellinger, 1 the PID, 0 (auto, the
 default) the PID, as the firmware; when :mod:`cfrl.control.pid` cannot be imported the
 simulation is Mellinger-only (1 and 0 fly the Mellinger and the console says so).  Values 3–5
@@ -61,6 +72,16 @@ from cfrl.errors import CfrlError
 from cfrl.firmware import crtp
 from cfrl.firmware.battery import STATE_SHUTDOWN, Battery
 from cfrl.firmware.catalog import log_entries, param_specs
+from cfrl.firmware.cfassert import (
+    DO_ASSERT_LINE,
+    REBOOT_MS,
+    SYSTEM_FILE,
+    AssertSnapshot,
+    FirmwareAssert,
+    boot_lines,
+    fail_text,
+    snapshot_text,
+)
 from cfrl.firmware.commander import (
     PRIORITY_CRTP,
     PRIORITY_HIGHLEVEL,
@@ -150,24 +171,13 @@ class Firmware:
         self.truth_rpm = s.rpm[0].tolist()
         self.truth_acc = [0.0, 0.0, 0.0]
 
-        self.stabilizer = Stabilizer("mellinger")
-        self.estimator = DeckEstimator(self.options.deck, self.options.seed,
-                                       self.model.collision_half_height)
         self.battery = Battery(self.options.vbat)
-        self.supervisor = Supervisor()
-        self.commander = Commander()
-        self.legacy = LegacyDecoder()
-        self.hlc = HighLevelCommander()
-        self.pwm = [0, 0, 0, 0]
-        self.control = ControlOutput(0.0, 0.0, 0.0, 0.0)
-        self.active_setpoint = FwSetpoint()
-        self.ext_pos = [0.0, 0.0, 0.0]
-        self.ext_quat = [0.0, 0.0, 0.0, 1.0]
+        self.eeprom = Eeprom(self.options.eeprom)
         self.last_client: Any = None
-        self.last_rx_ms: int | None = None
         self.rx_count = self.tx_count = 0
         self.rx_rate = self.tx_rate = 0
         self.console_lines: list[str] = []
+        """Every console line the firmware printed (the last 200), sent or not."""
         self.errors: list[str] = []
         """The last unexpected errors met while handling packets or ticking (for diagnosis);
         each is also logged (``cfrl.sim``) and counted in :attr:`error_count`."""
@@ -177,11 +187,42 @@ class Firmware:
         """Packets dropped because :data:`INBOX_MAX` were already waiting."""
         self.wake: Callable[[], None] | None = None
         """Called after :meth:`post` queues a packet (the realtime loop's wake-up)."""
+        self.assert_snapshot: AssertSnapshot | None = None
+        """The last failed assert (``cfassert.c``'s ``.nzds`` snapshot: kept by a reset, lost
+        at power-off, as this object is)."""
+        self.halted_until_ms: int | None = None
+        """While set, the STM32 is resetting after a failed assert (until this ``now_ms``)."""
+        self.boots_after_assert = 0
+        self._boot(None)
+
+    def _boot(self, snap: AssertSnapshot | None) -> None:
+        """The STM32's RAM state at a boot: at power-on (``snap`` None) or at the reset after
+        the failed assert ``snap`` (``cfAssertNormalStartTest`` then fails the self test)."""
+        self.boot_ms = self.now_ms
+        """``now_ms`` at this boot: the onboard clock of log packets counts from it."""
+        self.started = snap is None
+        """``systemStart()`` was called (the self test passed): the stabilizer loop runs."""
+        self._snapshot_type = snap
+        """``currentType`` of cfassert.c: what ``system.assertInfo`` prints."""
+        self._dump_assert_info = False
+        self.stabilizer = Stabilizer("mellinger")
+        self.estimator = DeckEstimator(self.options.deck, self.options.seed,
+                                       self.model.collision_half_height)
+        self.supervisor = Supervisor()
+        self.commander = Commander()
+        self.legacy = LegacyDecoder()
+        self.hlc = HighLevelCommander()
+        self.pwm = [0, 0, 0, 0]
+        self.control = ControlOutput(0.0, 0.0, 0.0, 0.0)
+        self.active_setpoint = FwSetpoint()
+        self.ext_pos = [0.0, 0.0, 0.0]
+        self.ext_quat = [0.0, 0.0, 0.0, 1.0]
+        self.last_rx_ms: int | None = None
         self._reset_pending = False
         self._acc_peak = 1.0
         self.controller_value = 0
 
-        self.params = ParamTable(param_specs(_pid_overrides()), Eeprom(self.options.eeprom))
+        self.params = ParamTable(param_specs(_pid_overrides()), self.eeprom)
         self.params.set_local("deck.bcFlow2", int(self.options.deck == "flow"))
         # flowdeck_v1v2.c initialises its VL53L1x through the Z-ranger v2 driver
         self.params.set_local("deck.bcZRanger2", int(self.options.deck == "flow"))
@@ -195,6 +236,16 @@ class Firmware:
                                      self.hlc.traj_memory)
         self._bind_params()
         self.logs = LogService(LogTable(log_entries(), log_getters(self)))
+        if snap is not None:
+            self.boots_after_assert += 1
+            # cfAssertNormalStartTest: the snapshot is reported and cleared, the self test fails
+            self.assert_snapshot = None
+            self.params.set_local("system.selftestPassed", 0)
+            p = self.params
+            for line in boot_lines(DEVICE_TYPE, FIRMWARE_VERSION,
+                                   (int(p["cpu.id0"]), int(p["cpu.id1"]), int(p["cpu.id2"])),
+                                   int(p["cpu.flash"]), snap):
+                self.console(line)
 
     # -- parameters ------------------------------------------------------------------------
     def _param_ctype(self, name: str) -> Any:
@@ -213,6 +264,8 @@ class Firmware:
         p.on_write("flightmode.*", lambda n, v: self._apply_flightmode())
         p.on_write("supervisor.*", lambda n, v: self._apply_supervisor_params())
         p.on_write("pm.*", lambda n, v: self._apply_pm_params())
+        p.on_write("system.assertInfo", lambda n, v: self._request_assert_dump(v))
+        p.on_write("system.doAssert", lambda n, v: self._do_assert(v))
         # apply power-on values (firmware defaults or EEPROM) to the subsystems
         for name in GAIN_NAMES:
             self._set_gain(f"{MEL_GROUP}.{name}", p[f"{MEL_GROUP}.{name}"])
@@ -253,6 +306,17 @@ class Firmware:
                     self.console("CTRL: PID not in this simulation, flying Mellinger")
         else:
             self.console(f"CTRL: controller {value} not simulated, keeping {self.stabilizer.controller}")
+
+    def _request_assert_dump(self, value: float | int) -> None:
+        # printed by the idle hook (after the write's echo), which sets the parameter back to 0
+        if value:
+            self._dump_assert_info = True
+
+    def _do_assert(self, value: float | int) -> None:
+        # system.c doAssertCallback, run after the write is echoed into the transmit queue
+        # (paramWriteProcess), so the reset loses the echo
+        if value:
+            raise FirmwareAssert(SYSTEM_FILE, DO_ASSERT_LINE)
 
     def _request_reset(self, value: float | int) -> None:
         if value:
@@ -316,7 +380,7 @@ class Firmware:
         """Handle one raw packet from ``client`` now (under :attr:`lock`); replies go to
         ``client`` through ``emit``.  For single-threaded callers; links use :meth:`post`."""
         pk = Packet.parse(raw)
-        if pk is None:
+        if pk is None or self.halted_until_ms is not None:
             return
         with self.lock:
             self._seen(client)
@@ -325,8 +389,8 @@ class Firmware:
     def post(self, raw: bytes, client: Any = None) -> None:
         """Take one raw packet from a link thread without waiting (see the module docstring)."""
         pk = Packet.parse(raw)
-        if pk is None:
-            return
+        if pk is None or self.halted_until_ms is not None:
+            return  # a resetting STM32 takes nothing (the nRF51 acknowledges it on the radio)
         self._seen(client)
         answers = self._link_layer(pk)
         if answers is not None:
@@ -363,8 +427,13 @@ class Firmware:
             self._handle(pk, client)
 
     def _handle(self, pk: Packet, client: Any) -> None:
+        if self.halted_until_ms is not None:
+            return  # queued before the assert: the reset loses it
         try:
             replies = self._dispatch(pk, client)
+        except FirmwareAssert as exc:
+            self._assert_fail(exc)
+            return  # a reply queued for sending is lost with the reset
         except Exception as exc:
             # a packet no handler anticipated: ignored, as the firmware would not crash on
             # it either; kept for diagnosis
@@ -392,12 +461,12 @@ class Firmware:
         if port == crtp.PORT_PARAM:
             return self.param_service.handle(pk)
         if port == crtp.PORT_LOG:
-            return self.logs.handle(pk, client, self.now_ms)
+            return self.logs.handle(pk, client, self.uptime_ms)
         if port == crtp.PORT_SETPOINT_GENERIC:
             self._generic_setpoint(pk)
             return []
         if port == crtp.PORT_COMMANDER and pk.channel == 0:
-            sp = self.legacy.decode(pk.data, self.commander.priority, self._yaw_deg())
+            sp = self.legacy.decode(pk.data, self.commander.priority)
             if sp is not None:
                 self._stream(sp)
             return []
@@ -536,10 +605,39 @@ class Firmware:
             for _ in range(n):
                 self._tick()
 
+    def _assert_fail(self, exc: FirmwareAssert) -> None:
+        """``assertFail``: snapshot stored, motors stopped, the STM32 reset (see the module)."""
+        snap = AssertSnapshot(exc.file, exc.line)
+        self.assert_snapshot = snap
+        # DEBUG_PRINT puts it in the transmit queue; the reset comes before it is sent
+        self.console_lines.append(fail_text(snap) + "\n")
+        self.pwm = [0, 0, 0, 0]  # motorsStop()
+        self._inbox.clear()
+        self.halted_until_ms = self.now_ms + REBOOT_MS
+        log.info("simulated firmware: %s, resetting", fail_text(snap))
+
+    @property
+    def uptime_ms(self) -> int:
+        """The onboard clock (``xTaskGetTickCount``): ms since the last boot."""
+        return self.now_ms - self.boot_ms
+
     def _tick(self) -> None:
         now = self.now_ms
         if now > 0 and now % self._ticks_per_physics == 0:
             self._step_physics()
+        if self.halted_until_ms is not None:
+            if now < self.halted_until_ms:
+                # the STM32 in reset: motors off, the body and the battery go on
+                if now % 10 == 0:
+                    self.battery.step((0, 0, 0, 0), 0.01)
+                self.now_ms = now + 1
+                return
+            snap = self.assert_snapshot
+            self.halted_until_ms = None
+            self._boot(snap)
+        if not self.started:
+            self._tick_not_started(now)
+            return
         t = now / 1000.0
         est_mod = self.estimator
         if self._reset_pending:
@@ -607,13 +705,30 @@ class Firmware:
             self.pwm = [max(int(v), idle) for v in pwm]
         if now % 10 == 0:
             self.battery.step(tuple(self.pwm), 0.01)
+        self._tick_services(now)
+
+    def _tick_not_started(self, now: int) -> None:
+        """A tick after a failed self test: no ``systemStart()``, so the stabilizer loop (and
+        with it the estimator, the supervisor, the high-level commander) never runs and the
+        motors stay off; the CRTP services (parameters, logs, console) still do."""
+        self.pwm = [0, 0, 0, 0]
+        if now % 10 == 0:
+            self.battery.step((0, 0, 0, 0), 0.01)
+        self._tick_services(now)
+
+    def _tick_services(self, now: int) -> None:
         if now % 1000 == 0:
             self.rx_rate, self.tx_rate = self.rx_count, self.tx_count
             self.rx_count = self.tx_count = 0
+        if self._dump_assert_info:
+            # the idle hook: printAssertSnapshotData, dumpAssertInfo back to 0
+            self._dump_assert_info = False
+            self.params.set_local("system.assertInfo", 0)
+            self.console(snapshot_text(self._snapshot_type))
         if self.logs.blocks and not self.link_connected:
             # as log.c: with the link down, logging stops and every block is forgotten
             self.logs.reset()
-        for pk, client in self.logs.due(now):
+        for pk, client in self.logs.due(self.uptime_ms):
             self._send(pk, client)
         self.now_ms = now + 1
 

@@ -43,13 +43,13 @@ def test_malformed_is_ignored_and_unknown_type_is_the_zero_setpoint() -> None:
 
 def test_legacy_thrust_stays_locked_until_a_zero_thrust_packet() -> None:
     dec = LegacyDecoder()
-    sp = dec.decode(struct.pack("<fffH", 1.0, 2.0, 3.0, 40000), PRIORITY_HIGHLEVEL, 0.0)
+    sp = dec.decode(struct.pack("<fffH", 1.0, 2.0, 3.0, 40000), PRIORITY_HIGHLEVEL)
     assert sp.thrust == 0.0 and sp.mode_z == StabMode.DISABLE
-    dec.decode(struct.pack("<fffH", 0.0, 0.0, 0.0, 0), PRIORITY_HIGHLEVEL, 0.0)
-    sp = dec.decode(struct.pack("<fffH", 1.0, 2.0, 3.0, 40000), PRIORITY_CRTP, 0.0)
+    dec.decode(struct.pack("<fffH", 0.0, 0.0, 0.0, 0), PRIORITY_HIGHLEVEL)
+    sp = dec.decode(struct.pack("<fffH", 1.0, 2.0, 3.0, 40000), PRIORITY_CRTP)
     assert sp.thrust == 40000.0 and sp.roll == 1.0 and sp.pitch == 2.0
     assert sp.mode_roll == StabMode.ABS and sp.yaw_rate == -3.0
-    assert dec.decode(b"\x00" * 13, PRIORITY_CRTP, 0.0) is None
+    assert dec.decode(b"\x00" * 13, PRIORITY_CRTP) is None
 
 
 def test_priority_streamed_over_high_level_until_relaxed() -> None:
