@@ -17,7 +17,11 @@ see :mod:`cfrl.link`.  The pieces:
 - :mod:`~cfrl.firmware.commander`, :mod:`~cfrl.firmware.hlc`, :mod:`~cfrl.firmware.planner`
   — streamed setpoints (stop, position, velocity world, hover, z-distance, manual, legacy
   roll/pitch/yaw-rate/thrust, notify_setpoint_stop), the priority of streamed setpoints over
-  the high-level commander, take-off / land / go-to / stop as smooth 7th-order moves;
+  the high-level commander, take-off / land / go-to / stop as smooth 7th-order moves; the
+  legacy commander's yaw modes (X, plus; carefree fails the firmware's ``ASSERT``);
+- :mod:`~cfrl.firmware.cfassert` — a failed ``ASSERT`` as ``cfassert.c`` handles it: motors
+  stopped, the STM32 reset with the link kept, the assert printed at the next boot, the self
+  test failed (``system.selftestPassed`` 0) and no flight until a power cycle;
 - :mod:`~cfrl.firmware.supervisor` — auto-arming (CF2.x), status bits, the 500 ms level-out /
   2000 ms motors-off setpoint watchdog (then locked: reboot with cflib's ``PowerSwitch`` or a
   new ``sim://`` link), emergency stop (supervisor port and localization port), tumble and
