@@ -123,7 +123,7 @@ def test_selecting_carefree_in_flight_drops_the_drone_and_it_never_flies_again(s
     cf.param.add_update_callback(group="flightmode", name="yawMode", cb=lambda n, v: echoed.set())
     cf.param.set_value("flightmode.yawMode", 0)
     assert _stream_until(cf, CLIMB_THRUST, echoed.is_set, 10.0), "yawMode write not echoed"
-    last_before = log.samples[-1][0]
+    t_echo = time.monotonic()
     text = lambda: "".join(console)  # noqa: E731
     booted = _stream_until(cf, CLIMB_THRUST, lambda: "cfAssertNormalStart [FAIL]" in text(), 20.0)
     assert booted, f"no boot after the assert; console: {text()!r}"
@@ -136,7 +136,7 @@ def test_selecting_carefree_in_flight_drops_the_drone_and_it_never_flies_again(s
     # the old block is gone: nothing after its last sample, however long we wait
     n = len(log.samples)
     time.sleep(0.3)
-    assert len(log.samples) == n and log.samples[-1][0] <= last_before + 20
+    assert len(log.samples) == n
 
     # a fresh boot's parameters: the self test failed, X mode again (cflib's cache says 0)
     assert cf.param.get_value("flightmode.yawMode") == "0"
@@ -148,7 +148,10 @@ def test_selecting_carefree_in_flight_drops_the_drone_and_it_never_flies_again(s
     after = _Log(cf, "after")
     first = after.wait(lambda s: True, 10.0)
     assert first is not None
-    assert first[0] < last_before  # the onboard clock restarted at the reset
+    # the onboard clock restarted at the reset: it cannot be ahead of the wall time since the
+    # echo (the simulated clock never runs ahead of the wall clock); it had run over a second
+    # (connection, climb) before it
+    assert first[0] <= (time.monotonic() - t_echo) * 1000.0 + 10.0
     cf.commander.send_setpoint(0.0, 0.0, 0.0, 0)
     t_end = first[0] + 1000
     assert _stream_until(cf, CLIMB_THRUST, lambda: after.samples[-1][0] >= t_end, 20.0)

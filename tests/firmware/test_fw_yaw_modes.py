@@ -202,3 +202,34 @@ def test_a_persisted_value_survives_the_assert_reset(tmp_path) -> None:
     fw.receive(bytes((0x22,)) + struct.pack("<HB", j, 1), "c")
     fw.advance(REBOOT_MS + 1)
     assert fw.params["ctrlMel.kp_xy"] == pytest.approx(0.7)
+
+
+def _log_stamps(out: list[bytes]) -> list[int]:
+    """Onboard ms of the log data packets (port 5 channel 2: block, 24-bit time, values)."""
+    return [int.from_bytes(r[2:5], "little") for r in out if r[0] & 0xF3 == 0x52]
+
+
+def test_log_blocks_are_forgotten_and_the_log_clock_restarts_at_the_reset() -> None:
+    d = _Drone()
+    fw = d.fw
+    ident = fw.logs.table.toc.ids["motor.m1"]
+    create = bytes((0x51, 0x06, 1, 0x02)) + struct.pack("<H", ident)  # v2 create, u16
+    start = bytes((0x51, 0x03, 1, 1))  # every 10 ms
+    fw.receive(create, "client")
+    fw.receive(start, "client")
+    for _ in range(20):  # a link that stays up (log.c stops logging after 1 s of silence)
+        fw.receive(bytes((0xF0,)), "client")
+        fw.advance(100)
+    before = _log_stamps(d.out)
+    assert before and before[-1] >= 1900
+    d.write("flightmode.yawMode", 0)
+    fw.receive(bytes((0x30,)) + _rpyt(0, 0, 0, 0), "client")
+    d.out.clear()
+    fw.advance(REBOOT_MS + 500)
+    assert _log_stamps(d.out) == []  # the block died with the reset
+    fw.receive(create, "client")
+    fw.receive(start, "client")
+    fw.advance(100)
+    after = _log_stamps(d.out)
+    # xTaskGetTickCount counts from the boot: 500–600 ms, not the 3.5 s since power-on
+    assert after and 500 <= after[0] <= after[-1] <= 600
