@@ -25,18 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from cfrl.rl.common.policy import Mlp
-from cfrl.rl.hover.eval import EpisodeResult
 from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig, LowLevelTrainConfig
 from cfrl.rl.hover.lowlevel_env import LowLevelBatch
-from cfrl.rl.hover.lowlevel_eval import rollout
-from cfrl.rl.hover.td3_torch import (
-    CurveRow,
-    LowLevelOutcome,
-    Progress,
-    actor_to_mlp,
-    training_eval_starts,
-)
+from cfrl.rl.hover.td3_torch import LowLevelOutcome, Progress, TrainingRun
 
 
 def _mlp(d_in: int, hidden: tuple[int, ...], d_out: int, squash: bool) -> Any:
@@ -65,9 +56,10 @@ def train_ppo(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
     torch.manual_seed(seed)
     t0 = time.perf_counter()
     cpu0 = time.process_time()
-    prof = {"env_s": 0.0, "update_s": 0.0, "eval_s": 0.0}
     n, T = cfg.n_envs, cfg.rollout_steps
     batch = LowLevelBatch(env, n=n, seed=seed)
+    run = TrainingRun(env, cfg, seed, batch, t0)
+    prof = run.prof
     od, pd, ad = env.obs_dim, env.privileged_dim, env.act_dim
     actor = _mlp(od, tuple(cfg.hidden), ad, squash=True)
     critic = _mlp(od + pd, tuple(cfg.hidden), 1, squash=False)
@@ -76,39 +68,8 @@ def train_ppo(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
     opt_c = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr)
     gamma, lam, vscale = cfg.gamma, cfg.gae_lambda, 1.0 - cfg.gamma
 
-    starts = training_eval_starts(env, cfg.eval_random_starts, seed)
-    curve: list[CurveRow] = []
-    best: tuple[float, int, Mlp, list[EpisodeResult]] | None = None
-    streak, converged_at = 0, None
     steps_done, next_eval = 0, cfg.eval_every
-    sums = {"report": 0.0, "shaped": 0.0, "n": 0, "crashes": 0}
     obs, priv = batch.observe(), batch.privileged()
-
-    def curriculum_progress() -> float:
-        return min(1.0, steps_done / cfg.curriculum_steps)
-
-    def evaluate() -> None:
-        nonlocal best, streak, converged_at
-        te = time.perf_counter()
-        net = actor_to_mlp(actor)
-        res = rollout(lambda o: np.clip(net(o), -1, 1), env, starts, cfg.eval_steps, cfg.goal_tol_m,
-                      settle_steps=100)
-        finals = np.array([r.final_distance_m for r in res])
-        k = max(sums["n"], 1)
-        curve.append(CurveRow(steps_done, time.perf_counter() - t0, sums["report"] / k, sums["shaped"] / k,
-                              batch.curriculum, float(finals.max()), float(finals.mean()),
-                              float(np.mean([r.reward_per_step for r in res]))))
-        curve[-1].eval_finals_m = [round(r.final_distance_m, 3) if not r.crashed else -1.0 for r in res]
-        curve[-1].train_crashes = sums["crashes"]
-        sums.update(report=0.0, shaped=0.0, n=0, crashes=0)
-        score = float("inf") if any(r.crashed for r in res) else float(finals.max())
-        full = batch.curriculum >= 1.0
-        if full and (best is None or score <= best[0]):
-            best = (score, steps_done, net, res)
-        streak = streak + 1 if (full and score < cfg.goal_tol_m) else 0
-        if streak >= cfg.patience and converged_at is None:
-            converged_at = steps_done
-        prof["eval_s"] += time.perf_counter() - te
 
     b_obs = torch.zeros(T, n, od)
     b_priv = torch.zeros(T, n, pd)
@@ -118,9 +79,7 @@ def train_ppo(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
     b_done = torch.zeros(T, n)
     b_val = torch.zeros(T + 1, n)
     while steps_done < cfg.timesteps and time.perf_counter() - t0 < cfg.max_wall_s:
-        frac = curriculum_progress()
-        batch.curriculum = cfg.curriculum_start + (1.0 - cfg.curriculum_start) * frac
-        batch.start_scale = cfg.start_scale_start + (1.0 - cfg.start_scale_start) * frac
+        run.schedule(steps_done)
         te = time.perf_counter()
         with torch.no_grad():
             std = log_std.exp()
@@ -142,10 +101,7 @@ def train_ppo(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
                 b_rew[t] = r
                 done = term | trunc
                 b_done[t] = torch.from_numpy(done.astype(np.float32))
-                sums["report"] += float(info["report_reward"].sum())
-                sums["shaped"] += float(rew.sum())
-                sums["n"] += n
-                sums["crashes"] += int(term.sum())
+                run.count(rew, term, info)
                 if done.any():
                     batch.reset(done)
                     nobs = batch.observe()
@@ -193,9 +149,8 @@ def train_ppo(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
 
         if steps_done >= next_eval:
             next_eval += cfg.eval_every
-            evaluate()
+            c = run.evaluate(actor, steps_done)
             if progress is not None:
-                c = curve[-1]
                 progress(steps_done, cfg.timesteps, {"eval_final_distance_max_m": c.eval_final_distance_max_m,
                                                      "curriculum": c.curriculum, "wall_s": c.wall_s,
                                                      "cpu_s": round(time.process_time() - cpu0, 1),
@@ -203,18 +158,6 @@ def train_ppo(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
                                                      "finals_m": c.eval_finals_m,
                                                      "train_shaped": round(c.train_shaped_reward_per_step, 3),
                                                      "train_crashes": c.train_crashes})
-            if converged_at is not None:
+            if run.converged_at is not None:
                 break
-    if not curve or curve[-1].timesteps != steps_done:
-        evaluate()
-    wall = time.perf_counter() - t0
-    prof["cpu_s"] = time.process_time() - cpu0
-    if best is None:
-        net = actor_to_mlp(actor)
-        best = (float("inf"), steps_done, net, rollout(lambda o: np.clip(net(o), -1, 1), env, starts,
-                                                       cfg.eval_steps, cfg.goal_tol_m))
-    _, best_at, net, res = best
-    return LowLevelOutcome(net=net, env=env, train=cfg, seed=seed, timesteps=steps_done, wall_s=wall,
-                           converged=converged_at is not None, converged_at=converged_at,
-                           best_at=best_at, curve=curve, eval_starts=starts, last_eval=res,
-                           hover_pwm=batch.hover_pwm, profile_s=prof)
+    return run.outcome(actor, steps_done, cpu0)

@@ -132,6 +132,94 @@ def actor_to_mlp(actor: Any) -> Mlp:
                tuple(m.bias.detach().numpy().astype(np.float32).copy() for m in lin), "tanh", "relu")
 
 
+class TrainingRun:
+    """What both low-level learners (TD3 here, PPO in :mod:`cfrl.rl.hover.ppo_torch`) keep
+    besides their networks: the curriculum schedule, the training-reward sums, the periodic
+    deterministic evaluations (learning curve, best actor, convergence) and the outcome.
+
+    The best actor is the one with the smallest worst-case final distance and no crash,
+    trained under the full curriculum (later ones win ties); the run has converged after
+    ``cfg.patience`` such evaluations in a row within ``cfg.goal_tol_m``.
+    """
+
+    def __init__(self, env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int,
+                 batch: LowLevelBatch, t0: float) -> None:
+        self.env, self.cfg, self.seed, self.batch, self.t0 = env, cfg, seed, batch, t0
+        self.prof = {"env_s": 0.0, "update_s": 0.0, "eval_s": 0.0}
+        self.starts = training_eval_starts(env, cfg.eval_random_starts, seed)
+        self.curve: list[CurveRow] = []
+        self.best: tuple[float, int, Mlp, list[EpisodeResult]] | None = None
+        self.streak = 0
+        self.converged_at: int | None = None
+        self._sums = {"report": 0.0, "shaped": 0.0, "n": 0, "crashes": 0}
+
+    def schedule(self, steps_done: int) -> float:
+        """Set the batch's curriculum and start-box scale for ``steps_done``; the fraction of
+        the curriculum done (0–1)."""
+        cfg = self.cfg
+        frac = min(1.0, steps_done / cfg.curriculum_steps)
+        self.batch.curriculum = cfg.curriculum_start + (1.0 - cfg.curriculum_start) * frac
+        self.batch.start_scale = cfg.start_scale_start + (1.0 - cfg.start_scale_start) * frac
+        return frac
+
+    def count(self, shaped: np.ndarray, term: np.ndarray, info: dict[str, Any]) -> None:
+        """Add one batched training step: its shaped rewards, crashes and report rewards."""
+        self._sums["report"] += float(info["report_reward"].sum())
+        self._sums["shaped"] += float(shaped.sum())
+        self._sums["n"] += len(shaped)
+        self._sums["crashes"] += int(term.sum())
+
+    def evaluate(self, actor: Any, steps_done: int) -> CurveRow:
+        """Evaluate the actor now (a learning-curve row; the training sums start again)."""
+        te = time.perf_counter()
+        cfg, batch = self.cfg, self.batch
+        net = actor_to_mlp(actor)
+        res = rollout(lambda o: np.clip(net(o), -1, 1), self.env, self.starts, cfg.eval_steps,
+                      cfg.goal_tol_m, settle_steps=100)
+        finals = np.array([r.final_distance_m for r in res])
+        n = self._sums["n"]
+        row = CurveRow(steps_done, time.perf_counter() - self.t0,
+                       self._sums["report"] / n if n else float("nan"),
+                       self._sums["shaped"] / n if n else float("nan"), batch.curriculum,
+                       float(finals.max()), float(finals.mean()),
+                       float(np.mean([r.reward_per_step for r in res])))
+        row.eval_finals_m = [round(r.final_distance_m, 3) if not r.crashed else -1.0 for r in res]
+        row.train_crashes = int(self._sums["crashes"])
+        self._sums.update(report=0.0, shaped=0.0, n=0, crashes=0)
+        self.curve.append(row)
+        score = float("inf") if any(r.crashed for r in res) else float(finals.max())
+        # only a network trained under the full curriculum counts as a result
+        full = batch.curriculum >= 1.0
+        if full and (self.best is None or score <= self.best[0]):
+            self.best = (score, steps_done, net, res)
+        self.streak = self.streak + 1 if (full and score < cfg.goal_tol_m) else 0
+        if self.streak >= cfg.patience and self.converged_at is None:
+            self.converged_at = steps_done
+        self.prof["eval_s"] += time.perf_counter() - te
+        return row
+
+    def outcome(self, actor: Any, steps_done: int, cpu0: float | None = None) -> LowLevelOutcome:
+        """The finished run (evaluated at its last step): its best actor, or the last one if
+        none was trained under the full curriculum.  With ``cpu0`` (``time.process_time()`` at
+        the start) the profile also has the run's CPU time, ``cpu_s``."""
+        if not self.curve or self.curve[-1].timesteps != steps_done:
+            self.evaluate(actor, steps_done)
+        wall_s = time.perf_counter() - self.t0
+        if cpu0 is not None:
+            self.prof["cpu_s"] = time.process_time() - cpu0
+        if self.best is None:  # never reached the full curriculum: keep the last network
+            net = actor_to_mlp(actor)
+            self.best = (float("inf"), steps_done, net, rollout(
+                lambda o: np.clip(net(o), -1, 1), self.env, self.starts, self.cfg.eval_steps,
+                self.cfg.goal_tol_m))
+        _, best_at, net, res = self.best
+        return LowLevelOutcome(net=net, env=self.env, train=self.cfg, seed=self.seed, timesteps=steps_done,
+                               wall_s=wall_s, converged=self.converged_at is not None,
+                               converged_at=self.converged_at, best_at=best_at, curve=self.curve,
+                               eval_starts=self.starts, last_eval=res, hover_pwm=self.batch.hover_pwm,
+                               profile_s=self.prof)
+
+
 def train_lowlevel(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
                    progress: Progress | None = None) -> LowLevelOutcome:
     """Train with ``cfg.algo`` until converged, out of timesteps or out of wall time."""
@@ -152,9 +240,10 @@ def train_td3(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(seed)
     t0 = time.perf_counter()
-    prof = {"env_s": 0.0, "update_s": 0.0, "eval_s": 0.0}
     n = cfg.n_envs
     batch = LowLevelBatch(env, n=n, seed=seed)
+    run = TrainingRun(env, cfg, seed, batch, t0)
+    prof = run.prof
     od, pd, ad = env.obs_dim, env.privileged_dim, env.act_dim
     actor, critic = _build(od, pd, tuple(cfg.hidden), ad)
     actor_t, critic_t = copy.deepcopy(actor), copy.deepcopy(critic)
@@ -173,47 +262,13 @@ def train_td3(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
     b_done = torch.zeros(size)
     ptr, full = 0, False
 
-    starts = training_eval_starts(env, cfg.eval_random_starts, seed)
-    curve: list[CurveRow] = []
-    best: tuple[float, int, Mlp, list[EpisodeResult]] | None = None
-    streak, converged_at, updates = 0, None, 0
+    updates = 0
     gen = np.random.default_rng(seed + 1)
     obs, priv = batch.observe(), batch.privileged()
     steps_done, next_eval = 0, cfg.eval_every
-    reward_sum, shaped_sum, reward_n = 0.0, 0.0, 0
-
-    def curriculum_progress() -> float:
-        return min(1.0, steps_done / cfg.curriculum_steps)
-
-    def evaluate() -> None:
-        nonlocal best, streak, converged_at, reward_sum, shaped_sum, reward_n
-        te = time.perf_counter()
-        net = actor_to_mlp(actor)
-        res = rollout(lambda o: np.clip(net(o), -1, 1), env, starts, cfg.eval_steps, cfg.goal_tol_m,
-                      settle_steps=100)
-        finals = np.array([r.final_distance_m for r in res])
-        crashed = any(r.crashed for r in res)
-        row = CurveRow(steps_done, time.perf_counter() - t0,
-                       reward_sum / reward_n if reward_n else float("nan"),
-                       shaped_sum / reward_n if reward_n else float("nan"), batch.curriculum,
-                       float(finals.max()), float(finals.mean()),
-                       float(np.mean([r.reward_per_step for r in res])))
-        reward_sum, shaped_sum, reward_n = 0.0, 0.0, 0
-        curve.append(row)
-        score = float("inf") if crashed else float(finals.max())
-        # only a network trained under the full curriculum counts as a result
-        if batch.curriculum >= 1.0 and (best is None or score <= best[0]):
-            best = (score, steps_done, net, res)
-        ok = score < cfg.goal_tol_m and batch.curriculum >= 1.0
-        streak = streak + 1 if ok else 0
-        if streak >= cfg.patience and converged_at is None:
-            converged_at = steps_done
-        prof["eval_s"] += time.perf_counter() - te
 
     while steps_done < cfg.timesteps and time.perf_counter() - t0 < cfg.max_wall_s:
-        frac = curriculum_progress()
-        batch.curriculum = cfg.curriculum_start + (1.0 - cfg.curriculum_start) * frac
-        batch.start_scale = cfg.start_scale_start + (1.0 - cfg.start_scale_start) * frac
+        frac = run.schedule(steps_done)
         sigma = cfg.noise_std + (cfg.final_noise_std - cfg.noise_std) * frac
         te = time.perf_counter()
         if steps_done < cfg.learning_starts:
@@ -235,9 +290,7 @@ def train_td3(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
         b_done[ti] = torch.from_numpy(term.astype(np.float32))
         full = full or ptr + n >= size
         ptr = (ptr + n) % size
-        reward_sum += float(info["report_reward"].sum())
-        shaped_sum += float(rew.sum())
-        reward_n += n
+        run.count(rew, term, info)
         done = term | trunc
         if done.any():
             batch.reset(done)
@@ -278,22 +331,10 @@ def train_td3(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
 
         if steps_done >= next_eval:
             next_eval += cfg.eval_every
-            evaluate()
+            c = run.evaluate(actor, steps_done)
             if progress is not None:
-                c = curve[-1]
                 progress(steps_done, cfg.timesteps, {"eval_final_distance_max_m": c.eval_final_distance_max_m,
                                                      "curriculum": c.curriculum, "wall_s": c.wall_s})
-            if converged_at is not None:
+            if run.converged_at is not None:
                 break
-    if not curve or curve[-1].timesteps != steps_done:
-        evaluate()
-    wall = time.perf_counter() - t0
-    if best is None:  # never reached the full curriculum: keep the last network
-        net = actor_to_mlp(actor)
-        best = (float("inf"), steps_done, net, rollout(lambda o: np.clip(net(o), -1, 1), env, starts,
-                                                       cfg.eval_steps, cfg.goal_tol_m))
-    _, best_at, net, res = best
-    return LowLevelOutcome(net=net, env=env, train=cfg, seed=seed, timesteps=steps_done, wall_s=wall,
-                           converged=converged_at is not None, converged_at=converged_at,
-                           best_at=best_at, curve=curve, eval_starts=starts, last_eval=res,
-                           hover_pwm=batch.hover_pwm, profile_s=prof)
+    return run.outcome(actor, steps_done)
