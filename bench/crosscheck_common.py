@@ -22,6 +22,7 @@ import subprocess
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -296,3 +297,47 @@ def per_kind(rows: list[Row], bad: np.ndarray) -> Iterator[tuple[str, int, int]]
     for kind in sorted(set(kinds)):
         sel = kinds == kind
         yield str(kind), int(sel.sum()), int(bad[sel].sum())
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """How far cfrl's stabilizer may be from the firmware's C on one tick: control torques in
+    int16 units, thrust relative to the larger of itself and ``thrust_scale`` (PWM; the size of
+    the terms the position loop sums, which float32 rounds at), motor PWM in counts.
+    ``torque_limit``: the controller's own int16 clamp, to count saturated ticks."""
+
+    torque: float
+    thrust_rel: float
+    motor: float
+    thrust_scale: float
+    torque_limit: float
+
+    def to_dict(self) -> dict[str, float]:
+        return {"torque_int16": self.torque, "thrust_rel": self.thrust_rel, "motor_pwm": self.motor}
+
+
+def compare_outputs(rows: list[Row], py: np.ndarray, c: np.ndarray, tol: Tolerance) -> dict[str, Any]:
+    """The cross-check figures of two (n, 8) output tables, Python and C: thrust, roll, pitch,
+    yaw, m1..m4 per tick; with the first tick over tolerance when there is one."""
+    d_abs = np.abs(py[:, 0] - c[:, 0])
+    d_thrust = d_abs / np.maximum(np.abs(c[:, 0]), tol.thrust_scale)
+    d_torque = np.abs(py[:, 1:4] - c[:, 1:4]).max(axis=1)
+    d_motor = np.abs(py[:, 4:] - c[:, 4:]).max(axis=1)
+    bad = (d_thrust > tol.thrust_rel) | (d_torque > tol.torque) | (d_motor > tol.motor)
+    result: dict[str, Any] = {
+        "ticks": len(rows),
+        "max_rel_thrust_diff": float(d_thrust.max()),
+        "max_abs_thrust_diff_pwm": float(d_abs.max()),
+        "max_torque_diff": float(d_torque.max()),
+        "ticks_torque_diff_nonzero": int((d_torque > 0).sum()),
+        "max_motor_diff": float(d_motor.max()),
+        "ticks_thrust_positive": int((c[:, 0] > 0).sum()),
+        "ticks_torque_saturated": int((np.abs(c[:, 1:4]).max(axis=1) >= tol.torque_limit).sum()),
+        "ticks_over_tolerance": int(bad.sum()),
+        "by_kind": {k: {"ticks": n, "over_tolerance": b} for k, n, b in per_kind(rows, bad)},
+    }
+    if bad.any():
+        i = int(np.argmax(bad))
+        result["first_mismatch"] = {"tick": rows[i].tick, "kind": rows[i].kind,
+                                    "python": py[i].tolist(), "c": c[i].tolist()}
+    return result

@@ -32,7 +32,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from crosscheck_common import build, firmware_version, per_kind, run_c, scenario
+from crosscheck_common import Tolerance, build, compare_outputs, firmware_version, run_c, scenario
 from results_io import write_result
 
 from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
@@ -99,10 +99,10 @@ OTHER_GAINS = {"kp_xy": 0.625, "kd_xy": 0.3125, "ki_xy": 0.125, "kp_z": 2.0, "kd
                "ki_z": 0.25, "kR_xy": 50000.0, "kw_xy": 15000.0, "ki_m_xy": 250.0,
                "kR_z": 40000.0, "kw_z": 9000.0, "ki_m_z": 800.0, "kd_omega_rp": 300.0}
 
-TORQUE_TOL = 1.0
-THRUST_REL_TOL = 1e-5
-MOTOR_TOL = 2.0
-THRUST_SCALE = FIRMWARE_DEFAULTS.mass * 9.81 * FIRMWARE_DEFAULTS.massThrust  # ≈ 37553 PWM
+HOVER_THRUST = FIRMWARE_DEFAULTS.mass * 9.81 * FIRMWARE_DEFAULTS.massThrust  # ≈ 37553 PWM
+# controller_mellinger.c clamps its torques at ±32000
+TOLERANCE = Tolerance(torque=1.0, thrust_rel=1e-5, motor=2.0, thrust_scale=HOVER_THRUST,
+                      torque_limit=32000.0)
 
 
 def compare(exe: Path, gains: MellingerGains, argv: list[str], ticks: int, seed: int) -> dict:
@@ -115,33 +115,11 @@ def compare(exe: Path, gains: MellingerGains, argv: list[str], ticks: int, seed:
         pwm = stab.tick(for_mellinger(r.sp), r.pos, r.vel, r.quat, r.gyro)
         o = stab.last
         py[i] = (o.thrust, o.roll, o.pitch, o.yaw, *pwm)
-    # relative to the larger of the thrust and the hover thrust: the position loop's thrust
-    # is a sum of terms of hover size (m·g·massThrust), so float32 rounds it at that scale
-    # even where the sum cancels to near 0
-    d_abs = np.abs(py[:, 0] - c[:, 0])
-    d_thrust = d_abs / np.maximum(np.abs(c[:, 0]), THRUST_SCALE)
-    d_torque = np.abs(py[:, 1:4] - c[:, 1:4]).max(axis=1)
-    d_motor = np.abs(py[:, 4:] - c[:, 4:]).max(axis=1)
-    bad = (d_thrust > THRUST_REL_TOL) | (d_torque > TORQUE_TOL) | (d_motor > MOTOR_TOL)
-    first = int(np.argmax(bad)) if bad.any() else None
-    result = {
-        "ticks": len(rows),
-        "controller_calls": int(sum(1 for r in rows if r.tick % 2 == 0)),
-        "max_rel_thrust_diff": float(d_thrust.max()),
-        "max_abs_thrust_diff_pwm": float(d_abs.max()),
-        "max_torque_diff": float(d_torque.max()),
-        "ticks_torque_diff_nonzero": int((d_torque > 0).sum()),
-        "max_motor_diff": float(d_motor.max()),
-        "ticks_thrust_positive": int((c[:, 0] > 0).sum()),
-        "ticks_torque_saturated": int((np.abs(c[:, 1:4]).max(axis=1) >= 32000).sum()),
-        "ticks_over_tolerance": int(bad.sum()),
-        "by_kind": {k: {"ticks": n, "over_tolerance": b} for k, n, b in per_kind(rows, bad)},
-    }
-    if first is not None:
-        r = rows[first]
-        result["first_mismatch"] = {"tick": r.tick, "kind": r.kind, "python": py[first].tolist(),
-                                    "c": c[first].tolist()}
-    return result
+    # thrust relative to the larger of the thrust and the hover thrust: the position loop's
+    # thrust is a sum of terms of hover size (m·g·massThrust), so float32 rounds it at that
+    # scale even where the sum cancels to near 0
+    return {"controller_calls": int(sum(1 for r in rows if r.tick % 2 == 0)),
+            **compare_outputs(rows, py, c, TOLERANCE)}
 
 
 def main() -> int:
@@ -169,8 +147,7 @@ def main() -> int:
     if not args.no_write:
         path = write_result("firmware_crosscheck", {
             "firmware": firmware_version(args.firmware),
-            "tolerance": {"torque_int16": TORQUE_TOL, "thrust_rel": THRUST_REL_TOL,
-                          "motor_pwm": MOTOR_TOL},
+            "tolerance": TOLERANCE.to_dict(),
             "passed": ok, "runs": runs}, load_before=load)
         print("wrote", path)
     return 0 if ok else 1
