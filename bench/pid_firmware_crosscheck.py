@@ -38,7 +38,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from crosscheck_common import build, firmware_version, per_kind, run_c, scenario
+from crosscheck_common import Tolerance, build, compare_outputs, firmware_version, run_c, scenario
 from results_io import write_result
 
 from cfrl.control.stabilizer import Stabilizer
@@ -222,11 +222,11 @@ def compare_decoder(firmware: Path, packets: int, seed: int) -> dict:
 
 SOURCES = ["controller_pid.c", "position_controller_pid.c", "attitude_pid_controller.c", "pid.c",
            "filter.c", "num.c", "power_distribution_quadrotor.c"]
-TORQUE_TOL = 1.0
-THRUST_REL_TOL = 1e-5
-MOTOR_TOL = 2.0
-THRUST_SCALE = 36000.0
-"""The PID's base thrust (posCtlPid.thrustBase): the position loop sums terms of that size."""
+# thrust relative to the larger of the thrust and the PID's base thrust (posCtlPid.thrustBase,
+# 36000): the position loop sums terms of that size; attitude_pid_controller.c saturates its
+# int16 outputs at ±32767
+TOLERANCE = Tolerance(torque=1.0, thrust_rel=1e-5, motor=2.0, thrust_scale=36000.0,
+                      torque_limit=32767.0)
 
 
 def compare(exe: Path, params: dict, ticks: int, seed: int) -> dict:
@@ -244,28 +244,7 @@ def compare(exe: Path, params: dict, ticks: int, seed: int) -> dict:
         pwm = stab.tick(for_pid(r.sp, yaw), r.pos, r.vel, r.quat, r.gyro)
         o = stab.last
         py[i] = (o.thrust, o.roll, o.pitch, o.yaw, *pwm)
-    d_abs = np.abs(py[:, 0] - c[:, 0])
-    d_thrust = d_abs / np.maximum(np.abs(c[:, 0]), THRUST_SCALE)
-    d_torque = np.abs(py[:, 1:4] - c[:, 1:4]).max(axis=1)
-    d_motor = np.abs(py[:, 4:] - c[:, 4:]).max(axis=1)
-    bad = (d_thrust > THRUST_REL_TOL) | (d_torque > TORQUE_TOL) | (d_motor > MOTOR_TOL)
-    result = {
-        "ticks": len(rows),
-        "max_rel_thrust_diff": float(d_thrust.max()),
-        "max_abs_thrust_diff_pwm": float(d_abs.max()),
-        "max_torque_diff": float(d_torque.max()),
-        "ticks_torque_diff_nonzero": int((d_torque > 0).sum()),
-        "max_motor_diff": float(d_motor.max()),
-        "ticks_thrust_positive": int((c[:, 0] > 0).sum()),
-        "ticks_torque_saturated": int((np.abs(c[:, 1:4]).max(axis=1) >= 32767).sum()),
-        "ticks_over_tolerance": int(bad.sum()),
-        "by_kind": {k: {"ticks": n, "over_tolerance": b} for k, n, b in per_kind(rows, bad)},
-    }
-    if bad.any():
-        i = int(np.argmax(bad))
-        result["first_mismatch"] = {"tick": rows[i].tick, "kind": rows[i].kind,
-                                    "python": py[i].tolist(), "c": c[i].tolist()}
-    return result
+    return compare_outputs(rows, py, c, TOLERANCE)
 
 
 def main() -> int:
@@ -305,8 +284,7 @@ def main() -> int:
     if not args.no_write:
         path = write_result("pid_firmware_crosscheck", {
             "firmware": firmware_version(args.firmware),
-            "tolerance": {"torque_int16": TORQUE_TOL, "thrust_rel": THRUST_REL_TOL,
-                          "motor_pwm": MOTOR_TOL},
+            "tolerance": TOLERANCE.to_dict(),
             "passed": ok, "runs": runs, "rpyt_decoder": decoder}, load_before=load)
         print("wrote", path)
     return 0 if ok else 1
