@@ -89,6 +89,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{100 * ev['heldout_final_distance_max_m']:.1f} cm, converged {met}, shipped "
                   f"{row['shipped_as']}", file=sys.stderr, flush=True)
     name = "hover_lowlevel" + ("" if len(args.approaches) > 1 else "_" + args.approaches[0])
+    name += "" if args.seed == 0 else f"_seed{args.seed}"  # other seeds beside the shipped one
     print(write_result(name, {"wall_limit_s": WALL_LIMIT_S, "rows": rows}, load_before))
     return 0
 

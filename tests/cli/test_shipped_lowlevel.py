@@ -1,11 +1,13 @@
 """The shipped low-level hover policies: a pure-rl version is refused on a radio URI with one
-line, and its recorded evaluation is what its weights fly today."""
+line, a rates version flies the simulated Crazyflie through cflib to its target, and their
+recorded evaluations are what their weights fly today."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cfrl.cli.main import run
@@ -44,14 +46,47 @@ def test_shipped_pure_rl_policy_is_refused_on_radio(shipped: Path, capsys: pytes
     assert len(err) == 1 and "sim://" in err[0]
 
 
-@pytest.mark.timeout(900)  # 10 episodes of 1500 motor-level actions: ~20 s idle, minutes loaded
-def test_shipped_pure_rl_evaluation_reruns_to_1e_6(shipped: Path) -> None:
+@pytest.mark.timeout(120)
+def test_shipped_rates_policy_flies_sim_lighthouse_to_within_10cm(shipped: Path, tmp_path: Path,
+                                                                 capsys: pytest.CaptureFixture) -> None:
+    """Through cflib's manual rate setpoint and the simulated firmware's PID rate loop, from
+    rest on the floor: where the drone is by the simulator's ground truth when the policy's
+    time ends (issue 17's bar: under 10 cm), read back from the flight's MCAP."""
+    from cfrl.telemetry import read_flight
+
+    name = _latest("rates")
+    log = tmp_path / "rates.mcap"
+    assert run(["hover", "--policy", name, "--uri", "sim://?deck=lighthouse", "--json",
+                "--log", str(log)]) == 0
+    out = _json(capsys)
+    assert out["approach"] == "rates"
+    f = read_flight(log)
+    start = next(e.t for e in f.events if e.phase == "trajectory_start")
+    end = next(e.t for e in f.events if e.phase == "trajectory_end")
+    flown = [s for s in f.setpoints if start <= s.t <= end]
+    # every action went out as a rate setpoint; after them only the position hold that hands
+    # the drone to the landing (no position setpoint flew the policy's part)
+    n = out["actions"]
+    assert n > 0 and [s.kind for s in flown[:n]] == ["manual_rate"] * n
+    assert {s.kind for s in flown[n:]} <= {"position"}
+    truth = f.log_blocks["truth"]
+    i = int(np.searchsorted(truth.t, end)) - 1
+    pos = np.array([truth.columns[f"simTruth.{a}"][i] for a in "xyz"])
+    target = np.asarray(out["target"], dtype=float)
+    assert np.linalg.norm(pos - target) < 0.10, (pos, target)
+    assert out["truth_final_distance_m"] < 0.10
+
+
+@pytest.mark.timeout(900)  # 10 episodes of 1500 low-level actions: ~20 s idle, minutes loaded
+@pytest.mark.parametrize("name,approach", [("v4", "pure-rl"), ("v5", "rates"), ("v6", "pure-rl")])
+def test_shipped_lowlevel_evaluation_reruns_to_1e_6(shipped: Path, name: str, approach: str) -> None:
     """The recorded evaluation (origin, [3, 3, 3], held-out starts) is what the shipped weights
     fly today: deterministic, float64 inference, the same batch."""
     from cfrl.services.hover_lowlevel import rerun_lowlevel_evaluation
 
-    name = _latest("pure-rl")
-    recorded = json.loads((shipped / "hover" / name / "manifest.json").read_text())["evaluation"]
+    manifest = json.loads((shipped / "hover" / name / "manifest.json").read_text())
+    assert manifest["approach"] == approach
+    recorded = manifest["evaluation"]
     again = rerun_lowlevel_evaluation(name, shipped)
     assert again["converged"] == recorded["converged"]
     pairs = [(again["origin"], recorded["origin"]), (again["report_unseen"], recorded["report_unseen"]),
