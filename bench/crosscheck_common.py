@@ -22,6 +22,7 @@ import subprocess
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -155,11 +156,14 @@ SEGMENT_KINDS = (
     "position", "velocity_world", "hover", "zdistance", "manual_angle", "manual_rate",
     "manual_zero", "manual_rate_zero", "legacy_velocity", "legacy_zdistance", "legacy_hover", "full_state",
     "highlevel", "highlevel_yawrate", "level_out", "cannot_fly", "unknown_type",
-    "rpyt_angle", "rpyt_rate", "rpyt_carefree", "rpyt_althold", "stop",
+    "rpyt_angle", "rpyt_rate", "rpyt_plus", "rpyt_althold", "stop",
 )
+"""``rpyt_plus`` is the plus yaw mode (roll/pitch rotated 45°).  The carefree mode is not a
+segment: in 2026.08 it fails ``ASSERT(false)`` in ``yawModeUpdate`` before any setpoint reaches
+the controller (``pid_firmware_crosscheck.py`` checks the decoder against the C for it)."""
 
 
-def segment_setpoint(kind: str, rng: np.random.Generator, yaw_deg: float) -> FwSetpoint:
+def segment_setpoint(kind: str, rng: np.random.Generator) -> FwSetpoint:
     """One setpoint of a kind, decoded from its CRTP payload as the simulated firmware does."""
     c = [_f32(v) for v in rng.normal(0, 0.4, 3) + [0, 0, 1.0]]
     v = [_f32(x) for x in rng.normal(0, 0.5, 4)]
@@ -214,11 +218,11 @@ def segment_setpoint(kind: str, rng: np.random.Generator, yaw_deg: float) -> FwS
         m = dec.modes
         if kind == "rpyt_rate":
             m.roll_angle = m.pitch_angle = False
-        elif kind == "rpyt_carefree":
-            m.yaw_mode = 0
+        elif kind == "rpyt_plus":
+            m.yaw_mode = 1
         elif kind == "rpyt_althold":
             m.althold = True
-        out = dec.decode(struct.pack("<fffH", ang[0], ang[1], yr, thrust), 2, yaw_deg)
+        out = dec.decode(struct.pack("<fffH", ang[0], ang[1], yr, thrust), 2)
         assert out is not None
         return out
     return FwSetpoint()  # stop: type 0
@@ -246,7 +250,7 @@ def scenario(n_ticks: int, seed: int, kinds: tuple[str, ...] = SEGMENT_KINDS) ->
         if rng.random() < 0.33:
             plan.append(("stop", int(rng.integers(1, 40))))
         for seg_kind, length in plan:
-            sp = segment_setpoint(seg_kind, rng, yaw)
+            sp = segment_setpoint(seg_kind, rng)
             for _ in range(length):
                 vel = 0.995 * vel + rng.normal(0, 0.02, 3)
                 pos = pos + vel * 0.001
@@ -293,3 +297,47 @@ def per_kind(rows: list[Row], bad: np.ndarray) -> Iterator[tuple[str, int, int]]
     for kind in sorted(set(kinds)):
         sel = kinds == kind
         yield str(kind), int(sel.sum()), int(bad[sel].sum())
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """How far cfrl's stabilizer may be from the firmware's C on one tick: control torques in
+    int16 units, thrust relative to the larger of itself and ``thrust_scale`` (PWM; the size of
+    the terms the position loop sums, which float32 rounds at), motor PWM in counts.
+    ``torque_limit``: the controller's own int16 clamp, to count saturated ticks."""
+
+    torque: float
+    thrust_rel: float
+    motor: float
+    thrust_scale: float
+    torque_limit: float
+
+    def to_dict(self) -> dict[str, float]:
+        return {"torque_int16": self.torque, "thrust_rel": self.thrust_rel, "motor_pwm": self.motor}
+
+
+def compare_outputs(rows: list[Row], py: np.ndarray, c: np.ndarray, tol: Tolerance) -> dict[str, Any]:
+    """The cross-check figures of two (n, 8) output tables, Python and C: thrust, roll, pitch,
+    yaw, m1..m4 per tick; with the first tick over tolerance when there is one."""
+    d_abs = np.abs(py[:, 0] - c[:, 0])
+    d_thrust = d_abs / np.maximum(np.abs(c[:, 0]), tol.thrust_scale)
+    d_torque = np.abs(py[:, 1:4] - c[:, 1:4]).max(axis=1)
+    d_motor = np.abs(py[:, 4:] - c[:, 4:]).max(axis=1)
+    bad = (d_thrust > tol.thrust_rel) | (d_torque > tol.torque) | (d_motor > tol.motor)
+    result: dict[str, Any] = {
+        "ticks": len(rows),
+        "max_rel_thrust_diff": float(d_thrust.max()),
+        "max_abs_thrust_diff_pwm": float(d_abs.max()),
+        "max_torque_diff": float(d_torque.max()),
+        "ticks_torque_diff_nonzero": int((d_torque > 0).sum()),
+        "max_motor_diff": float(d_motor.max()),
+        "ticks_thrust_positive": int((c[:, 0] > 0).sum()),
+        "ticks_torque_saturated": int((np.abs(c[:, 1:4]).max(axis=1) >= tol.torque_limit).sum()),
+        "ticks_over_tolerance": int(bad.sum()),
+        "by_kind": {k: {"ticks": n, "over_tolerance": b} for k, n, b in per_kind(rows, bad)},
+    }
+    if bad.any():
+        i = int(np.argmax(bad))
+        result["first_mismatch"] = {"tick": rows[i].tick, "kind": rows[i].kind,
+                                    "python": py[i].tolist(), "c": c[i].tolist()}
+    return result
