@@ -153,7 +153,7 @@ def _cap_angle(a: float) -> float:
     return w
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _biquad(mem: np.ndarray, i: int, c1: int, c2: int, f: np.ndarray, k: int, sample: float) -> float:
     # Lpf2p.apply on floats: a non-finite delay element restarts from the sample
     d1 = mem[i, c1]
@@ -167,7 +167,7 @@ def _biquad(mem: np.ndarray, i: int, c1: int, c2: int, f: np.ndarray, k: int, sa
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # not inlined: twelve call sites would cost compile time, not speed
 def _update(mem: np.ndarray, i: int, j: int, prm: np.ndarray, desired: float, measured: float,
             dt: float, yaw: bool, i_limit: float, out_limit: float, dfilt: bool,
             f: np.ndarray) -> float:
@@ -199,13 +199,13 @@ def _update(mem: np.ndarray, i: int, j: int, prm: np.ndarray, desired: float, me
     return output
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _reset_pid(mem: np.ndarray, i: int, j: int, actual: float) -> None:
     mem[i, _PREV + j] = actual
     mem[i, _INTEG + j] = 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _reinitialize(mem: np.ndarray, i: int, px: float, py: float, pz: float, roll: float,
                   pitch: float, yaw: float, dfilt_on: np.ndarray) -> None:
     # controllerPidReinitialize: position PIDs from the position, velocity PIDs from 0, fresh
