@@ -23,7 +23,7 @@ pure-rl the override is released before the session responds.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -49,6 +49,8 @@ class LowLevelFlight:
     actions: int
     ticks: int
     late_ticks: int
+    onboard_ms: np.ndarray = field(default_factory=lambda: np.empty(0))
+    """Per tick, the drone's timestamp of the state it acted on, ms."""
 
 
 def check_lowlevel_uri(approach: str, uri: str) -> None:
@@ -131,4 +133,5 @@ def run_lowlevel_policy(session: FlightSession, policy, target: np.ndarray, dura
     session.event("trajectory_end", f"{actions} actions")
     return LowLevelFlight(t0_host=clock.t0_host, t=np.asarray(clock.host_t),
                           states=np.asarray(clock.states), commands=np.asarray(cmds), actions=actions,
-                          ticks=clock.ticks, late_ticks=clock.late)
+                          ticks=clock.ticks, late_ticks=clock.late,
+                          onboard_ms=np.asarray(clock.onboard_ms, dtype=float))

@@ -20,19 +20,21 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from cfrl.errors import ConfigError, FlightError
 from cfrl.flight.session import FlightSession
+from cfrl.flight.units import ONBOARD_CLOCK_WRAP_MS
 
 FLYABLE_APPROACHES = ("closed-loop", "discrete", "open-loop")
 
 
 @dataclass
 class PolicyFlight:
-    """What the loop did: per tick host time s, 12-D state, setpoint m; actions taken."""
+    """What the loop did: per tick host time s, 12-D state, setpoint m; actions taken;
+    ``onboard_ms``: per tick, the drone's timestamp of the state it acted on."""
 
     t0_host: float
     t: np.ndarray
@@ -41,6 +43,7 @@ class PolicyFlight:
     actions: int
     ticks: int
     late_ticks: int
+    onboard_ms: np.ndarray = field(default_factory=lambda: np.empty(0))
 
 
 def check_flyable(approach: str) -> None:
@@ -56,9 +59,13 @@ class PolicyTicks:
     Iterating waits for each tick's due time (a tick more than a period late is counted in
     ``late``), applies the session's safety rules, and yields ``(tick, t, state12)`` with ``t``
     the tick's time since the first one, s, and the drone's latest 12-D state (FlightError
-    when there is none).  After sending, the loop calls :meth:`sent`, which records the
-    reference (the target, still) and the state, and says how far the drone is from the
-    target every ``say_every`` ticks.  The clock starts at the first tick.
+    when there is none).  Ticks are due on the host's clock and on the drone's: a drone whose
+    own clock fell behind the host's (a simulated one starved of CPU: its telemetry's onboard
+    stamps lag) is waited for, so tick ``i`` acts on the drone's state of its ``i``-th period
+    and the flight lasts ``duration_s`` of the drone's time, not only of the host's.  After
+    sending, the loop calls :meth:`sent`, which records the reference (the target, still) and
+    the state, and says how far the drone is from the target every ``say_every`` ticks.  The
+    clock starts at the first tick.
     """
 
     def __init__(self, session: FlightSession, policy, target: np.ndarray, duration_s: float,
@@ -71,10 +78,16 @@ class PolicyTicks:
         self.t0_host = time.time()
         self.host_t: list[float] = []
         self.states: list[np.ndarray] = []
+        self.onboard_ms: list[int] = []
+        self._tick_ms = 0
 
     def __iter__(self) -> Iterator[tuple[int, float, np.ndarray]]:
         start = time.monotonic()
         self.t0_host = time.time()
+        first_ms: int | None = None
+        # the latest sample is up to one telemetry period old, plus the link's delay: only a
+        # drone further behind than that (and two ticks) counts as behind
+        slack_ms = self.session.streams.period_ms + 2000.0 * self.period
         for i in range(self.ticks):
             delay = start + i * self.period - time.monotonic()
             if delay > 0:
@@ -85,6 +98,13 @@ class PolicyTicks:
             s = self.session.streams.latest()
             if s is None:
                 raise FlightError("no state from the drone for the policy")
+            if first_ms is None:
+                first_ms = s.onboard_ms
+            while (s.onboard_ms - first_ms) % ONBOARD_CLOCK_WRAP_MS < 1000.0 * i * self.period - slack_ms:
+                time.sleep(min(self.period, 0.005))  # the link-age rule ends a wait for a dead link
+                self.session.check(True)
+                s = self.session.streams.latest() or s
+            self._tick_ms = s.onboard_ms
             yield i, i * self.period, s.state12()
 
     def sent(self, i: int, x: np.ndarray, host_t: float) -> None:
@@ -93,6 +113,7 @@ class PolicyTicks:
         self.session.record("reference", tt, self.target, np.zeros(3), host_t=host_t)
         self.host_t.append(host_t)
         self.states.append(x)
+        self.onboard_ms.append(self._tick_ms)
         if i % self.say_every == 0:
             d = float(np.linalg.norm(x[:3] - self.target))
             self.session.say(f"policy {self.policy.name}: {d:.3f} m from the target", tt / self.duration_s)
@@ -127,4 +148,4 @@ def run_policy(session: FlightSession, policy, target: np.ndarray, duration_s: f
     session.event("trajectory_end", f"{actions} actions")
     return PolicyFlight(t0_host=clock.t0_host, t=np.asarray(clock.host_t), states=np.asarray(clock.states),
                         setpoints=np.asarray(sps), actions=actions, ticks=clock.ticks,
-                        late_ticks=clock.late)
+                        late_ticks=clock.late, onboard_ms=np.asarray(clock.onboard_ms, dtype=float))

@@ -16,6 +16,7 @@ from cfrl.errors import ConfigError
 from cfrl.flight.lowlevel_loop import LowLevelFlight, check_lowlevel_uri, run_lowlevel_policy
 from cfrl.flight.policy_loop import PolicyFlight, check_flyable, run_policy
 from cfrl.flight.session import Progress
+from cfrl.flight.units import ONBOARD_CLOCK_WRAP_MS
 from cfrl.services.flight_run import (
     FlightContext,
     FlightResult,
@@ -100,7 +101,11 @@ def _hover_summary(ctx: FlightContext, pf: PolicyFlight | LowLevelFlight, goal: 
 
     ref = Hover(point=tuple(goal), duration=duration)
     pos = pf.states[:, :3]
-    t = pf.t - pf.t0_host
+    # time since the first tick on the drone's clock (the onboard stamps of the states the
+    # ticks acted on): a drone whose clock fell behind the host's is judged on its own
+    own = len(pf.onboard_ms) == len(pos) and len(pos) > 0
+    ms0 = float(pf.onboard_ms[0]) if own else 0.0
+    t = (pf.onboard_ms - ms0) % ONBOARD_CLOCK_WRAP_MS / 1000.0 if own else pf.t - pf.t0_host
     dist = np.linalg.norm(pos - goal, axis=1)
     reach = np.flatnonzero(dist <= ARRIVE_M)
     k = t >= duration - hold_s
@@ -115,7 +120,7 @@ def _hover_summary(ctx: FlightContext, pf: PolicyFlight | LowLevelFlight, goal: 
         th, tob, tv = ctx.streams.snapshot("truth")
         from cfrl.flight.units import host_times
 
-        tt = host_times(th, tob) - pf.t0_host
+        tt = (tob - ms0) % ONBOARD_CLOCK_WRAP_MS / 1000.0 if own else host_times(th, tob) - pf.t0_host
         kk = (tt >= duration - 0.5) & (tt <= duration)
         if kk.any():
             out["truth_final_distance_m"] = float(np.linalg.norm(tv[kk, :3].mean(axis=0) - goal))

@@ -247,6 +247,46 @@ def _proportional_policy(root: Path) -> Path:
     return write_version("hover", {WEIGHTS_FILE: net.to_bytes()}, manifest, root=root).path
 
 
+class _SlowClock:
+    """``time`` for the simulated drone's real-time loop, running at ``rate`` × the wall clock:
+    a simulated drone starved of CPU, whose clock falls behind without ever skipping."""
+
+    def __init__(self, rate: float) -> None:
+        self.rate, self._t0 = rate, time.monotonic()
+
+    def monotonic(self) -> float:
+        return self._t0 + (time.monotonic() - self._t0) * self.rate
+
+    @staticmethod
+    def sleep(seconds: float) -> None:
+        time.sleep(seconds)
+
+
+@pytest.mark.timeout(90)
+def test_a_policy_flight_lasts_its_duration_on_the_drone_s_clock(env: Path, tmp_path: Path,
+                                                                 monkeypatch: pytest.MonkeyPatch):
+    import cfrl.firmware.realtime as realtime
+
+    root = tmp_path / "policies"
+    _proportional_policy(root)
+    monkeypatch.setenv("CFRL_POLICIES", str(root))
+    monkeypatch.setattr(realtime, "time", _SlowClock(0.7))
+    log_path = env / "slow.mcap"
+    rc, s = _run_json(["hover", "--policy", "v1", "--duration", "3", "--deck", "lighthouse",
+                       "--log", str(log_path), "--json"])
+    assert rc == 0, s
+    log = read_flight(log_path)
+    start, end = (log.first_event(p).t for p in ("trajectory_start", "trajectory_end"))
+    k = (log.state.t >= start) & (log.state.t <= end)
+    flown_ms = log.state.onboard_ms[k].max() - log.state.onboard_ms[k].min()
+    # the policy waited for the drone: its last tick (2.98 s in) came once the drone's clock
+    # was 2.98 s on, less the loop's slack (a 10 ms sample and two 20 ms ticks), from the
+    # first tick's sample, which may just precede the start event (10 ms): 2920 ms of its own
+    # time at least.  Paced by the host alone it flew 70 % of 3 s: 2.1 s.
+    assert flown_ms >= 2980 - 50 - 10, flown_ms
+    assert s["ticks"] == 150
+
+
 @pytest.mark.timeout(90)
 def test_hover_flies_a_verified_policy_to_the_target_and_lands(env: Path, tmp_path: Path,
                                                                monkeypatch: pytest.MonkeyPatch, capsys):
