@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import typer
 from rich.markup import escape
@@ -60,6 +61,27 @@ def live(enabled: bool) -> Iterator[Callable[[str, float | None], None]]:
         yield update
 
 
+def fly_and_report(job: Callable[[Callable[[str, float | None], None]], Any], *, live_port: int | None,
+                   json_out: bool, render: Callable[[dict], None], files: tuple[str, ...] = ("log",)) -> None:
+    """What every flight command does around its job: say where the live view is, run
+    ``job(progress)`` under a progress bar (none with ``--json``), then print the summary as
+    JSON or through ``render``, the ``files`` it wrote and the simulator's lateness; a log that
+    could not be written still ends in an error after the results (:func:`log_failed`)."""
+    announce_live(live_port, json_out)
+    with live(not json_out) as progress:
+        s = job(progress).summary
+    if json_out:
+        print_json(s)
+        log_failed(s)
+        return
+    render(s)
+    for key in files:
+        if s.get(key):
+            console.print(f"{key}: {escape(str(s[key]))}")
+    print_sim_lateness(s)
+    log_failed(s)
+
+
 def render_tracking(s: dict, title: str) -> None:
     """The tracking table of a flight summary, with the truth rows when there are some."""
     rows = [("RMSE (estimate)", s["rmse_m"]), ("max error (estimate)", s["max_error_m"])]
@@ -97,24 +119,14 @@ def helix(
     """
     from cfrl.services.fly import fly_helix
 
-    announce_live(live_port, json_out)
-    with live(not json_out) as progress:
-        res = fly_helix(deck=deck, height=height, radius=radius, turns=turns, speed=speed,
-                        duration=duration, z0=z0, gains=gains, log=log_spec(log, log_path), uri=uri,
-                        setpoints=setpoints, plot=plot, progress=progress, live=live_port,
-                        log_configs=log_config)
-    s = res.summary
-    if json_out:
-        print_json(s)
-        log_failed(s)
-        return
-    render_tracking(s, f"helix tracking, {s['deck']} deck, {s['speed_m_s']:.3f} m/s "
-                       f"({s['gains'] or 'current gains'})")
-    for key in ("log", "plot"):
-        if s.get(key):
-            console.print(f"{key}: {escape(str(s[key]))}")
-    print_sim_lateness(s)
-    log_failed(s)
+    fly_and_report(
+        lambda progress: fly_helix(deck=deck, height=height, radius=radius, turns=turns, speed=speed,
+                                   duration=duration, z0=z0, gains=gains, log=log_spec(log, log_path),
+                                   uri=uri, setpoints=setpoints, plot=plot, progress=progress,
+                                   live=live_port, log_configs=log_config),
+        live_port=live_port, json_out=json_out, files=("log", "plot"),
+        render=lambda s: render_tracking(s, f"helix tracking, {s['deck']} deck, {s['speed_m_s']:.3f} m/s "
+                                            f"({s['gains'] or 'current gains'})"))
 
 
 @app.command("step", cls=LiveCommand)
@@ -140,21 +152,12 @@ def step(
     """
     from cfrl.services.fly import fly_step
 
-    announce_live(live_port, json_out)
-    with live(not json_out) as progress:
-        res = fly_step(axis=axis, size=size, deck=deck, z0=z0, settle_s=settle, duration=duration,
-                       gains=gains, log=log_spec(log, log_path), uri=uri, setpoints=setpoints,
-                       progress=progress, live=live_port,
-                       log_configs=log_config)
-    s = res.summary
-    if json_out:
-        print_json(s)
-        log_failed(s)
-        return
-    console.print(kv_table(f"step {size:+g} m along {axis} ({s['deck']} deck)", {
-        "rise time [s]": s["rise_time_s"], "settling time [s]": s["settling_time_s"],
-        "overshoot [%]": 100 * s["overshoot"], "peak [m]": s["peak"]}))
-    if s.get("log"):
-        console.print(f"log: {escape(str(s['log']))}")
-    print_sim_lateness(s)
-    log_failed(s)
+    fly_and_report(
+        lambda progress: fly_step(axis=axis, size=size, deck=deck, z0=z0, settle_s=settle,
+                                  duration=duration, gains=gains, log=log_spec(log, log_path), uri=uri,
+                                  setpoints=setpoints, progress=progress, live=live_port,
+                                  log_configs=log_config),
+        live_port=live_port, json_out=json_out,
+        render=lambda s: console.print(kv_table(f"step {size:+g} m along {axis} ({s['deck']} deck)", {
+            "rise time [s]": s["rise_time_s"], "settling time [s]": s["settling_time_s"],
+            "overshoot [%]": 100 * s["overshoot"], "peak [m]": s["peak"]})))

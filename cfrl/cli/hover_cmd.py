@@ -5,12 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.markup import escape
 
 from cfrl.cli.connect_cmd import URI_HELP
-from cfrl.cli.fly_cmd import LOG_HELP, LOG_PATH_HELP, live, log_failed, log_spec
-from cfrl.cli.live_opt import LiveCommand, announce_live, live_option, log_config_option
-from cfrl.cli.render import console, kv_table, print_json, print_sim_lateness, xyz_table
+from cfrl.cli.fly_cmd import LOG_HELP, LOG_PATH_HELP, fly_and_report, log_spec
+from cfrl.cli.live_opt import LiveCommand, live_option, log_config_option
+from cfrl.cli.render import console, kv_table, xyz_table
 
 
 def hover(
@@ -37,16 +36,14 @@ def hover(
     """
     from cfrl.services.hover_flight import hover as hover_job
 
-    announce_live(live_port, json_out)
-    with live(not json_out) as progress:
-        res = hover_job(policy=policy, target=target, duration=duration, deck=deck, gains=gains,
-                        log=log_spec(log, log_path), uri=uri, progress=progress, live=live_port,
-                        log_configs=log_config)
-    s = res.summary
-    if json_out:
-        print_json(s)
-        log_failed(s)
-        return
+    fly_and_report(
+        lambda progress: hover_job(policy=policy, target=target, duration=duration, deck=deck, gains=gains,
+                                   log=log_spec(log, log_path), uri=uri, progress=progress,
+                                   live=live_port, log_configs=log_config),
+        live_port=live_port, json_out=json_out, render=_render)
+
+
+def _render(s: dict) -> None:
     console.print(kv_table(f"hover {s['policy']} ({s['approach']}) to {tuple(s['target'])}", {
         "final distance [m]": s["final_distance_m"],
         "time to within 5 cm [s]": s["time_to_reach_s"] if s["time_to_reach_s"] is not None else "never",
@@ -55,10 +52,6 @@ def hover(
     }))
     console.print(xyz_table("hold error (last 2 s)",
                             [("RMSE", s["rmse_m"]), ("max error", s["max_error_m"])]))
-    if s.get("log"):
-        console.print(f"log: {escape(str(s['log']))}")
-    print_sim_lateness(s)
-    log_failed(s)
 
 
 def register(app: typer.Typer) -> None:
