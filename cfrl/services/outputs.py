@@ -53,6 +53,15 @@ def check_output(path: str | Path | None, what: str) -> Path | None:
                 return p
             raise OutputError(f"{what} {p} is not a regular file (a device or a pipe)")
     base = _existing_ancestor(p)
+    _probe(base, p, what)
+    if st is not None and not os.access(p, os.W_OK):
+        raise OutputError(f"{what} {p}: the file is read-only")
+    return p
+
+
+def _probe(base: Path, p: Path, what: str) -> None:
+    """OutputError unless a file can be created (and removed) in the folder ``base``, where
+    ``p`` will be written."""
     if not base.is_dir():
         raise OutputError(f"{what} {p}: {base} is not a folder")
     try:
@@ -61,9 +70,6 @@ def check_output(path: str | Path | None, what: str) -> Path | None:
         raise OutputError(f"{what} {p}: cannot create a file in {base} ({_reason(exc)})") from exc
     os.close(fd)
     os.unlink(probe)
-    if st is not None and not os.access(p, os.W_OK):
-        raise OutputError(f"{what} {p}: the file is read-only")
-    return p
 
 
 def write_atomic(path: str | Path, data: bytes | str, what: str) -> Path:
@@ -126,12 +132,5 @@ def check_folder(path: str | Path, what: str) -> Path:
     if p.exists() and not p.is_dir():
         raise OutputError(f"{what} {p} is not a folder")
     base = p if p.is_dir() else _existing_ancestor(p)
-    if not base.is_dir():
-        raise OutputError(f"{what} {p}: {base} is not a folder")
-    try:
-        fd, probe = tempfile.mkstemp(prefix=".cfrl-probe-", dir=base)
-    except OSError as exc:
-        raise OutputError(f"{what} {p}: cannot create a file in {base} ({_reason(exc)})") from exc
-    os.close(fd)
-    os.unlink(probe)
+    _probe(base, p, what)
     return p
