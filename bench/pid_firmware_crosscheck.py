@@ -178,6 +178,7 @@ def compare_decoder(firmware: Path, packets: int, seed: int) -> dict:
     by_mode = {m: {"packets": 0, "c_asserts": 0, "py_asserts": 0, "mismatches": 0}
                for m in YAW_MODES}
     max_ulps = 0.0
+    c_lines: set[int] = set()
     first_mismatch = None
     for r, line in zip(rows, out, strict=True):
         m = dec.modes
@@ -195,6 +196,7 @@ def compare_decoder(firmware: Path, packets: int, seed: int) -> dict:
             dec = LegacyDecoder()  # the reset: the decoder's state starts over, as the C's
         if c[0] == "A":
             k["c_asserts"] += 1
+            c_lines.add(int(c[1]))
             ok = py_line == int(c[1])
         elif sp is None:
             ok = False
@@ -212,6 +214,7 @@ def compare_decoder(firmware: Path, packets: int, seed: int) -> dict:
                 first_mismatch = {"row": r, "c": line,
                                   "python": "assert" if sp is None else _py_row(sp)}
     result = {"packets": packets, "assert_line": int(RPYT_CAREFREE_LINE),
+              "c_assert_lines": sorted(c_lines),
               "by_yaw_mode": {str(m): v for m, v in by_mode.items()},
               "max_float_diff_ulps": max_ulps,
               "mismatches": sum(v["mismatches"] for v in by_mode.values())}

@@ -233,3 +233,16 @@ def test_log_blocks_are_forgotten_and_the_log_clock_restarts_at_the_reset() -> N
     after = _log_stamps(d.out)
     # xTaskGetTickCount counts from the boot: 500–600 ms, not the 3.5 s since power-on
     assert after and 500 <= after[0] <= after[-1] <= 600
+
+
+def test_carefree_asserts_again_on_the_failed_drone() -> None:
+    # the legacy commander's CRTP callback is not behind systemWaitStart: selecting carefree
+    # again on the failed drone resets it again
+    d = _Drone()
+    fw = d.fw
+    for n in (1, 2):
+        d.write("flightmode.yawMode", 0)
+        fw.receive(bytes((0x30,)) + _rpyt(0, 0, 0, 0), "client")
+        assert fw.halted_until_ms is not None
+        fw.advance(REBOOT_MS + 1)
+        assert fw.halted_until_ms is None and fw.boots_after_assert == n and not fw.started
