@@ -68,3 +68,18 @@ def test_a_tiny_run_of_each_learner(algo: str) -> None:
     assert all(len(r.eval_finals_m) == 2 for r in out.curve)  # the preset start + 1 draw
     assert out.net.in_dim == out.env.obs_dim and out.net.out_dim == 4
     assert {"env_s", "update_s", "eval_s"} <= set(out.profile_s)
+
+
+@pytest.mark.parametrize(("make", "message"), [
+    (lambda: LowLevelEnvConfig(approach="wings"), "unknown low-level approach"),
+    (lambda: LowLevelEnvConfig(control_hz=70.0), "control_hz must divide"),
+    (lambda: LowLevelEnvConfig().replace(history=0), "history and max_steps"),
+    (lambda: LowLevelTrainConfig(algo="sac"), "unknown low-level algorithm"),
+    (lambda: LowLevelTrainConfig().replace(hidden=()), "hidden needs"),
+])
+def test_lowlevel_configs_are_checked_on_construction(make, message: str) -> None:
+    # however they are made (directly, a copy with changes, a manifest), as every config is
+    from cfrl.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=message):
+        make()

@@ -126,8 +126,34 @@ class LowLevelEnvConfig:
         """Critic-only input: 3 randomised parameters and 4 lagged motor commands."""
         return 7
 
+    def __post_init__(self) -> None:
+        """Check every field on construction (ConfigError naming it)."""
+        if self.approach not in LOWLEVEL_APPROACHES:
+            raise ConfigError(f"unknown low-level approach {self.approach!r}")
+        ratio = 500.0 / self.control_hz if self.control_hz > 0 else 0.0
+        if not 1.0 <= self.control_hz <= 500.0 or abs(ratio - round(ratio)) > 1e-9:
+            raise ConfigError("control_hz must divide the 500 Hz physics rate (e.g. 50, 100, 250)")
+        for name in ("target", "start", "start_low", "start_high"):
+            v = getattr(self, name)
+            if len(v) != 3 or not all(math.isfinite(c) for c in v):
+                raise ConfigError(f"{name} must be three finite numbers (m)")
+        if any(lo > hi for lo, hi in zip(self.start_low, self.start_high, strict=True)):
+            raise ConfigError("start_low must not exceed start_high")
+        if not (0 <= self.start_prob <= 1 and 0 <= self.floor_prob <= 1):
+            raise ConfigError("start_prob and floor_prob must lie in [0, 1]")
+        if self.history < 1 or self.max_steps < 1:
+            raise ConfigError("history and max_steps must be positive")
+        for name in ("pwm_span", "thrust_span", "pos_clip_m", "vel_scale", "rate_scale", "bound_m",
+                     "max_tilt_rad"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"{name} must be positive")
+        if not (0 <= self.mass_frac < 0.5 and 0 <= self.thrust_frac < 0.5
+                and 0 <= self.motor_tau_max_s < 0.5):
+            raise ConfigError("randomisation ranges: mass_frac, thrust_frac < 0.5, motor_tau_max_s < 0.5 s")
+
     def replace(self, **changes: Any) -> LowLevelEnvConfig:
-        return validate_env(dataclasses.replace(self, **changes))
+        """A copy with some fields changed (validated on construction)."""
+        return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -144,32 +170,7 @@ class LowLevelEnvConfig:
                 kw[key] = tuple(float(v) for v in kw[key])
         if "reward" in kw:
             kw["reward"] = RewardWeights(**kw["reward"])
-        return validate_env(cls(**kw))
-
-
-def validate_env(cfg: LowLevelEnvConfig) -> LowLevelEnvConfig:
-    if cfg.approach not in LOWLEVEL_APPROACHES:
-        raise ConfigError(f"unknown low-level approach {cfg.approach!r}")
-    ratio = 500.0 / cfg.control_hz if cfg.control_hz > 0 else 0.0
-    if not 1.0 <= cfg.control_hz <= 500.0 or abs(ratio - round(ratio)) > 1e-9:
-        raise ConfigError("control_hz must divide the 500 Hz physics rate (e.g. 50, 100, 250)")
-    for name in ("target", "start", "start_low", "start_high"):
-        v = getattr(cfg, name)
-        if len(v) != 3 or not all(math.isfinite(c) for c in v):
-            raise ConfigError(f"{name} must be three finite numbers (m)")
-    if any(lo > hi for lo, hi in zip(cfg.start_low, cfg.start_high, strict=True)):
-        raise ConfigError("start_low must not exceed start_high")
-    if not (0 <= cfg.start_prob <= 1 and 0 <= cfg.floor_prob <= 1):
-        raise ConfigError("start_prob and floor_prob must lie in [0, 1]")
-    if cfg.history < 1 or cfg.max_steps < 1:
-        raise ConfigError("history and max_steps must be positive")
-    for name in ("pwm_span", "thrust_span", "pos_clip_m", "vel_scale", "rate_scale", "bound_m",
-                 "max_tilt_rad"):
-        if not getattr(cfg, name) > 0:
-            raise ConfigError(f"{name} must be positive")
-    if not (0 <= cfg.mass_frac < 0.5 and 0 <= cfg.thrust_frac < 0.5 and 0 <= cfg.motor_tau_max_s < 0.5):
-        raise ConfigError("randomisation ranges: mass_frac, thrust_frac < 0.5, motor_tau_max_s < 0.5 s")
-    return cfg
+        return cls(**kw)
 
 
 @dataclass(frozen=True)
@@ -231,29 +232,29 @@ class LowLevelTrainConfig:
     epochs: int = 10
     minibatches: int = 4
 
+    def __post_init__(self) -> None:
+        """Check every field on construction (ConfigError naming it)."""
+        if self.algo not in ("ppo", "td3"):
+            raise ConfigError(f"unknown low-level algorithm {self.algo!r}; choose ppo or td3")
+        ints = ("rollout_steps", "epochs", "minibatches", "n_envs", "timesteps", "batch_size",
+                "buffer_size", "gradient_steps", "policy_delay",
+                "eval_every", "eval_steps", "patience", "final_eval_steps", "torch_threads")
+        for name in ints:
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"{name} must be positive")
+        if self.max_wall_s <= 0 or not 0 < self.gamma <= 1 or not 0 < self.tau <= 1:
+            raise ConfigError("max_wall_s > 0, gamma and tau in (0, 1] required")
+        if not self.hidden or any(w < 1 for w in self.hidden):
+            raise ConfigError("hidden needs at least one positive layer width")
+        if not 0 <= self.curriculum_start <= 1 or self.curriculum_steps < 1:
+            raise ConfigError("curriculum_start in [0, 1] and curriculum_steps >= 1 required")
+
     def replace(self, **changes: Any) -> LowLevelTrainConfig:
-        return validate_train(dataclasses.replace(self, **changes))
+        """A copy with some fields changed (validated on construction)."""
+        return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
-
-
-def validate_train(cfg: LowLevelTrainConfig) -> LowLevelTrainConfig:
-    if cfg.algo not in ("ppo", "td3"):
-        raise ConfigError(f"unknown low-level algorithm {cfg.algo!r}; choose ppo or td3")
-    ints = ("rollout_steps", "epochs", "minibatches", "n_envs", "timesteps", "batch_size",
-            "buffer_size", "gradient_steps", "policy_delay",
-            "eval_every", "eval_steps", "patience", "final_eval_steps", "torch_threads")
-    for name in ints:
-        if int(getattr(cfg, name)) < 1:
-            raise ConfigError(f"{name} must be positive")
-    if cfg.max_wall_s <= 0 or not 0 < cfg.gamma <= 1 or not 0 < cfg.tau <= 1:
-        raise ConfigError("max_wall_s > 0, gamma and tau in (0, 1] required")
-    if not cfg.hidden or any(w < 1 for w in cfg.hidden):
-        raise ConfigError("hidden needs at least one positive layer width")
-    if not 0 <= cfg.curriculum_start <= 1 or cfg.curriculum_steps < 1:
-        raise ConfigError("curriculum_start in [0, 1] and curriculum_steps >= 1 required")
-    return cfg
 
 
 def lowlevel_preset(approach: str, timesteps: int | None = None
@@ -261,7 +262,7 @@ def lowlevel_preset(approach: str, timesteps: int | None = None
     """The ``fast`` env and learner configs of a low-level approach."""
     if approach not in LOWLEVEL_APPROACHES:
         raise ConfigError(f"unknown low-level approach {approach!r}")
-    env = validate_env(LowLevelEnvConfig(approach=approach))
+    env = LowLevelEnvConfig(approach=approach)
     train = LowLevelTrainConfig()
     if approach == "rates":
         # its env step costs twice pure-rl's (the rate loop at 500 Hz) and the gradient steps
@@ -269,4 +270,4 @@ def lowlevel_preset(approach: str, timesteps: int | None = None
         train = train.replace(minibatches=2)
     if timesteps is not None:
         train = train.replace(timesteps=timesteps)
-    return env, validate_train(train)
+    return env, train

@@ -31,7 +31,7 @@ from cfrl.control.power import PWM_MAX, thrust_to_pwm
 from cfrl.errors import ConfigError
 from cfrl.geometry import RAD2DEG, rotation_matrices
 from cfrl.model import CF2X, DEFAULT_MODEL, GRAVITY
-from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig, validate_env
+from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig
 from cfrl.sim.kernel import ClosedLoop
 
 DT = 0.002
@@ -74,7 +74,7 @@ class LowLevelBatch:
                  model: CF2X = DEFAULT_MODEL, randomise: bool = True) -> None:
         if n < 1:
             raise ConfigError("a low-level batch needs at least one drone")
-        self.cfg = validate_env(cfg)
+        self.cfg = cfg
         self.n = n
         self.model = model
         self.randomise = randomise
