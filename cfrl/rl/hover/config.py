@@ -51,6 +51,21 @@ class ForceStep:
         return {"start_s": self.start_s, "duration_s": self.duration_s, "force_n": list(self.force_n)}
 
 
+def config_kwargs(cls: type, d: dict[str, Any], what: str, vectors: tuple[str, ...]) -> dict[str, Any]:
+    """The keyword arguments of the config dataclass ``cls`` from its ``to_dict`` form (as a
+    manifest stores it): ConfigError naming any key ``cls`` does not have (``what`` says whose);
+    the ``vectors`` (JSON lists) back to tuples of floats, None left as it is."""
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(d) - known
+    if unknown:
+        raise ConfigError(f"unknown {what} config keys: {', '.join(sorted(unknown))}")
+    kw = dict(d)
+    for key in vectors:
+        if kw.get(key) is not None:
+            kw[key] = tuple(float(v) for v in kw[key])
+    return kw
+
+
 @dataclass(frozen=True)
 class HoverEnvConfig:
     """The hover/navigation task.
@@ -129,14 +144,7 @@ class HoverEnvConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> HoverEnvConfig:
         """The inverse of :meth:`to_dict` (as stored in a policy manifest); validated."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ConfigError(f"unknown hover env config keys: {', '.join(sorted(unknown))}")
-        kw = dict(d)
-        for key in ("target", "start", "start_low", "start_high"):
-            if kw.get(key) is not None:
-                kw[key] = tuple(float(v) for v in kw[key])
+        kw = config_kwargs(cls, d, "hover env", ("target", "start", "start_low", "start_high"))
         kw["disturbance"] = tuple(
             ForceStep(float(s["start_s"]), float(s["duration_s"]),
                       tuple(float(v) for v in s["force_n"]))  # type: ignore[arg-type]

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cfrl.errors import ConfigError
+from cfrl.rl.hover.config import config_kwargs
 
 LOWLEVEL_APPROACHES: tuple[str, ...] = ("pure-rl", "rates")
 """``pure-rl``: four motor commands; ``rates``: collective thrust and body rates executed by
@@ -160,14 +161,8 @@ class LowLevelEnvConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LowLevelEnvConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ConfigError(f"unknown low-level env config keys: {', '.join(sorted(unknown))}")
-        kw = dict(d)
-        for key in ("target", "start", "start_low", "start_high", "max_rate_dps"):
-            if key in kw:
-                kw[key] = tuple(float(v) for v in kw[key])
+        kw = config_kwargs(cls, d, "low-level env",
+                           ("target", "start", "start_low", "start_high", "max_rate_dps"))
         if "reward" in kw:
             kw["reward"] = RewardWeights(**kw["reward"])
         return cls(**kw)
