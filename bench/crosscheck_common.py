@@ -69,6 +69,50 @@ static void fill(const double *v, setpoint_t *sp, state_t *st, sensorData_t *se)
 }
 """
 
+# The stabilizer chain around any controller: the gyro low-pass, power distribution and cap,
+# and the headers they and the controllers include (name in the build folder → firmware path).
+CHAIN_FILES = {
+    "filter.c": "src/utils/src/filter.c",
+    "filter.h": "src/utils/interface/filter.h",
+    "power_distribution_quadrotor.c": "src/modules/src/power_distribution_quadrotor.c",
+    "power_distribution.h": "src/modules/interface/power_distribution.h",
+    "num.h": "src/utils/interface/num.h",
+    "stabilizer_types.h": "src/modules/interface/stabilizer_types.h",
+    "math3d.h": "src/modules/interface/math3d.h",
+    "physicalConstants.h": "src/utils/interface/physicalConstants.h",
+    "imu_types.h": "src/hal/interface/imu_types.h",
+    "lighthouse_types.h": "src/utils/interface/lighthouse/lighthouse_types.h",
+    "platform_defaults.h": "src/platform/interface/platform_defaults.h",
+    "platform_defaults_cf2.h": "src/platform/interface/platform_defaults_cf2.h",
+}
+CHAIN_SOURCES = ["filter.c", "power_distribution_quadrotor.c"]
+
+
+def stabilizer_loop(controller_call: str) -> str:
+    """C statements: every scenario row through the stabilizer chain as ``stabilizer.c`` runs
+    it each tick — the raw gyro through the 80 Hz low-pass at 1 kHz (the BMI088 driver's
+    filter), ``controller_call`` (a statement filling ``control_t ctl`` from ``sp``, ``se``,
+    ``st`` and the tick ``v[0]``), power distribution and cap — printing thrust, the three
+    torques and the four motor PWMs (8 columns)."""
+    return r"""
+  lpf2pData lpf[3]; for (int i = 0; i < 3; i++) lpf2pInit(&lpf[i], 1000, 80);
+  control_t ctl = {0};
+  double v[42]; setpoint_t sp; state_t st; sensorData_t se;
+  while (read_row(v)) {
+    fill(v, &sp, &st, &se);
+    se.gyro.x = lpf2pApply(&lpf[0], (float)v[39]);
+    se.gyro.y = lpf2pApply(&lpf[1], (float)v[40]);
+    se.gyro.z = lpf2pApply(&lpf[2], (float)v[41]);
+    """ + controller_call + r"""
+    motors_thrust_uncapped_t unc; motors_thrust_pwm_t pwm;
+    powerDistribution(&ctl, &unc);
+    powerDistributionCap(&unc, &pwm);
+    printf("%.9g %d %d %d %d %d %d %d\n", ctl.thrust, ctl.roll, ctl.pitch, ctl.yaw,
+           pwm.motors.m1, pwm.motors.m2, pwm.motors.m3, pwm.motors.m4);
+  }
+"""
+
+
 # What the firmware sources need from the build that we do not compile.
 STUBS = {
     "param.h": "#define PARAM_GROUP_START(x)\n#define PARAM_GROUP_STOP(x)\n#define PARAM_ADD(...)\n"

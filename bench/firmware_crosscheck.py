@@ -32,7 +32,17 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from crosscheck_common import Tolerance, build, compare_outputs, firmware_version, run_c, scenario
+from crosscheck_common import (
+    CHAIN_FILES,
+    CHAIN_SOURCES,
+    Tolerance,
+    build,
+    compare_outputs,
+    firmware_version,
+    run_c,
+    scenario,
+    stabilizer_loop,
+)
 from results_io import write_result
 
 from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
@@ -40,23 +50,12 @@ from cfrl.control.stabilizer import Stabilizer
 from cfrl.firmware.setpoints import for_mellinger
 
 FILES = {
+    **CHAIN_FILES,
     "controller_mellinger.c": "src/modules/src/controller/controller_mellinger.c",
     "controller_mellinger.h": "src/modules/interface/controller/controller_mellinger.h",
-    "filter.c": "src/utils/src/filter.c",
-    "filter.h": "src/utils/interface/filter.h",
-    "power_distribution_quadrotor.c": "src/modules/src/power_distribution_quadrotor.c",
-    "power_distribution.h": "src/modules/interface/power_distribution.h",
-    "num.h": "src/utils/interface/num.h",
-    "stabilizer_types.h": "src/modules/interface/stabilizer_types.h",
-    "math3d.h": "src/modules/interface/math3d.h",
-    "physicalConstants.h": "src/utils/interface/physicalConstants.h",
-    "imu_types.h": "src/hal/interface/imu_types.h",
-    "lighthouse_types.h": "src/utils/interface/lighthouse/lighthouse_types.h",
     "position_controller.h": "src/modules/interface/controller/position_controller.h",
-    "platform_defaults.h": "src/platform/interface/platform_defaults.h",
-    "platform_defaults_cf2.h": "src/platform/interface/platform_defaults_cf2.h",
 }
-SOURCES = ["controller_mellinger.c", "filter.c", "power_distribution_quadrotor.c"]
+SOURCES = ["controller_mellinger.c", *CHAIN_SOURCES]
 
 HARNESS = r"""
 #include "controller_mellinger.h"
@@ -72,22 +71,7 @@ int main(int argc, char **argv) {
     c.kp_xy = g[0]; c.kd_xy = g[1]; c.ki_xy = g[2]; c.kp_z = g[3]; c.kd_z = g[4]; c.ki_z = g[5];
     c.kR_xy = g[6]; c.kw_xy = g[7]; c.ki_m_xy = g[8]; c.kR_z = g[9]; c.kw_z = g[10];
     c.ki_m_z = g[11]; c.kd_omega_rp = g[12];
-  }
-  lpf2pData lpf[3]; for (int i = 0; i < 3; i++) lpf2pInit(&lpf[i], 1000, 80);
-  control_t ctl = {0};
-  double v[42]; setpoint_t sp; state_t st; sensorData_t se;
-  while (read_row(v)) {
-    fill(v, &sp, &st, &se);
-    se.gyro.x = lpf2pApply(&lpf[0], (float)v[39]);
-    se.gyro.y = lpf2pApply(&lpf[1], (float)v[40]);
-    se.gyro.z = lpf2pApply(&lpf[2], (float)v[41]);
-    controllerMellinger(&c, &ctl, &sp, &se, &st, (stabilizerStep_t)v[0]);
-    motors_thrust_uncapped_t unc; motors_thrust_pwm_t pwm;
-    powerDistribution(&ctl, &unc);
-    powerDistributionCap(&unc, &pwm);
-    printf("%.9g %d %d %d %d %d %d %d\n", ctl.thrust, ctl.roll, ctl.pitch, ctl.yaw,
-           pwm.motors.m1, pwm.motors.m2, pwm.motors.m3, pwm.motors.m4);
-  }
+  }""" + stabilizer_loop("controllerMellinger(&c, &ctl, &sp, &se, &st, (stabilizerStep_t)v[0]);") + r"""
   return 0;
 }
 """
