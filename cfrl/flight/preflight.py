@@ -1,6 +1,7 @@
 """Preflight checks: refuse to fly unless the drone is fit for the test asked of it.
 
-In order: supervisor not tumbled/locked/crashed, battery above the limit, the named deck
+In order: the power-on self test passed, supervisor not tumbled/locked/crashed, battery above
+the limit, the named deck
 present, the Mellinger controller selected, the Kalman estimator selected, reset
 (``kalman.resetEstimation`` 1 then 0) and converged (max − min of the last 10 samples of
 each ``kalman.varP*`` under 0.001, as Bitcraze's examples test it).
@@ -25,6 +26,12 @@ CONVERGED_SPREAD = 0.001
 CONVERGED_WINDOW = 10
 RESET_PARAM = "kalman.resetEstimation"
 
+SELFTEST_PARAM = "system.selftestPassed"
+"""0 after a boot whose self test failed (``system.c`` ``systemTask``): among others the boot
+after a firmware assert (``cfAssertNormalStartTest``).  The stabilizer never starts then, so
+the drone answers its link but can never fly; without this check the first symptom would be an
+estimator that never converges."""
+
 # Supervisor bits (cflib.crazyflie.supervisor): refuse when any of these is set.
 _SUPERVISOR_REFUSE = {5: "tumbled", 6: "locked (restart it)", 7: "crashed"}
 
@@ -45,6 +52,15 @@ def decks_present(drone: Drone) -> list[str]:
     """Names of the positioning decks the firmware reports (``deck.bcFlow2`` …)."""
     return [d for d, p in DECK_PARAMS.items()
             if paramio.has_param(drone, p) and int(paramio.cached(drone, p)) == 1]
+
+
+def check_selftest(drone: Drone) -> None:
+    """Refuse a drone whose power-on self test failed (read fresh: a reboot clears the cache)."""
+    if not paramio.has_param(drone, SELFTEST_PARAM):
+        return
+    if int(paramio.read(drone, SELFTEST_PARAM)) == 0:
+        raise PreflightError(f"the drone failed its power-on self test ({SELFTEST_PARAM} = 0, e.g. after a "
+                             "firmware assert; its console says why): power-cycle it")
 
 
 def check_supervisor(drone: Drone) -> None:
@@ -154,6 +170,7 @@ def run_preflight(drone: Drone, streams: DroneStreams, limits: FlightLimits, dec
     failure."""
     report = PreflightReport()
     try:
+        check_selftest(drone)
         check_supervisor(drone)
         check_battery(streams, limits, report)
         check_deck(drone, deck, report)
