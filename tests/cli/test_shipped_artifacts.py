@@ -10,20 +10,7 @@ import pytest
 
 from cfrl.cli.main import run
 
-REPO_POLICIES = Path(__file__).resolve().parents[2] / "policies"
-
-
-@pytest.fixture
-def shipped(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Path:
-    monkeypatch.setenv("CFRL_POLICIES", str(REPO_POLICIES))
-    monkeypatch.setenv("CFRL_SIM_EEPROM", str(tmp_path / "eeprom.json"))
-    monkeypatch.chdir(tmp_path)
-    return REPO_POLICIES
-
-
-def _json(capsys: pytest.CaptureFixture) -> dict:
-    out = capsys.readouterr().out
-    return json.loads(out[out.index("{"):])
+REPO_POLICIES = Path(__file__).resolve().parents[2] / "policies"  # as tests/cli/conftest.py
 
 
 def test_every_shipped_version_verifies(shipped: Path, capsys: pytest.CaptureFixture) -> None:
@@ -55,13 +42,13 @@ def _fixed_point(policy: str, root: Path) -> np.ndarray:
 
 @pytest.mark.timeout(120)
 def test_shipped_hover_policy_flies_sim_to_its_fixed_point(shipped: Path, tmp_path: Path,
-                                                          capsys: pytest.CaptureFixture) -> None:
+                                                          printed_json) -> None:
     from cfrl.telemetry import read_flight
 
     log = tmp_path / "hover.mcap"
     assert run(["hover", "--policy", "v1", "--uri", "sim://?deck=lighthouse", "--json",
                 "--log", str(log)]) == 0
-    out = _json(capsys)
+    out = printed_json()
     assert out["approach"] == "closed-loop"
     star = _fixed_point("v1", shipped)
     f = read_flight(log)

@@ -12,7 +12,7 @@ import pytest
 
 from cfrl.cli.main import run
 
-REPO_POLICIES = Path(__file__).resolve().parents[2] / "policies"
+REPO_POLICIES = Path(__file__).resolve().parents[2] / "policies"  # as tests/cli/conftest.py
 
 
 def _latest(approach: str) -> str:
@@ -25,19 +25,6 @@ def _latest(approach: str) -> str:
     return found[-1]
 
 
-@pytest.fixture
-def shipped(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Path:
-    monkeypatch.setenv("CFRL_POLICIES", str(REPO_POLICIES))
-    monkeypatch.setenv("CFRL_SIM_EEPROM", str(tmp_path / "eeprom.json"))
-    monkeypatch.chdir(tmp_path)
-    return REPO_POLICIES
-
-
-def _json(capsys: pytest.CaptureFixture) -> dict:
-    out = capsys.readouterr().out
-    return json.loads(out[out.index("{"):])
-
-
 @pytest.mark.timeout(60)
 def test_shipped_pure_rl_policy_is_refused_on_radio(shipped: Path, capsys: pytest.CaptureFixture) -> None:
     name = _latest("pure-rl")
@@ -48,7 +35,7 @@ def test_shipped_pure_rl_policy_is_refused_on_radio(shipped: Path, capsys: pytes
 
 @pytest.mark.timeout(120)
 def test_shipped_rates_policy_flies_sim_lighthouse_to_within_10cm(shipped: Path, tmp_path: Path,
-                                                                 capsys: pytest.CaptureFixture) -> None:
+                                                                 printed_json) -> None:
     """Through cflib's manual rate setpoint and the simulated firmware's PID rate loop, from
     rest on the floor: where the drone is by the simulator's ground truth when the policy's
     time ends (issue 17's bar: under 10 cm), read back from the flight's MCAP."""
@@ -58,7 +45,7 @@ def test_shipped_rates_policy_flies_sim_lighthouse_to_within_10cm(shipped: Path,
     log = tmp_path / "rates.mcap"
     assert run(["hover", "--policy", name, "--uri", "sim://?deck=lighthouse", "--json",
                 "--log", str(log)]) == 0
-    out = _json(capsys)
+    out = printed_json()
     assert out["approach"] == "rates"
     f = read_flight(log)
     start = next(e.t for e in f.events if e.phase == "trajectory_start")
@@ -98,7 +85,7 @@ def test_shipped_lowlevel_evaluation_reruns_to_1e_6(shipped: Path, name: str, ap
 
 
 @pytest.mark.timeout(120)  # 5 s of flight plus connect, preflight and landing: ~12 s idle
-def test_shipped_pure_rl_policy_flies_sim(shipped: Path, capsys: pytest.CaptureFixture) -> None:
+def test_shipped_pure_rl_policy_flies_sim(shipped: Path, printed_json) -> None:
     """Flown from the floor on sim:// through the firmware's motor-power path at 100 Hz, the
     policy arrives as its recorded evaluation from the origin does (within 5 cm, at 2.3 s)."""
     name = _latest("pure-rl")
@@ -106,7 +93,7 @@ def test_shipped_pure_rl_policy_flies_sim(shipped: Path, capsys: pytest.CaptureF
     assert recorded["time_to_reach_s"] is not None and recorded["time_to_reach_s"] < 4.0
     assert run(["hover", "--policy", name, "--uri", "sim://?backend=numpy", "--duration", "5",
                 "--json"]) == 0
-    out = _json(capsys)
+    out = printed_json()
     assert out["approach"] == "pure-rl" and out["controller"].startswith("motor-power override")
     # one command per tick of the policy's own 100 Hz clock, none skipped
     assert out["ticks"] == 500 and out["actions"] == 500
