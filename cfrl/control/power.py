@@ -42,7 +42,10 @@ def power_distribution(
     # the firmware sums in float32 (control->thrust is a float, the int16 terms convert to
     # float exactly): every partial sum rounds to float32 before the int32 truncation
     f = _F32 if ops is SCALAR else _f32_array
-    t, rr, pp, yy = f(thrust), f(r), f(p), f(yaw)
+    # a thrust beyond float32's range becomes inf as the C's float conversion makes it (the
+    # fuzz tests send such setpoints); numpy's overflow warning says nothing more
+    with np.errstate(over="ignore"):
+        t, rr, pp, yy = f(thrust), f(r), f(p), f(yaw)
     m1 = ops.trunc(_out(t - rr + pp + yy))
     m2 = ops.trunc(_out(t - rr - pp - yy))
     m3 = ops.trunc(_out(t + rr - pp + yy))

@@ -19,6 +19,7 @@ import time
 from typing import Any
 
 from websockets.asyncio.client import connect
+from websockets.exceptions import ConnectionClosed
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 
@@ -74,6 +75,8 @@ class LiveClient:
                     frame = await asyncio.wait_for(ws.recv(), 0.2)
                 except TimeoutError:
                     continue
+                except ConnectionClosed:
+                    break  # the flight ended and its server closed: what was received stays
                 if isinstance(frame, str):
                     msg = json.loads(frame)
                     if msg.get("op") == "advertise":
