@@ -22,14 +22,30 @@ def hover(
     max_steps: int | None = typer.Option(None, "--max-steps",
                                          help="Actions per episode (default: the policy's)."),
     plot: Path | None = typer.Option(None, "--plot", metavar="FILE", help="Write the 3D trajectories (PNG)."),
+    model: str | None = typer.Option(None, "--model", help="Fly a population around this named model "
+                                     "(cf2x or a calibrated one, with its identified effects) instead."),
+    randomize: bool = typer.Option(False, "--randomize", help="With --model: randomised members (mass, "
+                                   "thrust map, trim, motor lag, drag, battery); else copies of the model."),
+    members: int = typer.Option(20, "--members", help="With --model: members (member 0 the model itself)."),
+    seed: int = typer.Option(0, "--seed", help="With --model: the population's seed."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly a stored hover policy in simulation: final distance, time to reach, reward per step.
 
     The weights are checked against the manifest's sha256 before use.
 
+    With --model the policy flies its training start and [3, 3, 3] on every member of a
+    population around the model: per start the median and worst 10 % (90th percentile) of
+    the final distance and of the mean distance over 10 s, and the unstable fraction (what a
+    manifest trained with --model records). Controller-based policies only.
+
     Example: cfrl eval hover --policy v1 --start 3 3 3 --plot hover.png
+
+    Example: cfrl eval hover --policy v1 --model nanobench-cf21-id --randomize --members 20
     """
+    if model is not None or randomize:
+        _population(policy, model, randomize, members, seed, max_steps, start, episodes, plot, json_out)
+        return
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from cfrl.services.hover import eval_hover_job
@@ -51,3 +67,28 @@ def hover(
                                  s["episodes"]))
     if plot:
         console.print(f"plot: {escape(str(plot))}")
+
+
+def _population(policy: str, model: str | None, randomize: bool, members: int, seed: int,
+                max_steps: int | None, start: object, episodes: int, plot: Path | None,
+                json_out: bool) -> None:
+    import contextlib
+
+    from cfrl.cli.render_hover import population_caption, population_table
+    from cfrl.errors import ConfigError
+    from cfrl.services.hover_population import eval_hover_population_job
+
+    if model is None:
+        raise ConfigError("--randomize needs --model NAME (the model the population is drawn around)")
+    if start is not None or episodes != 1 or plot is not None:
+        raise ConfigError("--model flies the fixed starts (the training start and 3 3 3): "
+                          "--start, --episodes and --plot do not apply")
+    busy = contextlib.nullcontext() if json_out else err_console.status("flying the population")
+    with busy:
+        s = eval_hover_population_job(policy, model, randomize, members, seed, max_steps)
+    if json_out:
+        print_json(s)
+        return
+    ev = s["population"]
+    console.print(population_table(f"policy {s['policy']} ({s['approach']}) on {ev['model']}", ev))
+    console.print(population_caption(ev), highlight=False)

@@ -8,7 +8,7 @@ import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from cfrl.cli.render import console, err_console, print_json
-from cfrl.cli.render_hover import episodes_table
+from cfrl.cli.render_hover import episodes_table, population_caption, population_table
 
 app = typer.Typer(help="Train policies in simulation.", no_args_is_help=True)
 
@@ -35,6 +35,14 @@ def hover(
                                      "axis changes (50 = 1 s at 50 Hz)."),
     switch_order: str = typer.Option("random", "--switch-order", help="switching: random (seeded by "
                                      "--seed) or given (the --axes order)."),
+    model: str | None = typer.Option(None, "--model", help="Train on this named model (cf2x or a "
+                                     "calibrated one, with its identified effects); controller-based "
+                                     "approaches only."),
+    randomize: bool = typer.Option(False, "--randomize", help="With --model: a fresh member of the "
+                                   "population around it every episode (mass, thrust map, trim, motor "
+                                   "lag, drag, battery)."),
+    members: int = typer.Option(20, "--members", help="With --model: members of the population the "
+                                "manifest's evaluation flies (member 0 the model itself)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a hover policy (target [0, 0, 1]) and write the next policies/hover/vN.
@@ -54,6 +62,15 @@ def hover(
     preset stops after 280 s of wall time).
 
     Example: cfrl train hover --disturbance switching --magnitude 0.02 --axes x,z,xyz --switch-every 50
+
+    With --model the closed-loop, open-loop and discrete approaches (and pure-rl with --config
+    report) train on that model and its effects, the periodic evaluations fly the model
+    itself, and the manifest adds the model (name, sha256) and the policy's evaluation across
+    --members randomised members (population seed 0; cfrl eval hover --model NAME --randomize
+    reproduces it). pure-rl and rates with --config fast are refused: the low-level env
+    randomises mass, thrust map and motor lag itself, around the report's CF2X.
+
+    Example: cfrl train hover --approach closed-loop --model nanobench-cf21-id --randomize
     """
     from cfrl.services.hover import train_hover_job, training_wind
 
@@ -72,7 +89,8 @@ def hover(
             bar.update(task, completed=done, total=total, description=f"train {approach}{note}")
 
         s = train_hover_job(approach=approach, config=config, timesteps=timesteps, seed=seed,
-                            progress=progress, keep_zip=keep_zip, disturbance=wind)
+                            progress=progress, keep_zip=keep_zip, disturbance=wind, model=model,
+                            randomize=randomize, members=members)
     if json_out:
         print_json(s)
         return
@@ -81,4 +99,8 @@ def hover(
                   f"{s['timesteps']} timesteps in {s['wall_time_s']:.1f} s → {s['path']}")
     if wind is not None:
         console.print(f"trained and evaluated under wind: {wind.cli_flags()}", highlight=False)
-    console.print(episodes_table("evaluation", s["evaluation"]))
+    console.print(episodes_table("evaluation (the report's CF2X)", s["evaluation"]))
+    if s.get("population_evaluation"):
+        ev = s["population_evaluation"]
+        console.print(population_table(f"across the population around {ev['model']}", ev))
+        console.print(population_caption(ev), highlight=False)

@@ -110,15 +110,22 @@ def training_wind(kind: str, magnitude_n: float, axes: str | Sequence[str], swit
 def train_hover_job(approach: str = "closed-loop", config: str = "fast", timesteps: int | None = None,
                     seed: int = 0, root: Path | None = None, progress: Progress | None = None,
                     keep_zip: bool = False, overrides: dict[str, Any] | None = None,
-                    disturbance: TrainingWind | None = None) -> dict[str, Any]:
+                    disturbance: TrainingWind | None = None, model: str | None = None,
+                    randomize: bool = False, members: int = 20) -> dict[str, Any]:
     """Train, evaluate and write the next hover version; return the ``--json`` summary.
 
     ``overrides`` changes fields of the preset's learner config, and of its env config under
     the key ``env`` (benchmarks and tests use it; the manifest records the result).
     ``disturbance`` trains (and evaluates) under that wind, recorded in the manifest.
+    ``model`` trains on that named model with its effects (``randomize``: a fresh population
+    member each episode) and records the policy's evaluation across ``members`` members
+    around it (:mod:`cfrl.services.hover_population`).
     """
     if seed < 0:
         raise ConfigError("--seed must be >= 0")
+    from cfrl.services import hover_population as hp
+
+    named = hp.check_training(approach, config, model, randomize, members)
     check_folder((root or policies_root()) / "hover", "policies folder")  # before training
     if approach == "rates" and config == "report":
         raise ConfigError("the report has no rates approach: train it with --config fast")
@@ -143,8 +150,20 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
         env = env.replace(disturbance=force_steps(wind.schedule(env, seed), env))
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     _log.info("training hover %s (%s, seed %d)", approach, config, seed)
-    outcome = train(env, cfg, seed=seed, progress=announce_loop(progress, _log, "training hover"))
+    sim: dict[str, Any] = {}
+    if named is not None:
+        from cfrl.rl.hover.population_batch import PopulationVecEnv
+
+        draw = hp.redraw_members(named, randomize, seed)
+        sim = {"venv": PopulationVecEnv(env, cfg.n_envs, draw, seed=seed),
+               "eval_rollout": hp.nominal_rollout(named)}
+    outcome = train(env, cfg, seed=seed, progress=announce_loop(progress, _log, "training hover"), **sim)
     evaluation, res = final_evaluation(outcome)
+    population = None
+    if named is not None:
+        population = hp.population_evaluation(actor_of(outcome.net, env.approach), env, named.name,
+                                               members, hp.POPULATION_SEED, True, cfg.final_eval_steps,
+                                               cfg.goal_tol_m)
     check = outcome.export_check
     if check > 1e-4:
         raise ConfigError(f"exported network disagrees with the trained one by {check:g}")
@@ -166,6 +185,12 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
             outcome.model.save(t / "sb3_model.zip")
             files["sb3_model.zip"] = t / "sb3_model.zip"
         manifest = _manifest(outcome, evaluation, started, check, keep_zip, wind)
+        if named is not None:
+            # the model trained on, and the policy across the population around it
+            manifest["sim_model"] = hp.model_record(named, randomize, hp.Spread())
+            manifest["population_evaluation"] = population
+            manifest["reproduce"] += f" --model {named.name}" + (" --randomize" if randomize else "") \
+                + f" --members {members}"
         v = write_version("hover", files, manifest, root=root)
     return {"command": "train hover", "version": v.name, "id": v.id, "path": str(v.path),
             "approach": approach,
@@ -176,7 +201,9 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
             "weights_from_timestep": outcome.best_at,
             "converged": evaluation["converged"],
             "disturbance": v.manifest.get("disturbance"),
-            "evaluation": evaluation["episodes"], "files": sorted(v.manifest["files"])}
+            "evaluation": evaluation["episodes"], "files": sorted(v.manifest["files"]),
+            "sim_model": v.manifest.get("sim_model"),
+            "population_evaluation": v.manifest.get("population_evaluation")}
 
 
 def _manifest(outcome: TrainOutcome, evaluation: dict[str, Any], started: str, check: float,

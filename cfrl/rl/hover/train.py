@@ -87,7 +87,8 @@ def _export_diff(model: Any, target: bool, net: Mlp, starts: np.ndarray) -> floa
 
 
 def _rollout_candidates(nets: dict[str, Mlp], approach: str, env: HoverEnvConfig, starts: np.ndarray,
-                        steps: int, arrive_m: float, settle: int) -> dict[str, list[EpisodeResult]]:
+                        steps: int, arrive_m: float, settle: int,
+                        fly: Callable[..., list[EpisodeResult]] = rollout) -> dict[str, list[EpisodeResult]]:
     """Evaluate several networks in one batch (a batched step costs about the same for 10
     drones as for 5), each from every start."""
     names = list(nets)
@@ -97,7 +98,7 @@ def _rollout_candidates(nets: dict[str, Mlp], approach: str, env: HoverEnvConfig
     def actor(obs: np.ndarray) -> np.ndarray:
         return np.concatenate([a(obs[i * k:(i + 1) * k]) for i, a in enumerate(acts)])
 
-    res = rollout(actor, env, np.tile(starts, (len(names), 1)), steps, arrive_m, settle_steps=settle)
+    res = fly(actor, env, np.tile(starts, (len(names), 1)), steps, arrive_m, settle_steps=settle)
     return {n: res[i * k:(i + 1) * k] for i, n in enumerate(names)}
 
 
@@ -138,13 +139,18 @@ def make_model(venv: HoverVecEnv, cfg: HoverTrainConfig, seed: int) -> Any:
 
 
 def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
-          progress: Progress | None = None) -> TrainOutcome:
-    """Train until converged or out of timesteps; return the model and its curve."""
+          progress: Progress | None = None, venv: HoverVecEnv | None = None,
+          eval_rollout: Callable[..., list[EpisodeResult]] = rollout) -> TrainOutcome:
+    """Train until converged or out of timesteps; return the model and its curve.
+
+    ``venv`` replaces the training envs (``cfg.n_envs`` of them; a population around a
+    calibrated model) and ``eval_rollout`` (:func:`rollout`'s signature) the periodic
+    evaluations' flights."""
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
     torch.set_num_threads(cfg.torch_threads)
-    venv = HoverVecEnv(env, cfg.n_envs, seed=seed)
+    venv = venv if venv is not None else HoverVecEnv(env, cfg.n_envs, seed=seed)
     model = make_model(venv, cfg, seed)
     starts = training_eval_starts(env, cfg.eval_random_starts, seed)
     curve: list[CurvePoint] = []
@@ -166,7 +172,7 @@ def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
         # both candidates for the weights kept; the curve follows the current one
         nets = {"current": mlp_from_sb3(model), "target": mlp_from_sb3(model, target=True)}
         runs = _rollout_candidates(nets, env.approach, env, starts, cfg.eval_steps, cfg.goal_tol_m,
-                                   cfg.eval_settle_steps)
+                                   cfg.eval_settle_steps, eval_rollout)
         res = runs["current"]
         state["last_eval_at"] = timesteps
         finals = np.array([r.final_distance_m for r in res])
