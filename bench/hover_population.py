@@ -1,7 +1,7 @@
-"""The shipped closed-loop hover policies across populations around a model.
+"""The shipped hover policies across populations around a model.
 
 ``cfrl eval hover --policy vN --model NAME --randomize --members 20`` for the shipped
-closed-loop versions (v1, v2) on the report's CF2X and on the identified NanoBench model
+closed-loop versions (v1, v2) and low-level ones (v5 rates, v6 pure-rl) on the report's CF2X and on the identified NanoBench model
 (:func:`cfrl.services.hover_population.eval_hover_population_job`), and the reason the
 latter ends on the floor: the firmware Mellinger's steady z sag under a fixed setpoint on
 the identified model itself (its battery, compensation and drag on the kernel), against the
@@ -57,7 +57,7 @@ def main() -> None:
     from cfrl.services.hover_population import eval_hover_population_job
 
     runs: dict[str, dict] = {}
-    for policy in ("v1", "v2"):
+    for policy in ("v1", "v2", "v5", "v6"):
         for model in ("cf2x", "nanobench-cf21-id"):
             t0 = time.perf_counter()
             s = eval_hover_population_job(policy, model, randomize=True, members=args.members)

@@ -37,7 +37,7 @@ def hover(
     With --model the policy flies its training start and [3, 3, 3] on every member of a
     population around the model: per start the median and worst 10 % (90th percentile) of
     the final distance and of the mean distance over 10 s, and the unstable fraction (what a
-    manifest trained with --model records). Controller-based policies only.
+    manifest trained with --model records); low-level policies fly it on their own env.
 
     Example: cfrl eval hover --policy v1 --start 3 3 3 --plot hover.png
 

@@ -5,7 +5,9 @@
 :class:`~cfrl.rl.hover.batch.HoverBatch`) on the named model with its identified effects
 (:func:`cfrl.sim.models.load_named`), with ``--randomize`` on a fresh member of
 :func:`cfrl.sim.population.sample` every episode.  ``cfrl eval hover --policy vN --model NAME
-[--randomize]`` flies any stored policy of those approaches across the population.
+[--randomize]`` flies any stored policy across the population, the low-level ones (pure-rl
+and rates of the fast config) included: on their own env with its randomisation off and each
+member's airframe and effects under its motor commands.
 
 The evaluation: every member flies the policy's training start and the unseen start
 [3, 3, 3] (one batch, :func:`~cfrl.rl.hover.population_batch.population_rollout`); per
@@ -26,8 +28,9 @@ import numpy as np
 from cfrl.errors import ConfigError
 from cfrl.rl.hover.config import HoverEnvConfig
 from cfrl.rl.hover.eval import EpisodeResult
+from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig
 from cfrl.rl.hover.lowlevel_eval import MEAN_DISTANCE_HORIZON_S, mean_distance
-from cfrl.rl.hover.population_batch import population_rollout
+from cfrl.rl.hover.population_batch import lowlevel_population_rollout, population_rollout
 from cfrl.sim.models import NamedModel, effects_sha256, load_named, model_sha256
 from cfrl.sim.population import Population, Spread, sample
 
@@ -87,7 +90,8 @@ def judge_population(res: list[EpisodeResult], starts: np.ndarray, members: int,
             "unstable_fraction": float(np.mean([r["unstable_fraction"] for r in out]))}
 
 
-def population_evaluation(actor: Callable[[np.ndarray], np.ndarray], env: HoverEnvConfig, model: str,
+def population_evaluation(actor: Callable[[np.ndarray], np.ndarray], env: HoverEnvConfig | LowLevelEnvConfig,
+                          model: str,
                           members: int = DEFAULT_MEMBERS, seed: int = POPULATION_SEED,
                           randomize: bool = True, steps: int = 200, arrive_m: float = 0.05,
                           spread: Spread = Spread()) -> dict[str, Any]:
@@ -97,21 +101,16 @@ def population_evaluation(actor: Callable[[np.ndarray], np.ndarray], env: HoverE
     named = load_named(model)
     pop = sample(named.model, named.effects, members, seed, spread, randomize)
     starts = np.array([env.start, UNSEEN_START], dtype=float)
-    res = population_rollout(actor, env, pop, starts, steps, arrive_m)
+    if isinstance(env, LowLevelEnvConfig):
+        res = lowlevel_population_rollout(actor, env, pop, starts, steps, arrive_m)
+    else:
+        res = population_rollout(actor, env, pop, starts, steps, arrive_m)
     return {"model": model, "model_sha256": model_sha256(named.model),
             "effects_sha256": effects_sha256(named.effects), "members": members, "seed": seed,
             "randomized": randomize, "spread": spread.to_dict() if randomize else None,
             "steps": steps, "arrive_m": arrive_m, "unstable_above_m": UNSTABLE_M,
             "mean_distance_horizon_s": MEAN_DISTANCE_HORIZON_S,
             **judge_population(res, starts, members, np.asarray(env.target, dtype=float))}
-
-
-def _controller_policy(pol: Any, spec: str) -> None:
-    from cfrl.rl.hover.lowlevel_policy import LowLevelPolicy
-
-    if isinstance(pol, LowLevelPolicy):
-        raise ConfigError(f"--model flies the controller-based hover policies only; {spec} is a "
-                          f"{pol.approach} policy of the low-level env (it randomises its own motors)")
 
 
 def eval_hover_population_job(policy: str, model: str, randomize: bool = False,
@@ -130,7 +129,6 @@ def eval_hover_population_job(policy: str, model: str, randomize: bool = False,
         raise ConfigError("--seed must be >= 0")
     load_named(model)  # an unknown model before the policy is loaded
     pol = load_any_policy(policy, root)
-    _controller_policy(pol, policy)
     train_cfg = pol.manifest.get("config", {}).get("train", {})
     arrive = float(train_cfg.get("goal_tol_m", 0.05))
     t0 = time.perf_counter()

@@ -156,6 +156,16 @@ def test_a_population_of_one_is_the_plain_evaluation() -> None:
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("policy", ["v5", "v6"])
+def test_a_low_level_population_of_one_is_the_plain_evaluation(policy: str) -> None:
+    """The shipped rates (v5) and pure-rl (v6) policies: one copy of the CF2X without
+    effects flies what ``cfrl eval hover`` flies on the low-level env, to the last bit."""
+    plain = eval_hover_job(policy, steps=60)
+    pop = eval_hover_population_job(policy, "cf2x", randomize=False, members=1, steps=60)
+    got = [r["members_final_distance_m"][0] for r in pop["population"]["results"]]
+    np.testing.assert_allclose(got, [e["final_distance_m"] for e in plain["episodes"]], rtol=0, atol=1e-12)
+
+
 def test_a_batch_is_its_members_flown_alone() -> None:
     """Arrival freezing restores the effects' memory too: each member of a batch ends where
     it ends flown alone.  The CF2X's airframe (which reaches its setpoints: members arrive at
@@ -211,7 +221,7 @@ def _tree(root: Path) -> list[str]:
     (["eval", "hover", "--policy", "v1", "--model", "nope"], "unknown model 'nope'"),
     (["eval", "hover", "--policy", "v1", "--randomize"], "--randomize needs --model"),
     (["eval", "hover", "--policy", "v1", "--model", MODEL, "--members", "0"], "--members must be at least 1"),
-    (["eval", "hover", "--policy", "v5", "--model", MODEL], "controller-based hover policies only"),
+    (["eval", "hover", "--policy", "v9", "--model", MODEL], "v9"),
     (["eval", "hover", "--policy", "v1", "--model", MODEL, "--start", "1", "1", "1"], "do not apply"),
 ])
 def test_bad_input_is_one_line_and_writes_nothing(policies: Path, argv: list[str], words: str,
