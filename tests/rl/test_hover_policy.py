@@ -128,3 +128,36 @@ def test_a_lowlevel_network_that_does_not_fit_is_refused(tmp_path: Path) -> None
     _write_lowlevel(tmp_path, env, _net([env.obs_dim + 1, 8, 4]))
     with pytest.raises(ArtifactError, match="does not fit the pure-rl approach"):
         load_lowlevel_policy("v1", root=tmp_path)
+
+
+def test_weights_export_is_the_same_bytes_every_time_and_reads_as_safetensors(tmp_path: Path) -> None:
+    """The same network exports to the same bytes (so the same sha256 and version id), in this
+    process and in a fresh one (a hash map's iteration order changes between processes), and
+    safetensors' own reader reads it back: tensors bit-exact, the metadata complete."""
+    import subprocess
+    import sys
+
+    from safetensors import safe_open
+    from safetensors.numpy import load
+
+    from cfrl.rl.common.policy import FORMAT, Mlp
+
+    rng = np.random.default_rng(3)
+    shapes = [(8, 5), (2, 8)]
+    net = Mlp(tuple(rng.normal(size=s).astype(np.float32) for s in shapes),
+              tuple(rng.normal(size=s[0]).astype(np.float32) for s in shapes), "tanh", "relu")
+    blobs = {net.to_bytes() for _ in range(20)}
+    assert len(blobs) == 1
+    blob = blobs.pop()
+    np.savez(tmp_path / "net.npz", **net.tensors())
+    code = ("import sys, numpy as np; from cfrl.rl.common.policy import Mlp; "
+            f"t = dict(np.load({str(tmp_path / 'net.npz')!r})); "
+            "sys.stdout.buffer.write(Mlp.from_tensors(t, 'tanh', 'relu').to_bytes())")
+    other = subprocess.run([sys.executable, "-c", code], capture_output=True, check=True, timeout=60).stdout
+    assert other == blob
+    back = load(blob)
+    assert set(back) == set(net.tensors())
+    assert all(np.array_equal(back[k], v) for k, v in net.tensors().items())
+    (tmp_path / "w.safetensors").write_bytes(blob)
+    with safe_open(str(tmp_path / "w.safetensors"), "np") as st:
+        assert st.metadata() == {"format": FORMAT, "output": "tanh", "hidden": "relu"}

@@ -11,6 +11,8 @@ manifest is the one the version id was computed over, first.
 
 from __future__ import annotations
 
+import json
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -88,10 +90,26 @@ class Mlp:
         return cls(ws, bs, output, hidden)
 
     def to_bytes(self) -> bytes:
-        from safetensors.numpy import save
+        """The weights as a safetensors file, byte for byte the same for the same weights.
 
-        return save(self.tensors(), metadata={"format": FORMAT, "output": self.output,
-                                              "hidden": self.hidden})
+        safetensors' own writer orders the metadata keys as a hash map iterates them (five
+        different byte strings in 20 exports of one network), which would give the same
+        weights a different sha256 and version id on every export; this writes the same
+        layout (8-byte little-endian header length, JSON header padded with spaces to a
+        multiple of 8, tensors back to back) with every key sorted."""
+        tensors = dict(sorted(self.tensors().items()))
+        header: dict[str, Any] = {"__metadata__": {"format": FORMAT, "hidden": self.hidden,
+                                                   "output": self.output}}
+        blobs, offset = [], 0
+        for name, t in tensors.items():
+            data = t.astype("<f4").tobytes()
+            header[name] = {"dtype": "F32", "shape": list(t.shape),
+                            "data_offsets": [offset, offset + len(data)]}
+            blobs.append(data)
+            offset += len(data)
+        text = json.dumps(header, sort_keys=True, separators=(",", ":")).encode()
+        text += b" " * (-len(text) % 8)
+        return struct.pack("<Q", len(text)) + text + b"".join(blobs)
 
 
 def sb3_network(model: Any, target: bool = False) -> tuple[Any, str]:
