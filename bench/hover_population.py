@@ -1,9 +1,10 @@
 """The shipped hover policies across populations around a model.
 
 ``cfrl eval hover --policy vN --model NAME --randomize --members 20`` for the shipped
-closed-loop versions (v1, v2) and low-level ones (v5 rates, v6 pure-rl) on the report's CF2X and on the identified NanoBench model
+closed-loop versions (v1, v2) and low-level ones (v5 rates, v6 pure-rl) on the report's CF2X
+and on the identified NanoBench model
 (:func:`cfrl.services.hover_population.eval_hover_population_job`), and the reason the
-latter ends on the floor: the firmware Mellinger's steady z sag under a fixed setpoint on
+closed-loop ones end on the floor there: the firmware Mellinger's steady z sag under a fixed setpoint on
 the identified model itself (its battery, compensation and drag on the kernel), against the
 closed-loop action's 5 cm reach.  Written to ``bench/results/hover_population.json``.
 
