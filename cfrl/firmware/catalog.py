@@ -9,8 +9,11 @@ parameter of a subsystem the simulation does not model (LED ring, sound) would o
 without that hardware.
 
 Parameter lines: ``group.name  type  flags  default`` with flags ``p`` persistent, ``r``
-read-only, ``c`` core, ``-`` none; default ``*``: the Mellinger gain's default, whose one
-source is :data:`cfrl.control.gains.FIRMWARE_DEFAULTS`.  Log lines: ``group.name  type``.
+read-only, ``c`` core, ``-`` none; default ``*``: the controller's own default, whose one
+source is the controller's module — :data:`cfrl.control.gains.FIRMWARE_DEFAULTS` for the
+Mellinger's ``ctrlMel.*``, :class:`cfrl.control.pid_params.PidParams` for the PID's
+``pid_attitude.*``, ``pid_rate.*``, ``velCtlPid.*`` and ``posCtlPid.*`` (whose C types the
+lines must state as the PID module has them: a test checks).  Log lines: ``group.name  type``.
 Types: u8 u16 u32 i8 i16 i32 float (and fp16 as a fetch type only).
 """
 
@@ -19,6 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from cfrl.control.gains import FIRMWARE_DEFAULTS
+from cfrl.control.pid_params import PARAM_TABLE as PID_PARAMS
+from cfrl.control.pid_params import PidParams, get_param
 from cfrl.firmware.cvalues import (
     BY_SHORT_NAME,
     LOG_CODE_OF,
@@ -92,37 +97,37 @@ ring.fullCharge           float c   4.2
 ring.fadeColor            u32   c   0
 ring.fadeTime             float c   0.5
 commander.enHighLevel     u8    c   0
-pid_attitude.roll_kp      float p   6.0
-pid_attitude.roll_ki      float p   3.0
-pid_attitude.roll_kd      float p   0.0
-pid_attitude.roll_kff     float p   0.0
-pid_attitude.pitch_kp     float p   6.0
-pid_attitude.pitch_ki     float p   3.0
-pid_attitude.pitch_kd     float p   0.0
-pid_attitude.pitch_kff    float p   0.0
-pid_attitude.yaw_kp       float p   6.0
-pid_attitude.yaw_ki       float p   1.0
-pid_attitude.yaw_kd       float p   0.35
-pid_attitude.yaw_kff      float p   0.0
-pid_attitude.yawMaxDelta  float p   0.0
-pid_attitude.attFiltEn    i8    p   0
-pid_attitude.attFiltCut   float p   15.0
-pid_rate.roll_kp          float p   250.0
-pid_rate.roll_ki          float p   500.0
-pid_rate.roll_kd          float p   2.5
-pid_rate.roll_kff         float p   0.0
-pid_rate.pitch_kp         float p   250.0
-pid_rate.pitch_ki         float p   500.0
-pid_rate.pitch_kd         float p   2.5
-pid_rate.pitch_kff        float p   0.0
-pid_rate.yaw_kp           float p   120.0
-pid_rate.yaw_ki           float p   16.7
-pid_rate.yaw_kd           float p   0.0
-pid_rate.yaw_kff          float p   0.0
-pid_rate.rateFiltEn       i8    p   0
-pid_rate.omxFiltCut       float p   30.0
-pid_rate.omyFiltCut       float p   30.0
-pid_rate.omzFiltCut       float p   30.0
+pid_attitude.roll_kp      float p   *
+pid_attitude.roll_ki      float p   *
+pid_attitude.roll_kd      float p   *
+pid_attitude.roll_kff     float p   *
+pid_attitude.pitch_kp     float p   *
+pid_attitude.pitch_ki     float p   *
+pid_attitude.pitch_kd     float p   *
+pid_attitude.pitch_kff    float p   *
+pid_attitude.yaw_kp       float p   *
+pid_attitude.yaw_ki       float p   *
+pid_attitude.yaw_kd       float p   *
+pid_attitude.yaw_kff      float p   *
+pid_attitude.yawMaxDelta  float p   *
+pid_attitude.attFiltEn    i8    p   *
+pid_attitude.attFiltCut   float p   *
+pid_rate.roll_kp          float p   *
+pid_rate.roll_ki          float p   *
+pid_rate.roll_kd          float p   *
+pid_rate.roll_kff         float p   *
+pid_rate.pitch_kp         float p   *
+pid_rate.pitch_ki         float p   *
+pid_rate.pitch_kd         float p   *
+pid_rate.pitch_kff        float p   *
+pid_rate.yaw_kp           float p   *
+pid_rate.yaw_ki           float p   *
+pid_rate.yaw_kd           float p   *
+pid_rate.yaw_kff          float p   *
+pid_rate.rateFiltEn       i8    p   *
+pid_rate.omxFiltCut       float p   *
+pid_rate.omyFiltCut       float p   *
+pid_rate.omzFiltCut       float p   *
 ctrlMel.kp_xy             float pc  *
 ctrlMel.kd_xy             float pc  *
 ctrlMel.ki_xy             float pc  *
@@ -142,37 +147,37 @@ ctrlMel.ki_m_z            float pc  *
 ctrlMel.kd_omega_rp       float pc  *
 ctrlMel.i_range_m_xy      float p   *
 ctrlMel.i_range_m_z       float p   *
-velCtlPid.vxKp            float p   25.0
-velCtlPid.vxKi            float p   1.0
-velCtlPid.vxKd            float p   0.0
-velCtlPid.vxKFF           float p   0.0
-velCtlPid.vyKp            float p   25.0
-velCtlPid.vyKi            float p   1.0
-velCtlPid.vyKd            float p   0.0
-velCtlPid.vyKFF           float p   0.0
-velCtlPid.vzKp            float p   25.0
-velCtlPid.vzKi            float p   15.0
-velCtlPid.vzKd            float p   0.0
-velCtlPid.vzKFF           float p   0.0
-posCtlPid.xKp             float p   2.0
-posCtlPid.xKi             float p   0.0
-posCtlPid.xKd             float p   0.0
-posCtlPid.xKff            float p   0.0
-posCtlPid.yKp             float p   2.0
-posCtlPid.yKi             float p   0.0
-posCtlPid.yKd             float p   0.0
-posCtlPid.yKff            float p   0.0
-posCtlPid.zKp             float p   2.0
-posCtlPid.zKi             float p   0.5
-posCtlPid.zKd             float p   0.0
-posCtlPid.zKff            float p   0.0
-posCtlPid.thrustBase      u16   p   36000
-posCtlPid.thrustMin       u16   p   20000
-posCtlPid.rLimit          float p   20.0
-posCtlPid.pLimit          float p   20.0
-posCtlPid.xVelMax         float p   1.0
-posCtlPid.yVelMax         float p   1.0
-posCtlPid.zVelMax         float p   1.0
+velCtlPid.vxKp            float p   *
+velCtlPid.vxKi            float p   *
+velCtlPid.vxKd            float p   *
+velCtlPid.vxKFF           float p   *
+velCtlPid.vyKp            float p   *
+velCtlPid.vyKi            float p   *
+velCtlPid.vyKd            float p   *
+velCtlPid.vyKFF           float p   *
+velCtlPid.vzKp            float p   *
+velCtlPid.vzKi            float p   *
+velCtlPid.vzKd            float p   *
+velCtlPid.vzKFF           float p   *
+posCtlPid.xKp             float p   *
+posCtlPid.xKi             float p   *
+posCtlPid.xKd             float p   *
+posCtlPid.xKff            float p   *
+posCtlPid.yKp             float p   *
+posCtlPid.yKi             float p   *
+posCtlPid.yKd             float p   *
+posCtlPid.yKff            float p   *
+posCtlPid.zKp             float p   *
+posCtlPid.zKi             float p   *
+posCtlPid.zKd             float p   *
+posCtlPid.zKff            float p   *
+posCtlPid.thrustBase      u16   p   *
+posCtlPid.thrustMin       u16   p   *
+posCtlPid.rLimit          float p   *
+posCtlPid.pLimit          float p   *
+posCtlPid.xVelMax         float p   *
+posCtlPid.yVelMax         float p   *
+posCtlPid.zVelMax         float p   *
 cppm.rateRoll             float p   720.0
 cppm.ratePitch            float p   720.0
 cppm.angPitch             float p   50.0
@@ -510,7 +515,8 @@ def _split(name: str) -> tuple[str, str]:
     return group, short
 
 
-_MEL_DEFAULTS = FIRMWARE_DEFAULTS.to_params()
+_CONTROLLER_DEFAULTS: dict[str, float] = {**FIRMWARE_DEFAULTS.to_params(),
+                                           **{n: get_param(PidParams(), n) for n in PID_PARAMS}}
 
 
 def param_specs(overrides: dict[str, tuple[CType, float | int]] | None = None) -> list[ParamSpec]:
@@ -525,7 +531,7 @@ def param_specs(overrides: dict[str, tuple[CType, float | int]] | None = None) -
         name, short_type, flags, default = line.split()
         ctype = BY_SHORT_NAME[short_type]
         if default == "*":
-            value: float | int = _MEL_DEFAULTS[name]
+            value: float | int = _CONTROLLER_DEFAULTS[name]
         else:
             value = float(default) if ctype.is_float else int(default)
         if name in overrides:

@@ -91,7 +91,6 @@ from cfrl.firmware.commander import (
     decode_generic,
 )
 from cfrl.firmware.crtp import Packet, reply
-from cfrl.firmware.cvalues import BY_SHORT_NAME
 from cfrl.firmware.eeprom import Eeprom
 from cfrl.firmware.estimator import DeckEstimator
 from cfrl.firmware.hlc import HighLevelCommander
@@ -133,17 +132,6 @@ except ImportError:
     PID_AVAILABLE = False
 
 _PID_GROUPS = ("pid_attitude", "pid_rate", "velCtlPid", "posCtlPid")
-_CTYPE_OF_PID = {"float": "float", "uint16": "u16", "int8": "i8", "uint8": "u8"}
-
-
-def _pid_overrides() -> dict:
-    """Types and defaults of the PID parameters as the PID module has them."""
-    if _pid_module is None:
-        return {}
-    ctrl = _pid_module.PidController()
-    types = ctrl.param_types()
-    return {name: (BY_SHORT_NAME[_CTYPE_OF_PID.get(types.get(name, "float"), "float")], value)
-            for name, value in ctrl.params().items()}
 
 
 class Firmware:
@@ -229,7 +217,7 @@ class Firmware:
         self._acc_peak = 1.0
         self.controller_value = 0
 
-        self.params = ParamTable(param_specs(_pid_overrides()), self.eeprom)
+        self.params = ParamTable(param_specs(), self.eeprom)
         self.params.set_local("deck.bcFlow2", int(self.options.deck == "flow"))
         # flowdeck_v1v2.c initialises its VL53L1x through the Z-ranger v2 driver
         self.params.set_local("deck.bcZRanger2", int(self.options.deck == "flow"))

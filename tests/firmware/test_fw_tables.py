@@ -48,3 +48,17 @@ def test_version_is_the_mirrored_release() -> None:
     from cfrl.firmware.firmware import FIRMWARE_VERSION
 
     assert FIRMWARE_RELEASE == "2026.08" and FIRMWARE_VERSION == FIRMWARE_RELEASE
+
+
+def test_pid_parameters_are_served_as_the_pid_module_has_them() -> None:
+    """The PID's parameters (defaults and C types) come from its module, not a second copy:
+    each is served with the PID port's default and firmware type (pid.h / TOC types, which
+    tests/control/test_pid.py holds against the firmware's C)."""
+    from cfrl.control.pid import PidController
+
+    ctype = {"float": "float", "uint16": "uint16_t", "int8": "int8_t"}
+    ctrl = PidController()
+    for name, value in ctrl.params().items():
+        spec = PARAMS[name]
+        assert spec.default == spec.entry.ctype.convert(value), name  # as the C type holds it
+        assert spec.entry.ctype.name == ctype[ctrl.param_types()[name]], name
