@@ -27,7 +27,8 @@ def hover(
     randomize: bool = typer.Option(False, "--randomize", help="With --model: randomised members (mass, "
                                    "thrust map, trim, motor lag, drag, battery); else copies of the model."),
     members: int = typer.Option(20, "--members", help="With --model: members (member 0 the model itself)."),
-    seed: int = typer.Option(0, "--seed", help="With --model: the population's seed."),
+    seed: int = typer.Option(0, "--seed", help="The population's seed (--model), else the jittered "
+                             "starts' (--episodes > 1)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly a stored hover policy in simulation: final distance, time to reach, reward per step.
@@ -59,7 +60,7 @@ def hover(
             bar.update(task, completed=done, total=total)
 
         s = eval_hover_job(policy=policy, start=start, episodes=episodes, steps=max_steps, plot=plot,
-                           progress=progress)
+                           progress=progress, seed=seed)
     if json_out:
         print_json(s)
         return

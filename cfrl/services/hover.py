@@ -262,6 +262,8 @@ def eval_hover_job(policy: str = "latest", start: Sequence[float] | None = None,
     """
     if episodes < 1:
         raise ConfigError("--episodes must be at least 1")
+    if seed < 0:
+        raise ConfigError("--seed must be >= 0")
     if steps is not None and steps < 1:
         raise ConfigError("--max-steps must be at least 1")
     check_output(plot, "--plot")
