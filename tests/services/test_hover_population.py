@@ -103,6 +103,30 @@ def test_eval_hover_model_reproduces_the_manifest(trained: tuple[Path, dict], mo
     assert MODEL in text and "worst 10 %" in text and "unstable" in text
 
 
+def test_the_train_command_trains_on_the_model(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                              capsys: pytest.CaptureFixture) -> None:
+    """``cfrl train hover --model … --randomize`` end to end through the CLI (the fast
+    preset cut to TINY): the version, its population table, its manifest's model."""
+    import cfrl.services.hover as hover_service
+    from cfrl.rl.hover.train_config import preset
+
+    def tiny(config: str, approach: str, timesteps: int | None = None) -> tuple:
+        env, cfg = preset(config, approach, timesteps)
+        changes = dict(TINY)
+        return env.replace(**changes.pop("env")), cfg.replace(**changes)
+
+    monkeypatch.setattr(hover_service, "preset", tiny)
+    monkeypatch.setenv("CFRL_POLICIES", str(tmp_path))
+    capsys.readouterr()
+    assert run(["train", "hover", "--model", MODEL, "--randomize", "--members", "2", "--timesteps", "128",
+                "--seed", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "v1 closed-loop" in out and f"across the population around {MODEL}" in out
+    assert "2 randomised members" in out
+    m = json.loads((tmp_path / "hover" / "v1" / "manifest.json").read_text())
+    assert m["sim_model"]["name"] == MODEL and m["population_evaluation"]["members"] == 2
+
+
 def test_training_flies_a_fresh_member_every_episode() -> None:
     named = load_named(MODEL)
     cfg = HoverEnvConfig(max_steps=3, step_timeout_s=0.1)
