@@ -42,9 +42,9 @@ def fresh(eeprom: Path, cache: Path) -> Iterator[SyncCrazyflie]:
 
 
 @pytest.mark.timeout(30)
-def test_connects_under_five_seconds_with_the_firmware_tocs(link) -> None:
-    scf, took = link
-    assert took < 5.0
+def test_connects_with_the_firmware_tocs(link) -> None:
+    # how fast open_link returns is the host's speed: bench/link_loop.py records it
+    scf, _ = link
     kit.check_toc(scf)
     assert scf.cf.param.get_value("deck.bcLighthouse4") == "1"
     assert scf.cf.param.get_value("deck.bcFlow2") == "0"
@@ -105,8 +105,7 @@ def test_a_persisted_value_survives_a_restart(tmp_path: Path, cache: Path) -> No
 
 @pytest.mark.timeout(30)
 def test_lossy_link_loses_log_packets_but_never_requests(tmp_path: Path, cache: Path) -> None:
-    scf, took = kit.connect(f"sim://?loss=0.3&seed=4&eeprom={tmp_path / 'e.json'}", cache)
-    assert took < 5.0
+    scf, _ = kit.connect(f"sim://?loss=0.3&seed=4&eeprom={tmp_path / 'e.json'}", cache)
     kit.check_set_value(scf, "ctrlMel.kp_z", 1.3)
     log = kit.LogStream(scf.cf, ("stateEstimate.z",))
     assert log.wait_for(lambda d: True, timeout=5.0) is not None
