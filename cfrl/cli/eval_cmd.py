@@ -26,7 +26,8 @@ def hover(
                                      "(cf2x or a calibrated one, with its identified effects) instead."),
     randomize: bool = typer.Option(False, "--randomize", help="With --model: randomised members (mass, "
                                    "thrust map, trim, motor lag, drag, battery); else copies of the model."),
-    members: int = typer.Option(20, "--members", help="With --model: members (member 0 the model itself)."),
+    members: int | None = typer.Option(None, "--members", help="With --model: members (member 0 the model "
+                                       "itself; default 20)."),
     seed: int = typer.Option(0, "--seed", help="The population's seed (--model), else the jittered "
                              "starts' (--episodes > 1)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -44,7 +45,7 @@ def hover(
 
     Example: cfrl eval hover --policy v1 --model nanobench-cf21-id --randomize --members 20
     """
-    if model is not None or randomize:
+    if model is not None or randomize or members is not None:
         _population(policy, model, randomize, members, seed, max_steps, start, episodes, plot, json_out)
         return
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -70,23 +71,25 @@ def hover(
         console.print(f"plot: {escape(str(plot))}")
 
 
-def _population(policy: str, model: str | None, randomize: bool, members: int, seed: int,
+def _population(policy: str, model: str | None, randomize: bool, members: int | None, seed: int,
                 max_steps: int | None, start: object, episodes: int, plot: Path | None,
                 json_out: bool) -> None:
     import contextlib
 
     from cfrl.cli.render_hover import population_caption, population_table
     from cfrl.errors import ConfigError
-    from cfrl.services.hover_population import eval_hover_population_job
+    from cfrl.services.hover_population import DEFAULT_MEMBERS, eval_hover_population_job
 
     if model is None:
-        raise ConfigError("--randomize needs --model NAME (the model the population is drawn around)")
+        flag = "--randomize" if randomize else "--members"
+        raise ConfigError(f"{flag} needs --model NAME (the model the population is drawn around)")
     if start is not None or episodes != 1 or plot is not None:
         raise ConfigError("--model flies the fixed starts (the training start and 3 3 3): "
                           "--start, --episodes and --plot do not apply")
     busy = contextlib.nullcontext() if json_out else err_console.status("flying the population")
     with busy:
-        s = eval_hover_population_job(policy, model, randomize, members, seed, max_steps)
+        n = DEFAULT_MEMBERS if members is None else members
+        s = eval_hover_population_job(policy, model, randomize, n, seed, max_steps)
     if json_out:
         print_json(s)
         return

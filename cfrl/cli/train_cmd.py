@@ -41,8 +41,9 @@ def hover(
     randomize: bool = typer.Option(False, "--randomize", help="With --model: a fresh member of the "
                                    "population around it every episode (mass, thrust map, trim, motor "
                                    "lag, drag, battery)."),
-    members: int = typer.Option(20, "--members", help="With --model: members of the population the "
-                                "manifest's evaluation flies (member 0 the model itself)."),
+    members: int | None = typer.Option(None, "--members", help="With --model: members of the population "
+                                       "the manifest's evaluation flies (member 0 the model itself; "
+                                       "default 20)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a hover policy (target [0, 0, 1]) and write the next policies/hover/vN.

@@ -111,7 +111,7 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
                     seed: int = 0, root: Path | None = None, progress: Progress | None = None,
                     keep_zip: bool = False, overrides: dict[str, Any] | None = None,
                     disturbance: TrainingWind | None = None, model: str | None = None,
-                    randomize: bool = False, members: int = 20) -> dict[str, Any]:
+                    randomize: bool = False, members: int | None = None) -> dict[str, Any]:
     """Train, evaluate and write the next hover version; return the ``--json`` summary.
 
     ``overrides`` changes fields of the preset's learner config, and of its env config under
@@ -119,13 +119,14 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
     ``disturbance`` trains (and evaluates) under that wind, recorded in the manifest.
     ``model`` trains on that named model with its effects (``randomize``: a fresh population
     member each episode) and records the policy's evaluation across ``members`` members
-    around it (:mod:`cfrl.services.hover_population`).
+    around it (default 20; :mod:`cfrl.services.hover_population`).
     """
     if seed < 0:
         raise ConfigError("--seed must be >= 0")
     from cfrl.services import hover_population as hp
 
     named = hp.check_training(approach, config, model, randomize, members)
+    members = hp.DEFAULT_MEMBERS if members is None else members
     check_folder((root or policies_root()) / "hover", "policies folder")  # before training
     if approach == "rates" and config == "report":
         raise ConfigError("the report has no rates approach: train it with --config fast")

@@ -141,15 +141,17 @@ def eval_hover_population_job(policy: str, model: str, randomize: bool = False,
 
 
 def check_training(approach: str, config: str, model: str | None, randomize: bool,
-                   members: int) -> NamedModel | None:
+                   members: int | None) -> NamedModel | None:
     """The named model ``cfrl train hover --model`` trains on (None without ``--model``), or
-    ConfigError for a combination it does not support."""
+    ConfigError for a combination it does not support (``members`` None: the default)."""
     if model is None:
-        if randomize:
-            raise ConfigError("--randomize needs --model NAME (the model the population is drawn around; "
+        if randomize or members is not None:
+            flag = "--randomize" if randomize else "--members"
+            raise ConfigError(f"{flag} needs --model NAME (the model the population is drawn around; "
                               "cf2x for the report's airframe)")
         return None
-    check_members(members)
+    if members is not None:
+        check_members(members)
     if approach in LOWLEVEL and config == "fast":
         raise ConfigError(f"--model trains the controller-based approaches only; {approach} with --config "
                           "fast is the low-level env, which randomises mass, thrust map and motor lag itself")

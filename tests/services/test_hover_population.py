@@ -240,6 +240,8 @@ def _tree(root: Path) -> list[str]:
 @pytest.mark.parametrize(("argv", "words"), [
     (["train", "hover", "--model", "nope"], "unknown model 'nope'"),
     (["train", "hover", "--randomize"], "--randomize needs --model"),
+    (["train", "hover", "--members", "5"], "--members needs --model"),
+    (["eval", "hover", "--policy", "v1", "--members", "5"], "--members needs --model"),
     (["train", "hover", "--model", MODEL, "--members", "0"], "--members must be at least 1"),
     (["train", "hover", "--approach", "rates", "--model", MODEL], "controller-based approaches only"),
     (["eval", "hover", "--policy", "v1", "--model", "nope"], "unknown model 'nope'"),
