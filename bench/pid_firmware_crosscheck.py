@@ -38,7 +38,15 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from crosscheck_common import Tolerance, build, compare_outputs, firmware_version, run_c, scenario
+from crosscheck_common import (
+    Tolerance,
+    build,
+    compare_outputs,
+    firmware_version,
+    run_c,
+    scenario,
+    stabilizer_loop,
+)
 from results_io import write_result
 
 from cfrl.control.stabilizer import Stabilizer
@@ -69,27 +77,13 @@ FILES = {
     "power_distribution_quadrotor.c": "src/modules/src/power_distribution_quadrotor.c",
     "power_distribution.h": "src/modules/interface/power_distribution.h",
 }
+PID_CALL = "controllerPid(&ctl, &sp, &se, &st, (stabilizerStep_t)v[0]);"
 HARNESS = r"""
 #include "controller_pid.h"
 #include "filter.h"
 #include "power_distribution.h"
 int main(void) {
-  controllerPidInit();
-  lpf2pData lpf[3]; for (int i = 0; i < 3; i++) lpf2pInit(&lpf[i], 1000, 80);
-  control_t ctl = {0};
-  double v[42]; setpoint_t sp; state_t st; sensorData_t se;
-  while (read_row(v)) {
-    fill(v, &sp, &st, &se);
-    se.gyro.x = lpf2pApply(&lpf[0], (float)v[39]);
-    se.gyro.y = lpf2pApply(&lpf[1], (float)v[40]);
-    se.gyro.z = lpf2pApply(&lpf[2], (float)v[41]);
-    controllerPid(&ctl, &sp, &se, &st, (stabilizerStep_t)v[0]);
-    motors_thrust_uncapped_t unc; motors_thrust_pwm_t pwm;
-    powerDistribution(&ctl, &unc);
-    powerDistributionCap(&unc, &pwm);
-    printf("%.9g %d %d %d %d %d %d %d\n", ctl.thrust, ctl.roll, ctl.pitch, ctl.yaw,
-           pwm.motors.m1, pwm.motors.m2, pwm.motors.m3, pwm.motors.m4);
-  }
+  controllerPidInit();""" + stabilizer_loop(PID_CALL) + r"""
   return 0;
 }
 """
