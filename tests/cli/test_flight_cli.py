@@ -10,7 +10,6 @@ import io
 import json
 import os
 import signal
-import socket
 import struct
 import subprocess
 import sys
@@ -19,6 +18,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from served import served_drone
 
 from cfrl.cli.main import run
 from cfrl.control.gains import FIRMWARE_DEFAULTS, REPORT_TUNED
@@ -155,22 +155,9 @@ def test_sigint_mid_flight_lands_and_leaves_a_readable_log(env: Path):
     assert log.state.pos[-1, 2] < 0.1
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.mark.timeout(90)
 def test_push_then_pull_over_udp_through_cfrl_sim_serve(env: Path):
-    port = _free_port()
-    uri = f"udp://127.0.0.1:{port}"
-    server = subprocess.Popen(
-        [sys.executable, "-m", "cfrl.cli.main", "sim", "serve", "--port", str(port), "--deck", "lighthouse",
-         "--eeprom", str(env / "udp_eeprom.json"), "--duration", "60"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        assert "serving" in server.stdout.readline()
+    with served_drone(env / "udp_eeprom.json", "lighthouse") as uri:
         rc, pushed = _run_json(["params", "push", "report-tuned", "--uri", uri, "--json"])
         assert rc == 0 and pushed["verified"] and pushed["changed"] > 10
         # A second connection (a second cflib program) finds the values on the same drone.
@@ -180,15 +167,6 @@ def test_push_then_pull_over_udp_through_cfrl_sim_serve(env: Path):
             assert pulled["gains"][name] == f32(want), name
         rc, diff = _run_json(["params", "diff", "report-tuned", "--uri", uri, "--json"])
         assert rc == 0 and diff["changed"] == 0
-    finally:
-        # SIGTERM, not SIGINT: a suite run as a background job hands its children SIGINT
-        # ignored (POSIX), and the server would then only stop when killed.
-        server.send_signal(signal.SIGTERM)
-        try:
-            server.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.communicate()
 
 
 @pytest.mark.timeout(60)

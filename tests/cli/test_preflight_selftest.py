@@ -10,22 +10,14 @@ and the next boot's ``cfAssertNormalStartTest`` fails the self test, so
 
 from __future__ import annotations
 
-import socket
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import pytest
+from served import served_drone
 
 from cfrl.cli.main import run
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _assert_on_the_drone(uri: str) -> None:
@@ -54,14 +46,7 @@ def test_a_drone_that_failed_its_self_test_is_refused_before_takeoff(
     (tmp_path / "empty.toml").write_text("")
     monkeypatch.setenv("CFRL_CONFIG", str(tmp_path / "empty.toml"))
     monkeypatch.delenv("CFRL_URI", raising=False)
-    port = _free_port()
-    uri = f"udp://127.0.0.1:{port}"
-    server = subprocess.Popen(
-        [sys.executable, "-m", "cfrl.cli.main", "sim", "serve", "--port", str(port), "--deck", "flow",
-         "--eeprom", str(tmp_path / "eeprom.json"), "--duration", "90"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        assert server.stdout is not None and "serving" in server.stdout.readline()
+    with served_drone(tmp_path / "eeprom.json", "flow", duration_s=90) as uri:
         _assert_on_the_drone(uri)
         # the reset keeps the drone silent for a while (cfrl.firmware.cfassert.REBOOT_MS); the
         # flight below connects afterwards and reads the parameter fresh
@@ -70,10 +55,3 @@ def test_a_drone_that_failed_its_self_test_is_refused_before_takeoff(
         err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
         assert code == 5, err  # PreflightError
         assert len(err) == 1 and "self test" in err[0] and "power-cycle" in err[0], err
-    finally:
-        server.terminate()
-        try:
-            server.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.communicate()
