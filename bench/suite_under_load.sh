@@ -11,10 +11,12 @@
 # bench/results_io.py; the full output of each run to bench/results/suite_under_load_runN.log.
 #
 #   bash bench/suite_under_load.sh [SOURCE_REPO]        # default /work/main, takes ~1 h
+#   RUNS=1 NAME=suite_under_load_final bash bench/suite_under_load.sh   # one run, its own result file
 set -u
 HERE="$(cd "$(dirname "$0")" && pwd)"
 SRC="${1:-/work/main}"
 RUNS="${RUNS:-3}"
+NAME="${NAME:-suite_under_load}"
 WORK="$(mktemp -d -t cfrl-suite-XXXXXX)"
 PY="${PYTHON:-python3}"
 LOAD_BEFORE="$(cut -d' ' -f1-3 /proc/loadavg)"
@@ -54,7 +56,7 @@ records=()
 for run in $(seq 1 "$RUNS"); do
   lat="$WORK/lateness_run$run.jsonl"
   : > "$lat"
-  out="$HERE/results/suite_under_load_run$run.log"
+  out="$HERE/results/${NAME}_run$run.log"
   mkdir -p "$HERE/results"
   t0=$(date +%s.%N)
   CFRL_SIM_LATENESS_LOG="$lat" make test > "$out" 2>&1
@@ -66,5 +68,5 @@ for run in $(seq 1 "$RUNS"); do
   # written after every run, so a session that must stop early keeps the runs it has
   "$PY" "$HERE/suite_under_load_write.py" --commit "$COMMIT" --source "$SRC" \
     --install-s "$install_s" --install-rc "$install_rc" --load-before "$LOAD_BEFORE" \
-    --busy-loops 2 --planned "$RUNS" -- "${records[@]}"
+    --busy-loops 2 --planned "$RUNS" --name "$NAME" -- "${records[@]}"
 done

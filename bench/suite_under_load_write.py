@@ -47,6 +47,8 @@ def main() -> None:
     ap.add_argument("--note", default="", help="what the operator should know about these runs")
     ap.add_argument("--busy-loops", type=int, required=True)
     ap.add_argument("--planned", type=int, default=3, help="runs the script was asked for")
+    ap.add_argument("--name", default="suite_under_load",
+                    help="result name (bench/results/NAME.json), beside the recorded runs")
     ap.add_argument("records", nargs="*", help="run rc wall log lateness load, repeated")
     a = ap.parse_args()
     runs = []
@@ -67,7 +69,7 @@ def main() -> None:
             "late_ms_total": sum(x["sim_clock"]["late_ms"] for x in runs),
             "skipped_ms_total": sum(x["sim_clock"]["skipped_ms"] for x in runs)}
     load = tuple(float(x) for x in a.load_before.split()) or None
-    path = write_result("suite_under_load", data, load_before=load)  # type: ignore[arg-type]
+    path = write_result(a.name, data, load_before=load)  # type: ignore[arg-type]
     print(f"written: {path} ({data['passes']}/{data['of']} passed)")
 
 
