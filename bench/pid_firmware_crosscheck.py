@@ -39,6 +39,8 @@ from pathlib import Path
 
 import numpy as np
 from crosscheck_common import (
+    CHAIN_FILES,
+    CHAIN_SOURCES,
     Tolerance,
     build,
     compare_outputs,
@@ -55,27 +57,16 @@ from cfrl.firmware.commander import FwSetpoint, LegacyDecoder
 from cfrl.firmware.setpoints import for_pid
 
 FILES = {
+    **CHAIN_FILES,
     "controller_pid.c": "src/modules/src/controller/controller_pid.c",
     "position_controller_pid.c": "src/modules/src/controller/position_controller_pid.c",
     "attitude_pid_controller.c": "src/modules/src/controller/attitude_pid_controller.c",
     "pid.c": "src/utils/src/pid.c",
     "pid.h": "src/utils/interface/pid.h",
-    "filter.c": "src/utils/src/filter.c",
-    "filter.h": "src/utils/interface/filter.h",
     "num.c": "src/utils/src/num.c",
-    "num.h": "src/utils/interface/num.h",
     "controller_pid.h": "src/modules/interface/controller/controller_pid.h",
     "position_controller.h": "src/modules/interface/controller/position_controller.h",
     "attitude_controller.h": "src/modules/interface/controller/attitude_controller.h",
-    "stabilizer_types.h": "src/modules/interface/stabilizer_types.h",
-    "math3d.h": "src/modules/interface/math3d.h",
-    "physicalConstants.h": "src/utils/interface/physicalConstants.h",
-    "imu_types.h": "src/hal/interface/imu_types.h",
-    "lighthouse_types.h": "src/utils/interface/lighthouse/lighthouse_types.h",
-    "platform_defaults.h": "src/platform/interface/platform_defaults.h",
-    "platform_defaults_cf2.h": "src/platform/interface/platform_defaults_cf2.h",
-    "power_distribution_quadrotor.c": "src/modules/src/power_distribution_quadrotor.c",
-    "power_distribution.h": "src/modules/interface/power_distribution.h",
 }
 PID_CALL = "controllerPid(&ctl, &sp, &se, &st, (stabilizerStep_t)v[0]);"
 HARNESS = r"""
@@ -218,7 +209,7 @@ def compare_decoder(firmware: Path, packets: int, seed: int) -> dict:
 
 
 SOURCES = ["controller_pid.c", "position_controller_pid.c", "attitude_pid_controller.c", "pid.c",
-           "filter.c", "num.c", "power_distribution_quadrotor.c"]
+           "num.c", *CHAIN_SOURCES]
 # thrust relative to the larger of the thrust and the PID's base thrust (posCtlPid.thrustBase,
 # 36000): the position loop sums terms of that size; attitude_pid_controller.c saturates its
 # int16 outputs at ±32767
