@@ -34,6 +34,11 @@ if [ -d policies/hover/v1 ]; then
   "$CFRL" hover --policy v1 --uri "sim://?deck=lighthouse" --log "$OUT/hover_v1.mcap"
 fi
 
+if [ -d policies/hover/v5 ]; then
+  step "cfrl hover --policy v5 --log: the low-level rates policy (thrust and body rates through the firmware's PID rate loop)"
+  "$CFRL" hover --policy v5 --uri "sim://?deck=lighthouse" --log "$OUT/hover_v5_rates.mcap"
+fi
+
 step "cfrl params reset: gains back to the firmware defaults, EEPROM cleared"
 "$CFRL" params reset --uri "sim://?deck=lighthouse"
 
