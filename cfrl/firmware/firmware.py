@@ -23,13 +23,6 @@ thread, which works the queue before each tick, as the firmware's CRTP tasks tak
 from their queues.  The queue is bounded (:data:`INBOX_MAX`, oldest dropped and
 counted), so no burst of datagrams can hold up the link or the tick.
 
-Under the realtime loop, setpoints (commander, generic setpoint and high-level commander
-ports, :data:`TIMED_PORTS`) take effect at the tick of the wall-clock moment they arrived,
-not at whatever tick a starved firmware thread had reached: they wait in a second queue that
-is worked before each tick, and while it holds any, every later packet waits behind them, in
-order.  A simulated drone whose clock fell behind then catches up flying its setpoints when
-a real-time drone would have got them (a stall the clock skips delivers them at once).
-
 Parameters that act: ``ctrlMel.*`` (the Mellinger's gains, taken as sent, no bounds),
 ``pid_attitude`` / ``pid_rate`` / ``velCtlPid`` / ``posCtlPid`` (routed to the PID port),
 ``stabilizer.controller`` and ``stabilizer.stop``, ``kalman.resetEstimation`` and
@@ -122,8 +115,6 @@ LINK_TIMEOUT_MS = 1000
 """No packet for this long and the link counts as down (the radio link's activity timeout)."""
 
 INBOX_MAX = 1024
-TIMED_PORTS = (crtp.PORT_COMMANDER, crtp.PORT_SETPOINT_GENERIC, crtp.PORT_SETPOINT_HL)
-"""Ports whose packets take effect at the tick of their arrival (see the module docstring)."""
 """Packets queued for the firmware's thread at most (a flood beyond it drops the oldest)."""
 ERRORS_KEPT = 20
 SETPOINT_JOURNAL_MAX = 30_000
@@ -186,12 +177,6 @@ class Firmware:
         """Packets dropped because :data:`INBOX_MAX` were already waiting."""
         self.wake: Callable[[], None] | None = None
         """Called after :meth:`post` queues a packet (the realtime loop's wake-up)."""
-        self.wall_clock: Callable[[], float] | None = None
-        self.tick_of: Callable[[float], float] | None = None
-        """Set by the realtime loop: its wall clock (s), and the tick (ms) a moment of it falls
-        on; None (tests, benches) handles setpoints at once, in the order they come."""
-        self._timed: collections.deque[tuple[Packet, Any, float]] = collections.deque()
-        self._timed_lock = threading.Lock()
         self.assert_snapshot: AssertSnapshot | None = None
         """The last failed assert (``cfassert.c``'s ``.nzds`` snapshot: kept by a reset, lost
         at power-off, as this object is)."""
@@ -407,19 +392,6 @@ class Firmware:
             for r in answers:
                 self._send(r, client)
             return
-        clock = self.wall_clock
-        if clock is not None:
-            with self._timed_lock:
-                timed = pk.port in TIMED_PORTS or bool(self._timed)
-                if timed:
-                    if len(self._timed) >= INBOX_MAX:
-                        self._timed.popleft()
-                        self.inbox_dropped += 1
-                    self._timed.append((pk, client, clock()))
-            if timed:
-                if self.wake is not None:
-                    self.wake()
-                return
         if self.lock.acquire(blocking=False):
             # no tick running: handled here and now (after what was queued before it), so a
             # starved firmware thread does not delay requests that find the firmware idle
@@ -447,19 +419,6 @@ class Firmware:
         inbox = self._inbox
         while inbox:
             pk, client = inbox.popleft()
-            self._handle(pk, client)
-
-    def _work_timed(self) -> None:
-        """Handle the timed packets that arrived by the tick about to run (under :attr:`lock`)."""
-        tick_of = self.tick_of
-        while True:
-            with self._timed_lock:
-                if not self._timed:
-                    return
-                pk, client, at = self._timed[0]
-                if tick_of is not None and tick_of(at) > self.now_ms:
-                    return
-                self._timed.popleft()
             self._handle(pk, client)
 
     def _handle(self, pk: Packet, client: Any) -> None:
@@ -636,13 +595,10 @@ class Firmware:
             self._tick()
 
     def advance(self, n: int) -> None:
-        """Handle the queued packets, then run ``n`` ticks (0: only the packets), each after
-        the timed packets due by it."""
+        """Handle the queued packets, then run ``n`` ticks (0: only the packets)."""
         with self.lock:
             self._work_inbox()
-            self._work_timed()
             for _ in range(n):
-                self._work_timed()
                 self._tick()
 
     def _assert_fail(self, exc: FirmwareAssert) -> None:

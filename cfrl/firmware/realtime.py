@@ -70,11 +70,7 @@ class RealtimeLoop(threading.Thread):
         self.late_ms_max = 0
         self._stop_event = threading.Event()
         self._wake = threading.Event()
-        self._t0 = time.monotonic() - firmware.now_ms / 1000.0
         firmware.wake = self._wake.set
-        # setpoints take effect at the tick of their arrival (Firmware's timed packets)
-        firmware.wall_clock = lambda: time.monotonic()
-        firmware.tick_of = lambda at: (at - self._t0) * 1000.0
 
     def lateness(self) -> Lateness:
         return Lateness(self.late_ms, self.late_ms_max, self.skipped_ms,
@@ -91,7 +87,7 @@ class RealtimeLoop(threading.Thread):
 
     def run(self) -> None:
         fw = self.firmware
-        self._t0 = t0 = time.monotonic() - fw.now_ms / 1000.0
+        t0 = time.monotonic() - fw.now_ms / 1000.0
         while not self._stop_event.is_set():
             self._wake.clear()
             due = int((time.monotonic() - t0) * 1000.0)
@@ -99,7 +95,6 @@ class RealtimeLoop(threading.Thread):
             if behind > self.max_lag_ms:
                 self.skipped_ms += behind
                 t0 += behind / 1000.0
-                self._t0 = t0  # what arrived during the skipped time takes effect at once
                 fw.record_error(f"tick {fw.now_ms}: {behind} ms behind the wall clock, skipped")
                 behind = 0
             self.late_ms_max = max(self.late_ms_max, behind)

@@ -3,7 +3,6 @@ its printed report and as a ``foxglove.Log`` warning in the flight's MCAP."""
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -57,35 +56,3 @@ def test_a_stall_is_skipped_and_counted_and_the_clock_resumes(tmp_path: Path) ->
     assert loop.skipped_ms >= 300 and loop.late_ms_max <= 200
     assert fw.now_ms > 0  # and the clock went on after the stall
     assert any("skipped" in e for e in fw.errors)
-
-
-def test_a_setpoint_sent_while_the_drone_s_clock_stalls_takes_effect_when_it_arrived(
-        tmp_path: Path) -> None:
-    """A starved firmware thread does not move a setpoint to its own (stale) tick: when the
-    clock catches up, the setpoint takes effect at the tick of the moment it arrived, as on a
-    drone that had kept real time."""
-    import struct
-
-    fw = Firmware(SimOptions(eeprom=tmp_path / "e.json", backend="numpy"), lambda *_: None)
-    loop = RealtimeLoop(fw)
-    loop.start()
-    try:
-        time.sleep(0.2)
-        with fw.lock:  # the firmware's thread cannot tick: its clock stands still
-            stalled_at = fw.now_ms
-            time.sleep(0.15)
-            assert fw.tick_of is not None
-            arrived = fw.tick_of(time.monotonic())
-            # a position setpoint (generic port 7, type 7): x, y, z, yaw
-            fw.post(bytes([0x70]) + struct.pack("<Bffff", 7, 0.1, 0.2, 0.3, 0.0))
-            time.sleep(0.1)
-            assert fw.now_ms == stalled_at and not fw.setpoint_journal
-        time.sleep(0.3)  # the clock catches up (well inside its 1 s lag limit)
-    finally:
-        assert loop.stop(timeout=10.0)
-    assert loop.skipped_ms == 0
-    (tick, pos), = fw.setpoint_journal
-    assert pos == pytest.approx((0.1, 0.2, 0.3))
-    # the first tick at or after its arrival (read a few µs before it was posted), 150 ms
-    # after the stall began, not the stalled one
-    assert math.ceil(arrived) <= tick <= math.ceil(arrived) + 1 and tick >= stalled_at + 150
