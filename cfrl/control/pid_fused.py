@@ -52,6 +52,7 @@ from cfrl.control.pid_position import (
     VEL_Z_FILT_ENABLE,
     SetpointModes,
 )
+from cfrl.control.power_fused import power as _power
 from cfrl.geometry import RAD2DEG
 
 PIDS = ("roll", "pitch", "yaw", "roll_rate", "pitch_rate", "yaw_rate",
@@ -391,19 +392,3 @@ def pid_ticks(ticks: int, tick: np.ndarray, spp: np.ndarray, spv: np.ndarray, sp
         # the power distribution of the last tick's output (cfrl.control.power, floats)
         _power(i, mem[i, _THRUST], mem[i, _CMD_R], mem[i, _CMD_P], mem[i, _CMD_Y], pwm)
 
-
-@njit(cache=True, inline="always")
-def _power(i: int, thrust: float, roll: float, pitch: float, yaw: float, pwm: np.ndarray) -> None:
-    r = _ftrunc(roll / 2.0)
-    p = _ftrunc(pitch / 2.0)
-    t, rr, pp, yy = np.float32(thrust), np.float32(r), np.float32(p), np.float32(yaw)
-    m1 = _ftrunc(np.float64(t - rr + pp + yy))
-    m2 = _ftrunc(np.float64(t - rr - pp - yy))
-    m3 = _ftrunc(np.float64(t + rr - pp + yy))
-    m4 = _ftrunc(np.float64(t + rr + pp - yy))
-    highest = _smax(_smax(m1, m2), _smax(m3, m4))
-    reduction = _smax(highest - 65535.0, 0.0)
-    pwm[i, 0] = _smax(m1 - reduction, 0.0)
-    pwm[i, 1] = _smax(m2 - reduction, 0.0)
-    pwm[i, 2] = _smax(m3 - reduction, 0.0)
-    pwm[i, 3] = _smax(m4 - reduction, 0.0)

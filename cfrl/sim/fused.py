@@ -24,6 +24,9 @@ from cfrl.control import jit
 from cfrl.control.filters import Lpf2p
 from cfrl.control.gains import MellingerGains
 from cfrl.control.jit import njit
+from cfrl.control.power_fused import fmax as _max
+from cfrl.control.power_fused import ftrunc as _trunc
+from cfrl.control.power_fused import power as _power
 from cfrl.geometry import DEG2RAD
 from cfrl.model import GRAVITY
 from cfrl.sim.aero import ROTOR_XY
@@ -58,14 +61,6 @@ MODE_POSITION, MODE_MANUAL, MODE_HOLD = 0, 1, 2
 ROTOR_X = np.ascontiguousarray(ROTOR_XY[:, 0])
 ROTOR_Y = np.ascontiguousarray(ROTOR_XY[:, 1])
 YAW_SIGN = np.ascontiguousarray(_YAW)
-
-
-@njit(cache=True, inline="always")
-def _max(a: float, b: float) -> float:
-    """np.maximum: NaN if either is NaN."""
-    if a > b or a != a:
-        return a
-    return b
 
 
 @njit(cache=True, inline="always")
@@ -255,32 +250,6 @@ def _mellinger_row(i: int, sp_pos: np.ndarray, sp_vel: np.ndarray, sp_acc: np.nd
         for c in range(6):
             mem[i, c] = 0.0
     _power(i, thrust, roll, pitch, yaw, pwm)
-
-
-@njit(cache=True, inline="always")
-def _trunc(x: float) -> float:
-    # np.trunc on a float: toward zero, NaN and inf kept
-    if not math.isfinite(x):
-        return x
-    return float(math.trunc(x))
-
-
-@njit(cache=True, inline="always")
-def _power(i: int, thrust: float, roll: float, pitch: float, yaw: float, pwm: np.ndarray) -> None:
-    # cfrl.control.power.power_distribution, one drone, its float32 sums included
-    r = _trunc(roll / 2.0)
-    p = _trunc(pitch / 2.0)
-    t, rr, pp, yy = np.float32(thrust), np.float32(r), np.float32(p), np.float32(yaw)
-    m1 = _trunc(np.float64(t - rr + pp + yy))
-    m2 = _trunc(np.float64(t - rr - pp - yy))
-    m3 = _trunc(np.float64(t + rr - pp + yy))
-    m4 = _trunc(np.float64(t + rr + pp - yy))
-    highest = _max(_max(m1, m2), _max(m3, m4))
-    reduction = _max(highest - 65535.0, 0.0)
-    pwm[i, 0] = _max(m1 - reduction, 0.0)
-    pwm[i, 1] = _max(m2 - reduction, 0.0)
-    pwm[i, 2] = _max(m3 - reduction, 0.0)
-    pwm[i, 3] = _max(m4 - reduction, 0.0)
 
 
 @njit(cache=True)
