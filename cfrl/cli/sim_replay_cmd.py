@@ -103,7 +103,7 @@ def calibrate(
                              help="Name of the model to write (policies/models/NAME.json)."),
     fit: str = typer.Option("thrust_map_scale,drag_scale", "--fit",
                             help="Parameters to fit, comma-separated: thrust_map_scale, drag_scale, "
-                                 "motor_tau, drag_k."),
+                                 "motor_tau, drag_k, thrust_curve_k."),
     holdout: list[Path] = typer.Option([], "--holdout", help="A flight to check the model on, not fitted "
                                                               "(repeatable)."),
     controller: str | None = typer.Option(None, "--controller", help=CONTROLLER_HELP),
@@ -114,8 +114,9 @@ def calibrate(
     window: str = typer.Option("manoeuvre", "--window", help=WINDOW_HELP),
     force: bool = typer.Option(False, "--force", help="Replace an existing model of that name."),
     effects: str = typer.Option("", "--effects", help="Identified effects to simulate, comma-separated: "
-                                                      "battery, compensation, trim (fit drag with "
-                                                      "--fit drag_k)."),
+                                                      "battery, compensation, trim, thrust_curve "
+                                                      "(the 2025.12 firmware's compensation and "
+                                                      "thrust curve; fit drag with --fit drag_k)."),
     allow_corrupt: bool = typer.Option(False, "--allow-corrupt", help=CORRUPT_HELP),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object (progress still on stderr)."),
 ) -> None:

@@ -151,7 +151,8 @@ class Firmware:
         # the model's identified effects (battery, firmware compensation, trim, drag) between
         # the power distribution and the rotors, as the fast path flies them (cfrl.sim.effects)
         self._effects = named.effects if named.effects.any else None
-        self._actuator = Actuator([named.effects], self.options.physics_step) if self._effects else None
+        self._actuator = Actuator([named.effects], self.options.physics_step, [self.model]) \
+            if self._effects else None
         self._ticks_per_physics = int(round(self.options.physics_step * 1000))
         s = self.physics.state()
         self.truth_pos = s.pos[0].tolist()

@@ -290,3 +290,42 @@ def tracking_lag(t: np.ndarray, pos: np.ndarray, ref: np.ndarray, mask: np.ndarr
         if e < best:
             best_k, best = k, e
     return best_k * dt
+
+
+@dataclass(frozen=True)
+class ThrustCurveFit:
+    """Specific thrust ≈ ``k_per_kg`` · Σ thrust(vᵢ), the firmware's thrust-stand cubic
+    (:func:`cfrl.sim.effects.fw_thrust_curve`) of each motor's voltage vᵢ = PWMᵢ·V/65535: the
+    drone's rotors as a multiple of Bitcraze's stand per kg of drone, over the judged samples,
+    with ``r2`` and the onboard streams' lag ``lag_s``.  ``k`` for a model of mass m is
+    ``k_per_kg · m``."""
+
+    k_per_kg: float
+    r2: float
+    lag_s: float
+
+    def k(self, mass: float) -> float:
+        return self.k_per_kg * mass
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+def thrust_curve_fit(flight: RealFlight, mask: np.ndarray, max_lag: int = 8) -> ThrustCurveFit:
+    """Fit the thrust-curve scale (:class:`ThrustCurveFit`) by least squares through the
+    origin, the onboard streams shifted by the whole-sample lag (0..max_lag) that fits best."""
+    from cfrl.sim.effects import fw_thrust_curve
+
+    motors, vbat = _need(flight)
+    volts = motors * vbat[:, None] / PWM_MAX
+    feat = np.sum(np.where(motors > 0, np.clip(fw_thrust_curve(volts), 0.0, None), 0.0), axis=1)
+    y = specific_thrust(flight)[mask]
+    dt = float(np.median(np.diff(flight.t)))
+    best: tuple[float, int, float] | None = None
+    for k in range(max_lag + 1):
+        g, r2 = _fit_through_origin(_shift(feat, k)[mask], y)
+        if best is None or r2 > best[0]:
+            best = (r2, k, g)
+    assert best is not None
+    r2, k, g = best
+    return ThrustCurveFit(k_per_kg=g, r2=r2, lag_s=k * dt)

@@ -266,7 +266,7 @@ def write_replay_log(flight: RealFlight, trace: ReplayTrace, out: str | Path,
 
 # -- cfrl sim calibrate ----------------------------------------------------------------------
 
-EFFECT_SWITCHES = ("battery", "compensation", "trim")
+EFFECT_SWITCHES = ("battery", "compensation", "trim", "thrust_curve")
 """Effects ``cfrl sim calibrate --effects`` can switch on (see :mod:`cfrl.sim.effects`)."""
 
 
@@ -274,24 +274,37 @@ def identified_effects(flights: Sequence[RealFlight], masks: Sequence[np.ndarray
                        switches: Sequence[str]) -> tuple[Any, dict[str, Any]]:
     """The effects switched on, with the motor trim identified from ``flights`` (the inverse
     of each motor's mean command relative to the four, averaged over the flights), and what
-    the data say of each effect per flight (drag, battery, trim, saturation)."""
+    the data say of each effect per flight (drag, battery, trim, saturation, thrust curve).
+    ``thrust_curve`` flies the firmware 2025.12 generation: its cubic compensation and the
+    thrust-stand curve as the rotors' thrust, scaled by the median over the flights of
+    :func:`~cfrl.realdata.identify.thrust_curve_fit` (for the CF2X airframe's mass)."""
     from cfrl.realdata import identify
     from cfrl.sim.effects import Effects
 
     unknown = sorted(set(switches) - set(EFFECT_SWITCHES))
     if unknown:
         raise ConfigError(f"unknown effect(s) {', '.join(unknown)}; choose from {', '.join(EFFECT_SWITCHES)}")
+    from cfrl.model import DEFAULT_MODEL
+
     per: dict[str, Any] = {}
-    trims = []
+    trims, curve_ks = [], []
     for f, m in zip(flights, masks, strict=True):
         if f.motors is None or f.vbat is None:
             continue
         ratio = identify.motor_trim(f, m)
         trims.append([1.0 / r for r in ratio])
+        tc = identify.thrust_curve_fit(f, m)
+        curve_ks.append(tc.k(DEFAULT_MODEL.mass))
         per[f.name] = {"drag": identify.drag_fit(f, m).to_dict(),
                        "battery": identify.battery_fit(f, m).to_dict(),
-                       "motor_command_ratio": ratio, "saturation": identify.saturation(f, m)}
+                       "motor_command_ratio": ratio, "saturation": identify.saturation(f, m),
+                       "thrust_curve": tc.to_dict()}
     kw: dict[str, Any] = {"battery": "battery" in switches, "compensation": "compensation" in switches}
+    if "thrust_curve" in switches:
+        if not curve_ks:
+            raise ConfigError("the thrust curve needs flights with motor commands and battery voltage")
+        kw["compensation_curve"] = "cubic"
+        kw["thrust_curve_k"] = float(np.median(curve_ks))
     if "trim" in switches:
         if not trims:
             raise ConfigError("the motor trim needs flights with motor commands and battery voltage")
@@ -313,8 +326,9 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
     ``window``.  An existing model ``name`` is replaced only with ``force`` (checked before
     any fitting).  A fitted value at the end of its range is reported in ``warnings``: the
     optimum may lie beyond it.  ``effects`` switches on identified effects
-    (:data:`EFFECT_SWITCHES`: ``battery``, ``compensation``, ``trim``) for the candidates; the
-    motor trim is identified from the fitted flights' data (:mod:`cfrl.realdata.identify`).
+    (:data:`EFFECT_SWITCHES`: ``battery``, ``compensation``, ``trim``, ``thrust_curve``) for
+    the candidates; the motor trim and the thrust curve's scale are identified from the
+    fitted flights' data (:mod:`cfrl.realdata.identify`).
     Each fitted value comes with its uncertainty, the range within 5 % of the best objective.
     """
     from cfrl.sim.calibrate import DEFAULT_FIT, PARAMS, fit

@@ -82,9 +82,13 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("motor_tau", 0.0, 0.08, 0.0, "first-order motor time constant, s", _tau),
     Param("drag_k", 0.0, 1.5, 0.0, "linear drag −k·v of the effects (cfrl.sim.effects), s⁻¹",
           lambda m, base, v: m),
+    Param("thrust_curve_k", 0.3, 1.0, 0.6,
+          "rotor thrust as a multiple of the firmware's thrust-stand curve (cfrl.sim.effects; "
+          "with the thrust_curve effect)", lambda m, base, v: m),
 )}
 EFFECT_PARAMS: dict[str, Callable[[Effects, float], Effects]] = {
     "drag_k": lambda e, v: dataclasses.replace(e, drag_k=v),
+    "thrust_curve_k": lambda e, v: dataclasses.replace(e, thrust_curve_k=v),
 }
 """Parameters that set the effects between controller and rotors rather than the airframe."""
 NEAR_BEST = 1.05

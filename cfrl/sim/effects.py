@@ -9,11 +9,26 @@ Crazyflie 2.1 (see :mod:`cfrl.realdata.identify` for how each was found in the f
   voltage comes from the real flight's log on replay, else from a battery model: rest voltage
   less a load sag (``r_load`` V per unit of mean thrust command) less a slow discharge.
 - **compensation**: the firmware's ``motorsCompensateBatteryVoltage`` (crazyflie-firmware
-  ``motors.c``, on for brushed CF2.x builds): the command u, read as "65536 ⇔ 60 g", becomes
-  the voltage ``volts(t) = −0.0006239·t² + 0.088·t`` that thrust needs, written as the ratio
-  ``65535·volts/V`` with V low-passed (``stabilizer.c``: ``V += 0.01·(vbat − V)`` per 1 kHz
-  tick, starting at 4.2 V); then ``powerDistributionCap`` lowers all four by the excess of the
-  highest over 65535.  Thus a low battery costs headroom: motors reach the cap sooner.
+  ``motors.c``, on for brushed CF2.x builds): the command u becomes the motor voltage its
+  thrust needs, written as the ratio ``65535·volts/V`` with V low-passed (``stabilizer.c``:
+  ``V += 0.01·(vbat − V)`` per 1 kHz tick, starting at 4.2 V); then ``powerDistributionCap``
+  lowers all four by the excess of the highest over 65535.  Thus a low battery costs headroom:
+  motors reach the cap sooner.  Two firmware generations (``compensation_curve``):
+  ``quadratic`` (releases up to 2025.02): u read as "65536 ⇔ 60 g",
+  ``volts(t) = −0.0006239·t² + 0.088·t``; ``cubic`` (2025.12 to 2026.08, the NanoBench
+  flights' 2025.12.1 included, ``platform_defaults_cf2.h`` with the default CF2.1+
+  propellers): u read as "65535 ⇔ ``THRUST_MAX`` 0.12 N per motor", the voltage the inverse of
+  Bitcraze's thrust-stand cubic ``thrust(v) = c0 + c1·v + c2·v² + c3·v³`` (N per motor, v the
+  motor voltage = battery voltage × PWM/65535), 0 below ``THRUST_MIN`` and below 2 V.
+- **thrust curve** (``thrust_curve_k`` > 0): each rotor's thrust is ``k · thrust(v)`` of its
+  motor voltage, the same thrust-stand cubic, instead of the model's PWM-to-rotor-speed map
+  (whose thrust grows far more slowly with the voltage near hover: elasticity ≈ 1.5 against
+  the cubic's ≈ 2.3 at 2.9 V).  ``k`` (the drone's thrust relative to Bitcraze's stand, its
+  mass folded in) is identified from the flights (:func:`cfrl.realdata.identify.
+  thrust_curve_fit`).  With the cubic compensation this makes thrust proportional to the
+  command, as the firmware intends, whatever the battery below the cap.  The physics keeps its
+  map: the actuator hands it the PWM at which the map gives that thrust (clipped at full PWM,
+  so the base model must be strong enough; cf2x gives 0.148 N per rotor).
 - **motor trim**: each rotor's speed per command relative to the others (a worn motor, a
   chipped prop); the attitude integrators then hold that motor higher, as the real ones do.
 - **drag**: a force −m·k·v on the body's velocity (the fitted k, s⁻¹, is an aggregate of rotor
@@ -24,10 +39,14 @@ All functions are batched over N drones with per-drone parameters (arrays of sha
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from cfrl.errors import ConfigError
+from cfrl.model import CF2X
 
 PWM_MAX = 65535.0
 FW_THRUST_FULL_G = 60.0
@@ -38,6 +57,14 @@ FW_VBAT_MIN = 2.0
 FW_FILTER_B = 0.01
 """The firmware's low-pass on the battery voltage, per 1 kHz stabilizer tick (``stabilizer.c``)."""
 FW_FILTER_START_V = 4.2
+VMOTOR2THRUST = (-0.02476537915958403, 0.06523793527519485, -0.026792504967750107, 0.006776789303971145)
+"""Thrust (N per motor) against motor voltage v: c0 + c1·v + c2·v² + c3·v³, crazyflie-firmware
+2025.12.1/2026.08 ``platform_defaults_cf2.h``, ``CONFIG_CRAZYFLIE_21_PLUS`` (the default)."""
+FW_THRUST_MAX_N = 0.12
+"""``THRUST_MAX``: the thrust per motor a command of 65535 stands for, N (same file)."""
+FW_THRUST_MIN_N = 0.012817578393224994
+"""``THRUST_MIN``: below it the cubic compensation writes 0 (its inversion is unique above)."""
+CURVES = ("quadratic", "cubic")
 
 
 @dataclass(frozen=True)
@@ -57,14 +84,28 @@ class Effects:
     v_rest: float = 4.1
     r_load: float = 0.6
     drop_per_s: float = 0.003
+    compensation_curve: str = "quadratic"
+    thrust_curve_k: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.compensation_curve not in CURVES:
+            raise ValueError(f"compensation_curve must be one of {', '.join(CURVES)}, "
+                             f"got {self.compensation_curve!r}")
+        if not self.thrust_curve_k >= 0.0:
+            raise ValueError(f"thrust_curve_k must be >= 0, got {self.thrust_curve_k!r}")
 
     @property
     def any(self) -> bool:
-        return self.battery or self.compensation or self.drag_k != 0.0 or self.motor_trim != (1.0,) * 4
+        return (self.battery or self.compensation or self.drag_k != 0.0 or self.motor_trim != (1.0,) * 4
+                or self.thrust_curve_k > 0.0)
 
     def to_dict(self) -> dict[str, Any]:
         d = dict(self.__dict__)
         d["motor_trim"] = list(self.motor_trim)
+        # fields added later are written only when set, so older model files keep their sha256
+        for name in _LATER:
+            if d[name] == _LATER[name]:
+                del d[name]
         return d
 
     @classmethod
@@ -78,6 +119,7 @@ class Effects:
         return cls(**d)
 
 
+_LATER = {"compensation_curve": "quadratic", "thrust_curve_k": 0.0}
 NONE = Effects()
 
 
@@ -86,12 +128,41 @@ def fw_volts(thrust_g: np.ndarray) -> np.ndarray:
     return FW_VOLTS_A * thrust_g * thrust_g + FW_VOLTS_B * thrust_g
 
 
-def compensate(u: np.ndarray, v_filtered: np.ndarray) -> np.ndarray:
+def fw_thrust_curve(volts: np.ndarray) -> np.ndarray:
+    """Thrust per motor, N, of the firmware's thrust-stand cubic at motor voltage ``volts`` V
+    (negative below about 0.43 V, where the fit leaves its data)."""
+    c0, c1, c2, c3 = VMOTOR2THRUST
+    v = np.asarray(volts, dtype=float)
+    return c0 + v * (c1 + v * (c2 + v * c3))
+
+
+def fw_motor_voltage(thrust_n: np.ndarray) -> np.ndarray:
+    """Motor voltage, V, at which the cubic gives ``thrust_n`` N: its real root, by Cardano's
+    formula as ``motorsCompensateBatteryVoltage`` (2025.12) computes it (``q``, ``r``, ``p``)."""
+    c0, c1, c2, c3 = VMOTOR2THRUST
+    p = -c2 / (3.0 * c3)
+    r = c1 / (3.0 * c3)
+    q = p**3 + (c2 * c1 - 3.0 * c3 * (c0 - np.asarray(thrust_n, dtype=float))) / (6.0 * c3 * c3)
+    qrp = np.sqrt(q * q + (r - p * p) ** 3)
+    return np.cbrt(q + qrp) + np.cbrt(q - qrp) + p
+
+
+def compensate(u: np.ndarray, v_filtered: np.ndarray, curve: str | np.ndarray = "quadratic") -> np.ndarray:
     """The firmware's compensated ratios (N, 4) for commands ``u`` (N, 4) at the filtered
-    battery voltage (N,) V, capped as ``powerDistributionCap`` does."""
-    t = np.clip(u, 0.0, None) / 65536.0 * FW_THRUST_FULL_G
+    battery voltage (N,) V, capped as ``powerDistributionCap`` does; ``curve`` (one for all,
+    or (N,) per drone) picks the firmware generation (see the module notes)."""
+    u = np.asarray(u, dtype=float)
     v = v_filtered[:, None]
-    p = np.where(v >= FW_VBAT_MIN, PWM_MAX * fw_volts(t) / np.maximum(v, FW_VBAT_MIN), u)
+    cubic = np.broadcast_to(np.asarray(curve) == "cubic", (len(u),))[:, None]
+    t = np.clip(u, 0.0, None) / 65536.0 * FW_THRUST_FULL_G
+    quad = np.where(v >= FW_VBAT_MIN, PWM_MAX * fw_volts(t) / np.maximum(v, FW_VBAT_MIN), u)
+    p = quad
+    if cubic.any():
+        thrust = np.clip(u, 0.0, None) / PWM_MAX * FW_THRUST_MAX_N
+        cub = PWM_MAX * fw_motor_voltage(np.maximum(thrust, FW_THRUST_MIN_N)) / np.maximum(v, FW_VBAT_MIN)
+        # 2025.12 writes 0 below THRUST_MIN and below 2 V (the older code passed u through)
+        cub = np.where((thrust >= FW_THRUST_MIN_N) & (v >= FW_VBAT_MIN), cub, 0.0)
+        p = np.where(cubic, cub, quad)
     p = np.where(u > 0.0, p, 0.0)
     excess = np.clip(p.max(axis=1, keepdims=True) - PWM_MAX, 0.0, None)
     return np.clip(p - excess, 0.0, PWM_MAX)
@@ -100,10 +171,12 @@ def compensate(u: np.ndarray, v_filtered: np.ndarray) -> np.ndarray:
 @dataclass
 class Actuator:
     """The command-to-rotor chain of N drones, one :class:`Effects` each; keeps the firmware's
-    filtered battery voltage between steps.  ``dt`` s per step."""
+    filtered battery voltage between steps.  ``dt`` s per step.  ``models`` (one airframe per
+    drone) are needed where a drone's effects have a thrust curve: its PWM map is inverted."""
 
     effects: list[Effects]
     dt: float
+    models: Sequence[CF2X] | None = None
     v_filtered: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
@@ -112,7 +185,18 @@ class Actuator:
         self._trim = np.array([x.motor_trim for x in e], dtype=float)
         self._battery = np.array([x.battery for x in e])
         self._comp = np.array([x.compensation for x in e])
+        self._curve = np.array([x.compensation_curve for x in e])
         self._v_ref = np.array([x.v_ref for x in e], dtype=float)
+        self._k = np.array([x.thrust_curve_k for x in e], dtype=float)
+        self._curved = self._k > 0.0
+        if self._curved.any():
+            if self.models is None or len(self.models) != len(e):
+                raise ConfigError("an effects table with a thrust curve needs each drone's airframe "
+                                  "(Actuator(effects, dt, models))")
+            m = self.models
+            self._kf = np.array([x.kf for x in m], dtype=float)[:, None]
+            self._map = (np.array([x.pwm2rpm_scale for x in m], dtype=float)[:, None],
+                         np.array([x.pwm2rpm_const for x in m], dtype=float)[:, None])
         # the firmware's filter runs at 1 kHz; over one step of dt it moves this fraction
         self._alpha = 1.0 - (1.0 - FW_FILTER_B) ** max(1.0, round(self.dt / 0.001))
 
@@ -128,9 +212,22 @@ class Actuator:
         controller commands ``u`` (N, 4) at loaded battery voltage ``vbat`` (N,) V."""
         u = np.asarray(u, dtype=float)
         self.v_filtered = self.v_filtered + self._alpha * (vbat - self.v_filtered)
-        ratio = np.where(self._comp[:, None], compensate(u, self.v_filtered), u)
+        ratio = np.where(self._comp[:, None], compensate(u, self.v_filtered, self._curve), u)
         seen = np.where(self._battery[:, None], ratio * (vbat / self._v_ref)[:, None], ratio)
-        return ratio, np.clip(seen * self._trim, 0.0, PWM_MAX)
+        seen = np.clip(seen * self._trim, 0.0, PWM_MAX)
+        if self._curved.any():
+            seen = np.where(self._curved[:, None], self._through_curve(seen), seen)
+        return ratio, seen
+
+    def _through_curve(self, seen: np.ndarray) -> np.ndarray:
+        """The PWM (N, 4) at which each model's map gives k·thrust(v) for the motor voltage v
+        that ``seen`` (at ``v_ref``) puts on the motor; a stopped motor stays stopped."""
+        volts = seen * self._v_ref[:, None] / PWM_MAX
+        thrust = self._k[:, None] * np.clip(fw_thrust_curve(volts), 0.0, None)
+        scale, const = self._map
+        pwm = (np.sqrt(thrust / self._kf) - const) / scale
+        # below the map's lowest rotor speed (its offset) the rotor stops: a thrust under ~2 % of hover
+        return np.where((seen > 0.0) & (pwm > 0.0), np.clip(pwm, 0.0, PWM_MAX), 0.0)
 
 
 def drag_force(vel: np.ndarray, mass: float, k: np.ndarray) -> np.ndarray:

@@ -170,7 +170,7 @@ def _run_with_effects(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Se
                       vbat: np.ndarray | None, dt: float) -> Recording:
     """The kernel's steps with the effects between its command and its physics."""
     n = loop.n
-    act = Actuator(effs, dt)
+    act = Actuator(effs, dt, models)
     drag_k = np.array([e.drag_k for e in effs])
     mass = np.array([m.mass for m in models])
     rec = Recording(np.empty((steps, n, 3)), np.empty((steps, n, 3)), np.empty((steps, n, 4)),

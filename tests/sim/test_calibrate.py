@@ -89,7 +89,7 @@ def test_parameters_set_the_model():
     full = 4 * m.kf * (m.pwm2rpm_scale * 65535 + m.pwm2rpm_const) ** 2 / (m.mass * 9.81)
     assert m.thrust2weight == pytest.approx(full, rel=0.01)
     assert m.max_rpm == pytest.approx(m.pwm2rpm_scale * 65535 + m.pwm2rpm_const, rel=0.01)
-    assert set(PARAMS) == {"thrust_map_scale", "drag_scale", "motor_tau", "drag_k"}
+    assert set(PARAMS) == {"thrust_map_scale", "drag_scale", "motor_tau", "drag_k", "thrust_curve_k"}
 
 
 def test_named_models_round_trip(tmp_policies):

@@ -86,3 +86,104 @@ def test_the_simulated_crazyflie_flies_the_models_effects(tmp_policies, tmp_path
     v = fw.battery.vbat
     assert np.allclose(fw.physics.state().rpm[0], pwm_to_rpm(np.full(4, 40000.0 * v / 4.2), DEFAULT_MODEL))
     assert fw.physics.external_force[0, 0] == pytest.approx(-DEFAULT_MODEL.mass * 0.4)
+
+
+# crazyflie-firmware 2025.12.1 platform_defaults_cf2.h, CONFIG_CRAZYFLIE_21_PLUS (the default)
+C21 = (-0.02476537915958403, 0.06523793527519485, -0.026792504967750107, 0.006776789303971145)
+
+
+def _root(thrust_n: float) -> float:
+    # the motor voltage of the thrust-stand cubic c0 + c1 v + c2 v² + c3 v³ = T, by numpy's roots
+    c0, c1, c2, c3 = C21
+    r = np.roots([c3, c2, c1, c0 - thrust_n])
+    return float(r[np.abs(r.imag) < 1e-9].real.max())
+
+
+def test_cubic_compensation_as_the_firmware_2025_12_computes_it():
+    from cfrl.sim.effects import compensate
+
+    # motors.c 2025.12: thrust = u/65535·THRUST_MAX (0.12 N); 0 below THRUST_MIN; ratio = 65535·v/V
+    u = np.array([[32768.0, 50000.0, 0.0, 5000.0]])
+    p = compensate(u, np.array([3.7]), "cubic")
+    want = [65535 * _root(32768 / 65535 * 0.12) / 3.7, 65535 * _root(50000 / 65535 * 0.12) / 3.7, 0.0, 0.0]
+    assert np.allclose(p[0], want, rtol=1e-9)  # 5000 → 9.2 mN, under THRUST_MIN 12.8 mN: off
+    # below 2 V the 2025.12 code writes 0 (the older one passed the command through)
+    assert np.all(compensate(np.array([[30000.0] * 4]), np.array([1.9]), "cubic") == 0.0)
+    # full command: 0.12 N needs 3.08 V, above a 3.0 V battery: capped at 65535, the rest lowered alike
+    hi = compensate(np.array([[65535.0, 60000.0, 50000.0, 40000.0]]), np.array([3.0]), "cubic")
+    raw = np.array([65535 * _root(x / 65535 * 0.12) / 3.0 for x in (65535.0, 60000.0, 50000.0, 40000.0)])
+    assert _root(0.12) == pytest.approx(3.08, abs=0.01)
+    assert hi[0, 0] == pytest.approx(65535.0) and np.allclose(hi[0], raw - (raw[0] - 65535.0))
+    # per drone: one quadratic, one cubic
+    two = compensate(np.array([[32768.0] * 4, [32768.0] * 4]), np.array([3.7, 3.7]),
+                     np.array(["quadratic", "cubic"]))
+    assert np.allclose(two[0], compensate(np.array([[32768.0] * 4]), np.array([3.7]))[0])
+    assert np.allclose(two[1], want[0])
+
+
+def _rotor_thrust(pwm: np.ndarray) -> np.ndarray:
+    from cfrl.control.power import pwm_to_rpm
+
+    return DEFAULT_MODEL.kf * pwm_to_rpm(pwm, DEFAULT_MODEL) ** 2
+
+
+@pytest.mark.parametrize("vbat", [3.3, 3.7, 4.1])
+def test_thrust_curve_with_cubic_compensation_is_linear_in_the_command(vbat):
+    # the firmware's intent (motors.c 2025.12): compensation inverts the stand's curve, so a rotor
+    # that follows k × that curve gives k·u/65535·0.12 N whatever the battery (below the cap)
+    e = Effects(battery=True, compensation=True, compensation_curve="cubic", thrust_curve_k=0.6)
+    act = Actuator([e], 0.001, [DEFAULT_MODEL])
+    u = np.array([[20000.0, 30000.0, 40000.0, 45000.0]])
+    for _ in range(3000):  # the 1 kHz filter from 4.2 V: 0.99^3000 ≈ 1e-13 of the step left
+        ratio, seen = act.step(u, np.array([vbat]))
+    assert np.allclose(_rotor_thrust(seen)[0], 0.6 * u[0] / 65535 * 0.12, rtol=1e-9)
+
+
+def test_thrust_curve_follows_the_stand_and_needs_the_airframe():
+    from cfrl.errors import ConfigError
+
+    e = Effects(thrust_curve_k=0.5)
+    act = Actuator([e], 0.001, [DEFAULT_MODEL])
+    _, seen = act.step(np.array([[30000.0, 40000.0, 50000.0, 0.0]]), np.array([3.7]))
+    c0, c1, c2, c3 = C21
+    v = np.array([30000.0, 40000.0, 50000.0]) / 65535 * 4.2  # no battery effect: the map's 4.2 V
+    assert np.allclose(_rotor_thrust(seen)[0, :3], 0.5 * (c0 + c1 * v + c2 * v**2 + c3 * v**3), rtol=1e-9)
+    assert seen[0, 3] == 0.0  # a stopped motor stays stopped
+    with pytest.raises(ConfigError, match="airframe"):
+        Actuator([e], 0.001)
+    with pytest.raises(ValueError, match="compensation_curve"):
+        Effects(compensation_curve="linear")
+
+
+def test_later_fields_keep_older_model_files_sha256():
+    from cfrl.sim.models import effects_sha256
+
+    # a model file written before compensation_curve/thrust_curve_k existed hashes as it did
+    old = {"battery": True, "compensation": True, "drag_k": 0.4, "motor_trim": [1.0] * 4,
+           "v_ref": 4.2, "v_rest": 4.1, "r_load": 0.6, "drop_per_s": 0.003}
+    e = Effects.from_dict(old)
+    assert e.to_dict() == old
+    assert effects_sha256(e) == effects_sha256(Effects(battery=True, compensation=True, drag_k=0.4))
+    new = Effects(compensation=True, compensation_curve="cubic", thrust_curve_k=0.6)
+    assert Effects.from_dict(new.to_dict()) == new
+
+
+def test_the_simulated_crazyflie_flies_the_thrust_curve(tmp_policies, tmp_path):
+    # the link replay's drone: the same actuator, given its airframe, as the fast path
+    from cfrl.firmware.firmware import Firmware
+    from cfrl.firmware.options import parse_uri
+
+    e = Effects(battery=True, compensation=True, compensation_curve="cubic", thrust_curve_k=0.6)
+    save_model("fx-curve", DEFAULT_MODEL, AeroOptions(), {}, effects=e)
+    fw = Firmware(parse_uri("sim://?model=fx-curve&vbat=3.9").with_changes(eeprom=tmp_path / "e.json"),
+                  lambda *_: None)
+    fw.pwm = [40000, 40000, 40000, 40000]
+    fw._step_physics()
+    v = fw.battery.vbat
+    vf = 4.2 + 0.01 * (v - 4.2)  # one 1 kHz tick of the firmware's filter from 4.2 V
+    ratio = 65535 * _root(40000 / 65535 * 0.12) / vf
+    c0, c1, c2, c3 = C21
+    vm = ratio * v / 65535
+    want = 0.6 * (c0 + c1 * vm + c2 * vm**2 + c3 * vm**3)
+    rpm = fw.physics.state().rpm[0]
+    assert np.allclose(DEFAULT_MODEL.kf * rpm**2, want, rtol=1e-9)
