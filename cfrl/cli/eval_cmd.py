@@ -39,7 +39,10 @@ def hover(
     With --model the policy flies its training start and [3, 3, 3] on every member of a
     population around the model: per start the median and worst 10 % (90th percentile) of
     the final distance and of the mean distance over 10 s, and the unstable fraction (what a
-    manifest trained with --model records); low-level policies fly it on their own env.
+    manifest trained with --model records); low-level policies fly it on their own env, the
+    actions centred on their manifest's hover command, and the table adds the members their
+    approach cannot hold in the air at all. A low-level policy trained with --model is
+    evaluated on that model without --model too.
 
     Example: cfrl eval hover --policy v1 --start 3 3 3 --plot hover.png
 
@@ -96,3 +99,6 @@ def _population(policy: str, model: str | None, randomize: bool, members: int | 
     ev = s["population"]
     console.print(population_table(f"policy {s['policy']} ({s['approach']}) on {ev['model']}", ev))
     console.print(population_caption(ev), highlight=False)
+    if ev.get("cannot_hover_fraction") is not None:
+        console.print(f"members its approach cannot hold in the air at all: "
+                      f"{100 * ev['cannot_hover_fraction']:.0f} %", highlight=False)

@@ -36,8 +36,8 @@ def hover(
     switch_order: str = typer.Option("random", "--switch-order", help="switching: random (seeded by "
                                      "--seed) or given (the --axes order)."),
     model: str | None = typer.Option(None, "--model", help="Train on this named model (cf2x or a "
-                                     "calibrated one, with its identified effects); controller-based "
-                                     "approaches only."),
+                                     "calibrated one, with its identified effects between the commands "
+                                     "and the rotors)."),
     randomize: bool = typer.Option(False, "--randomize", help="With --model: a fresh member of the "
                                    "population around it every episode (mass, thrust map, trim, motor "
                                    "lag, drag, battery)."),
@@ -64,14 +64,23 @@ def hover(
 
     Example: cfrl train hover --disturbance switching --magnitude 0.02 --axes x,z,xyz --switch-every 50
 
-    With --model the closed-loop, open-loop and discrete approaches (and pure-rl with --config
-    report) train on that model and its effects, the periodic evaluations fly the model
-    itself, and the manifest adds the model (name, sha256) and the policy's evaluation across
-    --members randomised members (population seed 0; cfrl eval hover --model NAME --randomize
-    reproduces it). pure-rl and rates with --config fast are refused: the low-level env
-    randomises mass, thrust map and motor lag itself, around the report's CF2X.
+    With --model the policy trains on that model and its effects, the periodic evaluations
+    fly the model itself, and the manifest adds the model (name, sha256) and the policy's
+    evaluation across --members randomised members (population seed 0; cfrl eval hover
+    --model NAME --randomize reproduces it).
+
+    pure-rl and rates with --config fast and --model: the low-level env's own randomisation
+    (thrust gain, weight, motor lag around the CF2X) is off; --randomize draws a population
+    member every episode instead, without it every episode flies the model itself. The
+    actions are centred on the command that hovers the model through its effects (recorded
+    as the policy's hover_pwm). rates commands are compensated for the battery by the
+    firmware, so the rotors see at most 72 % of full PWM (70 % at cflib's 60000 thrust
+    limit); pure-rl's motorPowerSet commands are not, so the battery's sag reaches the
+    rotors. The manifest records which members neither can hold in the air.
 
     Example: cfrl train hover --approach closed-loop --model nanobench-cf21-id --randomize
+
+    Example: cfrl train hover --approach rates --config fast --model nanobench-cf21-id --randomize
     """
     from cfrl.services.hover import train_hover_job, training_wind
 
@@ -105,3 +114,6 @@ def hover(
         ev = s["population_evaluation"]
         console.print(population_table(f"across the population around {ev['model']}", ev))
         console.print(population_caption(ev), highlight=False)
+        if ev.get("cannot_hover_fraction") is not None:
+            console.print(f"members its approach cannot hold in the air at all: "
+                          f"{100 * ev['cannot_hover_fraction']:.0f} %", highlight=False)

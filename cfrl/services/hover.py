@@ -137,7 +137,8 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
         from cfrl.services.hover_lowlevel import train_lowlevel_job
 
         return train_lowlevel_job(approach, timesteps=timesteps, seed=seed, root=root,
-                                  progress=progress, overrides=overrides)
+                                  progress=progress, overrides=overrides, named=named,
+                                  randomize=randomize, members=members)
     job_t0 = time.perf_counter()
     env, cfg = preset(config, approach, timesteps)
     if overrides:

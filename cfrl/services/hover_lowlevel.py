@@ -42,7 +42,9 @@ from cfrl.rl.hover.lowlevel_policy import (
     lowlevel_manifest,
     policy_from_version,
 )
-from cfrl.rl.hover.td3_torch import LowLevelOutcome, Progress, train_lowlevel
+from cfrl.rl.hover.td3_torch import EvalRollout, LowLevelOutcome, Progress, Simulation, train_lowlevel
+from cfrl.sim.models import NamedModel, load_named
+from cfrl.sim.population import Spread, sample
 
 TRAINERS = {"ppo": "cfrl.rl.hover.ppo_torch (PPO in torch, asymmetric critic)",
             "td3": "cfrl.rl.hover.td3_torch (TD3 in torch, asymmetric critic)"}
@@ -93,10 +95,12 @@ def _curve_csv(rows: list[dict[str, float]]) -> bytes:
     return buf.getvalue().encode()
 
 
-def final_evaluation(outcome: LowLevelOutcome) -> tuple[dict[str, Any], list[EpisodeResult]]:
+def final_evaluation(outcome: LowLevelOutcome, fly: EvalRollout = lowlevel_rollout
+                     ) -> tuple[dict[str, Any], list[EpisodeResult]]:
+    """The version's evaluation, flown by ``fly`` (default: the env's nominal CF2X)."""
     env, cfg = outcome.env, outcome.train
-    res = lowlevel_rollout(lambda o: np.clip(outcome.net(o), -1.0, 1.0), env,
-                           evaluation_starts(env.start), cfg.final_eval_steps, cfg.goal_tol_m)
+    res = fly(lambda o: np.clip(outcome.net(o), -1.0, 1.0), env,
+              evaluation_starts(env.start), cfg.final_eval_steps, cfg.goal_tol_m)
     ev = {"steps": cfg.final_eval_steps, "arrive_m": cfg.goal_tol_m, **judge(res, env.target),
           "episodes": [r.summary() for r in res[:2]],
           "heldout_starts": [list(s) for s in HELDOUT_STARTS],
@@ -104,10 +108,64 @@ def final_evaluation(outcome: LowLevelOutcome) -> tuple[dict[str, Any], list[Epi
     return ev, res
 
 
+def model_hover_pwm(approach: str, named: NamedModel) -> float:
+    """The command the actions of a policy trained on ``named`` are centred on: the steady
+    command that hovers the model through its effects
+    (:func:`~cfrl.rl.hover.lowlevel_population.hover_command`); ConfigError where the
+    approach cannot hold it in the air at all."""
+    from cfrl.rl.hover.lowlevel_population import command_ceiling, hover_command
+
+    h = hover_command(approach, named.model, named.effects)
+    if not np.isfinite(h):
+        raise ConfigError(f"{named.name} cannot hover under {approach}: its rotors need more than the "
+                          f"{command_ceiling(approach):.0f} PWM counts {approach} can command gives "
+                          "through the model's effects")
+    return h
+
+
+def nominal_rollout(named: NamedModel, hover_pwm: float) -> EvalRollout:
+    """:func:`cfrl.rl.hover.lowlevel_eval.rollout` on the model itself with its effects, the
+    actions centred on ``hover_pwm`` (a policy trained with ``--model``: its evaluations)."""
+    from cfrl.rl.hover.lowlevel_population import lowlevel_population_rollout
+
+    nominal = sample(named.model, named.effects, 1, 0, Spread(), False)
+
+    def fly(actor: Any, env: LowLevelEnvConfig, starts: np.ndarray, steps: int, arrive_m: float = 0.05,
+            settle_steps: int = 0, wind_n: np.ndarray | None = None) -> list[EpisodeResult]:
+        return lowlevel_population_rollout(actor, env, nominal, starts, steps, arrive_m, hover_pwm,
+                                           settle_steps, wind_n=wind_n)
+
+    return fly
+
+
+def population_simulation(env: LowLevelEnvConfig, named: NamedModel, randomize: bool, seed: int,
+                          hover_pwm: float) -> Simulation:
+    """Training on ``named``: every episode a fresh member of the population around it
+    (``randomize``) or the model itself, the env's own randomisation off; the periodic
+    evaluations fly the model itself."""
+    from cfrl.rl.hover.lowlevel_population import PopulationLowLevelBatch
+    from cfrl.services.hover_population import redraw_members
+
+    draw = redraw_members(named, randomize, seed)
+
+    def batch(n: int, batch_seed: int) -> PopulationLowLevelBatch:
+        return PopulationLowLevelBatch(env, draw(n), seed=batch_seed, redraw=draw, hover_pwm=hover_pwm,
+                                       nominal=named.model)
+
+    return Simulation(batch=batch, rollout=nominal_rollout(named, hover_pwm))
+
+
 def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 0,
                        root: Path | None = None, progress: Progress | None = None,
-                       overrides: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Train a ``fast`` low-level policy, evaluate it, write the next hover version."""
+                       overrides: dict[str, Any] | None = None, named: NamedModel | None = None,
+                       randomize: bool = False, members: int = 20) -> dict[str, Any]:
+    """Train a ``fast`` low-level policy, evaluate it, write the next hover version.
+
+    With ``named`` the policy trains on that model and its effects
+    (:func:`population_simulation`; ``randomize``: a fresh population member each episode),
+    its evaluations fly the model itself, and the manifest adds the model (``sim_model``) and
+    the policy across ``members`` randomised members (``population_evaluation``).  Without,
+    the env flies the report's CF2X with its own randomisation, as before."""
     if seed < 0:
         raise ConfigError("--seed must be >= 0")
     env, cfg = lowlevel_preset(approach, timesteps)
@@ -115,11 +173,24 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
         changes = dict(overrides)
         env = env.replace(**changes.pop("env", {}))
         cfg = cfg.replace(**changes)
+    sim, fly, hover_pwm = None, lowlevel_rollout, None
+    if named is not None:
+        hover_pwm = model_hover_pwm(approach, named)
+        sim = population_simulation(env, named, randomize, seed, hover_pwm)
+        fly = sim.rollout
     load_before = _host_load()
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-    outcome = train_lowlevel(env, cfg, seed=seed, progress=progress)
+    outcome = train_lowlevel(env, cfg, seed=seed, progress=progress, sim=sim)
     load_after = _host_load()
-    evaluation, res = final_evaluation(outcome)
+    evaluation, res = final_evaluation(outcome, fly)
+    population = None
+    if named is not None:
+        from cfrl.services import hover_population as hp
+
+        evaluation["flown_on"] = named.name
+        population = hp.population_evaluation(lambda o: np.clip(outcome.net(o), -1.0, 1.0), env, named.name,
+                                               members, hp.POPULATION_SEED, True, cfg.final_eval_steps,
+                                               cfg.goal_tol_m, hover_pwm=hover_pwm)
 
     from cfrl.analysis.hover_plots import plot_learning_curve, plot_trajectories_3d
 
@@ -151,6 +222,14 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
                          "python": platform.python_version()},
             "reproduce": f"cfrl train hover --approach {approach} --config fast --seed {seed}",
         }
+        if named is not None:
+            from cfrl.services import hover_population as hp
+
+            # the model trained on, and the policy across the population around it
+            manifest["sim_model"] = hp.model_record(named, randomize, Spread())
+            manifest["population_evaluation"] = population
+            manifest["reproduce"] += f" --model {named.name}" + (" --randomize" if randomize else "") \
+                + f" --members {members}"
         v = write_version("hover", files, manifest, root=root)
     return {"command": "train hover", "version": v.name, "path": str(v.path), "approach": approach,
             "config": "fast", "seed": seed, "timesteps": outcome.timesteps,
@@ -159,7 +238,8 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
             "weights_from_timestep": outcome.best_at, "converged": evaluation["converged"],
             "disturbance": None,
             "evaluation": [evaluation["origin"], evaluation["report_unseen"], *evaluation["heldout"]],
-            "files": sorted(v.manifest["files"])}
+            "files": sorted(v.manifest["files"]), "sim_model": v.manifest.get("sim_model"),
+            "population_evaluation": v.manifest.get("population_evaluation")}
 
 
 def load_any_policy(spec: str, root: Path | None = None) -> Any:
@@ -179,6 +259,16 @@ def default_steps(pol: Any) -> int:
     return int(pol.manifest.get("config", {}).get("train", {}).get("final_eval_steps", fallback))
 
 
+def home_rollout(pol: LowLevelPolicy) -> EvalRollout:
+    """The flights a low-level policy's own evaluations fly: the model it was trained on with
+    its effects (a version trained with ``--model``, its ``sim_model``), else the env's
+    nominal CF2X."""
+    sm = pol.manifest.get("sim_model")
+    if not sm:
+        return lowlevel_rollout
+    return nominal_rollout(load_named(sm["name"]), pol.hover_pwm)
+
+
 def rollout_any(pol: Any, starts: np.ndarray, steps: int | None = None, arrive_m: float = 0.05,
                 wind_n: np.ndarray | None = None, actor: Any = None) -> list[EpisodeResult]:
     """Evaluation episodes of any hover policy (default: its own episode length); ``actor``
@@ -186,7 +276,7 @@ def rollout_any(pol: Any, starts: np.ndarray, steps: int | None = None, arrive_m
     n = steps or default_steps(pol)
     act = actor or pol.act_batch
     if isinstance(pol, LowLevelPolicy):
-        return lowlevel_rollout(act, pol.env, starts, n, arrive_m, wind_n=wind_n)
+        return home_rollout(pol)(act, pol.env, starts, n, arrive_m, wind_n=wind_n)
     from cfrl.rl.hover.eval import rollout
 
     return rollout(act, pol.env, starts, n, arrive_m, wind_n=wind_n)
@@ -200,9 +290,12 @@ def rerun_lowlevel_evaluation(spec: str, root: Path | None = None) -> dict[str, 
         raise ConfigError(f"{spec} is not a low-level policy")
     rec = pol.manifest.get("evaluation") or {}
     steps, arrive = int(rec.get("steps") or default_steps(pol)), float(rec.get("arrive_m") or 0.05)
-    res = lowlevel_rollout(pol.act_batch, pol.env, evaluation_starts(pol.env.start), steps, arrive)
-    return {"steps": steps, "arrive_m": arrive, **judge(res, pol.env.target),
-            "episodes": [r.summary() for r in res[:2]]}
+    res = home_rollout(pol)(pol.act_batch, pol.env, evaluation_starts(pol.env.start), steps, arrive)
+    out = {"steps": steps, "arrive_m": arrive, **judge(res, pol.env.target),
+           "episodes": [r.summary() for r in res[:2]]}
+    if pol.manifest.get("sim_model"):
+        out["flown_on"] = pol.manifest["sim_model"]["name"]
+    return out
 
 
 def heldout_evaluation(spec: str, root: Path | None = None, steps: int | None = None) -> dict[str, Any]:

@@ -1,13 +1,15 @@
 """Hover policies trained and judged on a population around a calibrated model.
 
-``cfrl train hover --model NAME [--randomize]`` trains a controller-based hover policy
+``cfrl train hover --model NAME [--randomize]`` trains a hover policy on the named model with
+its identified effects (:func:`cfrl.sim.models.load_named`), with ``--randomize`` on a fresh
+member of :func:`cfrl.sim.population.sample` every episode: the controller-based approaches
 (closed-loop, open-loop, discrete, and pure-rl of the report's config: the SB3 approaches on
-:class:`~cfrl.rl.hover.batch.HoverBatch`) on the named model with its identified effects
-(:func:`cfrl.sim.models.load_named`), with ``--randomize`` on a fresh member of
-:func:`cfrl.sim.population.sample` every episode.  ``cfrl eval hover --policy vN --model NAME
-[--randomize]`` flies any stored policy across the population, the low-level ones (pure-rl
-and rates of the fast config) included: on their own env with its randomisation off and each
-member's airframe and effects under its motor commands.
+:class:`~cfrl.rl.hover.batch.HoverBatch`) and the low-level ones (pure-rl and rates of the
+fast config, :mod:`cfrl.rl.hover.lowlevel_population`, through
+:func:`cfrl.services.hover_lowlevel.train_lowlevel_job`).  ``cfrl eval hover --policy vN
+--model NAME [--randomize]`` flies any stored policy across the population, the low-level
+ones on their own env with its randomisation off, each member's airframe and effects under
+their commands and the actions centred on their manifest's ``hover_pwm``.
 
 The evaluation: every member flies the policy's training start and the unseen start
 [3, 3, 3] (one batch, :func:`~cfrl.rl.hover.population_batch.population_rollout`); per
@@ -30,7 +32,8 @@ from cfrl.rl.hover.config import HoverEnvConfig
 from cfrl.rl.hover.eval import EpisodeResult
 from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig
 from cfrl.rl.hover.lowlevel_eval import MEAN_DISTANCE_HORIZON_S, mean_distance
-from cfrl.rl.hover.population_batch import lowlevel_population_rollout, population_rollout
+from cfrl.rl.hover.lowlevel_population import hover_headroom, lowlevel_population_rollout
+from cfrl.rl.hover.population_batch import population_rollout
 from cfrl.sim.models import NamedModel, effects_sha256, load_named, model_sha256
 from cfrl.sim.population import Population, Spread, sample
 
@@ -94,15 +97,23 @@ def population_evaluation(actor: Callable[[np.ndarray], np.ndarray], env: HoverE
                           model: str,
                           members: int = DEFAULT_MEMBERS, seed: int = POPULATION_SEED,
                           randomize: bool = True, steps: int = 200, arrive_m: float = 0.05,
-                          spread: Spread = Spread()) -> dict[str, Any]:
+                          spread: Spread = Spread(), hover_pwm: float | None = None) -> dict[str, Any]:
     """``actor`` flown by ``members`` members around ``model`` from the env's start and
-    [3, 3, 3], ``steps`` actions each (see the module notes)."""
+    [3, 3, 3], ``steps`` actions each (see the module notes).  A low-level policy's actions
+    are centred on ``hover_pwm`` (its manifest's; default the model's plain hover PWM), and
+    the record adds, per member, the headroom its approach leaves above hover
+    (:func:`~cfrl.rl.hover.lowlevel_population.hover_headroom`: negative where no policy of
+    that approach can hold the member in the air) and the fraction of such members."""
     check_members(members)
     named = load_named(model)
     pop = sample(named.model, named.effects, members, seed, spread, randomize)
     starts = np.array([env.start, UNSEEN_START], dtype=float)
+    extra: dict[str, Any] = {}
     if isinstance(env, LowLevelEnvConfig):
-        res = lowlevel_population_rollout(actor, env, pop, starts, steps, arrive_m)
+        res = lowlevel_population_rollout(actor, env, pop, starts, steps, arrive_m, hover_pwm)
+        room = hover_headroom(env.approach, pop.models, pop.effects)
+        extra = {"hover_pwm": hover_pwm, "members_hover_headroom": [float(v) for v in room],
+                 "cannot_hover_fraction": float(np.mean(room < 0.0))}
     else:
         res = population_rollout(actor, env, pop, starts, steps, arrive_m)
     return {"model": model, "model_sha256": model_sha256(named.model),
@@ -110,7 +121,7 @@ def population_evaluation(actor: Callable[[np.ndarray], np.ndarray], env: HoverE
             "randomized": randomize, "spread": spread.to_dict() if randomize else None,
             "steps": steps, "arrive_m": arrive_m, "unstable_above_m": UNSTABLE_M,
             "mean_distance_horizon_s": MEAN_DISTANCE_HORIZON_S,
-            **judge_population(res, starts, members, np.asarray(env.target, dtype=float))}
+            **judge_population(res, starts, members, np.asarray(env.target, dtype=float)), **extra}
 
 
 def eval_hover_population_job(policy: str, model: str, randomize: bool = False,
@@ -120,6 +131,7 @@ def eval_hover_population_job(policy: str, model: str, randomize: bool = False,
     (without ``randomize``: ``members`` copies of the model itself)."""
     import time
 
+    from cfrl.rl.hover.lowlevel_policy import LowLevelPolicy
     from cfrl.services.hover_lowlevel import default_steps, load_any_policy
 
     check_members(members)
@@ -132,8 +144,9 @@ def eval_hover_population_job(policy: str, model: str, randomize: bool = False,
     train_cfg = pol.manifest.get("config", {}).get("train", {})
     arrive = float(train_cfg.get("goal_tol_m", 0.05))
     t0 = time.perf_counter()
+    hover_pwm = pol.hover_pwm if isinstance(pol, LowLevelPolicy) else None
     ev = population_evaluation(pol.act_batch, pol.env, model, members, seed, randomize,
-                               steps or default_steps(pol), arrive)
+                               steps or default_steps(pol), arrive, hover_pwm=hover_pwm)
     return {"command": "eval hover", "policy": pol.name, "path": str(pol.path), "approach": pol.approach,
             "weights_sha256": pol.weights_sha256, "version_id": pol.version_id,
             "target": pol.target.tolist(), "trained_on": pol.manifest.get("sim_model"),
@@ -152,9 +165,6 @@ def check_training(approach: str, config: str, model: str | None, randomize: boo
         return None
     if members is not None:
         check_members(members)
-    if approach in LOWLEVEL and config == "fast":
-        raise ConfigError(f"--model trains the controller-based approaches only; {approach} with --config "
-                          "fast is the low-level env, which randomises mass, thrust map and motor lag itself")
     return load_named(model)
 
 

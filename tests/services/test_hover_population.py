@@ -243,7 +243,6 @@ def _tree(root: Path) -> list[str]:
     (["train", "hover", "--members", "5"], "--members needs --model"),
     (["eval", "hover", "--policy", "v1", "--members", "5"], "--members needs --model"),
     (["train", "hover", "--model", MODEL, "--members", "0"], "--members must be at least 1"),
-    (["train", "hover", "--approach", "rates", "--model", MODEL], "controller-based approaches only"),
     (["eval", "hover", "--policy", "v1", "--model", "nope"], "unknown model 'nope'"),
     (["eval", "hover", "--policy", "v1", "--randomize"], "--randomize needs --model"),
     (["eval", "hover", "--policy", "v1", "--model", MODEL, "--members", "0"], "--members must be at least 1"),

@@ -9,7 +9,9 @@ Action (4 numbers in [−1, 1], held for one control period of ``1/control_hz`` 
 
 Between the PWM and the physics sits the motor model: a first-order lag of a randomised time
 constant and a randomised thrust-map gain (domain randomisation, with a randomised weight;
-``randomise=False`` gives the nominal drone the evaluations fly).
+``randomise=False`` gives the nominal drone the evaluations fly).  On a population around a
+calibrated model (``--model``) :class:`cfrl.rl.hover.lowlevel_population.PopulationLowLevelBatch`
+replaces this randomisation by the members' airframes and identified effects.
 
 Observation (actor, :meth:`LowLevelBatch.observe`): position error clipped to ``pos_clip_m``,
 the body-to-world rotation matrix (row-major), velocity / vel_scale, body rate / rate_scale,

@@ -20,7 +20,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cfrl.control.gains import FIRMWARE_DEFAULTS
 from cfrl.control.setpoint import Setpoint
 from cfrl.errors import ConfigError
 from cfrl.model import CF2X, DEFAULT_MODEL
@@ -28,8 +27,6 @@ from cfrl.rl.common.registry import resolve_gains
 from cfrl.rl.hover.batch import TICKS_PER_STEP, HoverBatch
 from cfrl.rl.hover.config import HoverEnvConfig
 from cfrl.rl.hover.eval import EpisodeResult, fly_episodes
-from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig
-from cfrl.rl.hover.lowlevel_env import LowLevelBatch
 from cfrl.rl.hover.vec_env import HoverVecEnv
 from cfrl.sim.effects import FW_FILTER_START_V, Actuator, Effects, drag_force
 from cfrl.sim.kernel import ClosedLoop, Snapshot
@@ -222,41 +219,3 @@ def population_rollout(actor: Callable[[np.ndarray], np.ndarray], env: HoverEnvC
     obs = batch.reset(np.ones(len(big), dtype=bool), per)
     return fly_episodes(batch, obs, per, np.asarray(env.target, dtype=float), actor, steps, arrive_m,
                         settle_steps)
-
-
-class PopulationLowLevelBatch(LowLevelBatch):
-    """:class:`~cfrl.rl.hover.lowlevel_env.LowLevelBatch` (its own randomisation off, as its
-    evaluations fly it) with drone i flying member i of ``pop``: the member's airframe in the
-    physics, its effects between the (lagged) motor commands and the rotors.  The commands
-    stay around the nominal (member 0) hover PWM: a policy does not know which member it
-    flies.  The low-level env's 2 ms step (no firmware controller ticks under it)."""
-
-    def __init__(self, cfg: LowLevelEnvConfig, pop: Population) -> None:
-        self.pop = pop
-        super().__init__(cfg, n=len(pop), seed=0, model=pop.models[0], randomise=False)
-        self.loop = EffectsLoop(self.n, FIRMWARE_DEFAULTS, pop.models, pop.effects, 2)
-        self.phys = self.loop.physics
-
-    def reset(self, rows: np.ndarray, starts: np.ndarray | None = None) -> None:
-        super().reset(rows, starts)
-        if isinstance(self.loop, EffectsLoop):
-            rows = np.asarray(rows, dtype=bool)
-            self.loop.reset(rows, self.phys.state().copy())  # the effects' memory back to power-on
-            s = self.phys.state()
-            air = rows & (s.rpm[:, 0] > 0.0)
-            s.rpm[air] = np.array([m.hover_rpm for m in self.pop.models])[air, None]
-
-
-def lowlevel_population_rollout(actor: Callable[[np.ndarray], np.ndarray], env: LowLevelEnvConfig,
-                                pop: Population, starts: np.ndarray, steps: int,
-                                arrive_m: float = 0.05) -> list[EpisodeResult]:
-    """:func:`population_rollout` for a low-level policy (as
-    :func:`cfrl.rl.hover.lowlevel_eval.rollout`: level and still starts, the report's reward)."""
-    starts = np.atleast_2d(np.asarray(starts, dtype=float))
-    m = len(pop)
-    big = Population(pop.models * len(starts), pop.effects * len(starts), pop.seed, pop.spread)
-    per = np.repeat(starts, m, axis=0)
-    batch = PopulationLowLevelBatch(env.replace(max_steps=steps), big)
-    batch.reset(np.ones(len(big), dtype=bool), per)
-    return fly_episodes(batch, batch.observe(), per, batch.target, actor, steps, arrive_m,
-                        reward_of=lambda _, info: info["report_reward"])

@@ -27,7 +27,7 @@ import numpy as np
 
 from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig, LowLevelTrainConfig
 from cfrl.rl.hover.lowlevel_env import LowLevelBatch
-from cfrl.rl.hover.td3_torch import LowLevelOutcome, Progress, TrainingRun
+from cfrl.rl.hover.td3_torch import LowLevelOutcome, Progress, Simulation, TrainingRun
 
 
 def _mlp(d_in: int, hidden: tuple[int, ...], d_out: int, squash: bool) -> Any:
@@ -48,7 +48,7 @@ def _mlp(d_in: int, hidden: tuple[int, ...], d_out: int, squash: bool) -> Any:
 
 
 def train_ppo(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
-              progress: Progress | None = None) -> LowLevelOutcome:
+              progress: Progress | None = None, sim: Simulation | None = None) -> LowLevelOutcome:
     """Train until converged, out of timesteps or out of wall time."""
     import torch
 
@@ -57,8 +57,8 @@ def train_ppo(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
     t0 = time.perf_counter()
     cpu0 = time.process_time()
     n, T = cfg.n_envs, cfg.rollout_steps
-    batch = LowLevelBatch(env, n=n, seed=seed)
-    run = TrainingRun(env, cfg, seed, batch, t0)
+    batch = sim.batch(n, seed) if sim else LowLevelBatch(env, n=n, seed=seed)
+    run = TrainingRun(env, cfg, seed, batch, t0, sim.rollout if sim else None)
     prof = run.prof
     od, pd, ad = env.obs_dim, env.privileged_dim, env.act_dim
     actor = _mlp(od, tuple(cfg.hidden), ad, squash=True)

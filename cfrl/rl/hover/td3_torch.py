@@ -33,6 +33,20 @@ from cfrl.rl.hover.lowlevel_env import LowLevelBatch
 from cfrl.rl.hover.lowlevel_eval import rollout
 
 Progress = Callable[[int, int, dict[str, Any]], None]
+EvalRollout = Callable[..., list[EpisodeResult]]
+"""As :func:`cfrl.rl.hover.lowlevel_eval.rollout`: (actor, env, starts, steps, arrive_m,
+settle_steps=…) → episodes."""
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """What a low-level run trains and is evaluated on, when not the env's own
+    :class:`LowLevelBatch` and nominal CF2X: ``batch(n, seed)`` the training episodes,
+    ``rollout`` the periodic evaluations' flights (a population around a model:
+    :mod:`cfrl.rl.hover.lowlevel_population`)."""
+
+    batch: Callable[[int, int], LowLevelBatch]
+    rollout: EvalRollout
 
 
 @dataclass
@@ -143,8 +157,10 @@ class TrainingRun:
     """
 
     def __init__(self, env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int,
-                 batch: LowLevelBatch, t0: float) -> None:
+                 batch: LowLevelBatch, t0: float, fly: EvalRollout | None = None) -> None:
         self.env, self.cfg, self.seed, self.batch, self.t0 = env, cfg, seed, batch, t0
+        self._fly = fly
+        """The evaluation flights (None: the env's nominal CF2X, :func:`rollout`)."""
         self.prof = {"env_s": 0.0, "update_s": 0.0, "eval_s": 0.0}
         self.starts = training_eval_starts(env, cfg.eval_random_starts, seed)
         self.curve: list[CurveRow] = []
@@ -152,6 +168,10 @@ class TrainingRun:
         self.streak = 0
         self.converged_at: int | None = None
         self._sums = {"report": 0.0, "shaped": 0.0, "n": 0, "crashes": 0}
+
+    def flights(self) -> EvalRollout:
+        """What the periodic evaluations fly (looked up at each call)."""
+        return self._fly or rollout
 
     def schedule(self, steps_done: int) -> float:
         """Set the batch's curriculum and start-box scale for ``steps_done``; the fraction of
@@ -174,8 +194,8 @@ class TrainingRun:
         te = time.perf_counter()
         cfg, batch = self.cfg, self.batch
         net = actor_to_mlp(actor)
-        res = rollout(lambda o: np.clip(net(o), -1, 1), self.env, self.starts, cfg.eval_steps,
-                      cfg.goal_tol_m, settle_steps=100)
+        res = self.flights()(lambda o: np.clip(net(o), -1, 1), self.env, self.starts, cfg.eval_steps,
+                       cfg.goal_tol_m, settle_steps=100)
         finals = np.array([r.final_distance_m for r in res])
         n = self._sums["n"]
         row = CurveRow(steps_done, time.perf_counter() - self.t0,
@@ -209,7 +229,7 @@ class TrainingRun:
             self.prof["cpu_s"] = time.process_time() - cpu0
         if self.best is None:  # never reached the full curriculum: keep the last network
             net = actor_to_mlp(actor)
-            self.best = (float("inf"), steps_done, net, rollout(
+            self.best = (float("inf"), steps_done, net, self.flights()(
                 lambda o: np.clip(net(o), -1, 1), self.env, self.starts, self.cfg.eval_steps,
                 self.cfg.goal_tol_m))
         _, best_at, net, res = self.best
@@ -221,17 +241,18 @@ class TrainingRun:
 
 
 def train_lowlevel(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
-                   progress: Progress | None = None) -> LowLevelOutcome:
-    """Train with ``cfg.algo`` until converged, out of timesteps or out of wall time."""
+                   progress: Progress | None = None, sim: Simulation | None = None) -> LowLevelOutcome:
+    """Train with ``cfg.algo`` until converged, out of timesteps or out of wall time; ``sim``
+    replaces the env's own batch and evaluation flights (a population around a model)."""
     if cfg.algo == "ppo":
         from cfrl.rl.hover.ppo_torch import train_ppo
 
-        return train_ppo(env, cfg, seed, progress)
-    return train_td3(env, cfg, seed, progress)
+        return train_ppo(env, cfg, seed, progress, sim)
+    return train_td3(env, cfg, seed, progress, sim)
 
 
 def train_td3(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
-              progress: Progress | None = None) -> LowLevelOutcome:
+              progress: Progress | None = None, sim: Simulation | None = None) -> LowLevelOutcome:
     """TD3 until converged, out of timesteps or out of wall time."""
     import copy
 
@@ -241,8 +262,8 @@ def train_td3(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
     torch.manual_seed(seed)
     t0 = time.perf_counter()
     n = cfg.n_envs
-    batch = LowLevelBatch(env, n=n, seed=seed)
-    run = TrainingRun(env, cfg, seed, batch, t0)
+    batch = sim.batch(n, seed) if sim else LowLevelBatch(env, n=n, seed=seed)
+    run = TrainingRun(env, cfg, seed, batch, t0, sim.rollout if sim else None)
     prof = run.prof
     od, pd, ad = env.obs_dim, env.privileged_dim, env.act_dim
     actor, critic = _build(od, pd, tuple(cfg.hidden), ad)
