@@ -9,6 +9,11 @@ of each set's 3D helix RMSE, and the share of drones on which the tuned set beat
 defaults (the bar: >= 90 %).  ``--from-version DIR`` records an existing version's manifest
 instead of tuning again (its command line is in the record).
 
+Beside it, ``every_draw``: the same set and the defaults across the same seed's population
+with the hover-headroom rule off (``Spread(min_headroom=-1)``: every independent draw kept,
+also those that cannot hover on full command, which no gain set can fly), so the effect of
+that rule is in the record.
+
 Run: .venv/bin/python bench/tune_randomize.py [--model nanobench-cf21-id] [--seed 0]
 """
 
@@ -21,6 +26,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from results_io import write_result  # noqa: E402
 
@@ -32,26 +39,51 @@ def main() -> None:
     ap.add_argument("--from-version", type=Path, default=None)
     args = ap.parse_args()
     load = os.getloadavg()
+    from cfrl.rl.common.registry import resolve_gains
+    from cfrl.services.population import evaluate
+    from cfrl.sim.effects import FW_THRUST_FULL_G, PWM_MAX, fw_volts
+    from cfrl.sim.models import load_named
+    from cfrl.sim.population import Spread, hover_headroom
+
     if args.from_version is None:
         from cfrl.services.tune import tune_sim
 
         with tempfile.TemporaryDirectory() as tmp:
             out = tune_sim(seed=args.seed, root=Path(tmp), model=args.model, randomize=True)
             manifest = json.loads((out.path / "manifest.json").read_text())
+            gains = resolve_gains(str(out.path))[1]
             source = f"tune_sim(model={args.model!r}, randomize=True, seed={args.seed})"
     else:
         manifest = json.loads((args.from_version / "manifest.json").read_text())
+        gains = resolve_gains(str(args.from_version))[1]
         source = (f"{args.from_version} made by cfrl tune --sim --model {manifest['model']} "
                   f"{'--randomize ' if manifest['randomize'] else ''}--seed {manifest['seed']}")
     p = manifest["population"]
+    loose = evaluate(gains, "tuned", manifest["model"], p["members"], p["seed"],
+                     spread=Spread(min_headroom=-1.0))
+    every = {k: loose[k] for k in ("beats_defaults_fraction", "set", "defaults", "redrawn", "spread")}
+    named = load_named(manifest["model"])
+    # the headroom rule's inputs: the model's own, and the real drone's on each flight it was
+    # identified from (mean command against the compensated ceiling at the mean battery voltage)
+    full_v = float(fw_volts(np.array(FW_THRUST_FULL_G)))
+    table = named.info.get("flights", {})
+    headroom = {"model": hover_headroom(named.model, named.effects, Spread().headroom_at_s),
+                "full_command_v": full_v,
+                "real_flights": {k: PWM_MAX * full_v / f["mean_vbat"] / f["mean_pwm"] - 1.0
+                                 for k, f in table.items() if "mean_pwm" in f}}
     data = {"source": source, "model": manifest["model"], "randomize": manifest["randomize"],
             "seed": manifest["seed"], "timesteps": manifest["timesteps"], "wall_s": manifest["wall_s"],
-            "gains_sha256": manifest["gains_sha256"], "checks": manifest["checks"], "population": p}
+            "gains_sha256": manifest["gains_sha256"], "checks": manifest["checks"], "population": p,
+            "every_draw": every, "headroom": headroom}
     path = write_result("tune_randomize", data, load)
     st, df = p["set"], p["defaults"]
     print(f"beats the defaults on {100 * p['beats_defaults_fraction']:.0f} % of {p['members']} drones "
           f"(median {1000 * st['median_rmse_3d_m']:.1f} mm vs {1000 * df['median_rmse_3d_m']:.1f} mm; "
           f"unstable {100 * st['unstable_fraction']:.0f} % / {100 * df['unstable_fraction']:.0f} %)")
+    es, ed = every["set"], every["defaults"]
+    print(f"with every draw kept (no headroom rule): beats the defaults on "
+          f"{100 * every['beats_defaults_fraction']:.0f} %, unstable "
+          f"{100 * es['unstable_fraction']:.0f} % / {100 * ed['unstable_fraction']:.0f} %")
     print(f"wrote {path}")
 
 

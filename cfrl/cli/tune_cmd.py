@@ -174,6 +174,8 @@ def population_table(p: dict[str, Any]) -> Table:
     t.caption = (f"beats the defaults on {100 * p['beats_defaults_fraction']:.0f} % of the drones: "
                  + ("better across the population" if p["better_than_defaults"] else
                     "not better across the population (needs ≥ 90 %)"))
+    if p.get("redrawn"):
+        t.caption += f"; {p['redrawn']} draws that could not hover on full command were drawn again"
     return t
 
 

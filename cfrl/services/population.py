@@ -96,7 +96,7 @@ def evaluate(gains: MellingerGains, gains_id: str, model: str, n: int = 100, see
     beats = (~u_set) & (u_def | (r_set < r_def))
     return {"model": model, "model_sha256": model_sha256(named.model),
             "effects": named.effects.to_dict(), "effects_sha256": effects_sha256(named.effects),
-            "members": n, "seed": seed, "randomized": randomize,
+            "members": n, "seed": seed, "randomized": randomize, "redrawn": pop.redrawn,
             "spread": spread.to_dict() if randomize else None,
             "test": {"helix": HelixTest().__dict__, "unstable_above_m": UNSTABLE_M},
             "gains": gains_id, "gains_sha256": gains.sha256(),

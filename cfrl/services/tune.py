@@ -128,7 +128,13 @@ def _report_md(rep: dict[str, Any]) -> str:
              f"Config `{rep['config']}` ({rep['why']}), seed {rep['seed']}, "
              f"{rep['timesteps']} timesteps (flights), training {rep['train_wall_s']:.1f} s, "
              f"job {rep['wall_s']:.1f} s. Relative to `{rep['defaults']}`. "
-             f"Evaluated on the `{rep['eval']['backend']}` backend.", "",
+             f"The helix and step tests below fly the report's CF2X on the "
+             f"`{rep['eval']['backend']}` backend"
+             + (f"; the set was trained on `{rep['model']}`"
+                f"{' (a fresh drone around it each flight)' if rep.get('randomize') else ''}, "
+                "so the population section at the end is its judgement." if rep.get("model", "cf2x") != "cf2x"
+                or rep.get("randomize") else ".")
+             + "", "",
              "## Helix tracking RMSE (mm)", "",
              "| set | x | y | z | 3D |", "|---|---|---|---|---|"]
     for s in SETS:
@@ -157,6 +163,22 @@ def _report_md(rep: dict[str, Any]) -> str:
               *(f"- {k}: {'yes' if v else 'NO'}" for k, v in c.items() if k != "all"), "",
               f"Learning curve (mean reward per batch of flights): first {rep['curve'][0]['mean']:.3f}, "
               f"last {rep['curve'][-1]['mean']:.3f}." if rep["curve"] else "", ""]
+    pop = rep.get("population")
+    if pop:
+        lines += [f"## Across {pop['members']} drones around `{pop['model']}`", "",
+                  f"The report's helix (after a {pop['test']['helix']['settle_s']:g} s hover) flown by every "
+                  f"drone of the population (seed {pop['seed']}; {pop.get('redrawn', 0)} draws that could "
+                  "not hover on full command drawn again) with the tuned set and the firmware defaults.", "",
+                  "| set | median 3D RMSE (mm) | worst 10 % (mm) | unstable |", "|---|---|---|---|"]
+        for key, name in (("set", "tuned"), ("defaults", "firmware defaults")):
+            st = pop[key]
+            lines.append(f"| {name} | {_fmt(1000 * st['median_rmse_3d_m'], 1)} | "
+                         f"{_fmt(1000 * st['worst10_rmse_3d_m'], 1)} | "
+                         f"{100 * st['unstable_fraction']:.0f} % |")
+        beats = 100 * pop["beats_defaults_fraction"]
+        verdict = "better" if pop["better_than_defaults"] else "not better"
+        lines += ["", f"The tuned set beats the defaults on {beats:.0f} % of the drones: {verdict} "
+                  "than the defaults across the population (the bar: 90 %).", ""]
     return "\n".join(lines)
 
 
@@ -245,7 +267,8 @@ def tune_sim(
             "paper_step": PAPER_STEP,
             "gains": {k: {n: getattr(g, n) for n in REPORT_GAIN_NAMES} for k, g in sets.items()},
             "actions": {"tuned": res.tuned_action.tolist(), "random": res.random_action.tolist()},
-            "checks": checks, "curve": res.curve, "population": pop_eval,
+            "checks": checks, "curve": res.curve, "model": model, "randomize": randomize,
+            "population": pop_eval,
         }
         rep_json = _clean(rep)
         files: dict[str, bytes | Path] = {

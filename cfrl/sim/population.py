@@ -16,6 +16,14 @@ population around it, it might.  Each member draws (uniform, independently, seed
 The spreads default to a few times what the five real flights show between days (the hover
 command moves ±3 %, the motors' relative commands ±5–10 %, the rest voltage 3.97–4.16 V).
 Member 0 is the model itself.
+
+A member must be able to fly at all: drawn independently, mass and thrust map compound, and
+around a calibrated Crazyflie 2.1 a third of the draws could not hover on full command (see
+:func:`hover_headroom`: the firmware's battery compensation writes at most
+``fw_volts(60 g)`` = 3.03 V to a motor, 72 % of a full battery, and the calibrated drone
+hovers at about 69 %).  No gain set or policy can fly such a drone, and the real one flew every
+shared flight, so a draw with less hover headroom than ``Spread.min_headroom`` is drawn again
+(``Population.redrawn`` counts them).
 """
 
 from __future__ import annotations
@@ -28,8 +36,8 @@ import numpy as np
 
 from cfrl.control.setpoint import Setpoint
 from cfrl.errors import ConfigError
-from cfrl.model import CF2X
-from cfrl.sim.effects import Actuator, Effects, drag_force
+from cfrl.model import CF2X, GRAVITY
+from cfrl.sim.effects import FW_THRUST_FULL_G, PWM_MAX, Actuator, Effects, drag_force, fw_volts
 from cfrl.sim.kernel import ClosedLoop, Recording
 
 
@@ -45,6 +53,14 @@ class Spread:
     drag_k_max: float = 0.5
     v_rest_lo: float = 3.7
     v_rest_hi: float = 4.2
+    min_headroom: float = 0.02
+    """A member whose :func:`hover_headroom` at the end of a ``headroom_at_s`` flight is below
+    this is drawn again.  2 %: the real drone's mean motor command sat 2.1–7.0 % below the
+    compensated ceiling over the five shared flights (the model file's ``flights`` table:
+    ``mean_pwm`` against 65535 · 3.034 V / ``mean_vbat``), so it flew with at least this."""
+    headroom_at_s: float = 13.0
+    """Flight time at which the headroom is judged, s: the end of the report's helix after its
+    3 s settle hover (the longest flight the population flies), the battery at its lowest."""
 
     def to_dict(self) -> dict[str, float]:
         return dict(self.__dict__)
@@ -58,6 +74,8 @@ class Population:
     effects: list[Effects]
     seed: int
     spread: Spread
+    redrawn: int = 0
+    """Draws that could not hover (see :func:`hover_headroom`) and were drawn again."""
 
     def __len__(self) -> int:
         return len(self.models)
@@ -65,22 +83,53 @@ class Population:
     def take(self, idx: np.ndarray) -> Population:
         """The members at ``idx``."""
         return Population([self.models[i] for i in idx], [self.effects[i] for i in idx], self.seed,
-                          self.spread)
+                          self.spread, self.redrawn)
+
+
+def hover_headroom(model: CF2X, effects: Effects, t_s: float = 0.0) -> float:
+    """How far below the most it can get its weakest motor hovers, ``t_s`` s into a flight:
+    (the highest ratio the firmware can write) / (the ratio that motor needs) − 1.
+
+    Hovering, each rotor carries a quarter of the weight (rotor speed √(m·g / 4 k_f)), which
+    the model's rotor map turns into the PWM the rotor must see; a motor of trim τ needs 1/τ
+    of that, and with the battery effect the ratio ``seen · v_ref / V`` at the loaded battery
+    voltage V (which itself sags with the mean command).  The ceiling is 65535, or with the
+    firmware's compensation the ratio of a full command, ``65535 · fw_volts(60 g) / V`` (3.03 V
+    on the motor; ``motors.c``), capped at 65535.  Negative: the drone cannot hover."""
+    rpm = np.sqrt(model.mass * GRAVITY / (4.0 * model.kf))
+    need = (rpm - model.pwm2rpm_const) / model.pwm2rpm_scale / np.asarray(effects.motor_trim, dtype=float)
+    # the firmware compensates with the battery model's voltage whether or not the rotors feel
+    # it (as :func:`run`); the sag is r_load V per unit of mean command, a contraction that a
+    # few rounds converge
+    ratio, volts = need, effects.v_rest
+    for _ in range(20):
+        volts = effects.v_rest - effects.r_load * float(ratio.mean()) / 65536.0 - effects.drop_per_s * t_s
+        ratio = need * effects.v_ref / max(volts, 1e-3) if effects.battery else need
+    ceiling = PWM_MAX
+    if effects.compensation:
+        ceiling = min(PWM_MAX, PWM_MAX * float(fw_volts(np.array(FW_THRUST_FULL_G))) / max(volts, 1e-3))
+    return float(ceiling / ratio.max() - 1.0)
 
 
 def sample(model: CF2X, effects: Effects, n: int, seed: int = 0, spread: Spread = Spread(),
            randomize: bool = True) -> Population:
     """``n`` members around ``model`` with ``effects`` (all the nominal one unless
-    ``randomize``)."""
+    ``randomize``); a draw that cannot hover with ``spread.min_headroom`` is drawn again (the
+    nominal member 0 is kept whatever its headroom)."""
     if n < 1:
         raise ConfigError("a population needs at least one member")
     rng = np.random.default_rng(seed)
     models, effs = [model], [effects]
-    for _ in range(n - 1):
+    redrawn = 0
+    while len(models) < n:
         if not randomize:
             models.append(model)
             effs.append(effects)
             continue
+        if redrawn > 100 * n:
+            raise ConfigError(f"model {model.name!r}: fewer than 1 in 100 drones around it can hover "
+                              f"with {100 * spread.min_headroom:g} % headroom (its own: "
+                              f"{100 * hover_headroom(model, effects, spread.headroom_at_s):.1f} %)")
         u = lambda w: 1.0 + rng.uniform(-w, w)  # noqa: E731
         s = u(spread.thrust_map)
         m = model.replace(mass=model.mass * u(spread.mass),
@@ -92,9 +141,12 @@ def sample(model: CF2X, effects: Effects, n: int, seed: int = 0, spread: Spread 
             else float(rng.uniform(0, spread.drag_k_max))
         e = dataclasses.replace(effects, motor_trim=trim, drag_k=k,  # type: ignore[arg-type]
                                 v_rest=float(rng.uniform(spread.v_rest_lo, spread.v_rest_hi)))
+        if hover_headroom(m, e, spread.headroom_at_s) < spread.min_headroom:
+            redrawn += 1
+            continue
         models.append(m)
         effs.append(e)
-    return Population(models, effs, seed, spread)
+    return Population(models, effs, seed, spread, redrawn)
 
 
 def run(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Setpoint], effects: list[Effects],

@@ -66,3 +66,23 @@ def test_tune_with_model_and_randomize_records_the_population(weak, tmp_policies
     p = man["population"]
     assert p["members"] == 4 and p["model"] == weak and p["gains_sha256"] == man["gains_sha256"]
     assert out.summary["population"]["beats_defaults_fraction"] == p["beats_defaults_fraction"]
+
+
+def test_the_shipped_randomized_set_beats_the_defaults_as_its_manifest_says():
+    # policies/gains/v2 (cfrl tune --sim --model nanobench-cf21-id --randomize --seed 0): the
+    # manifest's population evaluation is what the set flies today, and it clears the bar
+    from pathlib import Path
+
+    from cfrl.services.population import BEATS_TARGET, check_gains
+
+    v2 = Path(__file__).resolve().parents[2] / "policies" / "gains" / "v2"
+    man = json.loads((v2 / registry.MANIFEST).read_text())
+    assert man["model"] == "nanobench-cf21-id" and man["randomize"] is True
+    rec = man["population"]
+    now = check_gains(str(v2), rec["model"], rec["members"], rec["seed"])
+    assert now["gains_sha256"] == man["gains_sha256"] and now["redrawn"] == rec["redrawn"]
+    for key in ("set", "defaults"):
+        for stat, v in rec[key].items():
+            assert now[key][stat] == pytest.approx(v, rel=1e-9, abs=1e-12)
+    assert now["beats_defaults_fraction"] == rec["beats_defaults_fraction"] >= BEATS_TARGET
+    assert now["better_than_defaults"] and rec["members"] == 100

@@ -1,0 +1,104 @@
+"""The population around a calibrated model: only drones that can hover are drawn."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cfrl.control.gains import FIRMWARE_DEFAULTS
+from cfrl.control.setpoint import Setpoint
+from cfrl.errors import ConfigError
+from cfrl.model import DEFAULT_MODEL
+from cfrl.sim.effects import Effects
+from cfrl.sim.kernel import ClosedLoop
+from cfrl.sim.models import load_named
+from cfrl.sim.population import Spread, hover_headroom, run, sample
+from cfrl.sim.state import hover_state
+
+# The firmware's voltage for a full command (motors.c: volts = -0.0006239·t² + 0.088·t, t = 60 g).
+FULL_COMMAND_V = -0.0006239 * 60.0**2 + 0.088 * 60.0
+MODEL_FILE = Path(__file__).resolve().parents[2] / "policies" / "models" / "nanobench-cf21-id.json"
+
+
+def _with_headroom(target: float):
+    """The calibrated model made heavier or lighter until its 4 s hover headroom is ``target``."""
+    named = load_named("nanobench-cf21-id")
+    lo, hi = 0.5 * named.model.mass, 2.0 * named.model.mass
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if hover_headroom(named.model.replace(mass=mid), named.effects, 4.0) > target:
+            lo = mid
+        else:
+            hi = mid
+    return named.model.replace(mass=lo), named.effects
+
+
+def test_the_headroom_says_which_drones_can_hover():
+    # the simulation, not the formula, decides: both hover at 0.5 m with the firmware defaults
+    # for 4 s; just under the compensated ceiling the drone sinks to the floor, just over it
+    # holds (lower than asked: its z loop needs a large error to command near full thrust)
+    (weak, fx), (ok, _) = _with_headroom(-0.015), _with_headroom(0.015)
+    loop = ClosedLoop(2, "mellinger", [FIRMWARE_DEFAULTS] * 2, [weak, ok], ticks_per_step=1)
+    st = hover_state(np.array([0.0, 0.0, 0.5]), weak, 2)
+    st.rpm[:] = np.reshape(np.asarray(loop.physics.params.hover_rpm), (-1, 1))
+    loop.set_state(st)
+    steps = int(round(4.0 / loop.dt))
+    rec = run(loop, steps, lambda k: Setpoint(pos=np.array([0.0, 0.0, 0.5])), [fx, fx], [weak, ok])
+    loop.close()
+    z = rec.pos[:, :, 2]
+    assert z[-1, 0] < 0.05, "a drone without headroom cannot stay up"
+    assert z[-int(1.0 / loop.dt):, 1].min() > 0.2, "a drone with 1.5 % headroom hovers"
+
+
+def test_the_ceiling_is_the_firmwares_full_command_voltage():
+    # no battery sag on the rotors, a fixed 3.8 V for the firmware: by hand
+    e = Effects(compensation=True, v_rest=3.8, r_load=0.0, drop_per_s=0.0)
+    m = DEFAULT_MODEL
+    need = (math.sqrt(m.mass * 9.81 / (4 * m.kf)) - m.pwm2rpm_const) / m.pwm2rpm_scale
+    assert hover_headroom(m, e) == pytest.approx(65535 * FULL_COMMAND_V / 3.8 / need - 1, rel=1e-9)
+    assert hover_headroom(m, Effects()) == pytest.approx(65535 / need - 1, rel=1e-9)
+    # a worn motor (trim 0.9) needs 1/0.9 of the command and sets the headroom
+    worn = Effects(motor_trim=(1.0, 0.9, 1.0, 1.0))
+    assert hover_headroom(m, worn) == pytest.approx(65535 * 0.9 / need - 1, rel=1e-9)
+
+
+def test_the_real_drone_flew_with_more_than_the_minimum_headroom():
+    # the shared flights' mean motor command against the compensated ceiling at their mean
+    # battery voltage (the identified model's table of the real logs)
+    flights = json.loads(MODEL_FILE.read_text())["flights"]
+    real = [65535 * FULL_COMMAND_V / f["mean_vbat"] / f["mean_pwm"] - 1 for f in flights.values()]
+    assert len(real) == 5 and min(real) >= Spread().min_headroom
+    # and the calibrated model itself hovers with about what the real drone had
+    named = load_named("nanobench-cf21-id")
+    assert min(real) <= hover_headroom(named.model, named.effects, 13.0) <= max(real)
+
+
+def test_the_population_holds_only_drones_that_can_hover():
+    named = load_named("nanobench-cf21-id")
+    sp = Spread()
+    pop = sample(named.model, named.effects, 60, seed=4, spread=sp)
+    heads = [hover_headroom(m, e, sp.headroom_at_s) for m, e in zip(pop.models, pop.effects, strict=True)]
+    assert len(pop) == 60 and min(heads[1:]) >= sp.min_headroom
+    # around this model many independent draws cannot hover; they were drawn again, counted
+    assert pop.redrawn > 10
+    again = sample(named.model, named.effects, 60, seed=4, spread=sp)
+    assert again.models == pop.models and again.redrawn == pop.redrawn
+    # the widths still hold for every member kept
+    mass = np.array([m.mass for m in pop.models]) / named.model.mass
+    assert np.all(np.abs(mass - 1) <= sp.mass) and mass.std() > 0
+    # with the rule off (any headroom), the same seed keeps the draws that cannot hover
+    loose = sample(named.model, named.effects, 60, seed=4, spread=Spread(min_headroom=-1.0))
+    assert loose.redrawn == 0
+    assert min(hover_headroom(m, e, 13.0) for m, e in zip(loose.models, loose.effects, strict=True)) < 0
+
+
+def test_a_model_that_cannot_hover_has_no_population():
+    named = load_named("nanobench-cf21-id")
+    heavy = named.model.replace(mass=1.3 * named.model.mass)
+    with pytest.raises(ConfigError, match="can hover"):
+        sample(heavy, named.effects, 5, seed=0)
+    assert len(sample(heavy, named.effects, 5, seed=0, randomize=False)) == 5
