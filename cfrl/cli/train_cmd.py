@@ -109,7 +109,8 @@ def hover(
                   f"{s['timesteps']} timesteps in {s['wall_time_s']:.1f} s → {s['path']}")
     if wind is not None:
         console.print(f"trained and evaluated under wind: {wind.cli_flags()}", highlight=False)
-    console.print(episodes_table("evaluation (the report's CF2X)", s["evaluation"]))
+    flown_on = s.get("evaluation_flown_on") or "the report's CF2X"
+    console.print(episodes_table(f"evaluation ({flown_on})", s["evaluation"]))
     if s.get("population_evaluation"):
         ev = s["population_evaluation"]
         console.print(population_table(f"across the population around {ev['model']}", ev))

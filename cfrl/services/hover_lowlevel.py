@@ -239,6 +239,7 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
             "disturbance": None,
             "evaluation": [evaluation["origin"], evaluation["report_unseen"], *evaluation["heldout"]],
             "files": sorted(v.manifest["files"]), "sim_model": v.manifest.get("sim_model"),
+            "evaluation_flown_on": evaluation.get("flown_on"),
             "population_evaluation": v.manifest.get("population_evaluation")}
 
 

@@ -156,6 +156,7 @@ def test_train_on_the_model_and_eval_reproduces_the_manifest(tmp_path: Path, mon
                 "--members", "3", "--seed", "2"]) == 0
     out = capsys.readouterr().out
     assert "v1 rates" in out and f"across the population around {MODEL}" in out
+    assert f"evaluation ({MODEL})" in out and "cannot hold in the air at all" in out
     m = json.loads((tmp_path / "hover" / "v1" / "manifest.json").read_text())
     named = load_named(MODEL)
     assert m["sim_model"]["name"] == MODEL and m["sim_model"]["randomize"] is True
