@@ -71,7 +71,7 @@ def fly_helix(pop: Population, gains: list[MellingerGains],
     ref_v[:settle] = 0.0
     ref_a[:settle] = 0.0
     rec = run(loop, steps, lambda k: Setpoint(pos=ref_p[k], vel=ref_v[k], acc=ref_a[k]), pop.effects,
-              pop.models)
+              pop.models, pos_error=pop.estimate_error(steps, loop.dt))
     loop.close()
     err = np.linalg.norm(rec.pos[settle:] - ref_p[settle:, None, :], axis=2)
     with np.errstate(invalid="ignore"):
@@ -89,8 +89,8 @@ def evaluate(gains: MellingerGains, gains_id: str, model: str, n: int = 100, see
         raise ConfigError("a population evaluation needs at least one member")
     named = load_named(model)
     pop = sample(named.model, named.effects, n, seed, spread, randomize)
-    both = Population(pop.models * 2, pop.effects * 2, seed, spread)
-    rmse, unstable = fly_helix(both, [gains] * n + [defaults] * n)
+    # one batch, both sets on the same drones (the same estimate error too)
+    rmse, unstable = fly_helix(pop.twice(), [gains] * n + [defaults] * n)
     r_set, r_def = rmse[:n], rmse[n:]
     u_set, u_def = unstable[:n], unstable[n:]
     beats = (~u_set) & (u_def | (r_set < r_def))

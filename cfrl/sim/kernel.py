@@ -272,12 +272,16 @@ class ClosedLoop:
         return np.broadcast_to(a, (self.n,)).copy() if a.ndim == 0 else a.copy()
 
     # --- stepping ----------------------------------------------------------------------
-    def command(self, sp: Setpoint) -> np.ndarray:
+    def command(self, sp: Setpoint, pos_error: np.ndarray | None = None) -> np.ndarray:
         """Run the stabilizers' ``ticks_per_step`` ticks on the current state; PWM (N, 4).
 
         ``sp`` is read, not copied, and the PID's per-drone split of it is kept while the
-        same object comes again: give a new setpoint rather than changing one in place."""
+        same object comes again: give a new setpoint rather than changing one in place.
+        ``pos_error`` (N, 3) m is the state estimate's error (:mod:`cfrl.sim.estimator`):
+        the stabilizers see the true position plus it (None: the truth)."""
         s = self.physics.state()
+        if pos_error is not None:
+            s = DroneState(s.pos + pos_error, s.vel, s.quat, s.omega, s.rpm)
         if self._pid_fused:
             return self._command_pid_fused(sp, s)
         if self.fused:

@@ -11,7 +11,10 @@ population around it, it might.  Each member draws (uniform, independently, seed
 - the linear drag k ×(1 ± ``drag``) of the model's (or in [0, ``drag_k_max``] s⁻¹ when it
   has none),
 - the battery at rest in [``v_rest_lo``, ``v_rest_hi``] V (felt where the model has the
-  battery effect on).
+  battery effect on),
+- the state estimate's error (:mod:`cfrl.sim.estimator`): a wandering position offset of RMS
+  in [0, ``est_sd_xy_max``] m along x and y and [0, ``est_sd_z_max``] m along z, correlation
+  time ``est_tau_s`` (drawn from its own stream, so the airframes are those drawn without it).
 
 The spreads default to a few times what the five real flights show between days (the hover
 command moves ±3 %, the motors' relative commands ±5–10 %, the rest voltage 3.97–4.16 V).
@@ -38,6 +41,8 @@ from cfrl.control.setpoint import Setpoint
 from cfrl.errors import ConfigError
 from cfrl.model import CF2X, GRAVITY
 from cfrl.sim.effects import FW_THRUST_FULL_G, PWM_MAX, Actuator, Effects, drag_force, fw_volts
+from cfrl.sim.estimator import NONE as NO_ESTIMATOR_ERROR
+from cfrl.sim.estimator import EstimatorError, wander
 from cfrl.sim.kernel import ClosedLoop, Recording
 
 
@@ -61,6 +66,15 @@ class Spread:
     headroom_at_s: float = 13.0
     """Flight time at which the headroom is judged, s: the end of the report's helix after its
     3 s settle hover (the longest flight the population flies), the battery at its lowest."""
+    est_sd_xy_max: float = 0.03
+    """Most RMS x/y estimate error, m: the real drone's was 11–29 mm over the shared flights
+    (``bench/results/estimator_error.json``), so members range from none to the worst."""
+    est_sd_z_max: float = 0.01
+    """Most RMS z estimate error, m: the real drone's 0.6–1.4 mm on the PID flights, 8 mm on the
+    Mellinger trefoil."""
+    est_tau_s: float = 1.3
+    """Correlation time of the estimate error, s: the median over the shared flights' x and y
+    (0.5–2 s, one flight 12–14 s)."""
 
     def to_dict(self) -> dict[str, float]:
         return dict(self.__dict__)
@@ -76,6 +90,11 @@ class Population:
     spread: Spread
     redrawn: int = 0
     """Draws that could not hover (see :func:`hover_headroom`) and were drawn again."""
+    estimator: tuple[EstimatorError, ...] = ()
+    """Each member's state-estimate error (empty: none)."""
+    ids: tuple[int, ...] = ()
+    """Each member's id, which picks its estimate-error sequence (empty: 0 … N−1); two copies of
+    one member flown with different gains share it."""
 
     def __len__(self) -> int:
         return len(self.models)
@@ -83,7 +102,25 @@ class Population:
     def take(self, idx: np.ndarray) -> Population:
         """The members at ``idx``."""
         return Population([self.models[i] for i in idx], [self.effects[i] for i in idx], self.seed,
-                          self.spread, self.redrawn)
+                          self.spread, self.redrawn,
+                          tuple(self.estimator[i] for i in idx) if self.estimator else (),
+                          tuple(self.member_ids[i] for i in idx))
+
+    def twice(self) -> Population:
+        """Every member twice (the first N, then the same N again), e.g. to fly two gain sets."""
+        return Population(self.models * 2, self.effects * 2, self.seed, self.spread, self.redrawn,
+                          self.estimator * 2, self.member_ids * 2)
+
+    @property
+    def member_ids(self) -> tuple[int, ...]:
+        return self.ids or tuple(range(len(self.models)))
+
+    def estimate_error(self, steps: int, dt: float) -> np.ndarray | None:
+        """The members' position-estimate offsets (steps, N, 3) m over ``steps`` steps of ``dt``
+        s, or None where no member has one."""
+        if not any(e.any for e in self.estimator):
+            return None
+        return wander(self.estimator, self.member_ids, self.seed, steps, dt)
 
 
 def hover_headroom(model: CF2X, effects: Effects, t_s: float = 0.0) -> float:
@@ -146,15 +183,25 @@ def sample(model: CF2X, effects: Effects, n: int, seed: int = 0, spread: Spread 
             continue
         models.append(m)
         effs.append(e)
-    return Population(models, effs, seed, spread, redrawn)
+    if not randomize:
+        return Population(models, effs, seed, spread, redrawn)
+    est_rng = np.random.default_rng([seed, 1])
+    est = (NO_ESTIMATOR_ERROR,) + tuple(
+        EstimatorError(float(est_rng.uniform(0.0, spread.est_sd_xy_max)),
+                       float(est_rng.uniform(0.0, spread.est_sd_z_max)), spread.est_tau_s)
+        for _ in range(n - 1))
+    return Population(models, effs, seed, spread, redrawn, est)
 
 
 def run(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Setpoint], effects: list[Effects],
         models: list[CF2X], record: bool = True,
-        vbat: Callable[[int], np.ndarray] | None = None) -> Recording:
+        vbat: Callable[[int], np.ndarray] | None = None,
+        pos_error: np.ndarray | None = None) -> Recording:
     """The kernel's ``steps`` with ``effects`` between its command and its physics: the battery
-    voltage from ``vbat(k)`` (N,) V when given, else each member's battery model.  Like
-    :meth:`ClosedLoop.run`; ``pwm`` holds the ratios the firmware would write."""
+    voltage from ``vbat(k)`` (N,) V when given, else each member's battery model; the
+    controllers see the position plus ``pos_error[k]`` (steps, N, 3) m when given
+    (:meth:`Population.estimate_error`).  Like :meth:`ClosedLoop.run`; ``pwm`` holds the ratios
+    the firmware would write."""
     n = loop.n
     act = Actuator(effects, loop.dt)
     drag_k = np.array([e.drag_k for e in effects])
@@ -168,7 +215,7 @@ def run(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Setpoint], effec
             s = loop.state()
             j = k if record else 0
             rec.pos[j], rec.vel[j], rec.quat[j], rec.omega[j] = s.pos, s.vel, s.quat, s.omega
-            u = np.nan_to_num(loop.command(setpoint(k)))
+            u = np.nan_to_num(loop.command(setpoint(k), None if pos_error is None else pos_error[k]))
             volts = vbat(k) if vbat is not None else act.battery_model(u_last, k * loop.dt)
             ratio, seen = act.step(u, volts)
             u_last = u

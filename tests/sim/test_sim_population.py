@@ -102,3 +102,21 @@ def test_a_model_that_cannot_hover_has_no_population():
     with pytest.raises(ConfigError, match="can hover"):
         sample(heavy, named.effects, 5, seed=0)
     assert len(sample(heavy, named.effects, 5, seed=0, randomize=False)) == 5
+
+
+def test_members_draw_an_estimate_error_without_changing_their_airframes():
+    named = load_named("nanobench-cf21-id")
+    sp = Spread()
+    pop = sample(named.model, named.effects, 40, seed=2, spread=sp)
+    plain = sample(named.model, named.effects, 40, seed=2, spread=Spread(est_sd_xy_max=0.0, est_sd_z_max=0.0))
+    assert pop.models == plain.models and pop.effects == plain.effects
+    assert not pop.estimator[0].any and all(e.any for e in pop.estimator[1:])
+    assert all(0 <= e.sd_xy_m <= sp.est_sd_xy_max and 0 <= e.sd_z_m <= sp.est_sd_z_max
+               and e.tau_s == sp.est_tau_s for e in pop.estimator[1:])
+    err = pop.estimate_error(3000, 1e-3)
+    assert err.shape == (3000, 40, 3) and not err[:, 0].any()
+    # two copies of the population (two gain sets) see the same estimate error
+    both = pop.twice().estimate_error(3000, 1e-3)
+    assert np.array_equal(both[:, :40], err) and np.array_equal(both[:, 40:], err)
+    assert plain.estimate_error(3000, 1e-3) is None
+    assert sample(named.model, named.effects, 3, randomize=False).estimate_error(10, 1e-3) is None

@@ -230,9 +230,11 @@ class TuningFlights:
             drag_k = np.array([e.drag_k for e in pop.effects])
             mass = np.array([m.mass for m in pop.models])[:, None]
             u_last = np.zeros((n, 4))
+        pos_error = None if pop is None else pop.estimate_error(self.steps, self.dt)
         with np.errstate(all="ignore"):
             for k in range(self.steps):
-                pwm = np.nan_to_num(loop.command(Setpoint(pos=ref_p[k], vel=ref_v[k], acc=ref_a[k])))
+                pwm = np.nan_to_num(loop.command(Setpoint(pos=ref_p[k], vel=ref_v[k], acc=ref_a[k]),
+                                                 None if pos_error is None else pos_error[k]))
                 if act is None:
                     loop.step(None, pwm=pwm)
                 else:

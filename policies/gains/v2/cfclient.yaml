@@ -18,11 +18,11 @@ params:
   ctrlMel.kR_xy:
     default_value: 70000.0
     is_stored: true
-    stored_value: 69921.26237976522
+    stored_value: 80814.4493905644
   ctrlMel.kR_z:
     default_value: 60000.0
     is_stored: true
-    stored_value: 89723.63919530548
+    stored_value: 114269.70395723246
   ctrlMel.kd_omega_rp:
     default_value: 200.0
     is_stored: true
@@ -30,11 +30,11 @@ params:
   ctrlMel.kd_xy:
     default_value: 0.2
     is_stored: true
-    stored_value: 0.28790532502695304
+    stored_value: 0.3518230711136818
   ctrlMel.kd_z:
     default_value: 0.4
     is_stored: true
-    stored_value: 0.5654442157464997
+    stored_value: 0.5654765018602438
   ctrlMel.ki_m_xy:
     default_value: 0.0
     is_stored: true
@@ -54,19 +54,19 @@ params:
   ctrlMel.kp_xy:
     default_value: 0.4
     is_stored: true
-    stored_value: 0.7498908312062533
+    stored_value: 0.5985042667505741
   ctrlMel.kp_z:
     default_value: 1.25
     is_stored: true
-    stored_value: 2.497868446259173
+    stored_value: 2.4981537043445172
   ctrlMel.kw_xy:
     default_value: 20000.0
     is_stored: true
-    stored_value: 39513.415888983196
+    stored_value: 42755.00976267393
   ctrlMel.kw_z:
     default_value: 12000.0
     is_stored: true
-    stored_value: 27439.368375483424
+    stored_value: 32563.191982503846
   ctrlMel.mass:
     default_value: 0.029
     is_stored: true

@@ -1,0 +1,85 @@
+"""The real Crazyflie's state-estimate error on the five shared flights (for the population).
+
+Each NanoBench log holds the drone's own estimate (``est_stateEstimate_x/y/z``) beside the
+motion-capture truth (``px``/``py``/``pz``).  Over the flight less its first and last 3 s
+in the air (take-off and landing), per axis: the estimate's lag behind the truth (the shift,
+in 10 ms samples within ±150 ms, that minimises the RMS difference), the RMS of the remaining
+offset about its mean, and its correlation time (−dt / ln ρ₁ from the lag-one
+autocorrelation, the first-order Gauss–Markov fit :mod:`cfrl.sim.estimator` simulates).
+Writes ``bench/results/estimator_error.json``.
+
+Run: .venv/bin/python bench/estimator_error.py
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from results_io import write_result  # noqa: E402
+
+from cfrl.realdata.paths import SHARED_FLIGHTS, real_flights_dir  # noqa: E402
+
+TRIM_S = 3.0
+MAX_SHIFT = 15
+
+
+def _columns(path: Path) -> dict[str, np.ndarray]:
+    with path.open() as f:
+        rows = list(csv.reader(f))
+    data = np.array([[float(x) if x != "" else np.nan for x in r] for r in rows[1:]])
+    return {name: data[:, i] for i, name in enumerate(rows[0])}
+
+
+def _axis(truth: np.ndarray, est: np.ndarray, i0: int, i1: int, dt: float) -> dict[str, float]:
+    best = None
+    for sh in range(-MAX_SHIFT, MAX_SHIFT + 1):
+        e = est[i0:i1] - truth[i0 - sh:i1 - sh]
+        e = e[np.isfinite(e)]
+        rms = float(np.std(e))
+        if best is None or rms < best[1]:
+            best = (sh, rms, e)
+    sh, rms, e = best
+    e = e - e.mean()
+    rho = float(np.corrcoef(e[:-1], e[1:])[0, 1])
+    tau = -dt / np.log(rho) if 0.0 < rho < 1.0 else float("inf")
+    return {"lag_s": sh * dt, "sd_m": rms, "tau_s": float(tau), "rho1": rho}
+
+
+def main() -> None:
+    load = os.getloadavg()
+    flights: dict[str, dict[str, dict[str, float]]] = {}
+    for name in SHARED_FLIGHTS:
+        c = _columns(real_flights_dir() / name)
+        dt = float(np.nanmedian(np.diff(c["t"])))
+        air = np.flatnonzero(c["pz"] > 0.2)
+        trim = int(round(TRIM_S / dt))
+        i0, i1 = air[0] + trim, air[-1] - trim
+        flights[Path(name).stem] = {ax: _axis(c[f"p{ax}"], c[f"est_stateEstimate_{ax}"], i0, i1, dt)
+                                    for ax in "xyz"}
+    pid = [f for f in flights if "trefoil" not in f]
+
+    def span(axes: str, key: str, among: list[str]) -> list[float]:
+        v = [flights[f][a][key] for f in among for a in axes]
+        return [float(min(v)), float(max(v))]
+
+    mel = [f for f in flights if "trefoil" in f]
+    summary = {"xy_sd_m": span("xy", "sd_m", list(flights)), "xy_tau_s": span("xy", "tau_s", list(flights)),
+               "z_sd_m_pid": span("z", "sd_m", pid), "z_sd_m_mellinger": span("z", "sd_m", mel),
+               "z_tau_s": span("z", "tau_s", list(flights)), "lag_s": span("xyz", "lag_s", list(flights)),
+               "median_xy_tau_s": float(np.median([flights[f][a]["tau_s"] for f in flights for a in "xy"]))}
+    path = write_result("estimator_error", {"trim_s": TRIM_S, "flights": flights, "summary": summary}, load)
+    for f, axes in flights.items():
+        print(f, "  ".join(f"{a}: lag {1000 * v['lag_s']:+.0f} ms sd {1000 * v['sd_m']:.1f} mm "
+                           f"tau {v['tau_s']:.2f} s" for a, v in axes.items()))
+    print(summary)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,52 @@
+"""The state estimate's error: a Gauss–Markov wander the controller holds on the setpoint."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cfrl.control.gains import FIRMWARE_DEFAULTS
+from cfrl.control.setpoint import Setpoint
+from cfrl.errors import ConfigError
+from cfrl.sim.estimator import EstimatorError, wander
+from cfrl.sim.kernel import ClosedLoop
+from cfrl.sim.state import hover_state
+
+
+def test_the_wander_has_the_asked_spread_and_correlation():
+    # a first-order Gauss-Markov process: stationary sd as asked, lag-one correlation exp(-dt/tau);
+    # 400 000 steps of a 10 ms process give ~20 000 independent samples: the sd within 3 %
+    dt, tau = 1e-3, 0.01
+    x = wander([EstimatorError(0.02, 0.005, tau)], [0], seed=3, steps=400_000, dt=dt)[:, 0]
+    assert np.std(x[:, 0]) == pytest.approx(0.02, rel=0.03)
+    assert np.std(x[:, 2]) == pytest.approx(0.005, rel=0.03)
+    rho = np.corrcoef(x[:-1, 1], x[1:, 1])[0, 1]
+    assert rho == pytest.approx(np.exp(-dt / tau), abs=0.005)
+    assert abs(np.corrcoef(x[:, 0], x[:, 1])[0, 1]) < 0.05  # the axes wander independently
+
+
+def test_a_drone_keeps_its_sequence_whoever_flies_beside_it():
+    e = EstimatorError(0.01, 0.0, 0.5)
+    both = wander([e, EstimatorError(), e, e], [7, 1, 7, 8], seed=0, steps=500, dt=1e-3)
+    alone = wander([e], [7], seed=0, steps=500, dt=1e-3)
+    assert np.array_equal(both[:, 0], alone[:, 0]) and np.array_equal(both[:, 2], alone[:, 0])
+    assert not both[:, 1].any() and not np.allclose(both[:, 3], both[:, 0])
+    with pytest.raises(ConfigError):
+        EstimatorError(-0.01)
+    with pytest.raises(ConfigError):
+        EstimatorError(0.01, 0.0, 0.0)
+
+
+def test_the_controller_holds_the_estimate_not_the_drone_on_the_setpoint():
+    # an estimate 2 cm off along x and 1 cm along z: the position loop (with its integrators)
+    # brings the estimate to the setpoint, so the true drone settles that far the other way
+    loop = ClosedLoop(1, "mellinger", FIRMWARE_DEFAULTS, ticks_per_step=1)
+    loop.set_state(hover_state(np.array([0.0, 0.0, 0.5]), n=1))
+    off = np.array([[0.02, 0.0, 0.01]])
+    sp = Setpoint(pos=np.array([0.0, 0.0, 0.5]))
+    for _ in range(8000):
+        loop.step(None, pwm=loop.command(sp, off))
+    p = loop.state().pos[0]
+    assert p[0] == pytest.approx(-0.02, abs=0.003) and p[1] == pytest.approx(0.0, abs=0.003)
+    assert p[2] == pytest.approx(0.49, abs=0.005)
+    loop.close()
