@@ -91,7 +91,10 @@ def tune(
     if s.get("population"):
         console.print(population_table(s["population"]))
     verdict = "yes" if s["checks"]["all"] else "NO"
-    console.print(f"tuned no worse than default: {verdict}   wall {s['wall_s']:.1f} s")
+    # the helix and step checks fly the report's CF2X; a set tuned on another airframe is
+    # judged by its population table above
+    where = " on the report's CF2X" if s.get("population") else ""
+    console.print(f"tuned no worse than default{where}: {verdict}   wall {s['wall_s']:.1f} s")
     console.print(f"wrote {s['version']} → {escape(str(s['path']))}  (use: --gains {s['version']})")
 
 
