@@ -91,7 +91,10 @@ def tune(
     if s.get("population"):
         console.print(population_table(s["population"]))
     verdict = "yes" if s["checks"]["all"] else "NO"
-    console.print(f"tuned no worse than default: {verdict}   wall {s['wall_s']:.1f} s")
+    # the helix and step checks fly the report's CF2X; a set tuned on another airframe is
+    # judged by its population table above
+    where = " on the report's CF2X" if s.get("population") else ""
+    console.print(f"tuned no worse than default{where}: {verdict}   wall {s['wall_s']:.1f} s")
     console.print(f"wrote {s['version']} → {escape(str(s['path']))}  (use: --gains {s['version']})")
 
 
@@ -174,6 +177,8 @@ def population_table(p: dict[str, Any]) -> Table:
     t.caption = (f"beats the defaults on {100 * p['beats_defaults_fraction']:.0f} % of the drones: "
                  + ("better across the population" if p["better_than_defaults"] else
                     "not better across the population (needs ≥ 90 %)"))
+    if p.get("redrawn"):
+        t.caption += f"; {p['redrawn']} draws that could not hover on full command were drawn again"
     return t
 
 
