@@ -10,7 +10,11 @@ From the data alone (no simulation), per shared flight (:mod:`cfrl.realdata.iden
   battery voltage; the loaded-battery fit (rest voltage, sag per unit load);
 - **drag**: the horizontal acceleration not explained by the tilted thrust against −k·v;
 - **motor trim** (each motor's mean command relative to the four) and **saturation** (time at
-  the 65 535 cap).
+  the 65 535 cap);
+- **thrust curve** (the 2025.12 firmware the flights ran): rotor thrust along body z against
+  Bitcraze's thrust-stand cubic of the motor voltage, its scale k and R², beside the CF2X map in
+  P·V (``sim_effects_thrust_curve.png``: the residual against the motor voltage), and that
+  firmware's cubic compensation against the logged motors.
 
 With ``--ablation`` it also replays each flight (fast path) with the calibrated model, all
 its effects on and each switched off in turn, so the path RMS difference shows what each term
@@ -39,6 +43,7 @@ from results_io import RESULTS, write_result  # noqa: E402
 
 from cfrl.realdata import SHARED_FLIGHTS, judged_window, load_flight, shared_flight  # noqa: E402
 from cfrl.realdata import identify as ident  # noqa: E402
+from cfrl.sim.effects import FW_THRUST_MAX_N, fw_motor_voltage  # noqa: E402
 
 
 def airborne(f) -> np.ndarray:
@@ -55,7 +60,8 @@ def identify_all(flights) -> dict:
         man = judged_window(f).mask
         air = airborne(f)
         row = {"thrust": {m: ident.thrust_fit(f, air, m).to_dict()
-                          for m in ("pwm_quadratic", "voltage_quadratic", "compensated")},
+                          for m in ("pwm_quadratic", "voltage_quadratic", "compensated", "stand_cubic")},
+               "thrust_curve": ident.thrust_curve_fit(f, air).to_dict(),
                "drag": ident.drag_fit(f, man).to_dict(), "battery": ident.battery_fit(f, man).to_dict(),
                "motor_command_ratio": ident.motor_trim(f, man), "saturation": ident.saturation(f, man),
                "vbat_manoeuvre_v": [float(f.vbat[man].min()), float(f.vbat[man].max())],
@@ -95,6 +101,30 @@ def plot_battery(flights, out: Path) -> None:
     plt.close(fig)
 
 
+def plot_thrust_curve(flights, out: Path) -> None:
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
+    titles = ("CF2X rotor map in the motor voltage (P·V/4.2)", "the firmware's thrust-stand cubic")
+    for ax, model, title in ((axes[0], "voltage_quadratic", titles[0]), (axes[1], "stand_cubic", titles[1])):
+        for f in flights:
+            m = airborne(f)
+            fit = ident.thrust_fit(f, m, model)
+            lag = int(round(fit.lag_s / float(np.median(np.diff(f.t)))))
+            x = ident._shift(ident.thrust_features(f)[model], lag)[m]
+            y = ident.specific_thrust(f)[m]
+            vm = ident._shift(f.motors.mean(axis=1) * f.vbat / 65535.0, lag)[m]
+            ax.plot(vm, y - fit.gain * x, ".", ms=1.5, alpha=0.4, label=f.name.replace("nanobench_", ""))
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("mean motor voltage P·V/65535 [V]")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel("specific thrust residual [m/s²]")
+    axes[1].legend(fontsize=7, markerscale=6)
+    fig.suptitle("thrust against motor voltage: the residual's slope is the curve's missing steepness",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+
+
 def plot_compensation(flights, out: Path) -> None:
     pid = [f for f in flights if f.metadata.get("controller_hint") == "pid"]
     fig, axes = plt.subplots(1, len(pid), figsize=(4 * len(pid), 4), squeeze=False)
@@ -103,9 +133,11 @@ def plot_compensation(flights, out: Path) -> None:
         cmd = f.raw["controller.cmd_thrust"][m]
         logged = f.motors[m].mean(axis=1)
         comp = np.minimum(ident.logged_from_commanded(cmd[:, None], f.vbat[m])[:, 0], 65535.0)
+        cubic = np.minimum(65535.0 * fw_motor_voltage(cmd / 65535.0 * FW_THRUST_MAX_N) / f.vbat[m], 65535.0)
         t = f.t[m]
         ax.plot(t, logged, lw=1.5, label="logged motors (mean of 4)")
-        ax.plot(t, comp, lw=0.8, label="firmware compensation of cmd_thrust")
+        ax.plot(t, comp, lw=0.8, label="quadratic compensation of cmd_thrust")
+        ax.plot(t, cubic, lw=0.8, label="2025.12 cubic compensation")
         ax.plot(t, cmd, lw=0.8, alpha=0.7, label="cmd_thrust (uncompensated)")
         ax.set_title(f.name.replace("nanobench_", ""), fontsize=9)
         ax.set_xlabel("t [s]")
@@ -147,15 +179,24 @@ def ablation(flights, model: str) -> dict:
 
     named = load_named(model)
     full = named.effects
-    variants = {"all effects": full, "no battery": dataclasses.replace(full, battery=False),
-                "no compensation": dataclasses.replace(full, compensation=False),
-                "no drag": dataclasses.replace(full, drag_k=0.0), "none": dataclasses.replace(
-                    full, battery=False, compensation=False, drag_k=0.0, motor_trim=(1.0,) * 4)}
+    m0 = named.model
+    variants = {"all effects": (m0, full), "no battery": (m0, dataclasses.replace(full, battery=False)),
+                "no compensation": (m0, dataclasses.replace(full, compensation=False)),
+                "no drag": (m0, dataclasses.replace(full, drag_k=0.0))}
+    if full.compensation_curve == "cubic":
+        variants["quadratic compensation"] = (m0, dataclasses.replace(full, compensation_curve="quadratic"))
+    if full.thrust_curve_k > 0.0:
+        # the rotors on a PWM map again: the identified CF2X map scale (nanobench-cf21-id)
+        idm = load_named("nanobench-cf21-id")
+        variants["PWM-map rotors, quadratic compensation (nanobench-cf21-id)"] = (idm.model, idm.effects)
+    else:
+        variants["none"] = (m0, dataclasses.replace(full, battery=False, compensation=False, drag_k=0.0,
+                                                    motor_trim=(1.0,) * 4))
     out: dict = {"model": model, "effects": full.to_dict(), "flights": {}}
     for f in flights:
         ctrl = f.metadata.get("controller_hint") or "pid"
-        tr = replay_flight(f, [named.model] * len(variants), ctrl, aero=named.aero,
-                           effects=list(variants.values()))
+        tr = replay_flight(f, [v[0] for v in variants.values()], ctrl, aero=named.aero,
+                           effects=[v[1] for v in variants.values()])
         m = judged_window(f).mask
         row = {}
         for j, name in enumerate(variants):
@@ -179,14 +220,19 @@ def main() -> None:
     plot_battery(flights, RESULTS / "sim_effects_battery.png")
     plot_compensation(flights, RESULTS / "sim_effects_compensation.png")
     plot_drag(flights, RESULTS / "sim_effects_drag.png")
-    data["plots"] = ["sim_effects_battery.png", "sim_effects_compensation.png", "sim_effects_drag.png"]
+    plot_thrust_curve(flights, RESULTS / "sim_effects_thrust_curve.png")
+    data["plots"] = ["sim_effects_battery.png", "sim_effects_compensation.png", "sim_effects_drag.png",
+                     "sim_effects_thrust_curve.png"]
     if args.ablation:
         data["ablation"] = ablation(flights, args.model)
     path = write_result("sim_effects", data, load)
     for name, r in data["identify"].items():
         th = r["thrust"]
         print(f"{name}: thrust residual {th['pwm_quadratic']['rms_residual']:.3f} (PWM) vs "
-              f"{th['voltage_quadratic']['rms_residual']:.3f} m/s² (P·V); drag k {r['drag']['k']:.2f} s⁻¹; "
+              f"{th['voltage_quadratic']['rms_residual']:.3f} m/s² (P·V) vs "
+              f"{th['stand_cubic']['rms_residual']:.3f} (stand cubic, "
+              f"k {r['thrust_curve']['k_per_kg']:.1f}/kg); "
+              f"drag k {r['drag']['k']:.2f} s⁻¹; "
               f"saturated {100 * r['saturation']['any']:.1f} %"
               + (f"; compensation RMS {r['compensation']['rms_compensated']:.0f} vs "
                  f"{r['compensation']['rms_uncompensated']:.0f} PWM" if "compensation" in r else ""))

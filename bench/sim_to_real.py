@@ -8,8 +8,12 @@ call is timed.  Then every flight's setpoints are flown with the calibrated mode
 path (the kernel) and, with ``--link``, through the simulated Crazyflie over cflib in real
 time, and judged over the manoeuvre window: each axis's tracking-error ratio (sim RMSE /
 real RMSE against the setpoints) and the 3D path RMS difference; the default ``cf2x`` model
-on the fast path for comparison.  Writes ``bench/results/sim_to_real.json`` and the overlay
-``sim_to_real.png``.
+on the fast path for comparison.  Each row also carries what the issue asked to measure
+first, for the real drone and the simulated one over the same window: the mean z offset from
+the setpoint and the z oscillation about it (the z error less its 1 s running mean), the lag
+behind the setpoint in x–y, and the share of samples with a motor at the 65 535 cap.  Writes
+``bench/results/sim_to_real.json``, the overlay ``sim_to_real.png`` and the residuals (sim −
+real per axis against time) ``sim_to_real_residual.png``.
 
 Run: .venv/bin/python bench/sim_to_real.py [--link] [--name nanobench-cf21] [--holdout helix_fast]
 """
@@ -32,6 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from results_io import RESULTS, write_result  # noqa: E402
 
 from cfrl.realdata import SHORT_NAMES, judged_window, load_flight, shared_flight  # noqa: E402
+from cfrl.realdata.identify import tracking_lag  # noqa: E402
 from cfrl.services.realdata import calibrate, replay  # noqa: E402
 
 ORDER = ("circle", "helix", "circle_fast", "helix_fast", "trefoil")
@@ -39,7 +44,20 @@ RATIO_BAR = 0.20
 PATH_BAR_M = 0.05
 
 
-def _row(s: dict) -> dict:
+def diagnostics(f, pos: np.ndarray, pwm: np.ndarray | None) -> dict:
+    """z offset and oscillation, x–y lag and time at the cap of one flight (real or simulated)."""
+    m = judged_window(f).mask
+    ez = (pos - f.setpoint.pos)[m, 2]
+    n = max(1, int(round(1.0 / float(np.median(np.diff(f.t))))))
+    running = np.convolve(ez, np.ones(n) / n, mode="same")
+    out = {"z_mean_error_m": float(ez.mean()), "z_oscillation_m": float(np.std(ez - running)),
+           "lag_s": tracking_lag(f.t, pos, f.setpoint.pos, m)}
+    if pwm is not None:
+        out["saturated_fraction"] = float(np.mean(np.any(pwm[m] >= 65534.5, axis=1)))
+    return out
+
+
+def _row(s: dict, f=None, trace=None) -> dict:
     g = s["gap"]
     ratio = {a: g["sim_rmse_m"][a] / g["real_rmse_m"][a] for a in "xyz"}
     return {"path_rms_3d_m": g["path_rms_3d_m"], "path_rms_m": g["path_rms_m"], "ratio": ratio,
@@ -47,7 +65,10 @@ def _row(s: dict) -> dict:
             "worst_ratio_off": max(abs(r - 1.0) for r in ratio.values()),
             "window_s": g["window_s"], "controller": s["controller"],
             **({"late_max_ms": s["late_max_ms"], "late_median_ms": s["late_median_ms"]}
-               if s["path"] == "link" else {})}
+               if s["path"] == "link" else {}),
+            **({"diagnostics": {"real": diagnostics(f, f.truth.pos, f.motors),
+                                "sim": diagnostics(f, trace.pos, trace.pwm if s["path"] == "fast" else None)}}
+               if f is not None else {})}
 
 
 def _verdict(rows: dict[str, dict]) -> dict:
@@ -83,6 +104,27 @@ def plot(flights, traces: dict[str, list], out: Path) -> None:
             a.grid(True, alpha=0.3)
     fig.tight_layout()
     fig.savefig(out, dpi=80)
+    plt.close(fig)
+
+
+def plot_residual(flights, traces: dict[str, list], out: Path) -> None:
+    """Sim − real per axis against time over the manoeuvre, one row per flight."""
+    fig, axes = plt.subplots(len(flights), 3, figsize=(15, 2.8 * len(flights)), squeeze=False)
+    for row, f in enumerate(flights):
+        m = judged_window(f).mask
+        t = f.t[m]
+        for a, ax in enumerate(axes[row]):
+            for label, tr in traces.items():
+                ax.plot(t, (tr[row].pos - f.truth.pos)[m, a], lw=0.8, label=label)
+            ax.axhline(0.0, color="k", lw=0.5)
+            ax.set_title(f"{f.name}: sim − real, {'xyz'[a]}", fontsize=8)
+            ax.grid(True, alpha=0.3)
+        axes[row, 0].set_ylabel("m")
+    axes[0, 0].legend(fontsize=7)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(out, dpi=70)
     plt.close(fig)
 
 
@@ -141,18 +183,20 @@ def main() -> None:
     for n in ORDER:
         for key, model, label in (("fast_cf2x", "cf2x", "sim cf2x"), ("fast", args.name, f"sim {args.name}")):
             r = replay(paths[n], model=model, fast=True)
-            results[key][n] = _row(r.summary)
+            results[key][n] = _row(r.summary, flights[ORDER.index(n)], r.traces["sim"])
             traces[label].append(r.traces["sim"])
         if args.link:
             r = replay(paths[n], model=args.name)
-            results["link"][n] = _row(r.summary)
+            results["link"][n] = _row(r.summary, flights[ORDER.index(n)], r.traces["sim"])
             traces[f"sim {args.name} (link)"].append(r.traces["sim"])
         print(n, {k: (round(v[n]["path_rms_3d_m"], 4), {a: round(x, 2) for a, x in v[n]["ratio"].items()})
                   for k, v in results.items()}, flush=True)
     data["replay"] = results
     data["verdict"] = {k: _verdict(v) for k, v in results.items()}
     plot(flights, traces, RESULTS / f"{args.out}.png")
+    plot_residual(flights, traces, RESULTS / f"{args.out}_residual.png")
     data["plot"] = f"{args.out}.png"
+    data["residual_plot"] = f"{args.out}_residual.png"
     path = write_result(args.out, data, load)
     print(data["verdict"])
     print(f"wrote {path}")

@@ -150,28 +150,39 @@ def thrust_features(flight: RealFlight,
     - ``voltage_quadratic``: the same map in the motor voltage, P·V/``V_REF`` for P (rotor
       speed follows the voltage on the motor: the battery effect of :mod:`cfrl.sim.effects`);
     - ``compensated``: Σ u, the firmware's command recovered from P·V through its own curve
-      (linear in thrust, if the curve held for this drone).
+      (linear in thrust, if the curve held for this drone);
+    - ``stand_cubic``: Σ thrust(P·V/65535), the 2025.12 firmware's thrust-stand cubic of the
+      motor voltage (the ``thrust_curve`` effect of :mod:`cfrl.sim.effects`).
     """
+    from cfrl.sim.effects import fw_thrust_curve
+
     motors, vbat = _need(flight)
     rpm = np.where(motors > 0, cf_pwm2rpm[0] * motors + cf_pwm2rpm[1], 0.0)
     rpm_v = np.where(motors > 0, cf_pwm2rpm[0] * motors * vbat[:, None] / V_REF + cf_pwm2rpm[1], 0.0)
+    stand = np.where(motors > 0, np.clip(fw_thrust_curve(motors * vbat[:, None] / PWM_MAX), 0.0, None), 0.0)
     return {"pwm_quadratic": np.sum(rpm**2, axis=1), "voltage_quadratic": np.sum(rpm_v**2, axis=1),
-            "compensated": np.sum(commanded_from_logged(motors, vbat), axis=1)}
+            "compensated": np.sum(commanded_from_logged(motors, vbat), axis=1),
+            "stand_cubic": np.sum(stand, axis=1)}
 
 
 def compensation_check(flight: RealFlight, mask: np.ndarray) -> dict[str, float]:
     """How well the firmware's battery compensation predicts the logged motor commands from
     the PID's logged thrust command (``controller.cmd_thrust``) and the battery voltage, over
-    ``mask``: RMS of (mean of the four logged PWM − the compensated command, capped), and of
-    (mean logged PWM − the uncompensated command), in PWM counts.  The four motors' roll,
+    ``mask``: RMS of (mean of the four logged PWM − the compensated command, capped), for the
+    quadratic and (``rms_compensated_cubic``) the 2025.12 cubic curve, and of (mean logged PWM
+    − the uncompensated command), in PWM counts.  The four motors' roll,
     pitch and yaw parts cancel in their mean."""
     motors, vbat = _need(flight)
     if "controller.cmd_thrust" not in flight.raw:
         raise ConfigError(f"{flight.name}: no controller.cmd_thrust (a PID flight logs it)")
+    from cfrl.sim.effects import FW_THRUST_MAX_N, fw_motor_voltage
+
     cmd = flight.raw["controller.cmd_thrust"][mask]
     mean = motors[mask].mean(axis=1)
     pred = np.minimum(logged_from_commanded(cmd[:, None], vbat[mask])[:, 0], PWM_MAX)
+    cubic = np.minimum(PWM_MAX * fw_motor_voltage(cmd / PWM_MAX * FW_THRUST_MAX_N) / vbat[mask], PWM_MAX)
     return {"rms_compensated": float(np.sqrt(np.mean((mean - pred) ** 2))),
+            "rms_compensated_cubic": float(np.sqrt(np.mean((mean - cubic) ** 2))),
             "rms_uncompensated": float(np.sqrt(np.mean((mean - cmd) ** 2))),
             "mean_pwm": float(mean.mean()), "mean_cmd_thrust": float(cmd.mean()),
             "mean_vbat": float(vbat[mask].mean())}

@@ -72,3 +72,34 @@ def test_drag_and_saturation(five):
     assert 0.03 < sat["any"] < 0.3  # the issue: one motor at 65 535 for 8–28 % of fast flights
     slow = five["nanobench_B2_circle_slow_rep1.csv"]
     assert ident.saturation(slow, judged_window(slow).mask)["any"] == 0.0
+
+
+def test_the_2025_12_cubic_compensation_also_gives_the_logged_motors(five):
+    # the flights' firmware (2025.12.1, their metadata) compensates with the cubic curve; near
+    # hover the two curves agree within a few hundred PWM, both far from the uncompensated
+    # command (the fast circle, a tenth at the cap, is left out: the cap's mean of four decides)
+    for name, f in five.items():
+        if "trefoil" in name or "circle_fast" in name:
+            continue
+        c = ident.compensation_check(f, judged_window(f).mask)
+        assert c["rms_compensated_cubic"] < 600.0, (name, c)
+        assert c["rms_compensated_cubic"] < c["rms_uncompensated"] / 4, (name, c)
+
+
+def test_thrust_curve_fit_recovers_a_known_scale(five):
+    # motors made from a real flight's own specific thrust through the stand's cubic at k = 0.6
+    # per 27 g: the fit must give 0.6 back with R² = 1; the cubic's root taken by numpy, not by
+    # the Cardano formula under test
+    import dataclasses
+
+    c0, c1, c2, c3 = (-0.02476537915958403, 0.06523793527519485, -0.026792504967750107,
+                      0.006776789303971145)
+    f = five["nanobench_B5_helix_slow_rep1.csv"]
+    m = _airborne(f)
+    per_motor = np.clip(ident.specific_thrust(f), 1.0, None) * 0.027 / (4 * 0.6)  # N per motor
+    volts = np.array([max(r.real for r in np.roots([c3, c2, c1, c0 - t]) if abs(r.imag) < 1e-9)
+                      for t in per_motor])
+    motors = np.repeat((65535.0 * volts / f.vbat)[:, None], 4, axis=1)
+    fit = ident.thrust_curve_fit(dataclasses.replace(f, motors=motors), m)
+    assert fit.k(0.027) == pytest.approx(0.6, rel=1e-6) and fit.r2 == pytest.approx(1.0, abs=1e-9)
+    assert fit.lag_s == 0.0
