@@ -102,8 +102,9 @@ def population_evaluation(actor: Callable[[np.ndarray], np.ndarray], env: HoverE
     [3, 3, 3], ``steps`` actions each (see the module notes).  A low-level policy's actions
     are centred on ``hover_pwm`` (its manifest's; default the model's plain hover PWM), and
     the record adds, per member, the headroom its approach leaves above hover
-    (:func:`~cfrl.rl.hover.lowlevel_population.hover_headroom`: negative where no policy of
-    that approach can hold the member in the air) and the fraction of such members."""
+    (:func:`~cfrl.rl.hover.lowlevel_population.hover_headroom` at the end of the episode:
+    negative where no policy of that approach can hold the member in the air) and the
+    fraction of such members."""
     check_members(members)
     named = load_named(model)
     pop = sample(named.model, named.effects, members, seed, spread, randomize)
@@ -111,7 +112,8 @@ def population_evaluation(actor: Callable[[np.ndarray], np.ndarray], env: HoverE
     extra: dict[str, Any] = {}
     if isinstance(env, LowLevelEnvConfig):
         res = lowlevel_population_rollout(actor, env, pop, starts, steps, arrive_m, hover_pwm)
-        room = hover_headroom(env.approach, pop.models, pop.effects)
+        # judged at the end of the episode, the battery at its lowest
+        room = hover_headroom(env.approach, pop.models, pop.effects, steps * env.period_s)
         extra = {"hover_pwm": hover_pwm, "members_hover_headroom": [float(v) for v in room],
                  "cannot_hover_fraction": float(np.mean(room < 0.0))}
     else:

@@ -68,14 +68,14 @@ def command_ceiling(approach: str) -> float:
     return MANUAL_THRUST_MAX if approach == "rates" else PWM_MAX
 
 
-def steady_seen_pwm(u: np.ndarray, effects: Effects) -> np.ndarray:
+def steady_seen_pwm(u: np.ndarray, effects: Effects, t_s: float = 0.0) -> np.ndarray:
     """The PWM (…,) the rotor map sees in steady hover for the same command ``u`` (…,) on
-    every motor: the loaded battery of the battery model at the start of a flight (rest
-    voltage less the load sag), the firmware's filtered voltage settled on it, the
-    compensation and the battery effect as :class:`cfrl.sim.effects.Actuator` applies them.
-    The mean trim is left out (the attitude loop spreads it over the motors)."""
+    every motor, ``t_s`` s into a flight: the loaded battery of the battery model (rest
+    voltage less the load sag and the slow drop), the firmware's filtered voltage settled on
+    it, the compensation and the battery effect as :class:`cfrl.sim.effects.Actuator` applies
+    them (the motor trim not included)."""
     u = np.atleast_1d(np.asarray(u, dtype=float))
-    volts = effects.v_rest - effects.r_load * np.clip(u, 0.0, None) / 65536.0
+    volts = effects.v_rest - effects.r_load * np.clip(u, 0.0, None) / 65536.0 - effects.drop_per_s * t_s
     cmd = np.repeat(u[:, None], 4, axis=1)
     ratio = compensate(cmd, volts)[:, 0] if effects.compensation else u
     seen = ratio * volts / effects.v_ref if effects.battery else ratio
@@ -101,13 +101,26 @@ def hover_command(approach: str, model: CF2X, effects: Effects) -> float:
     return 0.5 * (lo + hi)
 
 
-def hover_headroom(approach: str, models: list[CF2X], effects: list[Effects]) -> np.ndarray:
-    """Per member: (the PWM the rotors see at the approach's ceiling) / (the PWM hover needs)
-    − 1; negative for a member no policy of this approach can hold in the air."""
+def hover_headroom(approach: str, models: list[CF2X], effects: list[Effects], t_s: float = 0.0
+                   ) -> np.ndarray:
+    """Per member, ``t_s`` s into a flight: how far above what hover needs the approach can
+    drive the rotors, a fraction; negative for a member no policy of this approach can hold
+    in the air.  Each rotor must carry a quarter of the weight, so a motor of trim τ must see
+    1/τ of the model's hover PWM.  Every motor can be driven to 65535 (pure-rl directly; rates
+    through the rate loop's power distribution): the weakest motor bounds it.  rates'
+    collective thrust is also capped at cflib's 60000, and the power distribution's
+    differential sums to zero over the motors, so the motors' mean need is bounded by what
+    60000 gives (the compensation is close to linear over the few % involved)."""
     out = []
     for m, e in zip(models, effects, strict=True):
-        top = float(steady_seen_pwm(np.array([command_ceiling(approach)]), flown_effects(approach, e))[0])
-        out.append(top / thrust_to_pwm(m.mass * GRAVITY / 4.0, m) - 1.0)
+        eff = flown_effects(approach, e)
+        need = thrust_to_pwm(m.mass * GRAVITY / 4.0, m) / np.asarray(e.motor_trim, dtype=float)
+        full = float(steady_seen_pwm(np.array([PWM_MAX]), eff, t_s)[0])
+        room = full / float(need.max())
+        if approach == "rates":
+            room = min(room, float(steady_seen_pwm(np.array([MANUAL_THRUST_MAX]), eff, t_s)[0])
+                       / float(need.mean()))
+        out.append(room - 1.0)
     return np.array(out)
 
 
