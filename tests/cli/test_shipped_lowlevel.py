@@ -16,11 +16,14 @@ REPO_POLICIES = Path(__file__).resolve().parents[2] / "policies"  # as tests/cli
 
 
 def _latest(approach: str) -> str:
+    """The newest shipped low-level version of ``approach`` trained on the report's CF2X (the
+    airframe ``sim://`` flies by default; a version trained with ``--model`` flies its own)."""
     from cfrl.rl.common.registry import list_versions, resolve
 
     found = [n for n in list_versions("hover", REPO_POLICIES)
              if resolve("hover", n, REPO_POLICIES).manifest.get("approach") == approach
-             and resolve("hover", n, REPO_POLICIES).manifest.get("trainer")]
+             and resolve("hover", n, REPO_POLICIES).manifest.get("trainer")
+             and not resolve("hover", n, REPO_POLICIES).manifest.get("sim_model")]
     assert found, f"no {approach} version shipped under policies/hover"
     return found[-1]
 
@@ -65,10 +68,12 @@ def test_shipped_rates_policy_flies_sim_lighthouse_to_within_10cm(shipped: Path,
 
 
 @pytest.mark.timeout(900)  # 10 episodes of 1500 low-level actions: ~20 s idle, minutes loaded
-@pytest.mark.parametrize("name,approach", [("v4", "pure-rl"), ("v5", "rates"), ("v6", "pure-rl")])
+@pytest.mark.parametrize("name,approach", [("v4", "pure-rl"), ("v5", "rates"), ("v6", "pure-rl"),
+                                           ("v7", "pure-rl")])
 def test_shipped_lowlevel_evaluation_reruns_to_1e_6(shipped: Path, name: str, approach: str) -> None:
     """The recorded evaluation (origin, [3, 3, 3], held-out starts) is what the shipped weights
-    fly today: deterministic, float64 inference, the same batch."""
+    fly today: deterministic, float64 inference, the same batch (v7, trained with ``--model
+    nanobench-cf21-id --randomize``: on that model with its effects, as it was recorded)."""
     from cfrl.services.hover_lowlevel import rerun_lowlevel_evaluation
 
     manifest = json.loads((shipped / "hover" / name / "manifest.json").read_text())
@@ -102,3 +107,20 @@ def test_shipped_pure_rl_policy_flies_sim(shipped: Path, printed_json) -> None:
     # tick of link delay on each command, which the policy (trained on the true state) holds
     # to within the same few centimetres: 10 cm by ground truth is a generous bound.
     assert out["truth_final_distance_m"] < 0.10, out
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.xfail(strict=True, reason="the simulated firmware compensates motorPowerSet's PWM for the "
+                   "battery (cfrl/firmware/firmware.py applies the model's effects to it); motors.c "
+                   "replaces the compensated ratio by the parameter, so a real CF2.x does not")
+def test_shipped_model_trained_pure_rl_policy_flies_its_model_on_sim(shipped: Path, printed_json) -> None:
+    """v7 (pure-rl trained on ``nanobench-cf21-id``'s population) flown from the floor on
+    ``sim://`` with that model through the motor-power path: it should arrive as its recorded
+    evaluation does (within 5 cm at 3.0 s; measured 4.3 cm by truth after 8 s with the
+    model's compensation switched off in a copy of its file).  Today the simulated firmware
+    compensates the override too, under-drives the rotors ~4 % and the drone stays on the floor."""
+    recorded = json.loads((shipped / "hover" / "v7" / "manifest.json").read_text())
+    assert recorded["sim_model"]["name"] == "nanobench-cf21-id"
+    assert run(["hover", "--policy", "v7", "--uri", "sim://?backend=numpy&model=nanobench-cf21-id",
+                "--duration", "8", "--json"]) == 0
+    assert printed_json()["truth_final_distance_m"] < 0.10
