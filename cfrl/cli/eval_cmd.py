@@ -68,7 +68,8 @@ def hover(
     if json_out:
         print_json(s)
         return
-    console.print(episodes_table(f"policy {s['policy']} ({s['approach']}), target {s['target']}",
+    on = f" on {s['flown_on']}" if s.get("flown_on") else ""
+    console.print(episodes_table(f"policy {s['policy']} ({s['approach']}){on}, target {s['target']}",
                                  s["episodes"]))
     if plot:
         console.print(f"plot: {escape(str(plot))}")

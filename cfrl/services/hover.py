@@ -269,6 +269,7 @@ def eval_hover_job(policy: str = "latest", start: Sequence[float] | None = None,
     if steps is not None and steps < 1:
         raise ConfigError("--max-steps must be at least 1")
     check_output(plot, "--plot")
+    from cfrl.rl.hover.lowlevel_policy import LowLevelPolicy
     from cfrl.services.hover_lowlevel import default_steps, load_any_policy, mean_distance, rollout_any
 
     pol = load_any_policy(policy, root)
@@ -311,7 +312,10 @@ def eval_hover_job(policy: str = "latest", start: Sequence[float] | None = None,
         "weights_sha256": pol.weights_sha256, "version_id": pol.version_id,
         "target": pol.target.tolist(), "steps": n_steps,
         "arrive_m": arrive, "results": groups, "episodes": _episode_dicts(res),
-        "wall_time_s": time.perf_counter() - t0}
+        "wall_time_s": time.perf_counter() - t0,
+        # a low-level version trained with --model flies that model (the CF2X otherwise)
+        "flown_on": (pol.manifest.get("sim_model") or {}).get("name") if isinstance(pol, LowLevelPolicy)
+        else None}
     if plot is not None:
         from cfrl.analysis.hover_plots import plot_trajectories_3d
 

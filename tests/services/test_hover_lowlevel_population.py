@@ -186,6 +186,12 @@ def test_train_on_the_model_and_eval_reproduces_the_manifest(tmp_path: Path, mon
 
     from cfrl.services.hover_lowlevel import rerun_lowlevel_evaluation
 
+    # plain ``eval hover`` names the model it flies, and flies it
+    assert run(["eval", "hover", "--policy", "v1", "--max-steps", "30", "--json"]) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert plain["flown_on"] == MODEL
+    assert plain["episodes"][0]["final_distance_m"] == pytest.approx(
+        m["evaluation"]["origin"]["final_distance_m"], abs=1e-9)
     again = rerun_lowlevel_evaluation("v1", tmp_path)
     assert again["flown_on"] == MODEL
     for k in ("origin", "report_unseen"):
