@@ -80,15 +80,18 @@ def test_the_hover_command_is_the_firmware_curve_solved_by_hand() -> None:
         model_hover_pwm("rates", heavy)
 
 
+@pytest.mark.parametrize("model", [MODEL, "nanobench-cf21-fw"])
 @pytest.mark.parametrize("approach", ["rates", "pure-rl"])
-def test_the_hover_command_holds_the_model_in_the_air(approach: str) -> None:
+def test_the_hover_command_holds_the_model_in_the_air(approach: str, model: str) -> None:
     """Zero actions (the hover command) from 1 m in the air hold the calibrated model within
     5 mm for 1 s (its battery drops 3 mV in that time: < 0.1 % of thrust, well under 1 mm);
     1 % more or less command moves it more than 1 cm up or down (by hand: 1 % PWM is about
     1.3 % thrust, 0.13 m/s², 6 cm in 1 s before the battery's extra sag takes part of it).
     Air starts begin with the firmware's voltage filter settled on the loaded battery: a
-    power-on 4.2 V filter would sink it 17 cm first."""
-    named = load_named(MODEL)
+    power-on 4.2 V filter would sink it 17 cm first.  ``nanobench-cf21-fw``: the 2025.12
+    firmware's cubic compensation and the thrust-stand curve (its thrust grows faster with the
+    voltage: the 1 % moves it further)."""
+    named = load_named(model)
     env = lowlevel_preset(approach)[0]
     nom = sample(named.model, named.effects, 1, 0, Spread(), False)
     h = hover_command(approach, named.model, named.effects)

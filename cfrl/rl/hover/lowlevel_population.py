@@ -45,9 +45,9 @@ from cfrl.errors import ConfigError
 from cfrl.model import CF2X, GRAVITY
 from cfrl.rl.hover.eval import EpisodeResult, fly_episodes
 from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig
-from cfrl.rl.hover.lowlevel_env import MANUAL_THRUST_MAX, LowLevelBatch
+from cfrl.rl.hover.lowlevel_env import DT, MANUAL_THRUST_MAX, LowLevelBatch
 from cfrl.rl.hover.population_batch import EffectsLoop
-from cfrl.sim.effects import Effects, compensate
+from cfrl.sim.effects import Actuator, Effects
 from cfrl.sim.population import Population, Spread
 
 Redraw = Callable[[int], Population]
@@ -68,33 +68,42 @@ def command_ceiling(approach: str) -> float:
     return MANUAL_THRUST_MAX if approach == "rates" else PWM_MAX
 
 
-def steady_seen_pwm(u: np.ndarray, effects: Effects, t_s: float = 0.0) -> np.ndarray:
-    """The PWM (…,) the rotor map sees in steady hover for the same command ``u`` (…,) on
-    every motor, ``t_s`` s into a flight: the loaded battery of the battery model (rest
-    voltage less the load sag and the slow drop), the firmware's filtered voltage settled on
-    it, the compensation and the battery effect as :class:`cfrl.sim.effects.Actuator` applies
-    them (the motor trim not included)."""
+def steady_seen_pwm(u: np.ndarray, model: CF2X, effects: Effects, t_s: float = 0.0) -> np.ndarray:
+    """The PWM (K, 4) the rotor map of each motor sees in steady hover for the command ``u``
+    (K,) on every motor, ``t_s`` s into a flight: :class:`cfrl.sim.effects.Actuator` itself
+    (compensation of either firmware generation, battery, trim, thrust curve) at the loaded
+    battery voltage of the battery model (rest voltage less the load sag and the slow drop),
+    with the firmware's filtered voltage settled on it."""
     u = np.atleast_1d(np.asarray(u, dtype=float))
     volts = effects.v_rest - effects.r_load * np.clip(u, 0.0, None) / 65536.0 - effects.drop_per_s * t_s
-    cmd = np.repeat(u[:, None], 4, axis=1)
-    ratio = compensate(cmd, volts)[:, 0] if effects.compensation else u
-    seen = ratio * volts / effects.v_ref if effects.battery else ratio
-    return np.clip(seen, 0.0, PWM_MAX)
+    act = Actuator([effects] * len(u), DT, [model] * len(u))
+    act.v_filtered = volts.copy()
+    return act.step(np.repeat(u[:, None], 4, axis=1), volts)[1]
+
+
+def hover_need(model: CF2X) -> float:
+    """The PWM the model's rotor map needs for each rotor to carry a quarter of its weight."""
+    return thrust_to_pwm(model.mass * GRAVITY / 4.0, model)
 
 
 def hover_command(approach: str, model: CF2X, effects: Effects) -> float:
-    """The steady command (PWM counts) with which ``model`` hovers through
-    :func:`flown_effects`, by bisection on :func:`steady_seen_pwm` (monotonic in the
-    command up to the ceiling); ``inf`` where even the approach's ceiling is too weak."""
+    """The steady command (PWM counts, the same on every motor) with which ``model`` hovers
+    through :func:`flown_effects` (the four motors' mean seen PWM at its hover need), by
+    bisection on :func:`steady_seen_pwm` (monotonic in the command up to the ceiling); ``inf``
+    where even the approach's ceiling is too weak."""
     eff = flown_effects(approach, effects)
-    need = thrust_to_pwm(model.mass * GRAVITY / 4.0, model)
+    need = hover_need(model)
+
+    def mean_seen(c: float) -> float:
+        return float(steady_seen_pwm(np.array([c]), model, eff)[0].mean())
+
     top = command_ceiling(approach)
-    if float(steady_seen_pwm(np.array([top]), eff)[0]) < need:
+    if mean_seen(top) < need:
         return float("inf")
     lo, hi = 0.0, top
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if float(steady_seen_pwm(np.array([mid]), eff)[0]) < need:
+        if mean_seen(mid) < need:
             lo = mid
         else:
             hi = mid
@@ -105,21 +114,20 @@ def hover_headroom(approach: str, models: list[CF2X], effects: list[Effects], t_
                    ) -> np.ndarray:
     """Per member, ``t_s`` s into a flight: how far above what hover needs the approach can
     drive the rotors, a fraction; negative for a member no policy of this approach can hold
-    in the air.  Each rotor must carry a quarter of the weight, so a motor of trim τ must see
-    1/τ of the model's hover PWM.  Every motor can be driven to 65535 (pure-rl directly; rates
-    through the rate loop's power distribution): the weakest motor bounds it.  rates'
-    collective thrust is also capped at cflib's 60000, and the power distribution's
-    differential sums to zero over the motors, so the motors' mean need is bounded by what
-    60000 gives (the compensation is close to linear over the few % involved)."""
+    in the air.  Each rotor must carry a quarter of the weight.  Every motor can be driven to
+    65535 (pure-rl directly; rates through the rate loop's power distribution): the weakest
+    motor (its trim) bounds it.  rates' collective thrust is also capped at cflib's 60000,
+    and the power distribution's differential sums to zero over the motors, so the motors'
+    mean is bounded by what 60000 gives (the compensation is close to linear over the few %
+    involved)."""
     out = []
     for m, e in zip(models, effects, strict=True):
         eff = flown_effects(approach, e)
-        need = thrust_to_pwm(m.mass * GRAVITY / 4.0, m) / np.asarray(e.motor_trim, dtype=float)
-        full = float(steady_seen_pwm(np.array([PWM_MAX]), eff, t_s)[0])
-        room = full / float(need.max())
+        need = hover_need(m)
+        room = float(steady_seen_pwm(np.array([PWM_MAX]), m, eff, t_s)[0].min()) / need
         if approach == "rates":
-            room = min(room, float(steady_seen_pwm(np.array([MANUAL_THRUST_MAX]), eff, t_s)[0])
-                       / float(need.mean()))
+            room = min(room, float(steady_seen_pwm(np.array([MANUAL_THRUST_MAX]), m, eff, t_s)[0].mean())
+                       / need)
         out.append(room - 1.0)
     return np.array(out)
 

@@ -83,7 +83,7 @@ class EffectsLoop(ClosedLoop):
 
     def _members(self, models: list[CF2X], effects: list[Effects], v_filtered: np.ndarray) -> None:
         self.models, self.effects = models, effects
-        self.act = Actuator(effects, self.dt)
+        self.act = Actuator(effects, self.dt, models)  # models: for a thrust curve's map
         self.act.v_filtered = np.array(v_filtered, dtype=float)
         self.any_effects = any(e.any for e in effects)
         self.drag_k = np.array([e.drag_k for e in effects], dtype=float)
