@@ -63,6 +63,14 @@ def test_the_hover_command_is_the_firmware_curve_solved_by_hand() -> None:
     t_max = 60000.0 / 65536.0 * 60.0
     top = 65535.0 * (FW_VOLTS_A * t_max ** 2 + FW_VOLTS_B * t_max) / e.v_ref
     assert room == pytest.approx(top / need - 1.0, rel=1e-9)
+    # motors 3 % stronger (trim 1.03) each need 1/1.03 of the PWM: 1.03 × the room to spare
+    strong = dataclasses.replace(e, motor_trim=(1.03,) * 4)
+    assert hover_headroom("rates", [named.model], [strong])[0] == pytest.approx(1.03 * (room + 1) - 1,
+                                                                              rel=1e-9)
+    # pure-rl: every motor to 65535, uncompensated, at the battery loaded by it and 15 s of drop
+    v = e.v_rest - e.r_load * 65535 / 65536 - e.drop_per_s * 15.0
+    assert hover_headroom("pure-rl", [named.model], [e], 15.0)[0] == pytest.approx(
+        65535 * v / e.v_ref / need - 1.0, rel=1e-9)
     # a model too heavy for the ceiling cannot hover under rates: one line, not a training run
     heavy = dataclasses.replace(named, model=named.model.replace(mass=named.model.mass * 1.1))
     assert hover_command("rates", heavy.model, e) == math.inf
@@ -72,15 +80,18 @@ def test_the_hover_command_is_the_firmware_curve_solved_by_hand() -> None:
         model_hover_pwm("rates", heavy)
 
 
+@pytest.mark.parametrize("model", [MODEL, "nanobench-cf21-fw"])
 @pytest.mark.parametrize("approach", ["rates", "pure-rl"])
-def test_the_hover_command_holds_the_model_in_the_air(approach: str) -> None:
+def test_the_hover_command_holds_the_model_in_the_air(approach: str, model: str) -> None:
     """Zero actions (the hover command) from 1 m in the air hold the calibrated model within
     5 mm for 1 s (its battery drops 3 mV in that time: < 0.1 % of thrust, well under 1 mm);
     1 % more or less command moves it more than 1 cm up or down (by hand: 1 % PWM is about
     1.3 % thrust, 0.13 m/s², 6 cm in 1 s before the battery's extra sag takes part of it).
     Air starts begin with the firmware's voltage filter settled on the loaded battery: a
-    power-on 4.2 V filter would sink it 17 cm first."""
-    named = load_named(MODEL)
+    power-on 4.2 V filter would sink it 17 cm first.  ``nanobench-cf21-fw``: the 2025.12
+    firmware's cubic compensation and the thrust-stand curve (its thrust grows faster with the
+    voltage: the 1 % moves it further)."""
+    named = load_named(model)
     env = lowlevel_preset(approach)[0]
     nom = sample(named.model, named.effects, 1, 0, Spread(), False)
     h = hover_command(approach, named.model, named.effects)
@@ -178,6 +189,12 @@ def test_train_on_the_model_and_eval_reproduces_the_manifest(tmp_path: Path, mon
 
     from cfrl.services.hover_lowlevel import rerun_lowlevel_evaluation
 
+    # plain ``eval hover`` names the model it flies, and flies it
+    assert run(["eval", "hover", "--policy", "v1", "--max-steps", "30", "--json"]) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert plain["flown_on"] == MODEL
+    assert plain["episodes"][0]["final_distance_m"] == pytest.approx(
+        m["evaluation"]["origin"]["final_distance_m"], abs=1e-9)
     again = rerun_lowlevel_evaluation("v1", tmp_path)
     assert again["flown_on"] == MODEL
     for k in ("origin", "report_unseen"):
