@@ -118,8 +118,9 @@ def plot_thrust_curve(flights, out: Path) -> None:
         ax.grid(True, alpha=0.3)
     axes[0].set_ylabel("specific thrust residual [m/s²]")
     axes[1].legend(fontsize=7, markerscale=6)
-    fig.suptitle("thrust against motor voltage: the residual's slope is the curve's missing steepness",
-                 fontsize=10)
+    fig.suptitle("specific thrust residual against motor voltage, per sample: a rising residual marks a "
+                 "curve too flat, a falling one too steep (noise and motor lag bias such fits flat)",
+                 fontsize=9)
     fig.tight_layout()
     fig.savefig(out, dpi=90)
     plt.close(fig)

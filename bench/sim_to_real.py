@@ -16,6 +16,7 @@ behind the setpoint in x–y, and the share of samples with a motor at the 65 53
 real per axis against time) ``sim_to_real_residual.png``.
 
 Run: .venv/bin/python bench/sim_to_real.py [--link] [--name nanobench-cf21] [--holdout helix_fast]
+     [--fit thrust_curve_k,drag_k --effects battery,compensation,thrust_curve]
 """
 
 from __future__ import annotations
@@ -42,6 +43,8 @@ from cfrl.services.realdata import calibrate, replay  # noqa: E402
 ORDER = ("circle", "helix", "circle_fast", "helix_fast", "trefoil")
 RATIO_BAR = 0.20
 PATH_BAR_M = 0.05
+RANGES = {"thrust_map_scale": (0.8, 1.0), "drag_k": (0.0, 0.8), "thrust_curve_k": (0.5, 0.75)}
+"""The search ranges of the fitted parameters (within cfrl.sim.calibrate's own)."""
 
 
 def diagnostics(f, pos: np.ndarray, pwm: np.ndarray | None) -> dict:
@@ -136,6 +139,8 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--points", type=int, default=4)
     ap.add_argument("--no-calibrate", action="store_true", help="judge the existing model NAME")
+    ap.add_argument("--fit", default="thrust_map_scale,drag_k", help="parameters to fit, comma-separated")
+    ap.add_argument("--effects", default="battery,compensation", help="effects on, comma-separated")
     ap.add_argument("--out", default="sim_to_real", help="result name under bench/results/")
     ap.add_argument("--link-only", action="store_true",
                     help="only the link path, added to an existing result file --out")
@@ -145,14 +150,16 @@ def main() -> None:
     data: dict = {"flights": {n: SHORT_NAMES[n] for n in ORDER}, "model": args.name}
     if not args.no_calibrate:
         fit_on = [n for n in ORDER if n != args.holdout]
-        t0 = time.perf_counter()
-        rep = calibrate([paths[n] for n in fit_on], args.name, ["thrust_map_scale", "drag_k"],
+        t0, c0 = time.perf_counter(), time.process_time()
+        fit = [p for p in args.fit.split(",") if p]
+        rep = calibrate([paths[n] for n in fit_on], args.name, fit,
                         holdout=[paths[args.holdout]], rounds=args.rounds, points=args.points, force=True,
-                        effects=["battery", "compensation"],
-                        ranges={"thrust_map_scale": (0.8, 1.0), "drag_k": (0.0, 0.8)})
+                        effects=[e for e in args.effects.split(",") if e],
+                        ranges={p: RANGES[p] for p in fit if p in RANGES})
         wall = time.perf_counter() - t0
         s = rep.summary
-        data["calibration"] = {"wall_s": wall, "fitted_on": fit_on, "held_out": args.holdout,
+        data["calibration"] = {"wall_s": wall, "cpu_s": time.process_time() - c0, "fitted_on": fit_on,
+                               "held_out": args.holdout, "params": fit,
                                "values": s["values"], "uncertainty": s["uncertainty"],
                                "evaluations": s["evaluations"], "warnings": s["warnings"],
                                "effects": s["effects"], "rounds": args.rounds, "points": args.points,

@@ -153,19 +153,28 @@ def compensate(u: np.ndarray, v_filtered: np.ndarray, curve: str | np.ndarray = 
     or (N,) per drone) picks the firmware generation (see the module notes)."""
     u = np.asarray(u, dtype=float)
     v = v_filtered[:, None]
-    cubic = np.broadcast_to(np.asarray(curve) == "cubic", (len(u),))[:, None]
-    t = np.clip(u, 0.0, None) / 65536.0 * FW_THRUST_FULL_G
-    quad = np.where(v >= FW_VBAT_MIN, PWM_MAX * fw_volts(t) / np.maximum(v, FW_VBAT_MIN), u)
-    p = quad
+    cubic = np.asarray(curve) == "cubic"
+    pos = np.maximum(u, 0.0)
+    v_ok = v >= FW_VBAT_MIN
+    vv = np.maximum(v, FW_VBAT_MIN)
+    quad = cub = None
+    if not cubic.all():
+        t = pos / 65536.0 * FW_THRUST_FULL_G
+        quad = np.where(v_ok, PWM_MAX * fw_volts(t) / vv, u)
     if cubic.any():
-        thrust = np.clip(u, 0.0, None) / PWM_MAX * FW_THRUST_MAX_N
-        cub = PWM_MAX * fw_motor_voltage(np.maximum(thrust, FW_THRUST_MIN_N)) / np.maximum(v, FW_VBAT_MIN)
+        thrust = pos / PWM_MAX * FW_THRUST_MAX_N
+        cub = PWM_MAX * fw_motor_voltage(np.maximum(thrust, FW_THRUST_MIN_N)) / vv
         # 2025.12 writes 0 below THRUST_MIN and below 2 V (the older code passed u through)
-        cub = np.where((thrust >= FW_THRUST_MIN_N) & (v >= FW_VBAT_MIN), cub, 0.0)
-        p = np.where(cubic, cub, quad)
+        cub = np.where((thrust >= FW_THRUST_MIN_N) & v_ok, cub, 0.0)
+    if quad is None:
+        p = cub
+    elif cub is None:
+        p = quad
+    else:
+        p = np.where(np.broadcast_to(cubic, (len(u),))[:, None], cub, quad)
     p = np.where(u > 0.0, p, 0.0)
-    excess = np.clip(p.max(axis=1, keepdims=True) - PWM_MAX, 0.0, None)
-    return np.clip(p - excess, 0.0, PWM_MAX)
+    excess = np.maximum(p.max(axis=1, keepdims=True) - PWM_MAX, 0.0)
+    return np.minimum(np.maximum(p - excess, 0.0), PWM_MAX)
 
 
 @dataclass
@@ -212,10 +221,23 @@ class Actuator:
         controller commands ``u`` (N, 4) at loaded battery voltage ``vbat`` (N,) V."""
         u = np.asarray(u, dtype=float)
         self.v_filtered = self.v_filtered + self._alpha * (vbat - self.v_filtered)
-        ratio = np.where(self._comp[:, None], compensate(u, self.v_filtered, self._curve), u)
-        seen = np.where(self._battery[:, None], ratio * (vbat / self._v_ref)[:, None], ratio)
-        seen = np.clip(seen * self._trim, 0.0, PWM_MAX)
-        if self._curved.any():
+        # (the uniform cases skip their np.where: this runs once per 1 ms step of a replay)
+        if self._comp.all():
+            ratio = compensate(u, self.v_filtered, self._curve)
+        elif self._comp.any():
+            ratio = np.where(self._comp[:, None], compensate(u, self.v_filtered, self._curve), u)
+        else:
+            ratio = u
+        if self._battery.all():
+            seen = ratio * (vbat / self._v_ref)[:, None]
+        elif self._battery.any():
+            seen = np.where(self._battery[:, None], ratio * (vbat / self._v_ref)[:, None], ratio)
+        else:
+            seen = ratio
+        seen = np.minimum(np.maximum(seen * self._trim, 0.0), PWM_MAX)
+        if self._curved.all():
+            seen = self._through_curve(seen)
+        elif self._curved.any():
             seen = np.where(self._curved[:, None], self._through_curve(seen), seen)
         return ratio, seen
 
@@ -223,11 +245,11 @@ class Actuator:
         """The PWM (N, 4) at which each model's map gives k·thrust(v) for the motor voltage v
         that ``seen`` (at ``v_ref``) puts on the motor; a stopped motor stays stopped."""
         volts = seen * self._v_ref[:, None] / PWM_MAX
-        thrust = self._k[:, None] * np.clip(fw_thrust_curve(volts), 0.0, None)
+        thrust = self._k[:, None] * np.maximum(fw_thrust_curve(volts), 0.0)
         scale, const = self._map
         pwm = (np.sqrt(thrust / self._kf) - const) / scale
         # below the map's lowest rotor speed (its offset) the rotor stops: a thrust under ~2 % of hover
-        return np.where((seen > 0.0) & (pwm > 0.0), np.clip(pwm, 0.0, PWM_MAX), 0.0)
+        return np.where((seen > 0.0) & (pwm > 0.0), np.minimum(pwm, PWM_MAX), 0.0)
 
 
 def drag_force(vel: np.ndarray, mass: float, k: np.ndarray) -> np.ndarray:
