@@ -48,7 +48,6 @@ DEFAULT_MEMBERS = 20
 default (member 0 the model itself)."""
 POPULATION_SEED = 0
 """The seed of the recorded population (training draws its members from the training seed)."""
-LOWLEVEL = ("pure-rl", "rates")
 
 
 def check_members(members: int) -> int:

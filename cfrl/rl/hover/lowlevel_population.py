@@ -21,7 +21,11 @@ Where the firmware's compensation acts (crazyflie-firmware ``stabilizer.c`` and
 - ``rates`` (thrust and body rates as a manual setpoint, the PID's rate loop and power
   distribution): compensated, as any controller's output.  The rotor map then sees at most
   ``65535 · volts(60 g) / v_ref`` = 3.034 / 4.2 = 72 % of full PWM whatever the battery, and
-  cflib's manual setpoint carries at most 60000 (70.3 %);
+  cflib's manual setpoint carries at most 60000 (70.3 %) (the quadratic curve; a model with
+  the 2025.12 cubic one has its own ceiling, found the same way through the
+  :class:`~cfrl.sim.effects.Actuator`).  The rate loop's power distribution caps the motors
+  at 65535 before the compensation (the firmware caps after it): the two differ only while a
+  motor is asked for more than full command;
 - ``pure-rl`` (four motor commands through ``motorPowerSet``): *not* compensated (the
   override comes after it): the rotors see the command times the loaded battery voltage over
   ``v_ref``, so a full battery gives more headroom and a sagging one less.
