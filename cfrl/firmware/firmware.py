@@ -153,6 +153,11 @@ class Firmware:
         self._effects = named.effects if named.effects.any else None
         self._actuator = Actuator([named.effects], self.options.physics_step, [self.model]) \
             if self._effects else None
+        # motors.c motorsSetRatio: with motorPowerSet.enable the parameter *replaces* the ratio
+        # the power distribution compensated, so the override reaches the motors uncompensated
+        self._override_actuator = Actuator([dataclasses.replace(named.effects, compensation=False)],
+                                           self.options.physics_step, [self.model]) \
+            if self._effects and named.effects.compensation else None
         self._ticks_per_physics = int(round(self.options.physics_step * 1000))
         s = self.physics.state()
         self.truth_pos = s.pos[0].tolist()
@@ -573,7 +578,14 @@ class Firmware:
     def _step_physics(self) -> None:
         pwm = np.array([self.pwm], dtype=float)
         if self._actuator is not None and self._effects is not None:
-            _, pwm = self._actuator.step(pwm, np.array([self.battery.vbat]))
+            act = self._actuator
+            if self._override_actuator is not None and self.params["motorPowerSet.enable"]:
+                act = self._override_actuator
+            _, pwm = act.step(pwm, np.array([self.battery.vbat]))
+            if self._override_actuator is not None:
+                # one battery filter (stabilizer.c runs it every tick, override or not)
+                other = self._override_actuator if act is self._actuator else self._actuator
+                other.v_filtered = act.v_filtered.copy()
             if self._effects.drag_k:
                 drag = drag_force(np.array([self.truth_vel]), self.model.mass,
                                   np.array([self._effects.drag_k]))

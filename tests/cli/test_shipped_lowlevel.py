@@ -110,15 +110,13 @@ def test_shipped_pure_rl_policy_flies_sim(shipped: Path, printed_json) -> None:
 
 
 @pytest.mark.timeout(120)
-@pytest.mark.xfail(strict=True, reason="the simulated firmware compensates motorPowerSet's PWM for the "
-                   "battery (cfrl/firmware/firmware.py applies the model's effects to it); motors.c "
-                   "replaces the compensated ratio by the parameter, so a real CF2.x does not")
 def test_shipped_model_trained_pure_rl_policy_flies_its_model_on_sim(shipped: Path, printed_json) -> None:
     """v7 (pure-rl trained on ``nanobench-cf21-id``'s population) flown from the floor on
-    ``sim://`` with that model through the motor-power path: it should arrive as its recorded
-    evaluation does (within 5 cm at 3.0 s; measured 4.3 cm by truth after 8 s with the
-    model's compensation switched off in a copy of its file).  Today the simulated firmware
-    compensates the override too, under-drives the rotors ~4 % and the drone stays on the floor."""
+    ``sim://`` with that model through the motor-power path arrives as its recorded evaluation
+    does (within 5 cm at 3.0 s there).  The override reaches the motors uncompensated, as
+    motors.c ``motorsSetRatio`` replaces the compensated ratio by the parameter; compensating
+    it (as the simulated firmware once did) under-drives the rotors ~4 % and the drone stays
+    on the floor."""
     recorded = json.loads((shipped / "hover" / "v7" / "manifest.json").read_text())
     assert recorded["sim_model"]["name"] == "nanobench-cf21-id"
     assert run(["hover", "--policy", "v7", "--uri", "sim://?backend=numpy&model=nanobench-cf21-id",

@@ -215,3 +215,36 @@ def test_options_deck_battery_wind_and_backend(tmp_path: Path) -> None:
     blind = Rig(tmp_path, deck="none")
     blind.run(100)
     assert blind.fw.params["deck.bcFlow2"] == 0 and blind.fw.params["stabilizer.estimator"] == 1
+
+
+def test_motor_power_override_reaches_the_rotors_uncompensated(tmp_policies, tmp_path):
+    # motors.c motorsSetRatio: with motorPowerSet.enable = 1 the ratio *is* the parameter (the
+    # power distribution's compensated ratio is replaced); without it the 60 g curve applies
+    import numpy as np
+
+    from cfrl.control.power import pwm_to_rpm
+    from cfrl.firmware.firmware import Firmware
+    from cfrl.firmware.options import parse_uri
+    from cfrl.model import DEFAULT_MODEL
+    from cfrl.sim.aero import AeroOptions
+    from cfrl.sim.effects import Effects
+    from cfrl.sim.models import save_model
+
+    save_model("comp-fx", DEFAULT_MODEL, AeroOptions(), {}, effects=Effects(battery=True, compensation=True))
+    fw = Firmware(parse_uri("sim://?model=comp-fx&vbat=3.8").with_changes(eeprom=tmp_path / "e.json"),
+                  lambda *_: None)
+    fw.params.set_local("motorPowerSet.enable", 1)
+    fw.pwm = [40000, 40000, 40000, 40000]
+    fw._step_physics()
+    v = fw.battery.vbat
+    assert np.allclose(fw.physics.state().rpm[0], pwm_to_rpm(np.full(4, 40000.0 * v / 4.2), DEFAULT_MODEL))
+    fw.params.set_local("motorPowerSet.enable", 0)
+    fw._step_physics()
+    # the compensated ratio: 65535 * volts(t) / V_filtered with t = 40000/65536 * 60 g; the
+    # filter has moved 2 ticks of 1 % from 4.2 V towards the battery
+    t = 40000 / 65536 * 60
+    vf = 4.2
+    for _ in range(2):
+        vf += 0.01 * (v - vf)
+    want = 65535 * (-0.0006239 * t * t + 0.088 * t) / vf * v / 4.2
+    assert np.allclose(fw.physics.state().rpm[0], pwm_to_rpm(np.full(4, want), DEFAULT_MODEL), rtol=1e-9)
