@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from cfrl.cli.connect_cmd import URI_HELP
 from cfrl.cli.fly_cmd import LOG_HELP, LOG_PATH_HELP, fly_and_report, log_spec
@@ -52,6 +53,8 @@ def _render(s: dict) -> None:
     }))
     console.print(xyz_table("hold error (last 2 s)",
                             [("RMSE", s["rmse_m"]), ("max error", s["max_error_m"])]))
+    for w in s.get("warnings", []):
+        console.print(f"[yellow]warning:[/yellow] {escape(w)}")
 
 
 def register(app: typer.Typer) -> None:

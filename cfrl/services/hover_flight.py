@@ -59,6 +59,7 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
         raise ConfigError("duration must be positive")
     if lowlevel:
         check_lowlevel_uri(pol.approach, target_uri(uri, deck))
+    warnings = _airframe_warnings(pol.manifest, target_uri(uri, deck))
     goal = np.asarray(target if target is not None else pol.target, dtype=float)
     lim = flight_limits(limits)
     check_inside(goal[None], lim, "target")
@@ -89,10 +90,27 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
                          extra_attachments={"policy_manifest.json": json.dumps(
                              pol.manifest, indent=2, sort_keys=True).encode()}, live=live,
                          log_configs=log_configs)
+    summary["warnings"] = warnings
     summary["policy"] = f"hover/{pol.name}"
     summary["policy_version_id"] = pol.version_id
     summary["approach"] = pol.approach
     return FlightResult(summary=summary, flight=holder.get("flight"))  # type: ignore[arg-type]
+
+
+def _airframe_warnings(manifest: dict[str, Any], uri: str) -> list[str]:
+    """A line when a policy trained on one airframe flies a simulated drone of another (a
+    real drone's airframe is the operator's to know): a low-level policy's actions are centred
+    on its own airframe's hover command, so on another it climbs or sinks."""
+    if not uri.startswith("sim://"):
+        return []
+    from cfrl.firmware.options import parse_uri
+
+    trained = (manifest.get("sim_model") or {}).get("name", "cf2x")
+    flown = parse_uri(uri).model
+    if trained == flown:
+        return []
+    return [f"this policy was trained on the {trained} airframe; the simulated drone is {flown} "
+            f"(fly it on sim://?model={trained})"]
 
 
 def _hover_summary(ctx: FlightContext, pf: PolicyFlight | LowLevelFlight, goal: np.ndarray, duration: float,

@@ -121,4 +121,5 @@ def test_shipped_model_trained_pure_rl_policy_flies_its_model_on_sim(shipped: Pa
     assert recorded["sim_model"]["name"] == "nanobench-cf21-id"
     assert run(["hover", "--policy", "v7", "--uri", "sim://?backend=numpy&model=nanobench-cf21-id",
                 "--duration", "8", "--json"]) == 0
-    assert printed_json()["truth_final_distance_m"] < 0.10
+    out = printed_json()
+    assert out["truth_final_distance_m"] < 0.10 and out["warnings"] == []
