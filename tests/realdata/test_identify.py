@@ -103,3 +103,21 @@ def test_thrust_curve_fit_recovers_a_known_scale(five):
     fit = ident.thrust_curve_fit(dataclasses.replace(f, motors=motors), m)
     assert fit.k(0.027) == pytest.approx(0.6, rel=1e-6) and fit.r2 == pytest.approx(1.0, abs=1e-9)
     assert fit.lag_s == 0.0
+
+
+def test_thrust_curve_scale_carries_the_weight_at_hover(five):
+    # physics by hand: over a manoeuvre at ≈ 1 g the four rotors carry the weight, so for a 27 g
+    # model k ≈ m·g / (4·thrust(v̄)) at the flights' mean logged motor voltage v̄ = P·V/65535;
+    # 5 %: tilt (≤ 1 % at the manoeuvres' few degrees) and the four motors' spread about v̄ (the
+    # cubic's curvature over ±0.15 V, ≈ 2 %)
+    from cfrl.services.realdata import identified_effects
+    from cfrl.sim.effects import fw_thrust_curve
+
+    f = five["nanobench_B5_helix_slow_rep1.csv"]
+    m = judged_window(f).mask
+    eff, per = identified_effects([f], [m], ["battery", "compensation", "thrust_curve"])
+    v = float(np.mean(f.motors[m] * f.vbat[m][:, None] / 65535.0))
+    by_hand = 0.027 * 9.81 / (4 * float(fw_thrust_curve(np.array(v))))
+    assert eff.compensation_curve == "cubic" and eff.battery and eff.compensation
+    assert eff.thrust_curve_k == pytest.approx(by_hand, rel=0.05)
+    assert per[f.name]["thrust_curve"]["k_per_kg"] * 0.027 == pytest.approx(eff.thrust_curve_k)
