@@ -14,7 +14,8 @@ with the hover-headroom rule off (``Spread(min_headroom=-1)``: every independent
 also those that cannot hover on full command, which no gain set can fly), so the effect of
 that rule is in the record.
 
-Run: .venv/bin/python bench/tune_randomize.py [--model nanobench-cf21-id] [--seed 0]
+Run: .venv/bin/python bench/tune_randomize.py [--model nanobench-cf21-fwcal] [--seed 0]
+     [--from-version policies/gains/v3] [--out tune_randomize]
 """
 
 from __future__ import annotations
@@ -34,14 +35,15 @@ from results_io import write_result  # noqa: E402
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--model", default="nanobench-cf21-id")
+    ap.add_argument("--model", default="nanobench-cf21-fwcal")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--from-version", type=Path, default=None)
+    ap.add_argument("--out", default="tune_randomize", help="result file name (bench/results/OUT.json)")
     args = ap.parse_args()
     load = os.getloadavg()
     from cfrl.rl.common.registry import resolve_gains
     from cfrl.services.population import evaluate
-    from cfrl.sim.effects import FW_THRUST_FULL_G, PWM_MAX, fw_volts
+    from cfrl.sim.effects import PWM_MAX, compensate
     from cfrl.sim.models import load_named
     from cfrl.sim.population import Spread, hover_headroom
 
@@ -60,22 +62,26 @@ def main() -> None:
                   f"{'--randomize ' if manifest['randomize'] else ''}--seed {manifest['seed']}")
     p = manifest["population"]
     loose = evaluate(gains, "tuned", manifest["model"], p["members"], p["seed"],
-                     spread=Spread(min_headroom=-1.0))
+                     spread=Spread(**{**p["spread"], "min_headroom": -1.0}))
     every = {k: loose[k] for k in ("beats_defaults_fraction", "set", "defaults", "redrawn", "spread")}
     named = load_named(manifest["model"])
-    # the headroom rule's inputs: the model's own, and the real drone's on each flight it was
-    # identified from (mean command against the compensated ceiling at the mean battery voltage)
-    full_v = float(fw_volts(np.array(FW_THRUST_FULL_G)))
-    table = named.info.get("flights", {})
+    # the headroom rule's inputs: the model's own, and the real drone's on each shared flight
+    # (its mean motor command against the compensated ceiling at its mean battery voltage, the
+    # means from the identified model's table of the real logs), under either firmware curve
+    table = load_named("nanobench-cf21-id").info.get("flights", {})
+
+    def ceiling(vbat: float, curve: str) -> float:
+        return float(compensate(np.full((1, 4), PWM_MAX), np.array([vbat]), curve).max())
+
     headroom = {"model": hover_headroom(named.model, named.effects, Spread().headroom_at_s),
-                "full_command_v": full_v,
-                "real_flights": {k: PWM_MAX * full_v / f["mean_vbat"] / f["mean_pwm"] - 1.0
-                                 for k, f in table.items() if "mean_pwm" in f}}
+                "model_compensation_curve": named.effects.compensation_curve,
+                "real_flights": {curve: {k: ceiling(f["mean_vbat"], curve) / f["mean_pwm"] - 1.0
+                                         for k, f in table.items()} for curve in ("quadratic", "cubic")}}
     data = {"source": source, "model": manifest["model"], "randomize": manifest["randomize"],
             "seed": manifest["seed"], "timesteps": manifest["timesteps"], "wall_s": manifest["wall_s"],
             "gains_sha256": manifest["gains_sha256"], "checks": manifest["checks"], "population": p,
             "every_draw": every, "headroom": headroom}
-    path = write_result("tune_randomize", data, load)
+    path = write_result(args.out, data, load)
     st, df = p["set"], p["defaults"]
     print(f"beats the defaults on {100 * p['beats_defaults_fraction']:.0f} % of {p['members']} drones "
           f"(median {1000 * st['median_rmse_3d_m']:.1f} mm vs {1000 * df['median_rmse_3d_m']:.1f} mm; "

@@ -21,12 +21,12 @@ command moves ±3 %, the motors' relative commands ±5–10 %, the rest voltage 
 Member 0 is the model itself.
 
 A member must be able to fly at all: drawn independently, mass and thrust map compound, and
-around a calibrated Crazyflie 2.1 a third of the draws could not hover on full command (see
-:func:`hover_headroom`: the firmware's battery compensation writes at most
-``fw_volts(60 g)`` = 3.03 V to a motor, 72 % of a full battery, and the calibrated drone
-hovers at about 69 %).  No gain set or policy can fly such a drone, and the real one flew every
-shared flight, so a draw with less hover headroom than ``Spread.min_headroom`` is drawn again
-(``Population.redrawn`` counts them).
+around a calibrated Crazyflie 2.1 many draws could not hover on full command (see
+:func:`hover_headroom`: the firmware's battery compensation writes at most 3.03 V (the
+quadratic curve) or 3.08 V (the cubic of 2025.12) to a motor whatever the battery above that,
+and the real drone hovered a few % below it).  No gain set or policy can fly such a drone,
+and the real one flew every shared flight, so a draw with less hover headroom than
+``Spread.min_headroom`` is drawn again (``Population.redrawn`` counts them).
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ import numpy as np
 from cfrl.control.setpoint import Setpoint
 from cfrl.errors import ConfigError
 from cfrl.model import CF2X, GRAVITY
-from cfrl.sim.effects import FW_THRUST_FULL_G, PWM_MAX, Actuator, Effects, drag_force, fw_volts
+from cfrl.sim.effects import PWM_MAX, Actuator, Effects, compensate, drag_force, fw_motor_voltage
 from cfrl.sim.estimator import NONE as NO_ESTIMATOR_ERROR
 from cfrl.sim.estimator import EstimatorError, wander
 from cfrl.sim.kernel import ClosedLoop, Recording
@@ -60,9 +60,10 @@ class Spread:
     v_rest_hi: float = 4.2
     min_headroom: float = 0.02
     """A member whose :func:`hover_headroom` at the end of a ``headroom_at_s`` flight is below
-    this is drawn again.  2 %: the real drone's mean motor command sat 2.1–7.0 % below the
-    compensated ceiling over the five shared flights (the model file's ``flights`` table:
-    ``mean_pwm`` against 65535 · 3.034 V / ``mean_vbat``), so it flew with at least this."""
+    this is drawn again.  2 %: below the least the real drone flew with.  Its mean motor
+    command sat 3.7–8.7 % below the compensated ceiling at its mean battery voltage over the
+    five shared flights under the cubic compensation of the firmware they ran (2025.12.1), and
+    2.1–7.0 % under the older quadratic one (the identified model's ``flights`` table)."""
     headroom_at_s: float = 13.0
     """Flight time at which the headroom is judged, s: the end of the report's helix after its
     3 s settle hover (the longest flight the population flies), the battery at its lowest."""
@@ -127,14 +128,22 @@ def hover_headroom(model: CF2X, effects: Effects, t_s: float = 0.0) -> float:
     """How far below the most it can get its weakest motor hovers, ``t_s`` s into a flight:
     (the highest ratio the firmware can write) / (the ratio that motor needs) − 1.
 
-    Hovering, each rotor carries a quarter of the weight (rotor speed √(m·g / 4 k_f)), which
-    the model's rotor map turns into the PWM the rotor must see; a motor of trim τ needs 1/τ
-    of that, and with the battery effect the ratio ``seen · v_ref / V`` at the loaded battery
-    voltage V (which itself sags with the mean command).  The ceiling is 65535, or with the
-    firmware's compensation the ratio of a full command, ``65535 · fw_volts(60 g) / V`` (3.03 V
-    on the motor; ``motors.c``), capped at 65535.  Negative: the drone cannot hover."""
-    rpm = np.sqrt(model.mass * GRAVITY / (4.0 * model.kf))
-    need = (rpm - model.pwm2rpm_const) / model.pwm2rpm_scale / np.asarray(effects.motor_trim, dtype=float)
+    Hovering, each rotor carries a quarter of the weight: through the model's rotor map that
+    is rotor speed √(m·g / 4 k_f), whose PWM the rotor must see; with a thrust curve
+    (``thrust_curve_k`` k > 0) the motor voltage at which k times the stand cubic gives it.  A
+    motor of trim τ needs 1/τ of that, and with the battery effect the ratio ``seen · v_ref / V``
+    at the loaded battery voltage V (which itself sags with the mean command).  The ceiling is
+    65535, or with the firmware's compensation the ratio of a full command at V, capped at
+    65535: ``65535 · fw_volts(60 g) / V`` (3.03 V on the motor) with the quadratic curve, the
+    voltage of ``THRUST_MAX`` (0.12 N) on the stand cubic with the cubic (``motors.c``).
+    Negative: the drone cannot hover."""
+    quarter = model.mass * GRAVITY / 4.0
+    if effects.thrust_curve_k > 0.0:
+        volts_needed = float(fw_motor_voltage(np.array(quarter / effects.thrust_curve_k)))
+        seen = volts_needed * PWM_MAX / effects.v_ref
+    else:
+        seen = (np.sqrt(quarter / model.kf) - model.pwm2rpm_const) / model.pwm2rpm_scale
+    need = seen / np.asarray(effects.motor_trim, dtype=float)
     # the firmware compensates with the battery model's voltage whether or not the rotors feel
     # it (as :func:`run`); the sag is r_load V per unit of mean command, a contraction that a
     # few rounds converge
@@ -144,7 +153,8 @@ def hover_headroom(model: CF2X, effects: Effects, t_s: float = 0.0) -> float:
         ratio = need * effects.v_ref / max(volts, 1e-3) if effects.battery else need
     ceiling = PWM_MAX
     if effects.compensation:
-        ceiling = min(PWM_MAX, PWM_MAX * float(fw_volts(np.array(FW_THRUST_FULL_G))) / max(volts, 1e-3))
+        full = compensate(np.full((1, 4), PWM_MAX), np.array([max(volts, 1e-3)]), effects.compensation_curve)
+        ceiling = float(full.max())
     return float(ceiling / ratio.max() - 1.0)
 
 
@@ -176,8 +186,11 @@ def sample(model: CF2X, effects: Effects, n: int, seed: int = 0, spread: Spread 
         trim = tuple(float(t * u(spread.trim)) for t in effects.motor_trim)
         k = effects.drag_k * u(spread.drag) if effects.drag_k > 0 \
             else float(rng.uniform(0, spread.drag_k_max))
+        # a thrust-curve model's rotors follow k · the stand cubic, not the map: the same
+        # spread in rotor speed is s² in its thrust
         e = dataclasses.replace(effects, motor_trim=trim, drag_k=k,  # type: ignore[arg-type]
-                                v_rest=float(rng.uniform(spread.v_rest_lo, spread.v_rest_hi)))
+                                v_rest=float(rng.uniform(spread.v_rest_lo, spread.v_rest_hi)),
+                                thrust_curve_k=effects.thrust_curve_k * s * s)
         if hover_headroom(m, e, spread.headroom_at_s) < spread.min_headroom:
             redrawn += 1
             continue
@@ -203,7 +216,7 @@ def run(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Setpoint], effec
     (:meth:`Population.estimate_error`).  Like :meth:`ClosedLoop.run`; ``pwm`` holds the ratios
     the firmware would write."""
     n = loop.n
-    act = Actuator(effects, loop.dt)
+    act = Actuator(effects, loop.dt, models)
     drag_k = np.array([e.drag_k for e in effects])
     mass = np.array([m.mass for m in models])
     keep = steps if record else 1

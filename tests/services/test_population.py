@@ -68,18 +68,19 @@ def test_tune_with_model_and_randomize_records_the_population(weak, tmp_policies
     assert out.summary["population"]["beats_defaults_fraction"] == p["beats_defaults_fraction"]
 
 
-def test_the_shipped_randomized_set_beats_the_defaults_as_its_manifest_says():
-    # policies/gains/v2 (cfrl tune --sim --model nanobench-cf21-id --randomize --seed 0): the
+@pytest.mark.parametrize("version, model", [("v2", "nanobench-cf21-id"), ("v3", "nanobench-cf21-fwcal")])
+def test_the_shipped_randomized_set_beats_the_defaults_as_its_manifest_says(version, model):
+    # policies/gains/v2 and v3 (cfrl tune --sim --model MODEL --randomize --seed 0): the
     # manifest's population evaluation is what the set flies today, and it clears the bar
     from pathlib import Path
 
     from cfrl.services.population import BEATS_TARGET, check_gains
 
-    v2 = Path(__file__).resolve().parents[2] / "policies" / "gains" / "v2"
-    man = json.loads((v2 / registry.MANIFEST).read_text())
-    assert man["model"] == "nanobench-cf21-id" and man["randomize"] is True
+    folder = Path(__file__).resolve().parents[2] / "policies" / "gains" / version
+    man = json.loads((folder / registry.MANIFEST).read_text())
+    assert man["model"] == model and man["randomize"] is True
     rec = man["population"]
-    now = check_gains(str(v2), rec["model"], rec["members"], rec["seed"])
+    now = check_gains(str(folder), rec["model"], rec["members"], rec["seed"])
     assert now["gains_sha256"] == man["gains_sha256"] and now["redrawn"] == rec["redrawn"]
     for key in ("set", "defaults"):
         for stat, v in rec[key].items():

@@ -19,14 +19,16 @@ from cfrl.sim.models import load_named
 from cfrl.sim.population import Spread, hover_headroom, run, sample
 from cfrl.sim.state import hover_state
 
-# The firmware's voltage for a full command (motors.c: volts = -0.0006239·t² + 0.088·t, t = 60 g).
-FULL_COMMAND_V = -0.0006239 * 60.0**2 + 0.088 * 60.0
+# The firmware's voltage for a full command (motors.c up to 2025.02: volts = -0.0006239·t² +
+# 0.088·t with t = 65535 / 65536 · 60 g).
+_T = 65535 / 65536 * 60.0
+FULL_COMMAND_V = -0.0006239 * _T**2 + 0.088 * _T
 MODEL_FILE = Path(__file__).resolve().parents[2] / "policies" / "models" / "nanobench-cf21-id.json"
 
 
-def _with_headroom(target: float):
+def _with_headroom(name: str, target: float):
     """The calibrated model made heavier or lighter until its 4 s hover headroom is ``target``."""
-    named = load_named("nanobench-cf21-id")
+    named = load_named(name)
     lo, hi = 0.5 * named.model.mass, 2.0 * named.model.mass
     for _ in range(60):
         mid = 0.5 * (lo + hi)
@@ -37,11 +39,12 @@ def _with_headroom(target: float):
     return named.model.replace(mass=lo), named.effects
 
 
-def test_the_headroom_says_which_drones_can_hover():
+@pytest.mark.parametrize("name", ["nanobench-cf21-id", "nanobench-cf21-fwcal"])
+def test_the_headroom_says_which_drones_can_hover(name):
     # the simulation, not the formula, decides: both hover at 0.5 m with the firmware defaults
     # for 4 s; just under the compensated ceiling the drone sinks to the floor, just over it
     # holds (lower than asked: its z loop needs a large error to command near full thrust)
-    (weak, fx), (ok, _) = _with_headroom(-0.015), _with_headroom(0.015)
+    (weak, fx), (ok, _) = _with_headroom(name, -0.015), _with_headroom(name, 0.015)
     loop = ClosedLoop(2, "mellinger", [FIRMWARE_DEFAULTS] * 2, [weak, ok], ticks_per_step=1)
     st = hover_state(np.array([0.0, 0.0, 0.5]), weak, 2)
     st.rpm[:] = np.reshape(np.asarray(loop.physics.params.hover_rpm), (-1, 1))
@@ -68,10 +71,17 @@ def test_the_ceiling_is_the_firmwares_full_command_voltage():
 
 def test_the_real_drone_flew_with_more_than_the_minimum_headroom():
     # the shared flights' mean motor command against the compensated ceiling at their mean
-    # battery voltage (the identified model's table of the real logs)
+    # battery voltage (the identified model's table of the real logs), under the quadratic
+    # curve and under the cubic of the firmware the flights ran (2025.12.1: a full command is
+    # THRUST_MAX = 0.12 N per motor on Bitcraze's stand cubic, whose root by numpy here)
     flights = json.loads(MODEL_FILE.read_text())["flights"]
     real = [65535 * FULL_COMMAND_V / f["mean_vbat"] / f["mean_pwm"] - 1 for f in flights.values()]
+    cubic_v = next(r.real for r in np.roots([0.006776789303971145, -0.026792504967750107,
+                                             0.06523793527519485, -0.02476537915958403 - 0.12])
+                   if abs(r.imag) < 1e-9)
+    real_cubic = [65535 * cubic_v / f["mean_vbat"] / f["mean_pwm"] - 1 for f in flights.values()]
     assert len(real) == 5 and min(real) >= Spread().min_headroom
+    assert min(real_cubic) > min(real) >= Spread().min_headroom
     # and the calibrated model itself hovers with about what the real drone had
     named = load_named("nanobench-cf21-id")
     assert min(real) <= hover_headroom(named.model, named.effects, 13.0) <= max(real)
@@ -120,3 +130,13 @@ def test_members_draw_an_estimate_error_without_changing_their_airframes():
     assert np.array_equal(both[:, :40], err) and np.array_equal(both[:, 40:], err)
     assert plain.estimate_error(3000, 1e-3) is None
     assert sample(named.model, named.effects, 3, randomize=False).estimate_error(10, 1e-3) is None
+
+
+def test_a_thrust_curve_members_thrust_spreads_as_the_square_of_its_rotor_speed():
+    # thrust ∝ rotor speed²: a member whose rotor-speed map is s times the model's has s² its
+    # thrust-curve scale (a curve model's rotors follow the curve, not the map)
+    named = load_named("nanobench-cf21-fwcal")
+    pop = sample(named.model, named.effects, 30, seed=5)
+    s = np.array([m.pwm2rpm_scale for m in pop.models]) / named.model.pwm2rpm_scale
+    k = np.array([e.thrust_curve_k for e in pop.effects]) / named.effects.thrust_curve_k
+    assert np.allclose(k, s * s, rtol=1e-12) and s.std() > 0

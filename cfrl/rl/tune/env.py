@@ -226,7 +226,7 @@ class TuningFlights:
         if pop is not None and any(e.any for e in pop.effects):
             from cfrl.sim.effects import Actuator, drag_force
 
-            act = Actuator(pop.effects, loop.dt)
+            act = Actuator(pop.effects, loop.dt, pop.models)
             drag_k = np.array([e.drag_k for e in pop.effects])
             mass = np.array([m.mass for m in pop.models])[:, None]
             u_last = np.zeros((n, 4))
