@@ -107,6 +107,7 @@ def replay_setpoints(
     ticks_per_step: int = TICKS_PER_STEP,
     effects: Sequence[Effects] | None = None,
     vbat: np.ndarray | None = None,
+    pos_error: np.ndarray | None = None,
 ) -> ReplayTrace:
     """Fly ``stream`` from rest on the floor with each of ``models``; sample at its times.
 
@@ -117,7 +118,9 @@ def replay_setpoints(
     ``effects`` (one per model, :mod:`cfrl.sim.effects`) are simulated between the
     controller and the rotors, with the real flight's battery voltage ``vbat`` (T,) V at the
     stream's times when given (else each one's battery model); ``pwm`` then holds the ratios
-    the firmware would write (what a real flight logs as ``motor.m*``).
+    the firmware would write (what a real flight logs as ``motor.m*``).  ``pos_error`` (T, 3)
+    m at the stream's times is added to the position the controllers see (a real flight's own
+    estimate error, ``estimate − truth``; :meth:`ClosedLoop.command`).
     """
     if not models:
         raise ConfigError("replay needs at least one model")
@@ -143,8 +146,11 @@ def replay_setpoints(
     effs = list(effects) if effects is not None else [NONE] * len(models)
     if len(effs) != len(models):
         raise ConfigError("replay needs one set of effects per model")
-    if any(e.any for e in effs):
-        rec = _run_with_effects(loop, steps, setpoint, effs, list(models), rows, vbat, dt)
+    err = None
+    if pos_error is not None:
+        err = np.nan_to_num(np.asarray(pos_error, dtype=float).reshape(len(t), 3))
+    if any(e.any for e in effs) or err is not None:
+        rec = _run_with_effects(loop, steps, setpoint, effs, list(models), rows, vbat, dt, err)
     else:
         rec = loop.run(steps, setpoint)
     loop.close()
@@ -167,8 +173,9 @@ def replay_setpoints(
 
 def _run_with_effects(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Setpoint],
                       effs: list[Effects], models: list[CF2X], rows: np.ndarray,
-                      vbat: np.ndarray | None, dt: float) -> Recording:
-    """The kernel's steps with the effects between its command and its physics."""
+                      vbat: np.ndarray | None, dt: float, err: np.ndarray | None = None) -> Recording:
+    """The kernel's steps with the effects between its command and its physics (and the
+    controllers seeing the position plus ``err[rows[k]]`` when given)."""
     n = loop.n
     act = Actuator(effs, dt, models)
     drag_k = np.array([e.drag_k for e in effs])
@@ -179,7 +186,7 @@ def _run_with_effects(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Se
     for k in range(steps):
         s = loop.state()
         rec.pos[k], rec.vel[k], rec.quat[k], rec.omega[k] = s.pos, s.vel, s.quat, s.omega
-        u = loop.command(setpoint(k))
+        u = loop.command(setpoint(k), None if err is None else np.broadcast_to(err[rows[k]], (n, 3)))
         volts = np.full(n, float(vbat[rows[k]])) if vbat is not None \
             else act.battery_model(u_last, k * dt)
         ratio, seen = act.step(u, volts)

@@ -151,3 +151,18 @@ def test_a_round_of_candidates_flies_as_one_batch_each_as_alone(takeoff, control
     # and the candidates differ: the weak thrust map climbs later than the strong one
     k = int(np.searchsorted(takeoff.t, 4.0))
     assert both.pos[k, 0, 2] < both.pos[k, 2, 2] - 0.05
+
+
+def test_a_replays_controller_holds_its_estimate_on_the_setpoints(takeoff):
+    # an estimate 2 cm off along y for the whole flight: the Mellinger holds the estimate on
+    # the hover setpoint, so the simulated drone sits 2 cm the other way (x untouched)
+    from cfrl.sim.replay import replay_setpoints
+
+    org = sim_origin(takeoff)
+    err = np.zeros((len(takeoff.t), 3))
+    err[:, 1] = 0.02
+    plain, off = (replay_setpoints(takeoff.setpoint, [DEFAULT_MODEL], org, takeoff.initial_yaw(),
+                                   "mellinger", pos_error=e).single() for e in (None, err))
+    k = int(np.searchsorted(takeoff.t, 4.5))
+    assert off.pos[k, 1] - plain.pos[k, 1] == pytest.approx(-0.02, abs=2e-3)
+    assert off.pos[k, 0] == pytest.approx(plain.pos[k, 0], abs=1e-3)
