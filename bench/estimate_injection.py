@@ -3,11 +3,13 @@
 The real drone's controller held its *estimate* on the setpoints, and the estimate is off the
 Vicon truth (``bench/estimator_error.py``: a 0–40 ms lag and an 11–28 mm RMS wandering offset in
 x/y).  A replay whose controller reads the simulated truth cannot reproduce that part of the
-real path.  This flies each of the five shared flights on the fast path with a model three
-ways — as ``cfrl sim replay --fast`` does, with the flight's own ``estimate − truth`` added to
-the position the simulated controller sees, and with only its wandering offset (the lag
-aligned away per axis with the shift ``estimator_error.json`` found) — and records each
-one's 3D path RMS difference and per-axis tracking-error ratios over the manoeuvre window.
+real path.  This flies each of the five shared flights on the fast path with a model five
+ways — as ``cfrl sim replay --fast`` does (``none``); with the flight's own ``estimate − truth``
+added to the position (``position``), the velocity (``velocity``) or both (``both``, what
+``--estimate-error`` flies) the simulated controller sees; and with only the position's
+wandering offset (the lag aligned away per axis with the shift ``estimator_error.json``
+found) — and records each one's 3D path RMS difference and per-axis tracking-error ratios over
+the manoeuvre window.
 Writes ``bench/results/estimate_injection.json``.
 
 Run: .venv/bin/python bench/estimate_injection.py [--model nanobench-cf21-fwcal]
@@ -30,19 +32,24 @@ from cfrl.realdata import SHORT_NAMES, judged_window, load_flight, shared_flight
 from cfrl.services.realdata import _controller  # noqa: E402
 from cfrl.services.realdata_gap import sim_to_real_gap  # noqa: E402
 from cfrl.sim.models import load_named  # noqa: E402
-from cfrl.sim.replay import replay_setpoints, sim_origin  # noqa: E402
+from cfrl.sim.replay import logged_estimate_error, replay_flight, replay_setpoints, sim_origin  # noqa: E402
 
 ORDER = ("circle", "helix", "circle_fast", "helix_fast", "trefoil")
+VARIANTS = ("none", "position", "velocity", "both", "position_offset_only")
 
 
-def _errors(flight, lags: dict[str, dict[str, float]]) -> dict[str, np.ndarray | None]:
-    raw = flight.estimate.pos - flight.truth.pos
+def _errors(flight, lags: dict[str, dict[str, float]]) -> dict[str, tuple]:
+    """(position error, velocity error) per variant: none, the logged estimate's position
+    error, its velocity error, both (what ``--estimate-error`` flies), and the position's
+    wandering offset alone (its lag aligned away)."""
+    pe, ve = logged_estimate_error(flight)
     dt = float(np.median(np.diff(flight.t)))
-    offset = np.zeros_like(raw)
+    offset = np.zeros_like(pe)
     for i, a in enumerate("xyz"):
         sh = int(round(lags[a]["lag_s"] / dt))
         offset[:, i] = flight.estimate.pos[:, i] - np.roll(flight.truth.pos[:, i], sh)
-    return {"none": None, "estimate": raw, "offset_only": offset}
+    return {"none": (None, None), "position": (pe, None), "velocity": (None, ve), "both": (pe, ve),
+            "position_offset_only": (np.nan_to_num(offset), None)}
 
 
 def main() -> None:
@@ -60,10 +67,14 @@ def main() -> None:
         org = sim_origin(flight, named.model)
         mask = judged_window(flight, "manoeuvre").mask
         runs[short] = {}
-        for how, err in _errors(flight, lags[path.stem]).items():
-            tr = replay_setpoints(flight.setpoint, [named.model], org, flight.initial_yaw(), ctrl,
-                                  aero=named.aero, effects=[named.effects], vbat=flight.vbat,
-                                  pos_error=err).single()
+        for how, (pe, ve) in _errors(flight, lags[path.stem]).items():
+            if how == "both":  # the product's path: cfrl sim replay --fast --estimate-error
+                tr = replay_flight(flight, [named.model], ctrl, aero=named.aero, effects=[named.effects],
+                                   estimate_error=True).single()
+            else:
+                tr = replay_setpoints(flight.setpoint, [named.model], org, flight.initial_yaw(), ctrl,
+                                      aero=named.aero, effects=[named.effects], vbat=flight.vbat,
+                                      pos_error=pe, vel_error=ve).single()
             gap = sim_to_real_gap(flight.t, flight.truth.pos, tr.pos, flight.setpoint.pos, mask)
             ratio = {a: gap.sim.rmse_m[a] / gap.real.rmse_m[a] for a in "xyz"}
             runs[short][how] = {"path_rms_3d_m": gap.path_rms_3d_m, "ratio": ratio,
@@ -71,7 +82,7 @@ def main() -> None:
         print(short, {h: round(r["path_rms_3d_m"], 4) for h, r in runs[short].items()}, flush=True)
     summary = {how: {"median_path_rms_3d_m": float(np.median([runs[f][how]["path_rms_3d_m"] for f in ORDER])),
                      "worst_ratio_off": float(max(runs[f][how]["worst_ratio_off"] for f in ORDER))}
-               for how in ("none", "estimate", "offset_only")}
+               for how in VARIANTS}
     out = write_result("estimate_injection", {"model": args.model, "path": "fast", "window": "manoeuvre",
                                               "runs": runs, "summary": summary}, load)
     print(summary)

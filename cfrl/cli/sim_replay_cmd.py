@@ -63,6 +63,10 @@ def replay(
     seconds: float | None = typer.Option(None, "--seconds", help="Replay only the first SECONDS s."),
     window: str = typer.Option("manoeuvre", "--window", help=WINDOW_HELP),
     allow_corrupt: bool = typer.Option(False, "--allow-corrupt", help=CORRUPT_HELP),
+    estimate_error: bool = typer.Option(
+        False, "--estimate-error", help="With --fast: the simulated controller also sees the flight's own "
+        "estimate error (its logged onboard estimate less the motion-capture truth, position and "
+        "velocity), as the real controller did."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly a real flight's setpoints in simulation and show the sim-to-real gap.
@@ -74,12 +78,13 @@ def replay(
     manoeuvre by default (--window).  The real-time path says how late its setpoints went out.
 
     Example: cfrl sim replay circle.mcap --log circle-sim.mcap
+    Example: cfrl sim replay flight.csv --model nanobench-cf21-fwcal --fast --estimate-error
     """
     from cfrl.services.realdata import replay as run_replay
 
     with _bar(True, "replaying") as progress:
         s = run_replay(log, controller, gains, model, out, fast, uri, seconds, progress, window,
-                       allow_corrupt).summary
+                       allow_corrupt, estimate_error).summary
     if json_out:
         print_json(s)
         return

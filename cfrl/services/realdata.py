@@ -190,7 +190,7 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
            model: str = "cf2x", out: str | Path | None = None, fast: bool = False,
            uri: str | None = None, seconds: float | None = None,
            progress: Progress | None = None, window: str = "manoeuvre",
-           allow_corrupt: bool = False) -> RealDataReport:
+           allow_corrupt: bool = False, estimate_error: bool = False) -> RealDataReport:
     """Fly a real flight's setpoints in simulation and measure the sim-to-real gap.
 
     By default through the simulated Crazyflie over cflib (real time, as a drone receives
@@ -198,11 +198,16 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
     CRTP, seconds for a whole flight).  ``seconds`` replays only the flight's first seconds.
     The gap is judged over ``window`` (:func:`cfrl.realdata.judged_window`: ``manoeuvre``,
     ``flight`` or ``A:B`` s).  A corrupt flight raises LogFileError unless ``allow_corrupt``.
-    The simulated flight is written as a log to ``out`` when given.
+    The simulated flight is written as a log to ``out`` when given.  ``estimate_error`` (fast
+    path only) has the simulated controller see the flight's own estimate error
+    (:func:`cfrl.sim.replay.logged_estimate_error`).
     """
     from cfrl.realdata.flight import head
 
     check_output(out, "--log")
+    if estimate_error and not fast:
+        raise ConfigError("--estimate-error flies on the fast path only (add --fast): the simulated "
+                          "Crazyflie behind the link runs its own estimator")
     flight = load_real(path)
     issues = vet(flight, allow_corrupt)
     if seconds is not None:
@@ -213,7 +218,7 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
     extra: dict[str, Any] = {}
     if fast:
         trace = replay_flight(flight, [named.model], ctrl, g, named.aero, progress,
-                              effects=[named.effects]).single()
+                              effects=[named.effects], estimate_error=estimate_error).single()
     else:
         from cfrl.services.realdata_link import replay_via_link
 
@@ -233,7 +238,8 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
                                "issues": [i.to_dict() for i in issues],
                                "gains": gid if ctrl == "mellinger" else None,
                                "gains_sha256": gsha if ctrl == "mellinger" else None,
-                               **_model_info(named), "seconds": seconds, **extra, "gap": gap.to_dict()}
+                               **_model_info(named), "seconds": seconds, **extra,
+                               "estimate_error": estimate_error, "gap": gap.to_dict()}
     if out is not None:
         summary["out"] = str(write_replay_log(flight, trace, out, summary))
     return RealDataReport(summary=summary, flights=[flight], traces={"sim": trace})

@@ -272,16 +272,19 @@ class ClosedLoop:
         return np.broadcast_to(a, (self.n,)).copy() if a.ndim == 0 else a.copy()
 
     # --- stepping ----------------------------------------------------------------------
-    def command(self, sp: Setpoint, pos_error: np.ndarray | None = None) -> np.ndarray:
+    def command(self, sp: Setpoint, pos_error: np.ndarray | None = None,
+                vel_error: np.ndarray | None = None) -> np.ndarray:
         """Run the stabilizers' ``ticks_per_step`` ticks on the current state; PWM (N, 4).
 
         ``sp`` is read, not copied, and the PID's per-drone split of it is kept while the
         same object comes again: give a new setpoint rather than changing one in place.
-        ``pos_error`` (N, 3) m is the state estimate's error (:mod:`cfrl.sim.estimator`):
-        the stabilizers see the true position plus it (None: the truth)."""
+        ``pos_error`` (N, 3) m and ``vel_error`` (N, 3) m/s are the state estimate's errors
+        (:mod:`cfrl.sim.estimator`, or a real flight's own): the stabilizers see the true
+        position and velocity plus them (None: the truth)."""
         s = self.physics.state()
-        if pos_error is not None:
-            s = DroneState(s.pos + pos_error, s.vel, s.quat, s.omega, s.rpm)
+        if pos_error is not None or vel_error is not None:
+            s = DroneState(s.pos if pos_error is None else s.pos + pos_error,
+                           s.vel if vel_error is None else s.vel + vel_error, s.quat, s.omega, s.rpm)
         if self._pid_fused:
             return self._command_pid_fused(sp, s)
         if self.fused:

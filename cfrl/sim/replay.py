@@ -108,6 +108,7 @@ def replay_setpoints(
     effects: Sequence[Effects] | None = None,
     vbat: np.ndarray | None = None,
     pos_error: np.ndarray | None = None,
+    vel_error: np.ndarray | None = None,
 ) -> ReplayTrace:
     """Fly ``stream`` from rest on the floor with each of ``models``; sample at its times.
 
@@ -119,8 +120,9 @@ def replay_setpoints(
     controller and the rotors, with the real flight's battery voltage ``vbat`` (T,) V at the
     stream's times when given (else each one's battery model); ``pwm`` then holds the ratios
     the firmware would write (what a real flight logs as ``motor.m*``).  ``pos_error`` (T, 3)
-    m at the stream's times is added to the position the controllers see (a real flight's own
-    estimate error, ``estimate − truth``; :meth:`ClosedLoop.command`).
+    m and ``vel_error`` (T, 3) m/s at the stream's times are added to the position and
+    velocity the controllers see (a real flight's own estimate error, ``estimate − truth``;
+    :meth:`ClosedLoop.command`).
     """
     if not models:
         raise ConfigError("replay needs at least one model")
@@ -147,8 +149,9 @@ def replay_setpoints(
     if len(effs) != len(models):
         raise ConfigError("replay needs one set of effects per model")
     err = None
-    if pos_error is not None:
-        err = np.nan_to_num(np.asarray(pos_error, dtype=float).reshape(len(t), 3))
+    if pos_error is not None or vel_error is not None:
+        err = tuple(None if e is None else np.nan_to_num(np.asarray(e, dtype=float).reshape(len(t), 3))
+                    for e in (pos_error, vel_error))
     if any(e.any for e in effs) or err is not None:
         rec = _run_with_effects(loop, steps, setpoint, effs, list(models), rows, vbat, dt, err)
     else:
@@ -173,9 +176,11 @@ def replay_setpoints(
 
 def _run_with_effects(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Setpoint],
                       effs: list[Effects], models: list[CF2X], rows: np.ndarray,
-                      vbat: np.ndarray | None, dt: float, err: np.ndarray | None = None) -> Recording:
+                      vbat: np.ndarray | None, dt: float,
+                      err: tuple[np.ndarray | None, np.ndarray | None] | None = None) -> Recording:
     """The kernel's steps with the effects between its command and its physics (and the
-    controllers seeing the position plus ``err[rows[k]]`` when given)."""
+    controllers seeing the position and velocity plus ``err`` = (position, velocity) errors
+    at the stream's rows when given)."""
     n = loop.n
     act = Actuator(effs, dt, models)
     drag_k = np.array([e.drag_k for e in effs])
@@ -186,7 +191,11 @@ def _run_with_effects(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Se
     for k in range(steps):
         s = loop.state()
         rec.pos[k], rec.vel[k], rec.quat[k], rec.omega[k] = s.pos, s.vel, s.quat, s.omega
-        u = loop.command(setpoint(k), None if err is None else np.broadcast_to(err[rows[k]], (n, 3)))
+        if err is None:
+            u = loop.command(setpoint(k))
+        else:
+            pe, ve = (None if e is None else np.broadcast_to(e[rows[k]], (n, 3)) for e in err)
+            u = loop.command(setpoint(k), pe, ve)
         volts = np.full(n, float(vbat[rows[k]])) if vbat is not None \
             else act.battery_model(u_last, k * dt)
         ratio, seen = act.step(u, volts)
@@ -201,9 +210,26 @@ def replay_flight(flight: RealFlight, models: Sequence[CF2X] = (DEFAULT_MODEL,),
                   gains: MellingerGains = FIRMWARE_DEFAULTS, aero: AeroOptions | None = None,
                   progress: Callable[[int, int], None] | None = None,
                   ticks_per_step: int = TICKS_PER_STEP,
-                  effects: Sequence[Effects] | None = None) -> ReplayTrace:
+                  effects: Sequence[Effects] | None = None,
+                  estimate_error: bool = False) -> ReplayTrace:
     """:func:`replay_setpoints` of a real flight's setpoints from where it stood, with its
-    logged battery voltage for the effects that need one."""
+    logged battery voltage for the effects that need one; with ``estimate_error`` the
+    controllers also see the flight's own estimate error (its logged onboard estimate less its
+    truth, position and velocity), as the real controller saw it."""
     org = sim_origin(flight, models[0] if models else DEFAULT_MODEL)
+    pe = ve = None
+    if estimate_error:
+        pe, ve = logged_estimate_error(flight)
     return replay_setpoints(flight.setpoint, models, org, flight.initial_yaw(), controller, gains,
-                            aero, progress, ticks_per_step, effects, flight.vbat)
+                            aero, progress, ticks_per_step, effects, flight.vbat, pe, ve)
+
+
+def logged_estimate_error(flight: RealFlight) -> tuple[np.ndarray, np.ndarray]:
+    """The flight's onboard estimate less its truth: position (T, 3) m and velocity (T, 3) m/s
+    (0 where either is missing); a ConfigError where the flight has no motion-capture truth
+    beside an estimate."""
+    if flight.estimate is None or flight.truth_source == "estimate":
+        raise ConfigError(f"{flight.name}: the estimate error needs both the onboard estimate and a "
+                          "motion-capture truth, and this flight has not both")
+    return (np.nan_to_num(flight.estimate.pos - flight.truth.pos),
+            np.nan_to_num(flight.estimate.vel - flight.truth.vel))

@@ -166,3 +166,22 @@ def test_a_replays_controller_holds_its_estimate_on_the_setpoints(takeoff):
     k = int(np.searchsorted(takeoff.t, 4.5))
     assert off.pos[k, 1] - plain.pos[k, 1] == pytest.approx(-0.02, abs=2e-3)
     assert off.pos[k, 0] == pytest.approx(plain.pos[k, 0], abs=1e-3)
+
+
+def test_a_replay_can_fly_the_flights_own_estimate_error(takeoff, capsys):
+    # --estimate-error: the logged estimate less the Vicon truth, added to what the simulated
+    # controller sees; the link path refuses it with one line (its drone has its own estimator)
+    from cfrl.cli.main import run
+    from cfrl.sim.replay import logged_estimate_error
+
+    pe, ve = logged_estimate_error(takeoff)
+    assert np.allclose(pe, np.nan_to_num(takeoff.estimate.pos - takeoff.truth.pos))
+    assert np.allclose(ve, np.nan_to_num(takeoff.estimate.vel - takeoff.truth.vel))
+    plain = replay_flight(takeoff, [DEFAULT_MODEL]).single()
+    seen = replay_flight(takeoff, [DEFAULT_MODEL], estimate_error=True).single()
+    assert not np.allclose(plain.pos, seen.pos)
+    assert run(["sim", "replay", str(shared_flight("circle")), "--seconds", "3", "--estimate-error"]) == 2
+    capsys.readouterr()
+    assert run(["sim", "replay", str(shared_flight("circle")), "--seconds", "5", "--fast",
+                "--estimate-error", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["estimate_error"] is True

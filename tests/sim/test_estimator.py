@@ -50,3 +50,19 @@ def test_the_controller_holds_the_estimate_not_the_drone_on_the_setpoint():
     assert p[0] == pytest.approx(-0.02, abs=0.003) and p[1] == pytest.approx(0.0, abs=0.003)
     assert p[2] == pytest.approx(0.49, abs=0.005)
     loop.close()
+
+
+def test_a_velocity_estimate_error_is_balanced_by_a_position_offset():
+    # the Mellinger's x force kp·(sp − x) + kd·(0 − v_seen) (no integrator here): hovering with
+    # a velocity estimate 4 cm/s too high along x, it settles where kp·x = −kd·e, x = −(kd/kp)·e
+    g = FIRMWARE_DEFAULTS.replace(ki_xy=0.0)
+    loop = ClosedLoop(1, "mellinger", g, ticks_per_step=1)
+    loop.set_state(hover_state(np.array([0.0, 0.0, 0.5]), n=1))
+    e = np.array([[0.04, 0.0, 0.0]])
+    sp = Setpoint(pos=np.array([0.0, 0.0, 0.5]))
+    for _ in range(8000):
+        loop.step(None, pwm=loop.command(sp, None, e))
+    want = -(g.kd_xy / g.kp_xy) * 0.04
+    assert loop.state().pos[0, 0] == pytest.approx(want, abs=1e-3)
+    assert abs(loop.state().vel[0, 0]) < 1e-3  # truly at rest, though it "sees" 4 cm/s
+    loop.close()
