@@ -16,6 +16,7 @@ behind the setpoint in x–y, and the share of samples with a motor at the 65 53
 real per axis against time) ``sim_to_real_residual.png``.
 
 Run: .venv/bin/python bench/sim_to_real.py [--link] [--name nanobench-cf21] [--holdout helix_fast]
+     [--estimate-error]  (the model's replays fly each flight's own logged estimate error)
      [--fit thrust_curve_k,drag_k --effects battery,compensation,thrust_curve]
 """
 
@@ -142,12 +143,16 @@ def main() -> None:
     ap.add_argument("--fit", default="thrust_map_scale,drag_k", help="parameters to fit, comma-separated")
     ap.add_argument("--effects", default="battery,compensation", help="effects on, comma-separated")
     ap.add_argument("--out", default="sim_to_real", help="result name under bench/results/")
+    ap.add_argument("--estimate-error", action="store_true",
+                    help="the model's replays (both paths) fly each flight's own logged estimate error")
     ap.add_argument("--link-only", action="store_true",
                     help="only the link path, added to an existing result file --out")
     args = ap.parse_args()
     load = os.getloadavg()
     paths = {n: shared_flight(n) for n in ORDER}
-    data: dict = {"flights": {n: SHORT_NAMES[n] for n in ORDER}, "model": args.name}
+    data: dict = {"flights": {n: SHORT_NAMES[n] for n in ORDER}, "model": args.name,
+                  "estimate_error": args.estimate_error}
+    ee = args.estimate_error
     if not args.no_calibrate:
         fit_on = [n for n in ORDER if n != args.holdout]
         t0, c0 = time.perf_counter(), time.process_time()
@@ -155,7 +160,7 @@ def main() -> None:
         rep = calibrate([paths[n] for n in fit_on], args.name, fit,
                         holdout=[paths[args.holdout]], rounds=args.rounds, points=args.points, force=True,
                         effects=[e for e in args.effects.split(",") if e],
-                        ranges={p: RANGES[p] for p in fit if p in RANGES})
+                        ranges={p: RANGES[p] for p in fit if p in RANGES}, estimate_error=args.estimate_error)
         wall = time.perf_counter() - t0
         s = rep.summary
         data["calibration"] = {"wall_s": wall, "cpu_s": time.process_time() - c0, "fitted_on": fit_on,
@@ -174,7 +179,7 @@ def main() -> None:
         old = read_result(args.out)
         link = {}
         for n in ORDER:
-            link[n] = _row(replay(paths[n], model=args.name).summary)
+            link[n] = _row(replay(paths[n], model=args.name, estimate_error=ee).summary)
             print(n, round(link[n]["path_rms_3d_m"], 4), link[n]["ratio"], flush=True)
         old["meta_fast_paths"] = old.pop("meta")  # the fast-path run; "meta" is this link run
         old["replay"]["link"] = link
@@ -189,11 +194,11 @@ def main() -> None:
         traces[f"sim {args.name} (link)"] = []
     for n in ORDER:
         for key, model, label in (("fast_cf2x", "cf2x", "sim cf2x"), ("fast", args.name, f"sim {args.name}")):
-            r = replay(paths[n], model=model, fast=True)
+            r = replay(paths[n], model=model, fast=True, estimate_error=ee and key == "fast")
             results[key][n] = _row(r.summary, flights[ORDER.index(n)], r.traces["sim"])
             traces[label].append(r.traces["sim"])
         if args.link:
-            r = replay(paths[n], model=args.name)
+            r = replay(paths[n], model=args.name, estimate_error=ee)
             results["link"][n] = _row(r.summary, flights[ORDER.index(n)], r.traces["sim"])
             traces[f"sim {args.name} (link)"].append(r.traces["sim"])
         print(n, {k: (round(v[n]["path_rms_3d_m"], 4), {a: round(x, 2) for a, x in v[n]["ratio"].items()})

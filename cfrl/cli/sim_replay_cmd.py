@@ -64,9 +64,9 @@ def replay(
     window: str = typer.Option("manoeuvre", "--window", help=WINDOW_HELP),
     allow_corrupt: bool = typer.Option(False, "--allow-corrupt", help=CORRUPT_HELP),
     estimate_error: bool = typer.Option(
-        False, "--estimate-error", help="With --fast: the simulated controller also sees the flight's own "
-        "estimate error (its logged onboard estimate less the motion-capture truth, position and "
-        "velocity), as the real controller did."),
+        False, "--estimate-error", help="The simulated controller also sees the flight's own estimate "
+        "error (its logged onboard estimate less the motion-capture truth, position and velocity), "
+        "as the real controller did."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly a real flight's setpoints in simulation and show the sim-to-real gap.
@@ -123,6 +123,8 @@ def calibrate(
                                                       "(the 2025.12 firmware's compensation and "
                                                       "thrust curve; fit drag with --fit drag_k)."),
     allow_corrupt: bool = typer.Option(False, "--allow-corrupt", help=CORRUPT_HELP),
+    estimate_error: bool = typer.Option(False, "--estimate-error", help="Every candidate flies each "
+                                        "flight's own logged estimate error (see sim replay)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object (progress still on stderr)."),
 ) -> None:
     """Fit a named model (thrust map, rotor drag) to real flights.
@@ -138,7 +140,8 @@ def calibrate(
     with _bar(True, "calibrating") as progress:
         s = run_calibrate(logs, name, params, holdout, controller, rounds, points, progress, gains,
                           window, force, allow_corrupt,
-                          [e.strip() for e in effects.split(",") if e.strip()]).summary
+                          [e.strip() for e in effects.split(",") if e.strip()],
+                          estimate_error=estimate_error).summary
     for w in s["warnings"]:
         err_console.print(f"[yellow]warning:[/yellow] {escape(w)}")
     if json_out:

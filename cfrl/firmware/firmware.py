@@ -88,10 +88,12 @@ from cfrl.firmware.commander import (
     Commander,
     FwSetpoint,
     LegacyDecoder,
+    StabMode,
     decode_generic,
 )
 from cfrl.firmware.crtp import Packet, reply
 from cfrl.firmware.eeprom import Eeprom
+from cfrl.firmware.estimate_track import load_track
 from cfrl.firmware.estimator import DeckEstimator
 from cfrl.firmware.hlc import HighLevelCommander
 from cfrl.firmware.log_sources import log_getters
@@ -159,6 +161,9 @@ class Firmware:
                                            self.options.physics_step, [self.model]) \
             if self._effects and named.effects.compensation else None
         self._ticks_per_physics = int(round(self.options.physics_step * 1000))
+        self._est_track = load_track(self.options.estimate_error) if self.options.estimate_error else None
+        self._est_track_t0: int | None = None
+        """The tick the first position setpoint arrived at (the recorded error's time zero)."""
         s = self.physics.state()
         self.truth_pos = s.pos[0].tolist()
         self.truth_vel = s.vel[0].tolist()
@@ -696,8 +701,11 @@ class Firmware:
             csp = for_pid(sp, self._yaw_deg())
         else:
             csp = for_mellinger(sp)
+        pos_seen, vel_seen = est.pos, est.vel
+        if self._est_track is not None:
+            pos_seen, vel_seen = self._with_recorded_error(now, sp, pos_seen, vel_seen)
         try:
-            pwm = self.stabilizer.tick(csp, est.pos, est.vel, est.quat, est_mod.sens.gyro)
+            pwm = self.stabilizer.tick(csp, pos_seen, vel_seen, est.quat, est_mod.sens.gyro)
         except (ValueError, OverflowError) as exc:
             # a non-finite setpoint or gain: the STM32 converts NaN to 0 where Python raises,
             # so the motors get 0 and the controller restarts clean
@@ -715,6 +723,17 @@ class Firmware:
         if now % 10 == 0:
             self.battery.step(tuple(self.pwm), 0.01)
         self._tick_services(now)
+
+    def _with_recorded_error(self, now: int, sp: FwSetpoint, pos: list[float],
+                             vel: list[float]) -> tuple[list[float], list[float]]:
+        """The estimate plus the recorded error in force (none before the first position
+        setpoint arrives; see :mod:`cfrl.firmware.estimate_track`)."""
+        if self._est_track_t0 is None:
+            if sp.mode_x != StabMode.ABS:
+                return pos, vel
+            self._est_track_t0 = now
+        dp, dv = self._est_track.at((now - self._est_track_t0) / 1000.0)  # type: ignore[union-attr]
+        return [p + d for p, d in zip(pos, dp, strict=True)], [v + d for v, d in zip(vel, dv, strict=True)]
 
     def _tick_not_started(self, now: int) -> None:
         """A tick after a failed self test: no ``systemStart()``, so the stabilizer loop (and

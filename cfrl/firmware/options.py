@@ -51,6 +51,8 @@ class SimOptions:
     eeprom: Path | None = None
     wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
     model: str = "cf2x"
+    estimate_error: Path | None = None
+    """A recorded estimate error the controller sees (:mod:`cfrl.firmware.estimate_track`)."""
     physics_dt: float | None = None
     """Physics step, s: 0.001 (one per 1 kHz firmware tick) or 0.002 (two ticks per step);
     None picks by cost: 1 ms for pybullet, 2 ms for numpy (whose 1 ms step costs a quarter of
@@ -82,6 +84,8 @@ class SimOptions:
         from cfrl.sim.models import check_name
 
         check_name(self.model)
+        if self.estimate_error is not None and not Path(self.estimate_error).is_file():
+            raise ConfigError(f"estimate_error={self.estimate_error}: no such file")
         if self.physics_dt not in (None, 0.001, 0.002):
             raise ConfigError(f"physics_dt={self.physics_dt:g}: 0.001 or 0.002 s")
 
@@ -118,6 +122,10 @@ def parse_uri(uri: str) -> SimOptions:
                 fields["seed"] = int(text)
             except ValueError:
                 raise ConfigError(f"sim:// option seed={text!r} is not an integer") from None
+        elif key == "estimate_error":
+            if not text:
+                raise ConfigError("sim:// option estimate_error= needs a file path")
+            fields["estimate_error"] = Path(text)
         elif key == "eeprom":
             if not text:
                 raise ConfigError("sim:// option eeprom= needs a file path")
@@ -130,5 +138,5 @@ def parse_uri(uri: str) -> SimOptions:
         else:
             raise ConfigError(
                 f"unknown sim:// option {key!r}; known: deck, loss, latency_ms, drop_after_s, "
-                "vbat, seed, backend, eeprom, wind, model")
+                "vbat, seed, backend, eeprom, wind, model, estimate_error")
     return SimOptions(**fields)  # type: ignore[arg-type]

@@ -12,6 +12,7 @@ cfclient log folder) or cfrl flight logs (``.mcap``, e.g. written by ``cfrl logs
 from __future__ import annotations
 
 import shlex
+import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -171,6 +172,17 @@ def _model_info(named: NamedModel) -> dict[str, Any]:
             "effects": named.effects.to_dict()}
 
 
+def _estimate_track(flight: RealFlight, folder: Path) -> Path:
+    """The flight's own estimate error as a track file for the simulated Crazyflie (time zero
+    at its first active setpoint, as the link replay sends it; :mod:`cfrl.firmware.estimate_track`)."""
+    from cfrl.firmware.estimate_track import EstimateTrack
+    from cfrl.sim.replay import logged_estimate_error
+
+    pe, ve = logged_estimate_error(flight)
+    first, _ = flight.setpoint.window
+    return EstimateTrack(flight.t - flight.t[first], pe, ve).save(folder / "estimate_error.npz")
+
+
 def _link_uri(uri: str | None, named: NamedModel, flight: RealFlight | None = None) -> str:
     from cfrl.services.realdata_link import DEFAULT_URI
 
@@ -198,16 +210,14 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
     CRTP, seconds for a whole flight).  ``seconds`` replays only the flight's first seconds.
     The gap is judged over ``window`` (:func:`cfrl.realdata.judged_window`: ``manoeuvre``,
     ``flight`` or ``A:B`` s).  A corrupt flight raises LogFileError unless ``allow_corrupt``.
-    The simulated flight is written as a log to ``out`` when given.  ``estimate_error`` (fast
-    path only) has the simulated controller see the flight's own estimate error
-    (:func:`cfrl.sim.replay.logged_estimate_error`).
+    The simulated flight is written as a log to ``out`` when given.  ``estimate_error`` has
+    the simulated controller see the flight's own estimate error
+    (:func:`cfrl.sim.replay.logged_estimate_error`; through the link a track file the simulated
+    Crazyflie reads, :mod:`cfrl.firmware.estimate_track`).
     """
     from cfrl.realdata.flight import head
 
     check_output(out, "--log")
-    if estimate_error and not fast:
-        raise ConfigError("--estimate-error flies on the fast path only (add --fast): the simulated "
-                          "Crazyflie behind the link runs its own estimator")
     flight = load_real(path)
     issues = vet(flight, allow_corrupt)
     if seconds is not None:
@@ -222,7 +232,12 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
     else:
         from cfrl.services.realdata_link import replay_via_link
 
-        lr = replay_via_link(flight, ctrl, g, gid, _link_uri(uri, named, flight), progress=progress)
+        with tempfile.TemporaryDirectory(prefix="cfrl-esterr-") as tmp:
+            link_uri = _link_uri(uri, named, flight)
+            if estimate_error:
+                track = _estimate_track(flight, Path(tmp))
+                link_uri += f"{'&' if '?' in link_uri else '?'}estimate_error={track}"
+            lr = replay_via_link(flight, ctrl, g, gid, link_uri, progress=progress)
         trace = lr.trace
         extra = {"uri": lr.uri, "setpoints_sent": lr.setpoints_sent, "late_max_ms": lr.late_max_ms,
                  "late_median_ms": lr.late_median_ms, "sent_span_s": lr.sent_span_s,
@@ -323,7 +338,8 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
               points: int = 5, progress: Progress | None = None, gains: str | MellingerGains | None = None,
               window: str = "manoeuvre", force: bool = False,
               allow_corrupt: bool = False, effects: Sequence[str] = (),
-              ranges: dict[str, tuple[float, float]] | None = None) -> RealDataReport:
+              ranges: dict[str, tuple[float, float]] | None = None,
+              estimate_error: bool = False) -> RealDataReport:
     """Fit a named model to the flights in ``paths`` and save it; report the gap before and
     after on those flights and on the ``holdout`` flights.
 
@@ -356,7 +372,8 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
     plist = tuple(params or DEFAULT_FIT)
     eff, identified = identified_effects(fitted, masks, effects)
     res = fit(fitted, params=plist, controller=ctrl_fit, gains=g, rounds=rounds,
-              points=points, progress=progress, masks=masks, effects=eff, ranges=ranges)
+              points=points, progress=progress, masks=masks, effects=eff, ranges=ranges,
+              estimate_error=estimate_error)
     from cfrl.sim.calibrate import effects_for
 
     model_eff = effects_for(res.values, eff)
@@ -368,7 +385,8 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
     held_traces: list[tuple[ReplayTrace, ReplayTrace]] = []
     for f, c in zip(held, ctrl_held, strict=True):
         before = replay_flight(f, [base.model], c, g, aero=base.aero).single()
-        after = replay_flight(f, [res.model], c, g, aero=res.aero, effects=[model_eff]).single()
+        after = replay_flight(f, [res.model], c, g, aero=res.aero, effects=[model_eff],
+                              estimate_error=estimate_error).single()
         held_traces.append((before, after))
         rows_held.append({"flight": f.name, "controller": c, "before": _gap(f, before, window).to_dict(),
                           "after": _gap(f, after, window).to_dict()})
@@ -388,7 +406,7 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
                           "path_rms_3d_m_after": r["after"]["path_rms_3d_m"]} for r in rows_held],
             "evaluations": len(res.history), "warnings": warnings,
             "uncertainty": {p: list(res.interval(p)) for p in plist},
-            "effects_on": sorted(effects), "identified": identified}
+            "effects_on": sorted(effects), "identified": identified, "estimate_error": estimate_error}
     path = save_model(name, res.model, res.aero, info, force=force, effects=model_eff)
     summary = {"command": "sim calibrate", "name": name, "model_path": str(path),
                "controller": info["controller"], "gains": info["gains"], "window": window,
@@ -396,7 +414,7 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
                "model_sha256": model_sha256(res.model.replace(name=name)),
                "aero": {"ground_effect": res.aero.ground_effect, "drag": res.aero.drag},
                "effects": model_eff.to_dict(), "uncertainty": info["uncertainty"],
-               "identified": identified,
+               "identified": identified, "estimate_error": estimate_error,
                "fitted": rows_fit, "held_out": rows_held, "evaluations": len(res.history),
                "warnings": warnings, "issues": issues,
                "history": [{"values": e.values, "objective_m": e.objective_m} for e in res.history]}

@@ -30,7 +30,7 @@ from cfrl.model import CF2X, DEFAULT_MODEL
 from cfrl.realdata.flight import RealFlight
 from cfrl.sim.aero import AeroOptions
 from cfrl.sim.effects import NONE, Effects
-from cfrl.sim.replay import ReplayTrace, replay_setpoints, sim_origin
+from cfrl.sim.replay import ReplayTrace, logged_estimate_error, replay_setpoints, sim_origin
 
 
 @dataclass(frozen=True)
@@ -106,12 +106,18 @@ class Target:
     flight: RealFlight
     origin: np.ndarray
     mask: np.ndarray
+    estimate_error: tuple[np.ndarray, np.ndarray] | None = None
+    """The flight's own estimate error (position m, velocity m/s) its replays' controllers see,
+    or None (:func:`cfrl.sim.replay.logged_estimate_error`)."""
 
 
-def target(flight: RealFlight, model: CF2X = DEFAULT_MODEL, mask: np.ndarray | None = None) -> Target:
-    """``flight`` ready to be replayed and judged over ``mask`` (default: its active setpoints)."""
+def target(flight: RealFlight, model: CF2X = DEFAULT_MODEL, mask: np.ndarray | None = None,
+           estimate_error: bool = False) -> Target:
+    """``flight`` ready to be replayed and judged over ``mask`` (default: its active setpoints);
+    with ``estimate_error`` its replays fly its own logged estimate error."""
     m = flight.setpoint.active.copy() if mask is None else np.asarray(mask, dtype=bool)
-    return Target(flight=flight, origin=sim_origin(flight, model), mask=m)
+    err = logged_estimate_error(flight) if estimate_error else None
+    return Target(flight=flight, origin=sim_origin(flight, model), mask=m, estimate_error=err)
 
 
 def fly_models(tg: Target, models: Sequence[CF2X], controller: str = "pid",
@@ -120,8 +126,9 @@ def fly_models(tg: Target, models: Sequence[CF2X], controller: str = "pid",
                effects: Sequence[Effects] | None = None) -> ReplayTrace:
     """Replay a target's setpoints with each of ``models`` (and its ``effects``) side by side."""
     f = tg.flight
+    pe, ve = tg.estimate_error or (None, None)
     return replay_setpoints(f.setpoint, models, tg.origin, f.initial_yaw(), controller, gains, aero,
-                            progress, effects=effects, vbat=f.vbat)
+                            progress, effects=effects, vbat=f.vbat, pos_error=pe, vel_error=ve)
 
 
 def effects_for(values: dict[str, float], base: Effects = NONE) -> Effects:
@@ -201,6 +208,7 @@ def fit(
     masks: Sequence[np.ndarray] | None = None,
     effects: Effects | Sequence[Effects] = NONE,
     ranges: dict[str, tuple[float, float]] | None = None,
+    estimate_error: bool = False,
 ) -> Fit:
     """Fit ``params`` of ``base`` to ``flights`` (see the module notes).
 
@@ -211,7 +219,8 @@ def fit(
     each flight (default: its active setpoints); ``effects`` the effects each candidate flies
     with (one for all flights or one per flight: a flight's own trim), their fitted parameters
     (:data:`EFFECT_PARAMS`) set per candidate; ``ranges`` narrows a parameter's search range
-    (within its own).  ``progress(done, total)`` counts candidate flights.
+    (within its own); ``estimate_error`` has every replay fly its flight's own logged estimate
+    error.  ``progress(done, total)`` counts candidate flights.
     """
     unknown = [p for p in params if p not in PARAMS]
     if unknown or not params:
@@ -227,7 +236,8 @@ def fit(
     ctrls = [controller] * len(flights) if isinstance(controller, str) else list(controller)
     if len(ctrls) != len(flights) or (masks is not None and len(masks) != len(flights)):
         raise ConfigError("calibration needs one controller (or one per flight) and one mask per flight")
-    targets = [target(f, base, None if masks is None else masks[i]) for i, f in enumerate(flights)]
+    targets = [target(f, base, None if masks is None else masks[i], estimate_error)
+               for i, f in enumerate(flights)]
     effs = [effects] * len(flights) if isinstance(effects, Effects) else list(effects)
     if len(effs) != len(flights):
         raise ConfigError("calibration needs one set of effects, or one per flight")

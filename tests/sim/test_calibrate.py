@@ -170,7 +170,7 @@ def test_a_replays_controller_holds_its_estimate_on_the_setpoints(takeoff):
 
 def test_a_replay_can_fly_the_flights_own_estimate_error(takeoff, capsys):
     # --estimate-error: the logged estimate less the Vicon truth, added to what the simulated
-    # controller sees; the link path refuses it with one line (its drone has its own estimator)
+    # controller sees (the link path hands it to the simulated Crazyflie as a track file)
     from cfrl.cli.main import run
     from cfrl.sim.replay import logged_estimate_error
 
@@ -180,8 +180,26 @@ def test_a_replay_can_fly_the_flights_own_estimate_error(takeoff, capsys):
     plain = replay_flight(takeoff, [DEFAULT_MODEL]).single()
     seen = replay_flight(takeoff, [DEFAULT_MODEL], estimate_error=True).single()
     assert not np.allclose(plain.pos, seen.pos)
-    assert run(["sim", "replay", str(shared_flight("circle")), "--seconds", "3", "--estimate-error"]) == 2
+    # a flight whose only position is its own estimate has no error to fly
+    import dataclasses
+
+    from cfrl.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="motion-capture"):
+        logged_estimate_error(dataclasses.replace(takeoff, truth_source="estimate"))
     capsys.readouterr()
     assert run(["sim", "replay", str(shared_flight("circle")), "--seconds", "5", "--fast",
                 "--estimate-error", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["estimate_error"] is True
+
+
+def test_a_calibration_with_the_estimate_error_judges_what_such_a_replay_flies(takeoff):
+    # sim calibrate --estimate-error: every candidate flies the flight's own estimate error,
+    # so the fitted model's objective is the gap of exactly that replay
+    res = fit([takeoff], params=("thrust_map_scale",), rounds=1, points=4, estimate_error=True)
+    again = replay_flight(takeoff, [res.model], aero=res.aero, estimate_error=True).single()
+    g = sim_to_real_gap(takeoff.t, takeoff.truth.pos, again.pos, takeoff.setpoint.pos,
+                        takeoff.setpoint.active)
+    assert g.path_rms_3d_m == pytest.approx(res.best.objective_m, rel=1e-9)
+    plain = fit([takeoff], params=("thrust_map_scale",), rounds=1, points=4)
+    assert plain.best.objective_m != pytest.approx(res.best.objective_m, rel=1e-6)

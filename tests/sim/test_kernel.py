@@ -207,3 +207,27 @@ def test_a_weak_thrust_map_needs_the_1ms_loop() -> None:
     # the hover envs likewise: 2 ms for the default airframe, 1 ms for another
     assert HoverBatch(HoverEnvConfig(), n=1).dt == pytest.approx(0.002)
     assert HoverBatch(HoverEnvConfig(), n=1, model=weak).dt == pytest.approx(0.001)
+
+
+def test_both_replay_paths_fly_the_flights_own_estimate_error(sim_eeprom) -> None:
+    """``--estimate-error`` on the slow helix's first 12 s (PID, the fitted model): the link's
+    drone, reading the error from its track file, flies what the fast path flies with it, and
+    not what either flies without it."""
+    from cfrl.realdata.paths import real_flights_dir
+    from cfrl.services.realdata import replay
+
+    path = real_flights_dir() / "nanobench_B5_helix_slow_rep1.csv"
+    args = {"model": "nanobench-cf21-fwcal", "seconds": 12.0}
+    fast = replay(path, fast=True, **args)
+    fast_e = replay(path, fast=True, estimate_error=True, **args)
+    link_e = replay(path, estimate_error=True, **args)
+    m = fast.flights[0].setpoint.active
+
+    def rms(a, b) -> float:
+        d = a.traces["sim"].pos[m] - b.traces["sim"].pos[m]
+        return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
+
+    # as the plain paths agree (a few cm, the link's Lighthouse noise and radio clock)
+    assert rms(link_e, fast_e) < 0.03
+    assert rms(link_e, fast_e) < rms(link_e, fast), (rms(link_e, fast_e), rms(link_e, fast))
+    assert link_e.summary["estimate_error"] and "estimate_error=" in link_e.summary["uri"]
