@@ -367,7 +367,10 @@ def test_every_port_fuzzed_leaves_every_reply_within_cflibs_timeouts(tmp_path: P
         assert _ask_for(s, b"\x91\x01\x00", lambda d: d[:2] == b"\x91\x81", 5.0)
         fw = server.board.firmware
         assert fw is not None and server.board.loop is not None and server.board.loop.is_alive()
-        assert [e for e in fw.errors if not e.startswith("controller:")] == []
+        # no packet handler failed; a starved host's skipped ticks are counted beside the
+        # errors ("… behind the wall clock, skipped") and are the host's, not the firmware's
+        assert [e for e in fw.errors if not e.startswith("controller:")
+                and not e.endswith("behind the wall clock, skipped")] == []
         assert server.errors == []
 
 
@@ -400,6 +403,10 @@ def test_server_bounds_each_clients_log_stream_and_forgets_idle_clients(
     import cfrl.link.udp_server as udp
 
     monkeypatch.setattr(udp, "CLIENT_IDLE_S", 1.0)
+    # a sender slower than the stream whatever the host's speed (10 ms per datagram once a
+    # client's backlog passes PACE_ABOVE, against the firmware's 16 blocks at 1 ms): the queue
+    # must fill; with the default 0.2 ms pause a fast host's sender could keep up
+    monkeypatch.setattr(udp, "PACE_S", 0.01)
     opts = SimOptions(eeprom=tmp_path / "e.json", backend="numpy")
     with SimServer(opts, port=0) as server, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.connect(("127.0.0.1", server.port))
@@ -409,9 +416,12 @@ def test_server_bounds_each_clients_log_stream_and_forgets_idle_clients(
         for blk in range(16):
             assert _ask(s, b"\x51" + struct.pack("<BBBH", 6, blk, 7, z), 0x51) is not None
             s.send(b"\x51" + struct.pack("<BBH", 8, blk, 1))
-        time.sleep(0.5)
         s.send(b"\xf0ping")
-        time.sleep(0.5)
+        deadline = time.monotonic() + 10.0
+        while server.send_dropped == 0 and time.monotonic() < deadline:
+            with server._tx_cv:
+                assert all(len(q) <= udp.SEND_QUEUE_MAX for q in server._tx.values())
+            time.sleep(0.02)
         with server._tx_cv:
             assert all(len(q) <= udp.SEND_QUEUE_MAX for q in server._tx.values())
         assert server.send_dropped > 0
