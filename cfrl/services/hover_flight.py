@@ -57,9 +57,10 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
         check_flyable(pol.approach)
     if duration <= 0:
         raise ConfigError("duration must be positive")
+    flown_uri = target_uri(uri, deck)
     if lowlevel:
-        check_lowlevel_uri(pol.approach, target_uri(uri, deck))
-    warnings = _airframe_warnings(pol.manifest, target_uri(uri, deck))
+        check_lowlevel_uri(pol.approach, flown_uri)
+    warnings = _airframe_warnings(pol.manifest, flown_uri)
     goal = np.asarray(target if target is not None else pol.target, dtype=float)
     lim = flight_limits(limits)
     check_inside(goal[None], lim, "target")

@@ -183,19 +183,26 @@ def _estimate_track(flight: RealFlight, folder: Path) -> Path:
     return EstimateTrack(flight.t - flight.t[first], pe, ve).save(folder / "estimate_error.npz")
 
 
-def _link_uri(uri: str | None, named: NamedModel, flight: RealFlight | None = None) -> str:
+def _link_uri(uri: str | None, named: NamedModel, flight: RealFlight | None = None,
+              estimate_track: Path | None = None) -> str:
+    """The simulated Crazyflie a link replay flies: ``uri`` (default Lighthouse) with the
+    model, its battery where the real one stood, and the flight's estimate-error track."""
     from cfrl.services.realdata_link import DEFAULT_URI
 
     base = uri or DEFAULT_URI
-    if named.name == "cf2x":
+    extra = []
+    if named.name != "cf2x":
+        extra.append(f"model={named.name}")
+        if named.effects.battery and flight is not None and flight.vbat is not None and "vbat=" not in base:
+            # the simulated battery starts where the real one stood before take-off
+            first, _ = flight.setpoint.window
+            rest = float(np.clip(np.mean(flight.vbat[:max(first, 1)]), 3.3, 4.2))
+            extra.append(f"vbat={rest:.2f}")
+    if estimate_track is not None:
+        extra.append(f"estimate_error={estimate_track}")
+    if not extra:
         return base
-    extra = f"model={named.name}"
-    if named.effects.battery and flight is not None and flight.vbat is not None and "vbat=" not in base:
-        # the simulated battery starts where the real one stood before take-off
-        first, _ = flight.setpoint.window
-        rest = float(np.clip(np.mean(flight.vbat[:max(first, 1)]), 3.3, 4.2))
-        extra += f"&vbat={rest:.2f}"
-    return f"{base}{'&' if '?' in base else '?'}{extra}"
+    return f"{base}{'&' if '?' in base else '?'}{'&'.join(extra)}"
 
 
 def replay(path: str | Path, controller: str | None = None, gains: str | MellingerGains | None = None,
@@ -233,11 +240,9 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
         from cfrl.services.realdata_link import replay_via_link
 
         with tempfile.TemporaryDirectory(prefix="cfrl-esterr-") as tmp:
-            link_uri = _link_uri(uri, named, flight)
-            if estimate_error:
-                track = _estimate_track(flight, Path(tmp))
-                link_uri += f"{'&' if '?' in link_uri else '?'}estimate_error={track}"
-            lr = replay_via_link(flight, ctrl, g, gid, link_uri, progress=progress)
+            track = _estimate_track(flight, Path(tmp)) if estimate_error else None
+            lr = replay_via_link(flight, ctrl, g, gid, _link_uri(uri, named, flight, track),
+                                 progress=progress)
         trace = lr.trace
         extra = {"uri": lr.uri, "setpoints_sent": lr.setpoints_sent, "late_max_ms": lr.late_max_ms,
                  "late_median_ms": lr.late_median_ms, "sent_span_s": lr.sent_span_s,
