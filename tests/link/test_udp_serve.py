@@ -19,6 +19,7 @@ import simlink_kit as kit
 from cflib.utils.power_switch import PowerSwitch
 
 from cfrl.firmware.options import SimOptions
+from cfrl.link.faults import DOWN, is_streamed
 from cfrl.link.udp_server import SimServer
 
 pytestmark = pytest.mark.usefixtures("cflib_drivers")
@@ -260,7 +261,9 @@ def test_cli_reports_a_taken_port(tmp_path: Path, capsys: pytest.CaptureFixture)
 
 # -- the server's faults, in-process (no cflib needed to see them) ------------------------------
 
-def _ask(sock: socket.socket, raw: bytes, want_header: int, timeout: float = 0.5) -> bytes | None:
+def _ask(sock: socket.socket, raw: bytes, want_header: int, timeout: float = 5.0) -> bytes | None:
+    """Send ``raw``; the first reply whose header matches, or None after ``timeout`` s (generous:
+    a loaded host's firmware thread may answer late, and an answer returns at once)."""
     sock.sendto(raw, sock.getpeername())
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -296,7 +299,7 @@ def test_server_drop_after_silences_each_client(tmp_path: Path) -> None:
         s.connect(("127.0.0.1", server.port))
         assert _ask(s, b"\xf0hi", 0xF0) == b"\xf0hi"
         time.sleep(1.1)
-        assert _ask(s, b"\xf0hi", 0xF0) is None
+        assert _ask(s, b"\xf0hi", 0xF0, timeout=2.0) is None
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:  # a new client, a new link
             other.connect(("127.0.0.1", server.port))
             assert _ask(other, b"\xf0hi", 0xF0) == b"\xf0hi"
@@ -397,35 +400,52 @@ def test_loss_drops_the_same_packets_every_run_whatever_the_interleaving() -> No
     assert a == b and 0.2 * 400 < len(a[UP]) < 0.4 * 400
 
 
-@pytest.mark.timeout(30)
+@pytest.mark.timeout(90)
 def test_server_bounds_each_clients_log_stream_and_forgets_idle_clients(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import cfrl.link.udp_server as udp
 
-    monkeypatch.setattr(udp, "CLIENT_IDLE_S", 1.0)
     # a sender slower than the stream whatever the host's speed (10 ms per datagram once a
     # client's backlog passes PACE_ABOVE, against the firmware's 16 blocks at 1 ms): the queue
     # must fill; with the default 0.2 ms pause a fast host's sender could keep up
     monkeypatch.setattr(udp, "PACE_S", 0.01)
+    # a zero setpoint (commander port, no reply): keeps the client known without adding
+    # replies to its queue, which the bound does not cover (a reply answers a request)
+    keep_alive = b"\x30" + struct.pack("<fffH", 0.0, 0.0, 0.0, 0)
     opts = SimOptions(eeprom=tmp_path / "e.json", backend="numpy")
     with SimServer(opts, port=0) as server, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.connect(("127.0.0.1", server.port))
         z = server.board.firmware.logs.table.toc.ids["stateEstimate.z"]
         # 16 blocks at the firmware's minimum period (1 ms through START_BLOCK_V2): 16 kHz, to
         # a client that never reads its socket
-        for blk in range(16):
+        for blk in range(16):  # created before any streams, so each reply comes at once
             assert _ask(s, b"\x51" + struct.pack("<BBBH", 6, blk, 7, z), 0x51) is not None
+        for blk in range(16):
             s.send(b"\x51" + struct.pack("<BBH", 8, blk, 1))
-        s.send(b"\xf0ping")
-        deadline = time.monotonic() + 10.0
-        while server.send_dropped == 0 and time.monotonic() < deadline:
+
+        def bounded() -> bool:
+            # the bound is on streamed datagrams; the 16 start replies may queue behind them
             with server._tx_cv:
-                assert all(len(q) <= udp.SEND_QUEUE_MAX for q in server._tx.values())
-            time.sleep(0.02)
-        with server._tx_cv:
-            assert all(len(q) <= udp.SEND_QUEUE_MAX for q in server._tx.values())
+                return all(sum(is_streamed(raw, DOWN) for raw in q) <= udp.SEND_QUEUE_MAX
+                           for q in server._tx.values())
+        # a short idle limit only now: with it during set-up, a loaded host's firmware thread
+        # could answer a request after the limit, to a client already forgotten
+        monkeypatch.setattr(udp, "CLIENT_IDLE_S", 2.0)
+        # the client stays alive while the stream backs up, however slowly a loaded host runs
+        # the firmware's clock
+        deadline = time.monotonic() + 30.0
+        while server.send_dropped == 0 and time.monotonic() < deadline:
+            last_sent = time.monotonic()
+            s.send(keep_alive)
+            assert bounded()
+            time.sleep(0.1)
+        assert bounded()
         assert server.send_dropped > 0
-        time.sleep(2.5)  # silent for longer than the idle limit: forgotten, nothing sent to it
+        assert server.clients_dropped == 0  # dropped samples, not a forgotten client
+        # silent from now on: forgotten once the idle limit passes, then nothing sent to it
+        while server._clients and time.monotonic() < last_sent + 30.0:
+            time.sleep(0.05)
+        assert time.monotonic() - last_sent >= 2.0  # not before the idle limit
         assert server.clients_dropped >= 1 and not server._clients
         with server._tx_cv:
             assert not any(server._tx.values())
