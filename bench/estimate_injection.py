@@ -3,13 +3,16 @@
 The real drone's controller held its *estimate* on the setpoints, and the estimate is off the
 Vicon truth (``bench/estimator_error.py``: a 0–40 ms lag and an 11–28 mm RMS wandering offset in
 x/y).  A replay whose controller reads the simulated truth cannot reproduce that part of the
-real path.  This flies each of the five shared flights on the fast path with a model five
+real path.  This flies each of the five shared flights on the fast path with a model several
 ways — as ``cfrl sim replay --fast`` does (``none``); with the flight's own ``estimate − truth``
-added to the position (``position``), the velocity (``velocity``) or both (``both``, what
-``--estimate-error`` flies) the simulated controller sees; and with only the position's
-wandering offset (the lag aligned away per axis with the shift ``estimator_error.json``
-found) — and records each one's 3D path RMS difference and per-axis tracking-error ratios over
-the manoeuvre window.
+added to the position (``position``), the velocity (``velocity``) or both (``both``) the
+simulated controller sees; with only the attitude error (``attitude``, the estimate's attitude
+rotated back by its mount offset, :mod:`cfrl.realdata.estimate_error`); with all three
+(``all``, what ``--estimate-error`` flies); with all three but the mount offset left in
+(``all_mount_kept``: is removing it right?); and with only the position's wandering offset
+(the lag aligned away per axis with the shift ``estimator_error.json`` found) — and records
+each one's 3D path RMS difference and per-axis tracking-error ratios over the manoeuvre
+window, and each flight's mount offset (degrees).
 Writes ``bench/results/estimate_injection.json``.
 
 Run: .venv/bin/python bench/estimate_injection.py [--model nanobench-cf21-fwcal]
@@ -28,28 +31,34 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from results_io import RESULTS, write_result  # noqa: E402
 
+from cfrl.geometry import quat_conj, quat_mul  # noqa: E402
 from cfrl.realdata import SHORT_NAMES, judged_window, load_flight, shared_flight  # noqa: E402
+from cfrl.realdata.estimate_error import logged_estimate_error  # noqa: E402
 from cfrl.services.realdata import _controller  # noqa: E402
 from cfrl.services.realdata_gap import sim_to_real_gap  # noqa: E402
 from cfrl.sim.models import load_named  # noqa: E402
-from cfrl.sim.replay import logged_estimate_error, replay_flight, replay_setpoints, sim_origin  # noqa: E402
+from cfrl.sim.replay import replay_flight, replay_setpoints, sim_origin  # noqa: E402
 
 ORDER = ("circle", "helix", "circle_fast", "helix_fast", "trefoil")
-VARIANTS = ("none", "position", "velocity", "both", "position_offset_only")
+VARIANTS = ("none", "position", "velocity", "both", "attitude", "all", "all_mount_kept",
+            "position_offset_only")
 
 
 def _errors(flight, lags: dict[str, dict[str, float]]) -> dict[str, tuple]:
-    """(position error, velocity error) per variant: none, the logged estimate's position
-    error, its velocity error, both (what ``--estimate-error`` flies), and the position's
-    wandering offset alone (its lag aligned away)."""
-    pe, ve = logged_estimate_error(flight)
+    """(position, velocity, attitude) errors per variant (see the module's text)."""
+    e = logged_estimate_error(flight)
+    # the raw estimate against the truth: the mount offset not taken out
+    kept = quat_mul(flight.estimate.quat, quat_conj(flight.truth.quat))
+    kept /= np.linalg.norm(kept, axis=1, keepdims=True)
     dt = float(np.median(np.diff(flight.t)))
-    offset = np.zeros_like(pe)
+    offset = np.zeros_like(e.pos)
     for i, a in enumerate("xyz"):
         sh = int(round(lags[a]["lag_s"] / dt))
         offset[:, i] = flight.estimate.pos[:, i] - np.roll(flight.truth.pos[:, i], sh)
-    return {"none": (None, None), "position": (pe, None), "velocity": (None, ve), "both": (pe, ve),
-            "position_offset_only": (np.nan_to_num(offset), None)}
+    return {"none": (None, None, None), "position": (e.pos, None, None), "velocity": (None, e.vel, None),
+            "both": (e.pos, e.vel, None), "attitude": (None, None, e.att), "all": (e.pos, e.vel, e.att),
+            "all_mount_kept": (e.pos, e.vel, kept),
+            "position_offset_only": (np.nan_to_num(offset), None, None)}
 
 
 def main() -> None:
@@ -60,6 +69,7 @@ def main() -> None:
     lags = json.loads((RESULTS / "estimator_error.json").read_text())["flights"]
     named = load_named(args.model)
     runs: dict[str, dict[str, dict]] = {}
+    mounts: dict[str, list[float] | None] = {}
     for short in ORDER:
         path = shared_flight(SHORT_NAMES[short])
         flight = load_flight(path)
@@ -67,14 +77,15 @@ def main() -> None:
         org = sim_origin(flight, named.model)
         mask = judged_window(flight, "manoeuvre").mask
         runs[short] = {}
-        for how, (pe, ve) in _errors(flight, lags[path.stem]).items():
-            if how == "both":  # the product's path: cfrl sim replay --fast --estimate-error
+        mounts[short] = logged_estimate_error(flight).mount_deg()
+        for how, (pe, ve, ae) in _errors(flight, lags[path.stem]).items():
+            if how == "all":  # the product's path: cfrl sim replay --fast --estimate-error
                 tr = replay_flight(flight, [named.model], ctrl, aero=named.aero, effects=[named.effects],
                                    estimate_error=True).single()
             else:
                 tr = replay_setpoints(flight.setpoint, [named.model], org, flight.initial_yaw(), ctrl,
                                       aero=named.aero, effects=[named.effects], vbat=flight.vbat,
-                                      pos_error=pe, vel_error=ve).single()
+                                      pos_error=pe, vel_error=ve, att_error=ae).single()
             gap = sim_to_real_gap(flight.t, flight.truth.pos, tr.pos, flight.setpoint.pos, mask)
             ratio = {a: gap.sim.rmse_m[a] / gap.real.rmse_m[a] for a in "xyz"}
             runs[short][how] = {"path_rms_3d_m": gap.path_rms_3d_m, "ratio": ratio,
@@ -84,7 +95,8 @@ def main() -> None:
                      "worst_ratio_off": float(max(runs[f][how]["worst_ratio_off"] for f in ORDER))}
                for how in VARIANTS}
     out = write_result("estimate_injection", {"model": args.model, "path": "fast", "window": "manoeuvre",
-                                              "runs": runs, "summary": summary}, load)
+                                              "runs": runs, "mount_offset_deg": mounts,
+                                              "summary": summary}, load)
     print(summary)
     print(f"wrote {out}")
 

@@ -62,6 +62,22 @@ def legacy_rpy_deg(quat: Any) -> tuple[float, float, float]:
     return roll * RAD2DEG, -pitch * RAD2DEG, yaw * RAD2DEG
 
 
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products ``a ⊗ b`` (…, 4) of x, y, z, w quaternions (…, 4): rotate by ``b``,
+    then by ``a``."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz],
+                    axis=-1)
+
+
+def quat_conj(q: np.ndarray) -> np.ndarray:
+    """Conjugates (…, 4) of x, y, z, w quaternions: the inverse rotations of unit ones."""
+    return np.asarray(q, dtype=float) * np.array([-1.0, -1.0, -1.0, 1.0])
+
+
 def rotation_matrices(quat: np.ndarray) -> np.ndarray:
     """Rotation matrices (N, 3, 3), body to world, from quaternions x, y, z, w (N, 4)."""
     x, y, z, w = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]

@@ -1,13 +1,16 @@
 """A recorded estimate error for the simulated Crazyflie to fly (``sim://?estimate_error=FILE``).
 
 ``cfrl sim replay --estimate-error`` through the link: the real flight's own onboard estimate
-less its motion-capture truth (position m, velocity m/s), sampled at the flight's times from
-its first active setpoint.  The simulated firmware adds it to the state its controller reads
-from the moment the first position setpoint arrives, held from sample to sample, as the fast
-path adds it at each setpoint row (:func:`cfrl.sim.replay.replay_setpoints`).  The estimate the
-firmware logs stays its own; only the controller sees the recorded error.
+less its motion-capture truth (position m, velocity m/s, and the attitude as a rotation,
+:mod:`cfrl.realdata.estimate_error`), sampled at the flight's times from its first active
+setpoint.  The simulated firmware applies it to the state its controller reads from the moment
+the first position setpoint arrives, held from sample to sample, as the fast path does at each
+setpoint row (:func:`cfrl.sim.replay.replay_setpoints`).  The estimate the firmware logs stays
+its own; only the controller sees the recorded error.  The gyro is not touched.
 
-File: an ``.npz`` with ``t`` (T,) s, ``pos`` (T, 3) m and ``vel`` (T, 3) m/s.
+File: an ``.npz`` with ``t`` (T,) s, ``pos`` (T, 3) m, ``vel`` (T, 3) m/s and, optionally,
+``att`` (T, 4) x, y, z, w unit quaternions (``q_seen = att ⊗ q_estimate``, world frame; a
+track without it leaves the attitude alone).
 """
 
 from __future__ import annotations
@@ -19,24 +22,34 @@ import numpy as np
 
 from cfrl.errors import ConfigError
 
+UNIT_TOL = 1e-6
+"""How far from unit length an attitude sample may be (a track is written normalised)."""
+
 
 @dataclass(frozen=True)
 class EstimateTrack:
-    """The recorded error: ``t`` (T,) s from the first setpoint, ``pos`` (T, 3) m, ``vel`` (T, 3) m/s."""
+    """The recorded error: ``t`` (T,) s from the first setpoint, ``pos`` (T, 3) m, ``vel`` (T, 3)
+    m/s, ``att`` (T, 4) quaternions or None."""
 
     t: np.ndarray
     pos: np.ndarray
     vel: np.ndarray
+    att: np.ndarray | None = None
+
+    def index(self, since_first_s: float) -> int:
+        """The sample in force ``since_first_s`` s after the first setpoint (the last at or
+        before it; the first before that)."""
+        i = int(np.searchsorted(self.t, since_first_s + 1e-9, side="right")) - 1
+        return min(max(i, 0), len(self.t) - 1)
 
     def at(self, since_first_s: float) -> tuple[list[float], list[float]]:
-        """The error in force ``since_first_s`` s after the first setpoint (the last sample at or
-        before it; the first sample before that)."""
-        i = int(np.searchsorted(self.t, since_first_s + 1e-9, side="right")) - 1
-        i = min(max(i, 0), len(self.t) - 1)
+        """Position and velocity error in force ``since_first_s`` s after the first setpoint."""
+        i = self.index(since_first_s)
         return self.pos[i].tolist(), self.vel[i].tolist()
 
     def save(self, path: Path) -> Path:
-        np.savez(path, t=self.t, pos=self.pos, vel=self.vel)
+        extra = {} if self.att is None else {"att": self.att}
+        np.savez(path, t=self.t, pos=self.pos, vel=self.vel, **extra)
         return path
 
 
@@ -45,11 +58,16 @@ def load_track(path: Path) -> EstimateTrack:
     try:
         with np.load(path) as z:
             t, pos, vel = (np.asarray(z[k], dtype=float) for k in ("t", "pos", "vel"))
+            att = np.asarray(z["att"], dtype=float) if "att" in z.files else None
     except (OSError, KeyError, ValueError) as exc:
         raise ConfigError(f"sim:// option estimate_error={path}: not a readable track ({exc})") from None
     n = len(t)
     if n < 1 or pos.shape != (n, 3) or vel.shape != (n, 3) or np.any(np.diff(t) < 0):
         raise ConfigError(f"sim:// option estimate_error={path}: needs t (T,) rising, pos and vel (T, 3)")
-    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)) and np.all(np.isfinite(t))):
+    if att is not None and att.shape != (n, 4):
+        raise ConfigError(f"sim:// option estimate_error={path}: att must be (T, 4) quaternions")
+    if not all(np.all(np.isfinite(a)) for a in (t, pos, vel) + (() if att is None else (att,))):
         raise ConfigError(f"sim:// option estimate_error={path}: non-finite values")
-    return EstimateTrack(t, pos, vel)
+    if att is not None and np.any(np.abs(np.linalg.norm(att, axis=1) - 1.0) > UNIT_TOL):
+        raise ConfigError(f"sim:// option estimate_error={path}: att holds non-unit quaternions")
+    return EstimateTrack(t, pos, vel, att)

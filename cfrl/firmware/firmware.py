@@ -104,7 +104,7 @@ from cfrl.firmware.params import ParamService, ParamTable
 from cfrl.firmware.setpoints import STOP, for_mellinger, for_pid, level_out
 from cfrl.firmware.supervisor import Supervisor
 from cfrl.firmware.version import FIRMWARE_RELEASE
-from cfrl.geometry import RAD2DEG, yaw_from_quat
+from cfrl.geometry import RAD2DEG, quat_mul, yaw_from_quat
 from cfrl.sim.backend import make_physics
 from cfrl.sim.effects import Actuator, drag_force
 from cfrl.sim.models import load_named
@@ -701,11 +701,12 @@ class Firmware:
             csp = for_pid(sp, self._yaw_deg())
         else:
             csp = for_mellinger(sp)
-        pos_seen, vel_seen = est.pos, est.vel
+        pos_seen, vel_seen, quat_seen = est.pos, est.vel, est.quat
         if self._est_track is not None:
-            pos_seen, vel_seen = self._with_recorded_error(now, sp, pos_seen, vel_seen)
+            pos_seen, vel_seen, quat_seen = self._with_recorded_error(now, sp, pos_seen, vel_seen,
+                                                                      quat_seen)
         try:
-            pwm = self.stabilizer.tick(csp, pos_seen, vel_seen, est.quat, est_mod.sens.gyro)
+            pwm = self.stabilizer.tick(csp, pos_seen, vel_seen, quat_seen, est_mod.sens.gyro)
         except (ValueError, OverflowError) as exc:
             # a non-finite setpoint or gain: the STM32 converts NaN to 0 where Python raises,
             # so the motors get 0 and the controller restarts clean
@@ -724,16 +725,21 @@ class Firmware:
             self.battery.step(tuple(self.pwm), 0.01)
         self._tick_services(now)
 
-    def _with_recorded_error(self, now: int, sp: FwSetpoint, pos: list[float],
-                             vel: list[float]) -> tuple[list[float], list[float]]:
-        """The estimate plus the recorded error in force (none before the first position
+    def _with_recorded_error(self, now: int, sp: FwSetpoint, pos: list[float], vel: list[float],
+                             quat: list[float]) -> tuple[list[float], list[float], list[float]]:
+        """The estimate with the recorded error in force (none before the first position
         setpoint arrives; see :mod:`cfrl.firmware.estimate_track`)."""
+        track = self._est_track
+        assert track is not None
         if self._est_track_t0 is None:
             if sp.mode_x != StabMode.ABS:
-                return pos, vel
+                return pos, vel, quat
             self._est_track_t0 = now
-        dp, dv = self._est_track.at((now - self._est_track_t0) / 1000.0)  # type: ignore[union-attr]
-        return [p + d for p, d in zip(pos, dp, strict=True)], [v + d for v, d in zip(vel, dv, strict=True)]
+        i = track.index((now - self._est_track_t0) / 1000.0)
+        dp, dv = track.pos[i].tolist(), track.vel[i].tolist()
+        seen = quat if track.att is None else quat_mul(track.att[i], quat).tolist()
+        return ([p + d for p, d in zip(pos, dp, strict=True)],
+                [v + d for v, d in zip(vel, dv, strict=True)], seen)
 
     def _tick_not_started(self, now: int) -> None:
         """A tick after a failed self test: no ``systemStart()``, so the stabilizer loop (and
@@ -785,3 +791,4 @@ class Firmware:
         finally:
             self.lock.release()
         return True
+

@@ -176,11 +176,11 @@ def _estimate_track(flight: RealFlight, folder: Path) -> Path:
     """The flight's own estimate error as a track file for the simulated Crazyflie (time zero
     at its first active setpoint, as the link replay sends it; :mod:`cfrl.firmware.estimate_track`)."""
     from cfrl.firmware.estimate_track import EstimateTrack
-    from cfrl.sim.replay import logged_estimate_error
+    from cfrl.realdata.estimate_error import logged_estimate_error
 
-    pe, ve = logged_estimate_error(flight)
+    e = logged_estimate_error(flight)
     first, _ = flight.setpoint.window
-    return EstimateTrack(flight.t - flight.t[first], pe, ve).save(folder / "estimate_error.npz")
+    return EstimateTrack(flight.t - flight.t[first], e.pos, e.vel, e.att).save(folder / "estimate_error.npz")
 
 
 def _link_uri(uri: str | None, named: NamedModel, flight: RealFlight | None = None,
@@ -219,7 +219,7 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
     ``flight`` or ``A:B`` s).  A corrupt flight raises LogFileError unless ``allow_corrupt``.
     The simulated flight is written as a log to ``out`` when given.  ``estimate_error`` has
     the simulated controller see the flight's own estimate error
-    (:func:`cfrl.sim.replay.logged_estimate_error`; through the link a track file the simulated
+    (:func:`cfrl.realdata.estimate_error.logged_estimate_error`; through the link a track file the simulated
     Crazyflie reads, :mod:`cfrl.firmware.estimate_track`).
     """
     from cfrl.realdata.flight import head

@@ -27,10 +27,11 @@ import numpy as np
 from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
 from cfrl.errors import ConfigError
 from cfrl.model import CF2X, DEFAULT_MODEL
+from cfrl.realdata.estimate_error import LoggedError, logged_estimate_error
 from cfrl.realdata.flight import RealFlight
 from cfrl.sim.aero import AeroOptions
 from cfrl.sim.effects import NONE, Effects
-from cfrl.sim.replay import ReplayTrace, logged_estimate_error, replay_setpoints, sim_origin
+from cfrl.sim.replay import ReplayTrace, replay_setpoints, sim_origin
 
 
 @dataclass(frozen=True)
@@ -106,9 +107,9 @@ class Target:
     flight: RealFlight
     origin: np.ndarray
     mask: np.ndarray
-    estimate_error: tuple[np.ndarray, np.ndarray] | None = None
-    """The flight's own estimate error (position m, velocity m/s) its replays' controllers see,
-    or None (:func:`cfrl.sim.replay.logged_estimate_error`)."""
+    estimate_error: LoggedError | None = None
+    """The flight's own estimate error its replays' controllers see, or None
+    (:func:`cfrl.realdata.estimate_error.logged_estimate_error`)."""
 
 
 def target(flight: RealFlight, model: CF2X = DEFAULT_MODEL, mask: np.ndarray | None = None,
@@ -126,9 +127,12 @@ def fly_models(tg: Target, models: Sequence[CF2X], controller: str = "pid",
                effects: Sequence[Effects] | None = None) -> ReplayTrace:
     """Replay a target's setpoints with each of ``models`` (and its ``effects``) side by side."""
     f = tg.flight
-    pe, ve = tg.estimate_error or (None, None)
+    e = tg.estimate_error
     return replay_setpoints(f.setpoint, models, tg.origin, f.initial_yaw(), controller, gains, aero,
-                            progress, effects=effects, vbat=f.vbat, pos_error=pe, vel_error=ve)
+                            progress, effects=effects, vbat=f.vbat,
+                            pos_error=None if e is None else e.pos,
+                            vel_error=None if e is None else e.vel,
+                            att_error=None if e is None else e.att)
 
 
 def effects_for(values: dict[str, float], base: Effects = NONE) -> Effects:

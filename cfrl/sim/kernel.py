@@ -44,7 +44,7 @@ from cfrl.control.pid_params import PidParams
 from cfrl.control.setpoint import Mode, Setpoint
 from cfrl.control.stabilizer import _ZERO_SETPOINT, CONTROLLERS, Stabilizer
 from cfrl.errors import ConfigError
-from cfrl.geometry import RAD2DEG
+from cfrl.geometry import RAD2DEG, quat_mul
 from cfrl.model import CF2X, DEFAULT_MODEL
 from cfrl.sim import fused as _fused
 from cfrl.sim.aero import AeroOptions
@@ -273,18 +273,22 @@ class ClosedLoop:
 
     # --- stepping ----------------------------------------------------------------------
     def command(self, sp: Setpoint, pos_error: np.ndarray | None = None,
-                vel_error: np.ndarray | None = None) -> np.ndarray:
+                vel_error: np.ndarray | None = None,
+                att_error: np.ndarray | None = None) -> np.ndarray:
         """Run the stabilizers' ``ticks_per_step`` ticks on the current state; PWM (N, 4).
 
         ``sp`` is read, not copied, and the PID's per-drone split of it is kept while the
         same object comes again: give a new setpoint rather than changing one in place.
         ``pos_error`` (N, 3) m and ``vel_error`` (N, 3) m/s are the state estimate's errors
         (:mod:`cfrl.sim.estimator`, or a real flight's own): the stabilizers see the true
-        position and velocity plus them (None: the truth)."""
+        position and velocity plus them (None: the truth); ``att_error`` (N, 4) x, y, z, w
+        unit quaternions rotate the true attitude into the one they see (``att ⊗ q``, world
+        frame).  The gyro stays the truth, as the real gyro is."""
         s = self.physics.state()
-        if pos_error is not None or vel_error is not None:
+        if pos_error is not None or vel_error is not None or att_error is not None:
+            q = s.quat if att_error is None else quat_mul(att_error, s.quat)
             s = DroneState(s.pos if pos_error is None else s.pos + pos_error,
-                           s.vel if vel_error is None else s.vel + vel_error, s.quat, s.omega, s.rpm)
+                           s.vel if vel_error is None else s.vel + vel_error, q, s.omega, s.rpm)
         if self._pid_fused:
             return self._command_pid_fused(sp, s)
         if self.fused:
@@ -453,3 +457,4 @@ def _row(sp: Setpoint, i: int, n: int) -> Setpoint:
                 v.ndim == 2 or f.name not in ("pos", "vel", "acc")):
             changes[f.name] = v[i].tolist() if v.ndim == 2 else float(v[i])
     return dataclasses.replace(sp, **changes) if changes else sp
+

@@ -33,6 +33,7 @@ from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
 from cfrl.control.setpoint import Mode, Setpoint
 from cfrl.errors import ConfigError
 from cfrl.model import CF2X, DEFAULT_MODEL
+from cfrl.realdata.estimate_error import logged_estimate_error
 from cfrl.realdata.flight import RealFlight, SetpointStream
 from cfrl.sim.aero import AeroOptions
 from cfrl.sim.effects import NONE, Actuator, Effects, drag_force
@@ -109,6 +110,7 @@ def replay_setpoints(
     vbat: np.ndarray | None = None,
     pos_error: np.ndarray | None = None,
     vel_error: np.ndarray | None = None,
+    att_error: np.ndarray | None = None,
 ) -> ReplayTrace:
     """Fly ``stream`` from rest on the floor with each of ``models``; sample at its times.
 
@@ -121,7 +123,8 @@ def replay_setpoints(
     stream's times when given (else each one's battery model); ``pwm`` then holds the ratios
     the firmware would write (what a real flight logs as ``motor.m*``).  ``pos_error`` (T, 3)
     m and ``vel_error`` (T, 3) m/s at the stream's times are added to the position and
-    velocity the controllers see (a real flight's own estimate error, ``estimate − truth``;
+    velocity the controllers see, and ``att_error`` (T, 4) quaternions rotate the attitude
+    they see (a real flight's own estimate error, :mod:`cfrl.realdata.estimate_error`;
     :meth:`ClosedLoop.command`).
     """
     if not models:
@@ -149,9 +152,9 @@ def replay_setpoints(
     if len(effs) != len(models):
         raise ConfigError("replay needs one set of effects per model")
     err = None
-    if pos_error is not None or vel_error is not None:
-        err = tuple(None if e is None else np.nan_to_num(np.asarray(e, dtype=float).reshape(len(t), 3))
-                    for e in (pos_error, vel_error))
+    if pos_error is not None or vel_error is not None or att_error is not None:
+        err = tuple(None if e is None else np.nan_to_num(np.asarray(e, dtype=float).reshape(len(t), -1))
+                    for e in (pos_error, vel_error, att_error))
     if any(e.any for e in effs) or err is not None:
         rec = _run_with_effects(loop, steps, setpoint, effs, list(models), rows, vbat, dt, err)
     else:
@@ -177,10 +180,10 @@ def replay_setpoints(
 def _run_with_effects(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Setpoint],
                       effs: list[Effects], models: list[CF2X], rows: np.ndarray,
                       vbat: np.ndarray | None, dt: float,
-                      err: tuple[np.ndarray | None, np.ndarray | None] | None = None) -> Recording:
+                      err: tuple[np.ndarray | None, ...] | None = None) -> Recording:
     """The kernel's steps with the effects between its command and its physics (and the
-    controllers seeing the position and velocity plus ``err`` = (position, velocity) errors
-    at the stream's rows when given)."""
+    controllers seeing the state with ``err`` = (position, velocity, attitude) errors at the
+    stream's rows when given)."""
     n = loop.n
     act = Actuator(effs, dt, models)
     drag_k = np.array([e.drag_k for e in effs])
@@ -194,8 +197,9 @@ def _run_with_effects(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Se
         if err is None:
             u = loop.command(setpoint(k))
         else:
-            pe, ve = (None if e is None else np.broadcast_to(e[rows[k]], (n, 3)) for e in err)
-            u = loop.command(setpoint(k), pe, ve)
+            pe, ve, ae = (None if e is None else np.broadcast_to(e[rows[k]], (n, e.shape[1]))
+                          for e in err)
+            u = loop.command(setpoint(k), pe, ve, ae)
         volts = np.full(n, float(vbat[rows[k]])) if vbat is not None \
             else act.battery_model(u_last, k * dt)
         ratio, seen = act.step(u, volts)
@@ -215,21 +219,12 @@ def replay_flight(flight: RealFlight, models: Sequence[CF2X] = (DEFAULT_MODEL,),
     """:func:`replay_setpoints` of a real flight's setpoints from where it stood, with its
     logged battery voltage for the effects that need one; with ``estimate_error`` the
     controllers also see the flight's own estimate error (its logged onboard estimate less its
-    truth, position and velocity), as the real controller saw it."""
+    truth: position, velocity and attitude, :mod:`cfrl.realdata.estimate_error`), as the real
+    controller saw it."""
     org = sim_origin(flight, models[0] if models else DEFAULT_MODEL)
-    pe = ve = None
-    if estimate_error:
-        pe, ve = logged_estimate_error(flight)
+    err = logged_estimate_error(flight) if estimate_error else None
     return replay_setpoints(flight.setpoint, models, org, flight.initial_yaw(), controller, gains,
-                            aero, progress, ticks_per_step, effects, flight.vbat, pe, ve)
+                            aero, progress, ticks_per_step, effects, flight.vbat,
+                            *((err.pos, err.vel, err.att) if err is not None else ()))
 
 
-def logged_estimate_error(flight: RealFlight) -> tuple[np.ndarray, np.ndarray]:
-    """The flight's onboard estimate less its truth: position (T, 3) m and velocity (T, 3) m/s
-    (0 where either is missing); a ConfigError where the flight has no motion-capture truth
-    beside an estimate."""
-    if flight.estimate is None or flight.truth_source == "estimate":
-        raise ConfigError(f"{flight.name}: the estimate error needs both the onboard estimate and a "
-                          "motion-capture truth, and this flight has not both")
-    return (np.nan_to_num(flight.estimate.pos - flight.truth.pos),
-            np.nan_to_num(flight.estimate.vel - flight.truth.vel))

@@ -172,11 +172,11 @@ def test_a_replay_can_fly_the_flights_own_estimate_error(takeoff, capsys):
     # --estimate-error: the logged estimate less the Vicon truth, added to what the simulated
     # controller sees (the link path hands it to the simulated Crazyflie as a track file)
     from cfrl.cli.main import run
-    from cfrl.sim.replay import logged_estimate_error
+    from cfrl.realdata.estimate_error import logged_estimate_error
 
-    pe, ve = logged_estimate_error(takeoff)
-    assert np.allclose(pe, np.nan_to_num(takeoff.estimate.pos - takeoff.truth.pos))
-    assert np.allclose(ve, np.nan_to_num(takeoff.estimate.vel - takeoff.truth.vel))
+    e = logged_estimate_error(takeoff)
+    assert np.allclose(e.pos, np.nan_to_num(takeoff.estimate.pos - takeoff.truth.pos))
+    assert np.allclose(e.vel, np.nan_to_num(takeoff.estimate.vel - takeoff.truth.vel))
     plain = replay_flight(takeoff, [DEFAULT_MODEL]).single()
     seen = replay_flight(takeoff, [DEFAULT_MODEL], estimate_error=True).single()
     assert not np.allclose(plain.pos, seen.pos)

@@ -66,3 +66,32 @@ def test_a_velocity_estimate_error_is_balanced_by_a_position_offset():
     assert loop.state().pos[0, 0] == pytest.approx(want, abs=1e-3)
     assert abs(loop.state().vel[0, 0]) < 1e-3  # truly at rest, though it "sees" 4 cm/s
     loop.close()
+
+
+def test_an_attitude_estimate_error_is_held_level_by_a_position_offset():
+    # the estimate rolled by δ (q_seen = R_x(δ) ⊗ q): at rest the true drone is level, so the
+    # seen body z is R_x(δ)·ẑ = (0, −sin δ, cos δ) and the Mellinger's force vector must point
+    # there: F_y / F_z = −tan δ.  Without integrators F_y = kp_xy·(0 − y) and
+    # F_z = mass·g + kp_z·(z_sp − z) (firmware units, whatever the airframe needs to hover),
+    # so y = F_z·tan δ / kp_xy, F_z from the altitude the drone settles at
+    g = FIRMWARE_DEFAULTS.replace(ki_xy=0.0, ki_z=0.0)
+    loop = ClosedLoop(1, "mellinger", g, ticks_per_step=1)
+    loop.set_state(hover_state(np.array([0.0, 0.0, 0.5]), n=1))
+    delta = np.radians(3.0)
+    att = np.array([[np.sin(delta / 2), 0.0, 0.0, np.cos(delta / 2)]])
+    sp = Setpoint(pos=np.array([0.0, 0.0, 0.5]))
+    # it settles into a limit cycle of ±0.08° and ±0.6 mm/s (the PWM's steps): judge the
+    # last 2 s on average
+    y, z, roll = [], [], []
+    for k in range(10000):
+        loop.step(None, pwm=loop.command(sp, None, None, att))
+        if k >= 8000:
+            s = loop.state()
+            y.append(s.pos[0, 1])
+            z.append(s.pos[0, 2])
+            roll.append(2.0 * np.arcsin(s.quat[0, 0]))
+    f_z = g.mass * 9.81 + g.kp_z * (0.5 - np.mean(z))
+    assert np.mean(y) == pytest.approx(f_z * np.tan(delta) / g.kp_xy, rel=0.01)
+    assert abs(loop.state().pos[0, 0]) < 1e-3
+    assert abs(np.degrees(np.mean(roll))) < 0.02  # the true drone is level: 3° seen, none flown
+    loop.close()
