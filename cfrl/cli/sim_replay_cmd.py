@@ -65,8 +65,9 @@ def replay(
     allow_corrupt: bool = typer.Option(False, "--allow-corrupt", help=CORRUPT_HELP),
     estimate_error: bool = typer.Option(
         False, "--estimate-error", help="The simulated controller also sees the flight's own estimate "
-        "error (its logged onboard estimate less the motion-capture truth, position and velocity), "
-        "as the real controller did."),
+        "error (its logged onboard estimate less the motion-capture truth: position, velocity and "
+        "attitude, the attitude less the mount offset seen while the drone stood still before "
+        "take-off), as the real controller did."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly a real flight's setpoints in simulation and show the sim-to-real gap.
@@ -98,6 +99,11 @@ def replay(
     if s["path"] == "link":
         console.print(f"setpoints sent {s['setpoints_sent']}, late by {s['late_median_ms']:.1f} ms median, "
                       f"{s['late_max_ms']:.1f} ms at most (on the simulated drone's clock)")
+    if s["estimate_error"]:
+        m = s["estimate_mount_offset_deg"]
+        console.print("flew the flight's own estimate error; attitude mount offset "
+                      + ("not measured (no still rows before take-off)" if m is None else
+                         "removed: roll {:.2f}°, pitch {:.2f}°, yaw {:.2f}°".format(*m)))
     if "out" in s:
         console.print(f"simulated flight: {escape(s['out'])}")
 

@@ -260,6 +260,13 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
                                "gains_sha256": gsha if ctrl == "mellinger" else None,
                                **_model_info(named), "seconds": seconds, **extra,
                                "estimate_error": estimate_error, "gap": gap.to_dict()}
+    if estimate_error:
+        from cfrl.realdata.estimate_error import mount_offset
+
+        # the attitude offset taken out as a mount offset: shown, as a fit would show a value
+        mount = mount_offset(flight)
+        summary["estimate_mount_offset_deg"] = None if mount is None else \
+            [round(float(v), 3) for v in np.degrees(2.0 * mount[:3])]
     if out is not None:
         summary["out"] = str(write_replay_log(flight, trace, out, summary))
     return RealDataReport(summary=summary, flights=[flight], traces={"sim": trace})

@@ -190,7 +190,12 @@ def test_a_replay_can_fly_the_flights_own_estimate_error(takeoff, capsys):
     capsys.readouterr()
     assert run(["sim", "replay", str(shared_flight("circle")), "--seconds", "5", "--fast",
                 "--estimate-error", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["estimate_error"] is True
+    s = json.loads(capsys.readouterr().out)
+    assert s["estimate_error"] is True
+    assert s["estimate_mount_offset_deg"] == pytest.approx(e.mount_deg(), abs=1e-3)
+    assert run(["sim", "replay", str(shared_flight("circle")), "--seconds", "5", "--fast",
+                "--estimate-error"]) == 0
+    assert "attitude mount offset removed: roll" in capsys.readouterr().out
 
 
 def test_a_calibration_with_the_estimate_error_judges_what_such_a_replay_flies(takeoff):
