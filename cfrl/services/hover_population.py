@@ -32,7 +32,7 @@ from cfrl.rl.hover.config import HoverEnvConfig
 from cfrl.rl.hover.eval import EpisodeResult
 from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig
 from cfrl.rl.hover.lowlevel_eval import MEAN_DISTANCE_HORIZON_S, mean_distance
-from cfrl.rl.hover.lowlevel_population import hover_headroom, lowlevel_population_rollout
+from cfrl.rl.hover.lowlevel_population import approach_headroom, lowlevel_population_rollout
 from cfrl.rl.hover.population_batch import population_rollout
 from cfrl.sim.models import NamedModel, effects_sha256, load_named, model_sha256
 from cfrl.sim.population import Population, Spread, sample
@@ -101,7 +101,7 @@ def population_evaluation(actor: Callable[[np.ndarray], np.ndarray], env: HoverE
     [3, 3, 3], ``steps`` actions each (see the module notes).  A low-level policy's actions
     are centred on ``hover_pwm`` (its manifest's; default the model's plain hover PWM), and
     the record adds, per member, the headroom its approach leaves above hover
-    (:func:`~cfrl.rl.hover.lowlevel_population.hover_headroom` at the end of the episode:
+    (:func:`~cfrl.rl.hover.lowlevel_population.approach_headroom` at the end of the episode:
     negative where no policy of that approach can hold the member in the air) and the
     fraction of such members."""
     check_members(members)
@@ -112,7 +112,7 @@ def population_evaluation(actor: Callable[[np.ndarray], np.ndarray], env: HoverE
     if isinstance(env, LowLevelEnvConfig):
         res = lowlevel_population_rollout(actor, env, pop, starts, steps, arrive_m, hover_pwm)
         # judged at the end of the episode, the battery at its lowest
-        room = hover_headroom(env.approach, pop.models, pop.effects, steps * env.period_s)
+        room = approach_headroom(env.approach, pop.models, pop.effects, steps * env.period_s)
         extra = {"hover_pwm": hover_pwm, "members_hover_headroom": [float(v) for v in room],
                  "cannot_hover_fraction": float(np.mean(room < 0.0))}
     else:

@@ -25,8 +25,8 @@ from cfrl.model import GRAVITY
 from cfrl.rl.hover.lowlevel_config import lowlevel_preset
 from cfrl.rl.hover.lowlevel_population import (
     PopulationLowLevelBatch,
+    approach_headroom,
     hover_command,
-    hover_headroom,
     lowlevel_population_rollout,
 )
 from cfrl.sim.effects import FW_VOLTS_A, FW_VOLTS_B
@@ -59,17 +59,17 @@ def test_the_hover_command_is_the_firmware_curve_solved_by_hand() -> None:
     u = (-b - math.sqrt(b * b - 4 * a * c)) / (2 * a)
     assert hover_command("pure-rl", named.model, e) == pytest.approx(u, rel=1e-9)
     # the compensation's ceiling: 60000 (cflib's manual setpoint) gives 65535·volts(54.9 g)/4.2
-    room = hover_headroom("rates", [named.model], [e])[0]
+    room = approach_headroom("rates", [named.model], [e])[0]
     t_max = 60000.0 / 65536.0 * 60.0
     top = 65535.0 * (FW_VOLTS_A * t_max ** 2 + FW_VOLTS_B * t_max) / e.v_ref
     assert room == pytest.approx(top / need - 1.0, rel=1e-9)
     # motors 3 % stronger (trim 1.03) each need 1/1.03 of the PWM: 1.03 × the room to spare
     strong = dataclasses.replace(e, motor_trim=(1.03,) * 4)
-    assert hover_headroom("rates", [named.model], [strong])[0] == pytest.approx(1.03 * (room + 1) - 1,
+    assert approach_headroom("rates", [named.model], [strong])[0] == pytest.approx(1.03 * (room + 1) - 1,
                                                                               rel=1e-9)
     # pure-rl: every motor to 65535, uncompensated, at the battery loaded by it and 15 s of drop
     v = e.v_rest - e.r_load * 65535 / 65536 - e.drop_per_s * 15.0
-    assert hover_headroom("pure-rl", [named.model], [e], 15.0)[0] == pytest.approx(
+    assert approach_headroom("pure-rl", [named.model], [e], 15.0)[0] == pytest.approx(
         65535 * v / e.v_ref / need - 1.0, rel=1e-9)
     # a model too heavy for the ceiling cannot hover under rates: one line, not a training run
     heavy = dataclasses.replace(named, model=named.model.replace(mass=named.model.mass * 1.1))

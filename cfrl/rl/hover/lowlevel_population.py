@@ -114,7 +114,7 @@ def hover_command(approach: str, model: CF2X, effects: Effects) -> float:
     return 0.5 * (lo + hi)
 
 
-def hover_headroom(approach: str, models: list[CF2X], effects: list[Effects], t_s: float = 0.0
+def approach_headroom(approach: str, models: list[CF2X], effects: list[Effects], t_s: float = 0.0
                    ) -> np.ndarray:
     """Per member, ``t_s`` s into a flight: how far above what hover needs the approach can
     drive the rotors, a fraction; negative for a member no policy of this approach can hold
