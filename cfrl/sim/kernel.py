@@ -457,4 +457,3 @@ def _row(sp: Setpoint, i: int, n: int) -> Setpoint:
                 v.ndim == 2 or f.name not in ("pos", "vel", "acc")):
             changes[f.name] = v[i].tolist() if v.ndim == 2 else float(v[i])
     return dataclasses.replace(sp, **changes) if changes else sp
-

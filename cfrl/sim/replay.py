@@ -153,8 +153,9 @@ def replay_setpoints(
         raise ConfigError("replay needs one set of effects per model")
     err = None
     if pos_error is not None or vel_error is not None or att_error is not None:
-        err = tuple(None if e is None else np.nan_to_num(np.asarray(e, dtype=float).reshape(len(t), -1))
-                    for e in (pos_error, vel_error, att_error))
+        pe, ve = (None if e is None else np.nan_to_num(np.asarray(e, dtype=float).reshape(len(t), 3))
+                  for e in (pos_error, vel_error))
+        err = (pe, ve, None if att_error is None else _unit_rows(att_error, len(t)))
     if any(e.any for e in effs) or err is not None:
         rec = _run_with_effects(loop, steps, setpoint, effs, list(models), rows, vbat, dt, err)
     else:
@@ -175,6 +176,16 @@ def replay_setpoints(
                              "aero": {"ground_effect": bool(aero and aero.ground_effect),
                                       "drag": bool(aero and aero.drag)},
                              "physics_step_s": dt})
+
+
+def _unit_rows(att: np.ndarray, n: int) -> np.ndarray:
+    """Quaternions (n, 4), normalised; a missing (non-finite or zero) one is no rotation."""
+    q = np.asarray(att, dtype=float).reshape(n, 4).copy()
+    norm = np.linalg.norm(q, axis=1)
+    bad = ~np.isfinite(norm) | (norm < 1e-9)
+    q[bad] = (0.0, 0.0, 0.0, 1.0)
+    norm[bad] = 1.0
+    return q / norm[:, None]
 
 
 def _run_with_effects(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Setpoint],
