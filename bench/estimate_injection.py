@@ -13,7 +13,8 @@ rotated back by its mount offset, :mod:`cfrl.realdata.estimate_error`); with all
 (the lag aligned away per axis with the shift ``estimator_error.json`` found) — and records
 each one's 3D path RMS difference and per-axis tracking-error ratios over the manoeuvre
 window, and each flight's mount offset (degrees).
-Writes ``bench/results/estimate_injection.json``.
+Writes ``bench/results/estimate_injection.json`` and the bar chart ``estimate_injection.png``
+(path difference per flight and variant, the ``0.05 m`` median bar drawn in).
 
 Run: .venv/bin/python bench/estimate_injection.py [--model nanobench-cf21-fwcal]
 """
@@ -26,7 +27,11 @@ import os
 import sys
 from pathlib import Path
 
-import numpy as np
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from results_io import RESULTS, write_result  # noqa: E402
@@ -59,6 +64,27 @@ def _errors(flight, lags: dict[str, dict[str, float]]) -> dict[str, tuple]:
             "both": (e.pos, e.vel, None), "attitude": (None, None, e.att), "all": (e.pos, e.vel, e.att),
             "all_mount_kept": (e.pos, e.vel, kept),
             "position_offset_only": (np.nan_to_num(offset), None, None)}
+
+
+def _plot(runs: dict[str, dict[str, dict]], summary: dict[str, dict], model: str) -> str:
+    """Grouped bars: each flight's 3D path difference per variant, the medians in the legend."""
+    fig, ax = plt.subplots(figsize=(11, 4.5))
+    width = 0.8 / len(VARIANTS)
+    x = np.arange(len(ORDER))
+    for i, how in enumerate(VARIANTS):
+        ax.bar(x + (i - (len(VARIANTS) - 1) / 2) * width, [runs[f][how]["path_rms_3d_m"] for f in ORDER],
+               width, label=f"{how} (median {summary[how]['median_path_rms_3d_m']:.3f} m)")
+    ax.axhline(0.05, color="k", linestyle="--", linewidth=1, label="0.05 m (issue 19's median bar)")
+    ax.set_xticks(x, ORDER)
+    ax.set_ylabel("path RMS difference, sim − real [m]")
+    ax.set_title(f"the real estimate's error flown by the simulated controller ({model}, fast path, "
+                 "manoeuvre window)")
+    ax.set_ylim(0.0, 1.45 * max(runs[f][h]["path_rms_3d_m"] for f in ORDER for h in VARIANTS))
+    ax.legend(fontsize=7, ncol=3, loc="upper left")  # above the bars: the limit leaves it room
+    fig.tight_layout()
+    fig.savefig(RESULTS / "estimate_injection.png", dpi=80)
+    plt.close(fig)
+    return "estimate_injection.png"
 
 
 def main() -> None:
@@ -94,9 +120,10 @@ def main() -> None:
     summary = {how: {"median_path_rms_3d_m": float(np.median([runs[f][how]["path_rms_3d_m"] for f in ORDER])),
                      "worst_ratio_off": float(max(runs[f][how]["worst_ratio_off"] for f in ORDER))}
                for how in VARIANTS}
+    plot = _plot(runs, summary, args.model)
     out = write_result("estimate_injection", {"model": args.model, "path": "fast", "window": "manoeuvre",
                                               "runs": runs, "mount_offset_deg": mounts,
-                                              "summary": summary}, load)
+                                              "summary": summary, "plot": plot}, load)
     print(summary)
     print(f"wrote {out}")
 
