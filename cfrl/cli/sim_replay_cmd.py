@@ -104,6 +104,10 @@ def replay(
         console.print("flew the flight's own estimate error; attitude mount offset "
                       + ("not measured (no still rows before take-off)" if m is None else
                          "removed: roll {:.2f}°, pitch {:.2f}°, yaw {:.2f}°".format(*m)))
+    elif s["estimate_error_available"]:
+        console.print("this flight logged its onboard estimate beside its motion-capture truth: "
+                      "--estimate-error has the simulated controller see the estimate's error, "
+                      "as the real one did")
     if "out" in s:
         console.print(f"simulated flight: {escape(s['out'])}")
 

@@ -259,7 +259,10 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
                                "gains": gid if ctrl == "mellinger" else None,
                                "gains_sha256": gsha if ctrl == "mellinger" else None,
                                **_model_info(named), "seconds": seconds, **extra,
-                               "estimate_error": estimate_error, "gap": gap.to_dict()}
+                               "estimate_error": estimate_error,
+                               "estimate_error_available": flight.estimate is not None
+                               and flight.truth_source != "estimate",
+                               "gap": gap.to_dict()}
     if estimate_error:
         from cfrl.realdata.estimate_error import mount_offset
 

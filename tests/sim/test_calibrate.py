@@ -195,7 +195,11 @@ def test_a_replay_can_fly_the_flights_own_estimate_error(takeoff, capsys):
     assert s["estimate_mount_offset_deg"] == pytest.approx(e.mount_deg(), abs=1e-3)
     assert run(["sim", "replay", str(shared_flight("circle")), "--seconds", "5", "--fast",
                 "--estimate-error"]) == 0
-    assert "attitude mount offset removed: roll" in capsys.readouterr().out
+    # (whitespace folded: the console wraps to its width)
+    assert "attitude mount offset removed: roll" in " ".join(capsys.readouterr().out.split())
+    # without the option, a flight that could fly its estimate error says so
+    assert run(["sim", "replay", str(shared_flight("circle")), "--seconds", "5", "--fast"]) == 0
+    assert "--estimate-error has the simulated controller see" in " ".join(capsys.readouterr().out.split())
 
 
 def test_a_calibration_with_the_estimate_error_judges_what_such_a_replay_flies(takeoff):
