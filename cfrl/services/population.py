@@ -12,6 +12,7 @@ population.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -55,9 +56,17 @@ def _stats(rmse: np.ndarray, unstable: np.ndarray) -> dict[str, Any]:
             "unstable_fraction": float(np.mean(unstable))}
 
 
+EstimateErrors = Callable[[int, float], tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]]
+"""``(steps, dt)`` → the members' (position, velocity, attitude) estimate errors over the flight
+(arrays (steps, N, 3 / 3 / 4) or None), as :func:`cfrl.sim.population.run` takes them."""
+
+
 def fly_helix(pop: Population, gains: list[MellingerGains],
-              test: HelixTest = HelixTest()) -> tuple[np.ndarray, np.ndarray]:
-    """Each member flies the helix with its own gain set; (3D RMSE (N,) m, unstable (N,))."""
+              test: HelixTest = HelixTest(),
+              errors: EstimateErrors | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Each member flies the helix with its own gain set; (3D RMSE (N,) m, unstable (N,)).
+    The controllers see the members' own drawn position wander
+    (:meth:`~cfrl.sim.population.Population.estimate_error`), or ``errors`` when given."""
     n = len(pop)
     helix = Helix(radius=test.radius, height=test.height, duration=test.duration)
     loop = ClosedLoop(n, "mellinger", gains, pop.models, ticks_per_step=TICKS_PER_STEP)
@@ -70,8 +79,10 @@ def fly_helix(pop: Population, gains: list[MellingerGains],
     ref_p, ref_v, ref_a = helix.sample(np.clip(np.arange(steps) * loop.dt - test.settle_s, 0.0, None))
     ref_v[:settle] = 0.0
     ref_a[:settle] = 0.0
+    pe, ve, ae = (pop.estimate_error(steps, loop.dt), None, None) if errors is None \
+        else errors(steps, loop.dt)
     rec = run(loop, steps, lambda k: Setpoint(pos=ref_p[k], vel=ref_v[k], acc=ref_a[k]), pop.effects,
-              pop.models, pos_error=pop.estimate_error(steps, loop.dt))
+              pop.models, pos_error=pe, vel_error=ve, att_error=ae)
     loop.close()
     err = np.linalg.norm(rec.pos[settle:] - ref_p[settle:, None, :], axis=2)
     with np.errstate(invalid="ignore"):

@@ -209,12 +209,15 @@ def sample(model: CF2X, effects: Effects, n: int, seed: int = 0, spread: Spread 
 def run(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Setpoint], effects: list[Effects],
         models: list[CF2X], record: bool = True,
         vbat: Callable[[int], np.ndarray] | None = None,
-        pos_error: np.ndarray | None = None) -> Recording:
+        pos_error: np.ndarray | None = None, vel_error: np.ndarray | None = None,
+        att_error: np.ndarray | None = None) -> Recording:
     """The kernel's ``steps`` with ``effects`` between its command and its physics: the battery
     voltage from ``vbat(k)`` (N,) V when given, else each member's battery model; the
     controllers see the position plus ``pos_error[k]`` (steps, N, 3) m when given
-    (:meth:`Population.estimate_error`).  Like :meth:`ClosedLoop.run`; ``pwm`` holds the ratios
-    the firmware would write."""
+    (:meth:`Population.estimate_error`), the velocity plus ``vel_error[k]`` (steps, N, 3) m/s
+    and the attitude turned by ``att_error[k]`` (steps, N, 4) quaternions
+    (:meth:`ClosedLoop.command`).  Like :meth:`ClosedLoop.run`; ``pwm`` holds the ratios the
+    firmware would write."""
     n = loop.n
     act = Actuator(effects, loop.dt, models)
     drag_k = np.array([e.drag_k for e in effects])
@@ -228,7 +231,8 @@ def run(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Setpoint], effec
             s = loop.state()
             j = k if record else 0
             rec.pos[j], rec.vel[j], rec.quat[j], rec.omega[j] = s.pos, s.vel, s.quat, s.omega
-            u = np.nan_to_num(loop.command(setpoint(k), None if pos_error is None else pos_error[k]))
+            u = np.nan_to_num(loop.command(setpoint(k), *(None if e is None else e[k]
+                                                          for e in (pos_error, vel_error, att_error))))
             volts = vbat(k) if vbat is not None else act.battery_model(u_last, k * loop.dt)
             ratio, seen = act.step(u, volts)
             u_last = u

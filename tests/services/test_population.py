@@ -87,3 +87,42 @@ def test_the_shipped_randomized_set_beats_the_defaults_as_its_manifest_says(vers
             assert now[key][stat] == pytest.approx(v, rel=1e-9, abs=1e-12)
     assert now["beats_defaults_fraction"] == rec["beats_defaults_fraction"] >= BEATS_TARGET
     assert now["better_than_defaults"] and rec["members"] == 100
+
+
+def test_the_helix_test_flies_the_estimate_errors_it_is_given():
+    # two copies of one drone; the second's controller sees its position 2 cm further along x.
+    # The Mellinger acts on position errors only and its integrators hold the estimate on the
+    # reference, so once settled the second drone flies the first's path shifted by −2 cm
+    from cfrl.control.setpoint import Setpoint
+    from cfrl.sim.kernel import ClosedLoop
+    from cfrl.sim.population import run as run_population
+    from cfrl.sim.state import hover_state
+
+    pop = sample(DEFAULT_MODEL, Effects(), 2, randomize=False)
+    d = np.array([0.02, 0.0, 0.0])
+    seen: list[tuple[int, float]] = []
+
+    def errors(steps: int, dt: float):
+        seen.append((steps, dt))
+        pe = np.zeros((steps, 2, 3))
+        pe[:, 1] = d
+        return pe, np.zeros((steps, 2, 3)), np.tile([0.0, 0.0, 0.0, 1.0], (steps, 2, 1))
+
+    plain, _ = fly_helix(pop, [FIRMWARE_DEFAULTS] * 2)
+    off, unstable = fly_helix(pop, [FIRMWARE_DEFAULTS] * 2, errors=errors)
+    assert seen and seen[0][1] == pytest.approx(0.001) and not unstable.any()
+    assert off[0] == pytest.approx(plain[0], rel=1e-12) and plain[0] == pytest.approx(plain[1], rel=1e-12)
+    assert abs(off[1] - plain[0]) > 1e-3  # the second drone flew its error
+    # the same loop, hovering, the second drone started where its error puts it: its whole
+    # path is the first's shifted by the error (to rounding)
+    loop = ClosedLoop(2, "mellinger", [FIRMWARE_DEFAULTS] * 2, pop.models, ticks_per_step=1)
+    st = hover_state(np.array([0.0, 0.0, 0.5]), pop.models[0], 2)
+    st.pos[1] -= d
+    loop.set_state(st)
+    steps = 8000
+    pe, ve, ae = errors(steps, loop.dt)
+    rec = run_population(loop, steps, lambda k: Setpoint(pos=np.array([0.0, 0.0, 0.5])), pop.effects,
+                         pop.models, pos_error=pe, vel_error=ve, att_error=ae)
+    loop.close()
+    assert np.allclose(rec.pos[:, 1] - rec.pos[:, 0], -d, atol=1e-9)
+    assert np.ptp(rec.pos[:, 0, 0]) < 1e-6  # and the first did not move sideways
