@@ -179,6 +179,8 @@ def population_table(p: dict[str, Any]) -> Table:
                     "not better across the population (needs ≥ 90 %)"))
     if p.get("redrawn"):
         t.caption += f"; {p['redrawn']} draws that could not hover on full command were drawn again"
+    if p.get("estimate_errors") == "real flights":
+        t.caption += "; each drone flew a real flight's own logged estimate error"
     return t
 
 
@@ -191,6 +193,9 @@ def check_cmd(
                                                        "model itself)."),
     seed: int = typer.Option(0, "--seed", help="Population seed."),
     nominal: bool = typer.Option(False, "--nominal", help="Every drone the model itself (no spread)."),
+    real_errors: bool = typer.Option(
+        False, "--real-errors", help="Each drone flies a stretch of a shared real flight's own "
+        "logged estimate error (position, velocity, attitude) instead of a drawn position wander."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly a gain set and the firmware defaults across a population around a model.
@@ -199,11 +204,11 @@ def check_cmd(
     the report's helix with both sets; shown: median, worst 10 % and unstable fraction of the
     3D RMSE, and on how many drones the set beats the defaults.
 
-    Example: cfrl gains check v1 --model nanobench-cf21
+    Example: cfrl gains check v3 --model nanobench-cf21-fwcal --real-errors
     """
     from cfrl.services.population import check_gains
 
-    s = check_gains(version, model, members, seed, not nominal)
+    s = check_gains(version, model, members, seed, not nominal, real_errors)
     if json_out:
         print_json(s)
         return

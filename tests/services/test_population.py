@@ -126,3 +126,20 @@ def test_the_helix_test_flies_the_estimate_errors_it_is_given():
     loop.close()
     assert np.allclose(rec.pos[:, 1] - rec.pos[:, 0], -d, atol=1e-9)
     assert np.ptp(rec.pos[:, 0, 0]) < 1e-6  # and the first did not move sideways
+
+
+def test_gains_check_can_fly_the_real_flights_own_estimate_errors(capsys):
+    # --real-errors: member i flies shared flight i mod 5's logged error (member 0 none), the
+    # same for both sets, so the nominal member's figures are those of the drawn population
+    args = ["gains", "check", "v3", "--model", "nanobench-cf21-fwcal", "--members", "6", "--json"]
+    assert run(args) == 0
+    drawn = json.loads(capsys.readouterr().out)
+    assert run(args + ["--real-errors"]) == 0
+    real = json.loads(capsys.readouterr().out)
+    assert real["estimate_errors"] == "real flights" and "estimate_errors" not in drawn
+    assert [o["flight"] for o in real["errors_from"]] == ["helix", "circle_fast", "helix_fast", "trefoil",
+                                                          "circle"]
+    assert real["nominal"] == drawn["nominal"]
+    assert real["set"]["median_rmse_3d_m"] != pytest.approx(drawn["set"]["median_rmse_3d_m"], rel=1e-3)
+    assert run(args[:-1] + ["--real-errors"]) == 0
+    assert "real flight's own logged estimate error" in " ".join(capsys.readouterr().out.split())
