@@ -42,11 +42,6 @@ class EstimateTrack:
         i = int(np.searchsorted(self.t, since_first_s + 1e-9, side="right")) - 1
         return min(max(i, 0), len(self.t) - 1)
 
-    def at(self, since_first_s: float) -> tuple[list[float], list[float]]:
-        """Position and velocity error in force ``since_first_s`` s after the first setpoint."""
-        i = self.index(since_first_s)
-        return self.pos[i].tolist(), self.vel[i].tolist()
-
     def save(self, path: Path) -> Path:
         extra = {} if self.att is None else {"att": self.att}
         np.savez(path, t=self.t, pos=self.pos, vel=self.vel, **extra)

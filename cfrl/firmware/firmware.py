@@ -791,4 +791,3 @@ class Firmware:
         finally:
             self.lock.release()
         return True
-

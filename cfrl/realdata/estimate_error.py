@@ -45,10 +45,22 @@ class LoggedError:
     mount: np.ndarray | None
 
     def mount_deg(self) -> list[float] | None:
-        """The mount offset as a small-angle rotation vector, degrees (x, y, z body axes)."""
-        if self.mount is None:
-            return None
-        return [float(v) for v in np.degrees(2.0 * self.mount[:3])]  # w > 0: see mount_offset
+        """:func:`mount_deg` of this error's mount offset."""
+        return mount_deg(self.mount)
+
+
+def mount_deg(mount: np.ndarray | None) -> list[float] | None:
+    """A mount offset (:func:`mount_offset`) as a small-angle rotation vector, degrees (x, y, z
+    body axes; its w > 0), or None for none."""
+    if mount is None:
+        return None
+    return [float(v) for v in np.degrees(2.0 * mount[:3])]
+
+
+def has_estimate_error(flight: RealFlight) -> bool:
+    """Whether the flight logged an onboard estimate beside a motion-capture truth (what
+    :func:`logged_estimate_error` needs)."""
+    return flight.estimate is not None and flight.truth_source != "estimate"
 
 
 def _unit(q: np.ndarray) -> np.ndarray:
@@ -83,7 +95,7 @@ def logged_estimate_error(flight: RealFlight) -> LoggedError:
     """The flight's onboard estimate less its truth (0 / identity where either is missing); a
     ConfigError where the flight has no motion-capture truth beside an estimate."""
     est = flight.estimate
-    if est is None or flight.truth_source == "estimate":
+    if not has_estimate_error(flight) or est is None:  # est: narrowed for the type checker
         raise ConfigError(f"{flight.name}: the estimate error needs both the onboard estimate and a "
                           "motion-capture truth, and this flight has not both")
     mount = mount_offset(flight)

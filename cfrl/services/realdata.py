@@ -25,6 +25,7 @@ from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
 from cfrl.control.stabilizer import CONTROLLERS
 from cfrl.errors import ConfigError, LogFileError
 from cfrl.realdata import FORMATS, RealFlight, load_flight
+from cfrl.realdata.estimate_error import has_estimate_error, logged_estimate_error, mount_deg, mount_offset
 from cfrl.realdata.nanobench import metadata_path
 from cfrl.realdata.quality import FlightIssue, Window, check_flight, corrupt, judged_window
 from cfrl.services.outputs import check_folder, check_output, write_with
@@ -176,7 +177,6 @@ def _estimate_track(flight: RealFlight, folder: Path) -> Path:
     """The flight's own estimate error as a track file for the simulated Crazyflie (time zero
     at its first active setpoint, as the link replay sends it; :mod:`cfrl.firmware.estimate_track`)."""
     from cfrl.firmware.estimate_track import EstimateTrack
-    from cfrl.realdata.estimate_error import logged_estimate_error
 
     e = logged_estimate_error(flight)
     first, _ = flight.setpoint.window
@@ -260,16 +260,12 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
                                "gains_sha256": gsha if ctrl == "mellinger" else None,
                                **_model_info(named), "seconds": seconds, **extra,
                                "estimate_error": estimate_error,
-                               "estimate_error_available": flight.estimate is not None
-                               and flight.truth_source != "estimate",
+                               "estimate_error_available": has_estimate_error(flight),
                                "gap": gap.to_dict()}
     if estimate_error:
-        from cfrl.realdata.estimate_error import mount_offset
-
         # the attitude offset taken out as a mount offset: shown, as a fit would show a value
-        mount = mount_offset(flight)
-        summary["estimate_mount_offset_deg"] = None if mount is None else \
-            [round(float(v), 3) for v in np.degrees(2.0 * mount[:3])]
+        deg = mount_deg(mount_offset(flight))
+        summary["estimate_mount_offset_deg"] = None if deg is None else [round(v, 3) for v in deg]
     if out is not None:
         summary["out"] = str(write_replay_log(flight, trace, out, summary))
     return RealDataReport(summary=summary, flights=[flight], traces={"sim": trace})
