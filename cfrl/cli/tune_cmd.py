@@ -52,6 +52,10 @@ def tune(
                                                       "(with its identified effects)."),
     randomize: bool = typer.Option(False, "--randomize", help="Train on a fresh drone of the population "
                                                               "around --model every flight."),
+    trim: bool | None = typer.Option(None, "--trim/--no-trim", help="Start from the firmware defaults "
+                                     "with the model's feed-forward (ctrlMel.mass, massThrust; see "
+                                     "cfrl gains trim) and keep it; judge the helix and step tests on "
+                                     "the model. Default: on for any --model but cf2x."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Tune the Mellinger gains with TD3 in simulation; write the next gain version.
@@ -81,7 +85,7 @@ def tune(
             bar.update(tasks[phase], completed=done, total=total)
 
         out = tune_sim(config=config, timesteps=timesteps, seed=seed, progress=progress, model=model,
-                       randomize=randomize)
+                       randomize=randomize, trim=trim)
     s = out.summary
     if json_out:
         print_json(s)
@@ -91,9 +95,9 @@ def tune(
     if s.get("population"):
         console.print(population_table(s["population"]))
     verdict = "yes" if s["checks"]["all"] else "NO"
-    # the helix and step checks fly the report's CF2X; a set tuned on another airframe is
-    # judged by its population table above
-    where = " on the report's CF2X" if s.get("population") else ""
+    # the helix and step checks fly the report's CF2X, or the model itself for a trimmed set;
+    # a set tuned on another airframe is judged by its population table above
+    where = f" on {s['model']}" if s.get("trim") else " on the report's CF2X" if s.get("population") else ""
     console.print(f"tuned no worse than default{where}: {verdict}   wall {s['wall_s']:.1f} s")
     console.print(f"wrote {s['version']} → {escape(str(s['path']))}  (use: --gains {s['version']})")
 
@@ -101,6 +105,47 @@ def tune(
 def register(root: typer.Typer) -> None:
     """Add ``cfrl tune`` to the root app."""
     root.command("tune")(tune)
+
+
+@app.command("trim")
+def trim_cmd(
+    model: str = typer.Option(..., "--model", help="Calibrated model whose hover command sets the "
+                              "feed-forward (see cfrl sim calibrate)."),
+    gains: str = typer.Option("firmware", "--gains", help="Base gain set whose other gains are kept: "
+                              "firmware, a version (v1, latest) or a file."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Write a gain set whose feed-forward holds the model's drone at its setpoint.
+
+    The Mellinger commands massThrust · mass · g at hover; a drone whose rotors need another
+    command sags (or climbs) until the position error makes up the rest.  From the model's
+    hover command (its battery compensation, battery and thrust curve) this sets ctrlMel.mass
+    to the airframe's mass (kg) and ctrlMel.massThrust to its counts per newton, records the
+    PID's posCtlPid.thrustBase (pushed with the set), flies the helix on the model with the
+    base set and the trimmed one, and writes policies/gains/vN.
+
+    Example: cfrl gains trim --model nanobench-cf21-fwcal
+    """
+    from cfrl.services.gains_trim import trim_gains
+
+    s = trim_gains(model, gains)
+    if json_out:
+        print_json(s)
+        return
+    ff = s["feed_forward"]
+    console.print(kv_table(f"feed-forward from {s['model']}", {
+        "hover command [PWM counts]": f"{ff['hover_command']:.1f}", "ctrlMel.mass [kg]": f"{ff['mass']:.4g}",
+        "ctrlMel.massThrust [counts/N]": f"{ff['mass_thrust']:.1f}",
+        "posCtlPid.thrustBase [counts]": str(ff["pid_thrust_base"])}))
+    table = Table(title=f"helix on {escape(s['model'])} (its effects)")
+    table.add_column("set")
+    for a in "xyz":
+        table.add_column(escape(f"RMSE {a} [mm]"), justify="right")
+    for key, label in (("base", s["base"]), ("trimmed", f"{s['base']} + trim")):
+        r = s["helix"][key]["rmse_m"]
+        table.add_row(escape(label), *(_num(r[a], 1000.0, 2) for a in "xyz"))
+    console.print(table)
+    console.print(f"wrote {s['version']} → {escape(str(s['path']))}  (use: --gains {s['version']})")
 
 
 @app.command("list")

@@ -167,17 +167,21 @@ def _restore(drone: Drone, old: dict[str, float], old_eeprom: dict[str, paramio.
 
 
 def push(drone: Drone, gains: MellingerGains, gains_id: str, *, persist: bool = False,
-         dry_run: bool = False, progress: Progress | None = None) -> PushReport:
+         dry_run: bool = False, progress: Progress | None = None,
+         extra: dict[str, float] | None = None) -> PushReport:
     """Push a gain set: validate, compare, select Mellinger, write, read back, verify.
 
     With ``persist`` the gains (and the controller choice, when the firmware marks it
     persistent) are then stored in EEPROM and the stored values verified.  On any failure the
-    previous values are written back and :class:`FlightError` is raised.
+    previous values are written back and :class:`FlightError` is raised.  ``extra``: other
+    firmware parameters the set carries (a trimmed set's ``posCtlPid.thrustBase``), written,
+    verified, stored and restored with the gains.
     """
     validate(gains)  # raises GainError before anything touches the drone
     names = gain_param_names()
-    _require_writable(drone, names + [CONTROLLER_PARAM])
-    target = {CONTROLLER_PARAM: float(MELLINGER), **gains.to_params()}
+    extra = dict(extra or {})
+    _require_writable(drone, names + [CONTROLLER_PARAM] + list(extra))
+    target = {CONTROLLER_PARAM: float(MELLINGER), **gains.to_params(), **extra}
     old = read_values(drone, list(target))
     changes = [ParamChange(n, old[n], paramio.as_firmware(drone, n, v)) for n, v in target.items()]
     report = PushReport(uri=drone.uri, gains_id=gains_id, gains_sha256=gains.sha256(),

@@ -15,7 +15,7 @@ from cfrl.config import FlightLimits
 from cfrl.control.gains import MellingerGains, from_mapping
 from cfrl.errors import GainError
 from cfrl.flight import params as fparams
-from cfrl.services.flight_run import flight_limits, gain_set, open_link, target_uri
+from cfrl.services.flight_run import flight_limits, gain_set, gains_ref, open_link, target_uri
 from cfrl.services.outputs import check_output, write_atomic, write_with
 
 
@@ -42,10 +42,11 @@ def params_push(gainset: str | MellingerGains, uri: str | None = None, *, persis
                 dry_run: bool = False, limits: FlightLimits | None = None,
                 progress: Callable[[str], None] | None = None) -> fparams.PushReport:
     """Validate, compare, select Mellinger, write, read back and verify a gain set."""
-    gid, gains, _ = gain_set(gainset)  # GainError here, before any connection or write
+    ref = gains_ref(gainset)  # GainError here, before any connection or write
     lim = flight_limits(limits)
     with open_link(target_uri(uri), lim) as drone:
-        return fparams.push(drone, gains, gid, persist=persist, dry_run=dry_run, progress=progress)
+        return fparams.push(drone, ref.gains, ref.ident, persist=persist, dry_run=dry_run, progress=progress,
+                            extra=ref.extra_params)
 
 
 def params_diff(gainset: str | MellingerGains, uri: str | None = None,

@@ -40,7 +40,8 @@ from cfrl.rl.common import registry
 from cfrl.rl.tune.config import DEFAULT_CONFIG, EvalConfig, TuneConfig, get_config
 from cfrl.services.outputs import check_folder
 from cfrl.services.progress import announce_loop
-from cfrl.sim.closed_loop import FlightTrace, fly
+from cfrl.sim.closed_loop import FlightTrace, fly, fly_named
+from cfrl.sim.models import NamedModel
 
 _log = logging.getLogger(__name__)
 
@@ -57,6 +58,8 @@ PAPER_STEP = {
     "tuned": {"rise_time_s": 0.649, "settling_time_s": 1.199, "overshoot": 0.0373, "peak": 1.000},
     "default": {"rise_time_s": 0.7728, "settling_time_s": 1.4028, "overshoot": 0.1901, "peak": 1.0067},
 }
+SETTLE_S = 3.0
+"""Hover before a test on a calibrated model, s (as :class:`cfrl.services.population.HelixTest`)."""
 _NAN_STEP = StepMetrics(math.nan, math.nan, math.nan, math.nan)
 
 
@@ -79,18 +82,25 @@ class TuneOutcome:
     path: Path
 
 
-def evaluate(gains: MellingerGains, ev: EvalConfig) -> SetEvaluation:
-    """Fly the report's helix and step tests with ``gains`` on ``ev.backend``."""
+def evaluate(gains: MellingerGains, ev: EvalConfig, named: NamedModel | None = None) -> SetEvaluation:
+    """Fly the report's helix and step tests with ``gains`` on ``ev.backend``, or (``named``)
+    on that calibrated model with its effects (:func:`cfrl.sim.closed_loop.fly_named`, after
+    a settling hover): a set whose feed-forward is trimmed to a model is judged on it."""
     if ev.step_axis not in AXES:
         raise ConfigError(f"step axis must be x, y or z, got {ev.step_axis!r}")
-    helix = fly(Helix(radius=ev.helix_radius, height=ev.helix_height, duration=ev.helix_duration),
-                gains=gains, backend=ev.backend)
+
+    def fly_it(traj: Any) -> FlightTrace:
+        if named is None:
+            return fly(traj, gains=gains, backend=ev.backend)
+        return fly_named(traj, gains, named, settle_s=SETTLE_S)
+
+    helix = fly_it(Helix(radius=ev.helix_radius, height=ev.helix_height, duration=ev.helix_duration))
     tm = tracking(helix.pos, helix.ref)
     a = AXES[ev.step_axis]
     start = (0.0, 0.0, 0.5)
     step_traj = Step(start=start, axis=a, size=ev.step_size, t_step=ev.step_settle_s,
                      duration=ev.step_settle_s + ev.step_duration_s)
-    step = fly(step_traj, gains=gains, backend=ev.backend)
+    step = fly_it(step_traj)
     k = step.t >= ev.step_settle_s
     y = step.pos[k, a]
     try:
@@ -128,8 +138,9 @@ def _report_md(rep: dict[str, Any]) -> str:
              f"Config `{rep['config']}` ({rep['why']}), seed {rep['seed']}, "
              f"{rep['timesteps']} timesteps (flights), training {rep['train_wall_s']:.1f} s, "
              f"job {rep['wall_s']:.1f} s. Relative to `{rep['defaults']}`. "
-             f"The helix and step tests below fly the report's CF2X on the "
-             f"`{rep['eval']['backend']}` backend"
+             + (_trim_line(rep) if rep.get("feed_forward") else
+                f"The helix and step tests below fly the report's CF2X on the "
+                f"`{rep['eval']['backend']}` backend")
              + (f"; the set was trained on `{rep['model']}`"
                 f"{' (a fresh drone around it each flight)' if rep.get('randomize') else ''}, "
                 "so the population section at the end is its judgement." if rep.get("model", "cf2x") != "cf2x"
@@ -182,6 +193,14 @@ def _report_md(rep: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _trim_line(rep: dict[str, Any]) -> str:
+    ff = rep["feed_forward"]
+    return (f"Its feed-forward comes from `{ff['model']}` (`cfrl gains trim`): ctrlMel.mass "
+            f"{ff['mass']:.4g} kg, massThrust {ff['mass_thrust']:.6g} (hover command "
+            f"{ff['hover_command']:.0f} counts). The helix and step tests below fly `{ff['model']}` "
+            f"with its effects (numpy physics on 1 ms ticks, after a {SETTLE_S:g} s hover)")
+
+
 def _versions() -> dict[str, str]:
     import gymnasium
     import stable_baselines3
@@ -201,6 +220,7 @@ def tune_sim(
     model: str = "cf2x",
     randomize: bool = False,
     population: int = 100,
+    trim: bool | None = None,
 ) -> TuneOutcome:
     """Train, evaluate and write the next gains version; see the module docstring.
 
@@ -208,6 +228,9 @@ def tune_sim(
     fresh drone of the population around it for every flight; then the tuned set and the
     firmware defaults are flown across ``population`` drones around ``model``
     (:mod:`cfrl.services.population`) and the outcome recorded in the manifest and report.
+    ``trim`` (default: on for any model but cf2x) starts from the firmware defaults with the
+    model's feed-forward (:mod:`cfrl.sim.trim`), keeps it, and judges the helix and step
+    tests on the model itself with its effects.
     """
     import dataclasses
 
@@ -215,11 +238,22 @@ def tune_sim(
 
     if seed < 0:
         raise ConfigError("seed must be >= 0")
-    load_named(model)  # an unknown model fails before any training
+    named = load_named(model)  # an unknown model fails before any training
     check_folder((root or registry.policies_root()) / "gains", "policies folder")  # before training
     cfg = (get_config(config) if isinstance(config, str) else config).with_timesteps(timesteps)
-    if model != cfg.env.model or randomize != cfg.env.randomize:
-        cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, model=model, randomize=randomize))
+    if trim is None:
+        trim = model != "cf2x"
+    if model != cfg.env.model or randomize != cfg.env.randomize or trim != cfg.env.trim:
+        cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, model=model, randomize=randomize,
+                                                               trim=trim))
+    from cfrl.rl.tune.env import trimmed_defaults
+
+    base = trimmed_defaults(cfg.env)  # (a model that cannot hover fails here, before training)
+    ff = None
+    if trim:
+        from cfrl.sim.trim import feed_forward
+
+        ff = feed_forward(named)
     # Heavy imports (torch, SB3, matplotlib) only once the inputs are known to be good.
     from cfrl.analysis.error_plots import plot_tracking_error
     from cfrl.analysis.plots import plot_tracking
@@ -229,12 +263,12 @@ def tune_sim(
     _log.info("tuning %s (seed %d)", cfg.name, seed)
     res = train(cfg, seed=seed, progress=announce_loop(
         None if progress is None else (lambda d, n: progress("train", d, n)), _log, "tuning"))
-    sets = {"tuned": res.tuned, "default": NAMED_SETS[cfg.env.defaults], "random": res.random_initial}
+    sets = {"tuned": res.tuned, "default": base, "random": res.random_initial}
     ev: dict[str, SetEvaluation] = {}
     for i, (name, g) in enumerate(sets.items()):
         if progress is not None:
             progress("evaluate", i, len(sets))
-        ev[name] = evaluate(g, cfg.eval)
+        ev[name] = evaluate(g, cfg.eval, named if trim else None)
     if progress is not None:
         progress("evaluate", len(sets), len(sets))
     checks = _checks(ev)
@@ -270,6 +304,8 @@ def tune_sim(
             "checks": checks, "curve": res.curve, "model": model, "randomize": randomize,
             "population": pop_eval,
         }
+        if ff is not None:
+            rep["feed_forward"] = ff.to_dict()
         rep_json = _clean(rep)
         files: dict[str, bytes | Path] = {
             registry.GAINS_FILE: (json.dumps(res.tuned.to_params(), indent=2) + "\n").encode(),
@@ -284,12 +320,14 @@ def tune_sim(
         manifest = {
             "config_name": cfg.name, "config": cfg.to_dict(), "seed": seed,
             "timesteps": res.timesteps, "wall_s": wall_s, "train_wall_s": res.wall_s,
-            "defaults": cfg.env.defaults, "defaults_params": NAMED_SETS[cfg.env.defaults].to_params(),
+            "defaults": cfg.env.defaults, "defaults_params": base.to_params(),
             "gains_sha256": res.tuned.sha256(),
             "created_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
             "software": _versions(), "checks": checks,
             "model": model, "randomize": randomize, "population": pop_eval,
         }
+        if ff is not None:
+            manifest["feed_forward"] = ff.to_dict()
         written = registry.write_version("gains", files, _clean(manifest), root=root, name=version)
     summary = {
         "command": "tune --sim", "version": written.name, "id": written.id, "path": str(written.path),
@@ -298,6 +336,7 @@ def tune_sim(
         "helix_rmse_m": rep_json["helix_rmse_m"], "step": rep_json["step"], "checks": checks,
         "gains": rep_json["gains"]["tuned"], "gains_sha256": res.tuned.sha256(),
         "model": model, "randomize": randomize, "population": rep_json["population"],
+        "trim": trim, "feed_forward": None if ff is None else ff.to_dict(),
     }
     return TuneOutcome(summary=summary, path=written.path)
 

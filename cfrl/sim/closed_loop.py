@@ -19,6 +19,7 @@ from cfrl.model import CF2X, DEFAULT_MODEL
 from cfrl.sim.aero import AeroOptions
 from cfrl.sim.backend import Physics, make_physics
 from cfrl.sim.kernel import TICK_S, ClosedLoop
+from cfrl.sim.models import NamedModel
 from cfrl.sim.state import hover_state
 
 DT = 2 * TICK_S
@@ -124,3 +125,34 @@ def fly_batch(
 
 
 __all__ = ["DT", "FlightTrace", "fly", "fly_batch", "hover_state"]
+
+
+def fly_named(trajectory: Trajectory, gains: MellingerGains, named: NamedModel,
+              duration: float | None = None, settle_s: float = 0.0) -> FlightTrace:
+    """Fly one drone of the calibrated model ``named`` along ``trajectory`` with its identified
+    effects between the controller and the rotors (:func:`cfrl.sim.population.run`, numpy
+    physics on the firmware's 1 ms tick, as the population evaluations fly it), from hover at
+    the trajectory's start.  ``settle_s`` s of hover there come first (not in the trace): a
+    real flight takes off and hovers before its manoeuvre."""
+    from cfrl.sim.population import run
+
+    duration = trajectory.duration if duration is None else duration
+    loop = ClosedLoop(1, "mellinger", gains, named.model, named.aero, ticks_per_step=1)
+    p0 = np.asarray(trajectory.sample(0.0)[0], dtype=float)
+    loop.set_state(hover_state(p0, named.model))
+    settle = int(round(settle_s / loop.dt))
+    steps = settle + int(round(duration / loop.dt))
+    times = np.arange(steps) * loop.dt - settle_s
+    ref_p, ref_v, ref_a = trajectory.sample(np.clip(times, 0.0, None))
+    ref_v[:settle] = 0.0
+    ref_a[:settle] = 0.0
+    try:
+        rec = run(loop, steps, lambda k: Setpoint(pos=ref_p[k], vel=ref_v[k], acc=ref_a[k]),
+                  [named.effects], [named.model])
+    finally:
+        loop.close()
+    k = slice(settle, None)
+    return FlightTrace(t=times[k], pos=rec.pos[k, 0], vel=rec.vel[k, 0], ref=ref_p[k], quat=rec.quat[k, 0],
+                       pwm=rec.pwm[k, 0],
+                       meta={"backend": "numpy", "trajectory": trajectory.name, "model": named.name,
+                             "effects": True, "controller": "mellinger"})

@@ -27,7 +27,7 @@ import re
 import shutil
 import stat
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
 
@@ -286,6 +286,9 @@ class GainsRef:
     gains: Any
     sha256: str
     version_id: str | None = None
+    extra_params: dict[str, float] = field(default_factory=dict)
+    """Firmware parameters outside ``ctrlMel`` the set carries (a trimmed set's
+    ``posCtlPid.thrustBase``, :mod:`cfrl.services.gains_trim`)."""
 
 
 def load_version_gains(v: Version) -> Any:
@@ -305,6 +308,17 @@ def load_version_gains(v: Version) -> Any:
     return gs
 
 
+def _extra_params(v: Version) -> dict[str, float]:
+    ff = v.manifest.get("feed_forward")
+    if not isinstance(ff, dict):
+        return {}
+    base = ff.get("pid_thrust_base")
+    if isinstance(base, bool) or not isinstance(base, int) or not 0 < base <= 65535:
+        raise ArtifactError(f"{v.path}: the manifest's feed_forward.pid_thrust_base must be an "
+                            f"integer in 1..65535, got {base!r}")
+    return {"posCtlPid.thrustBase": float(base)}
+
+
 def resolve_gains_ref(spec: str | None, root: Path | None = None) -> GainsRef:
     """A gain set from a version (``vN``/``latest``/``sha256:…``), a named set or a file; a
     version is verified first (files, id, values)."""
@@ -314,7 +328,7 @@ def resolve_gains_ref(spec: str | None, root: Path | None = None) -> GainsRef:
                              or (Path(spec) / MANIFEST).is_file()):
         v = resolve("gains", spec, root)
         gs = load_version_gains(v)
-        return GainsRef(f"gains/{v.name}", gs, gs.sha256(), v.id)
+        return GainsRef(f"gains/{v.name}", gs, gs.sha256(), v.id, _extra_params(v))
     ident, gs = g.resolve(spec)
     return GainsRef(ident, gs, gs.sha256(), None)
 

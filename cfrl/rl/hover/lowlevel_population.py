@@ -44,15 +44,17 @@ from collections.abc import Callable
 import numpy as np
 
 from cfrl.control.gains import FIRMWARE_DEFAULTS
-from cfrl.control.power import PWM_MAX, thrust_to_pwm
+from cfrl.control.power import PWM_MAX
 from cfrl.errors import ConfigError
-from cfrl.model import CF2X, GRAVITY
+from cfrl.model import CF2X
 from cfrl.rl.hover.eval import EpisodeResult, fly_episodes
 from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig
-from cfrl.rl.hover.lowlevel_env import DT, MANUAL_THRUST_MAX, LowLevelBatch
+from cfrl.rl.hover.lowlevel_env import MANUAL_THRUST_MAX, LowLevelBatch
 from cfrl.rl.hover.population_batch import EffectsLoop
-from cfrl.sim.effects import Actuator, Effects
+from cfrl.sim.effects import Effects
 from cfrl.sim.population import Population, Spread
+from cfrl.sim.trim import hover_command as trim_hover_command
+from cfrl.sim.trim import hover_need, steady_seen_pwm
 
 Redraw = Callable[[int], Population]
 """``k`` fresh members for the episodes about to start."""
@@ -72,46 +74,11 @@ def command_ceiling(approach: str) -> float:
     return MANUAL_THRUST_MAX if approach == "rates" else PWM_MAX
 
 
-def steady_seen_pwm(u: np.ndarray, model: CF2X, effects: Effects, t_s: float = 0.0) -> np.ndarray:
-    """The PWM (K, 4) the rotor map of each motor sees in steady hover for the command ``u``
-    (K,) on every motor, ``t_s`` s into a flight: :class:`cfrl.sim.effects.Actuator` itself
-    (compensation of either firmware generation, battery, trim, thrust curve) at the loaded
-    battery voltage of the battery model (rest voltage less the load sag and the slow drop),
-    with the firmware's filtered voltage settled on it."""
-    u = np.atleast_1d(np.asarray(u, dtype=float))
-    volts = effects.v_rest - effects.r_load * np.clip(u, 0.0, None) / 65536.0 - effects.drop_per_s * t_s
-    act = Actuator([effects] * len(u), DT, [model] * len(u))
-    act.v_filtered = volts.copy()
-    return act.step(np.repeat(u[:, None], 4, axis=1), volts)[1]
-
-
-def hover_need(model: CF2X) -> float:
-    """The PWM the model's rotor map needs for each rotor to carry a quarter of its weight."""
-    return thrust_to_pwm(model.mass * GRAVITY / 4.0, model)
-
-
 def hover_command(approach: str, model: CF2X, effects: Effects) -> float:
     """The steady command (PWM counts, the same on every motor) with which ``model`` hovers
-    through :func:`flown_effects` (the four motors' mean seen PWM at its hover need), by
-    bisection on :func:`steady_seen_pwm` (monotonic in the command up to the ceiling); ``inf``
-    where even the approach's ceiling is too weak."""
-    eff = flown_effects(approach, effects)
-    need = hover_need(model)
-
-    def mean_seen(c: float) -> float:
-        return float(steady_seen_pwm(np.array([c]), model, eff)[0].mean())
-
-    top = command_ceiling(approach)
-    if mean_seen(top) < need:
-        return float("inf")
-    lo, hi = 0.0, top
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if mean_seen(mid) < need:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+    through :func:`flown_effects` (:func:`cfrl.sim.trim.hover_command` up to the approach's
+    ceiling); ``inf`` where even the approach's ceiling is too weak."""
+    return trim_hover_command(model, flown_effects(approach, effects), command_ceiling(approach))
 
 
 def approach_headroom(approach: str, models: list[CF2X], effects: list[Effects], t_s: float = 0.0

@@ -65,6 +65,10 @@ class TuneEnvConfig:
     randomize: bool = False
     """Each training flight a fresh drone of the population around ``model``
     (:mod:`cfrl.sim.population`) instead of the model itself."""
+    trim: bool = False
+    """The default set's feed-forward (``ctrlMel.mass``, ``massThrust``) from ``model``
+    (:func:`cfrl.sim.trim.feed_forward`): the tuning starts from a set that holds that drone
+    at its setpoint and keeps the feed-forward (it is not one of the twelve tuned gains)."""
     ticks_per_step: int | None = None
     """Firmware ticks per physics step of the training flights (:mod:`cfrl.sim.kernel`): 1
     (1 ms, a fresh gyro sample every tick, as the simulated Crazyflie) or 2 (2 ms).  None: 2
@@ -151,7 +155,11 @@ class TuneConfig:
         return dataclasses.replace(self, td3=td3)
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        # written only when set, so the configs of versions made before it read back the same
+        if not self.env.trim:
+            del d["env"]["trim"]
+        return d
 
 
 REPORT = TuneConfig(

@@ -77,6 +77,18 @@ def action_space() -> gym.spaces.Box:
     return gym.spaces.Box(-1.0, 1.0, shape=(N_ACTIONS,), dtype=np.float32)
 
 
+def trimmed_defaults(cfg: TuneEnvConfig) -> MellingerGains:
+    """The set the actions are relative to: the named ``cfg.defaults``, with ``cfg.model``'s
+    feed-forward when ``cfg.trim`` (:mod:`cfrl.sim.trim`)."""
+    base = NAMED_SETS[cfg.defaults]
+    if not cfg.trim:
+        return base
+    from cfrl.sim.models import load_named
+    from cfrl.sim.trim import feed_forward
+
+    return feed_forward(load_named(cfg.model)).apply(base)
+
+
 class GainMap:
     """Actions in [-1, 1]¹² ↔ Mellinger gain sets, relative to a named default set.
 
@@ -102,7 +114,7 @@ class GainMap:
     """
 
     def __init__(self, cfg: TuneEnvConfig) -> None:
-        self.defaults: MellingerGains = NAMED_SETS[cfg.defaults]
+        self.defaults: MellingerGains = trimmed_defaults(cfg)
         self.defaults_name = cfg.defaults
         self.rho = cfg.gain_range
         self.span = cfg.zero_default_span
