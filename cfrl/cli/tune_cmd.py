@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import typer
@@ -194,8 +195,13 @@ def check_cmd(
     seed: int = typer.Option(0, "--seed", help="Population seed."),
     nominal: bool = typer.Option(False, "--nominal", help="Every drone the model itself (no spread)."),
     real_errors: bool = typer.Option(
-        False, "--real-errors", help="Each drone flies a stretch of a shared real flight's own "
-        "logged estimate error (position, velocity, attitude) instead of a drawn position wander."),
+        False, "--real-errors", help="Each drone flies a stretch of a real flight's own "
+        "logged estimate error (position, velocity, attitude) instead of a drawn position wander: "
+        "the shared flights', or --flight's."),
+    flight: list[Path] = typer.Option(
+        [], "--flight", help="With --real-errors: a NanoBench CSV (the lab's own flight, with its "
+        "onboard estimate beside the motion-capture truth) to take the errors from instead of the "
+        "shared flights (repeatable; drone i flies flight i mod the count)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly a gain set and the firmware defaults across a population around a model.
@@ -205,11 +211,14 @@ def check_cmd(
     3D RMSE, and on how many drones the set beats the defaults.
 
     Example: cfrl gains check v3 --model nanobench-cf21-fwcal --real-errors
+    Example: cfrl gains check v3 --model nanobench-cf21-fwcal --real-errors --flight lab_helix.csv
     """
     from cfrl.services.population import check_gains
 
-    s = check_gains(version, model, members, seed, not nominal, real_errors)
+    s = check_gains(version, model, members, seed, not nominal, real_errors, flight)
     if json_out:
         print_json(s)
         return
     console.print(population_table(s))
+    for f in s.get("error_flights", []):
+        console.print(f"estimate errors from {escape(f['file'])}  sha256 {f['sha256']}")

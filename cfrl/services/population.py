@@ -12,8 +12,9 @@ population.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -93,20 +94,24 @@ def fly_helix(pop: Population, gains: list[MellingerGains],
 
 def evaluate(gains: MellingerGains, gains_id: str, model: str, n: int = 100, seed: int = 0,
              randomize: bool = True, spread: Spread = Spread(),
-             defaults: MellingerGains = FIRMWARE_DEFAULTS, real_errors: bool = False) -> dict[str, Any]:
+             defaults: MellingerGains = FIRMWARE_DEFAULTS, real_errors: bool = False,
+             flights: Sequence[str | Path] | None = None) -> dict[str, Any]:
     """``gains`` and the firmware ``defaults`` on the helix across ``n`` members around
     ``model`` (see the module notes); the summary a manifest records.  ``real_errors``: each
     member flies a real flight's logged estimate error instead of its drawn one
-    (:mod:`cfrl.services.population_real`)."""
+    (:mod:`cfrl.services.population_real`), from the NanoBench CSVs ``flights`` when given
+    (else the shared flights); the flights are recorded by file name and sha256."""
     if n < 1:
         raise ConfigError("a population evaluation needs at least one member")
+    if flights and not real_errors:
+        raise ConfigError("--flight names the flights of --real-errors: pass --real-errors too")
     named = load_named(model)
     pop = sample(named.model, named.effects, n, seed, spread, randomize)
-    errors, origin = None, None
+    errors, origin, used = None, None, None
     if real_errors:
         from cfrl.services.population_real import real_estimate_errors
 
-        errors, origin = real_estimate_errors(n, seed)
+        errors, origin, used = real_estimate_errors(n, seed, flights=flights)
     # one batch, both sets on the same drones (the same estimate error too)
     rmse, unstable = fly_helix(pop.twice(), [gains] * n + [defaults] * n, errors=errors)
     r_set, r_def = rmse[:n], rmse[n:]
@@ -122,15 +127,18 @@ def evaluate(gains: MellingerGains, gains_id: str, model: str, n: int = 100, see
             "beats_defaults_fraction": float(np.mean(beats)),
             "better_than_defaults": bool(np.mean(beats) >= BEATS_TARGET),
             "nominal": {"set_rmse_3d_m": float(r_set[0]), "defaults_rmse_3d_m": float(r_def[0])},
-            **({} if origin is None else {"estimate_errors": "real flights", "errors_from": origin})}
+            **({} if origin is None else {"estimate_errors": "real flights", "error_flights": used,
+                                          "errors_from": origin})}
 
 
 def check_gains(spec: str, model: str, n: int = 100, seed: int = 0,
-                randomize: bool = True, real_errors: bool = False) -> dict[str, Any]:
+                randomize: bool = True, real_errors: bool = False,
+                flights: Sequence[str | Path] | None = None) -> dict[str, Any]:
     """``cfrl gains check``: the gain set ``spec`` (a version, ``latest``, a named set or a
-    file) across the population around ``model`` (``real_errors``: see :func:`evaluate`)."""
+    file) across the population around ``model`` (``real_errors``, ``flights``: see
+    :func:`evaluate`)."""
     from cfrl.rl.common.registry import resolve_gains
 
     gid, g, _ = resolve_gains(spec)
     return {"command": "gains check", **evaluate(g, gid, model, n, seed, randomize,
-                                                 real_errors=real_errors)}
+                                                 real_errors=real_errors, flights=flights)}
