@@ -90,6 +90,8 @@ def replay(
         print_json(s)
         return
     _issues(s["issues"])
+    for w in s["warnings"]:
+        err_console.print(f"[yellow]warning:[/yellow] {escape(w)}")
     where = "numpy path" if s["path"] == "fast" else escape(s["uri"])
     w = s["window"]
     _gap_tables(f"sim-to-real gap: {escape(log.name)} "

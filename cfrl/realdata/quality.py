@@ -102,15 +102,25 @@ def check_flight(flight: RealFlight) -> list[FlightIssue]:
                 "setpoint_far", "corrupt",
                 f"the setpoint is {d[i]:.1f} m from the drone at t = {float(flight.t[m][i]):.1f} s "
                 f"(setpoint {np.round(sp.pos[m][i], 2).tolist()} m): not a setpoint it flew"))
-        last = len(sp.t) - 1
-        lifted = flight.truth.pos[-1, 2] - flight.rest_position()[2]
-        if sp.active[last] or lifted > AIRBORNE_M:
+        lifted = _lifted_at_end(flight)
+        if ends_in_air(flight):
             issues.append(FlightIssue(
                 "ends_in_air", "warning",
                 f"the recording ends with the drone {lifted:.2f} m above its take-off height"
-                + (" and a setpoint still active" if sp.active[last] else "")
+                + (" and a setpoint still active" if sp.active[-1] else "")
                 + ": the landing is missing"))
     return issues
+
+
+def _lifted_at_end(flight: RealFlight) -> float:
+    """Height of the last sample above where the drone stood before take-off, m."""
+    return float(flight.truth.pos[-1, 2] - flight.rest_position()[2])
+
+
+def ends_in_air(flight: RealFlight) -> bool:
+    """Whether the recording ends with the drone still flying: a setpoint active at the last
+    sample, or the drone more than :data:`AIRBORNE_M` above its take-off height."""
+    return bool(flight.setpoint.active[-1]) or _lifted_at_end(flight) > AIRBORNE_M
 
 
 def corrupt(issues: list[FlightIssue]) -> list[FlightIssue]:
@@ -142,12 +152,18 @@ def _holds(stream: SetpointStream, first: int, stop: int) -> list[tuple[int, int
 
 
 def manoeuvre_window(stream: SetpointStream) -> tuple[int, int]:
+    """:func:`find_manoeuvre`, or the whole active window where it finds none."""
+    found = find_manoeuvre(stream)
+    return stream.window if found is None else found
+
+
+def find_manoeuvre(stream: SetpointStream) -> tuple[int, int] | None:
     """First and one-past-last index of the manoeuvre: from the end of the first hover after
     take-off to the start of the last hover before landing.  Hovers are airborne holds (the
     setpoint at least :data:`AIRBORNE_M` above its lowest active value; holds on the floor
     before the motors start or after touch-down do not count); holds a sample or two apart are
-    one hover (the planner creeps into its target).  The whole active window when the
-    setpoints show no two such hovers (a flight without take-off or landing)."""
+    one hover (the planner creeps into its target).  None when the setpoints show no two such
+    hovers (a flight without take-off or landing, e.g. one that ends in the air)."""
     first, stop = stream.window
     floor = float(np.min(stream.pos[first:stop, 2]))
     runs = [r for r in _holds(stream, first, stop) if stream.pos[r[0], 2] > floor + AIRBORNE_M]
@@ -158,30 +174,45 @@ def manoeuvre_window(stream: SetpointStream) -> tuple[int, int]:
         else:
             groups.append([a, b])
     if len(groups) < 2:
-        return first, stop
+        return None
     start, end = groups[0][1] - 1, groups[-1][0] + 1
-    return (start, end) if end - start >= 2 else (first, stop)
+    return (start, end) if end - start >= 2 else None
 
 
 @dataclass(frozen=True)
 class Window:
-    """The samples a comparison is judged over: ``mask`` (T,), ``name`` and ``span_s``."""
+    """The samples a comparison is judged over: ``mask`` (T,), ``name`` (the window actually
+    judged) and ``span_s``; ``requested`` the window asked for (``name`` when empty) and
+    ``warning`` why the two differ (None when they do not)."""
 
     name: str
     mask: np.ndarray
     span_s: tuple[float, float]
+    requested: str = ""
+    warning: str | None = None
 
     def to_dict(self) -> dict[str, object]:
-        return {"name": self.name, "span_s": list(self.span_s), "samples": int(self.mask.sum())}
+        return {"name": self.name, "requested": self.requested or self.name, "span_s": list(self.span_s),
+                "samples": int(self.mask.sum()), "warning": self.warning}
 
 
 def judged_window(flight: RealFlight, spec: str = "manoeuvre") -> Window:
     """The judged window: ``manoeuvre`` (default), ``flight`` (every active setpoint) or
-    ``A:B`` (seconds since the flight's first sample, within the active setpoints)."""
+    ``A:B`` (seconds since the flight's first sample, within the active setpoints).  Where no
+    manoeuvre is found (:func:`find_manoeuvre`) ``manoeuvre`` judges the whole flight: the
+    window is then named ``flight`` and carries a ``warning`` saying why."""
     sp = flight.setpoint
     t = flight.t
+    name, warning = spec, None
     if spec == "manoeuvre":
-        a, b = manoeuvre_window(sp)
+        found = find_manoeuvre(sp)
+        if found is None:
+            name = "flight"
+            why = ("the flight ends in the air" if ends_in_air(flight) else
+                   "the setpoints show no hover after take-off and before landing")
+            warning = (f"{why}: no manoeuvre window found; judged the whole flight, take-off "
+                       "included (pass --window A:B)")
+        a, b = sp.window if found is None else found
         mask = np.zeros(len(t), dtype=bool)
         mask[a:b] = True
         mask &= sp.active
@@ -197,4 +228,5 @@ def judged_window(flight: RealFlight, spec: str = "manoeuvre") -> Window:
         mask = sp.active & (t >= lo_s) & (t <= hi_s)
     if mask.sum() < 2:
         raise ConfigError(f"{flight.name}: fewer than two samples with active setpoints in window {spec!r}")
-    return Window(name=spec, mask=mask, span_s=(float(t[mask][0]), float(t[mask][-1])))
+    return Window(name=name, mask=mask, span_s=(float(t[mask][0]), float(t[mask][-1])), requested=spec,
+                  warning=warning)

@@ -216,7 +216,9 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
     them; ``uri`` a ``sim://`` URI); ``fast`` flies them on the numpy path instead (no
     CRTP, seconds for a whole flight).  ``seconds`` replays only the flight's first seconds.
     The gap is judged over ``window`` (:func:`cfrl.realdata.judged_window`: ``manoeuvre``,
-    ``flight`` or ``A:B`` s).  A corrupt flight raises LogFileError unless ``allow_corrupt``.
+    ``flight`` or ``A:B`` s); the summary's ``window`` names the window judged, and where the
+    flight shows no manoeuvre (one that ends in the air) ``manoeuvre`` judges the whole flight
+    and ``warnings`` says so.  A corrupt flight raises LogFileError unless ``allow_corrupt``.
     The simulated flight is written as a log to ``out`` when given.  ``estimate_error`` has
     the simulated controller see the flight's own estimate error
     (:func:`cfrl.realdata.estimate_error.logged_estimate_error`; through the link a track file the simulated
@@ -250,11 +252,13 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
                  "state_samples": lr.state_samples, "estimate_error_rms_m": lr.estimate_error_rms_m,
                  "converge_s": lr.converge_s}
     gap = _gap(flight, trace, window)
+    judged = _windows(flight, window)
     summary: dict[str, Any] = {"command": "sim replay", "log": str(path), "path": "fast" if fast else "link",
                                "controller": ctrl,
                                "controller_from": "--controller" if controller else
                                flight.metadata.get("controller_from", "default"),
-                               "window": _windows(flight, window),
+                               "window": judged,
+                               "warnings": [judged["warning"]] if judged["warning"] else [],
                                "issues": [i.to_dict() for i in issues],
                                "gains": gid if ctrl == "mellinger" else None,
                                "gains_sha256": gsha if ctrl == "mellinger" else None,
