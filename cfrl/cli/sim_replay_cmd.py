@@ -125,7 +125,9 @@ def calibrate(
                                                               "(repeatable)."),
     controller: str | None = typer.Option(None, "--controller", help=CONTROLLER_HELP),
     rounds: int = typer.Option(4, "--rounds", help="Grid refinement rounds."),
-    points: int = typer.Option(5, "--points", help="Grid points per parameter and round."),
+    points: int = typer.Option(5, "--points", help="Grid points per parameter and round, 4 to 64 "
+                                                    "(each one a model flown through every flight; "
+                                                    "memory grows with it)."),
     gains: str | None = typer.Option(None, "--gains", help="Mellinger gain set the Mellinger flights fly "
                                                             "(default firmware)."),
     window: str = typer.Option("manoeuvre", "--window", help=WINDOW_HELP),

@@ -361,16 +361,19 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
     Each flight flies with its own controller (told from its data, or ``controller`` for
     all); Mellinger flights with ``gains``.  The objective and the gaps are judged over
     ``window``.  An existing model ``name`` is replaced only with ``force`` (checked before
-    any fitting).  A fitted value at the end of its range is reported in ``warnings``: the
-    optimum may lie beyond it.  ``effects`` switches on identified effects
+    any fitting), as are ``rounds`` and ``points`` (:func:`cfrl.sim.calibrate.check_grid`).  A
+    fitted value at the end of its range, or whose uncertainty interval reaches a bound, is
+    reported in ``warnings`` (:func:`cfrl.sim.calibrate.range_warnings`): the optimum may lie
+    beyond it.  ``effects`` switches on identified effects
     (:data:`EFFECT_SWITCHES`: ``battery``, ``compensation``, ``trim``, ``thrust_curve``) for
     the candidates; the motor trim and the thrust curve's scale are identified from the
     fitted flights' data (:mod:`cfrl.realdata.identify`).
     Each fitted value comes with its uncertainty, the range within 5 % of the best objective.
     """
-    from cfrl.sim.calibrate import DEFAULT_FIT, PARAMS, fit
+    from cfrl.sim.calibrate import DEFAULT_FIT, PARAMS, check_grid, fit, range_warnings
     from cfrl.sim.models import check_new
 
+    check_grid(rounds, points)  # before any work
     check_new(name, force=force)
     from cfrl.sim.models import models_dir
 
@@ -406,9 +409,7 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
         rows_held.append({"flight": f.name, "controller": c, "before": _gap(f, before, window).to_dict(),
                           "after": _gap(f, after, window).to_dict()})
     span = {p: (ranges or {}).get(p, (PARAMS[p].lo, PARAMS[p].hi)) for p in plist}
-    warnings = [f"{p} = {res.values[p]:g} is at the {'lower' if res.values[p] <= span[p][0] else 'upper'} "
-                f"end of its range [{span[p][0]:g}, {span[p][1]:g}]: the best fit may lie beyond it"
-                for p in plist if res.values[p] <= span[p][0] or res.values[p] >= span[p][1]]
+    warnings = range_warnings({p: res.values[p] for p in plist}, {p: res.interval(p) for p in plist}, span)
     ctrls = sorted(set(ctrl_fit + ctrl_held))
     info = {"base": "cf2x", "fitted": res.values, "params": list(res.params),
             "controller": ctrls[0] if len(ctrls) == 1 else ctrls,

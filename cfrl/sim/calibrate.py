@@ -96,6 +96,19 @@ NEAR_BEST = 1.05
 """The fitted uncertainty: the values whose objective is within 5 % of the best (the others at
 their best), a profile of how flat the objective is."""
 DEFAULT_FIT = ("thrust_map_scale", "drag_scale")
+MIN_POINTS = 4
+"""Fewest grid points per parameter and round: with 3, a refined grid (±one step around the
+best) would be no finer than the one before."""
+MAX_POINTS = 64
+"""Most grid points per parameter and round.  Each round flies a batch of up to points + 1
+candidate models side by side through every flight, recording 17 doubles per model per 1 ms
+physics step (136 kB per model per second of flight: 5.8 MB for a 42 s flight), and keeps
+every candidate's trace at the flight's own samples (112 B each: 0.47 MB per candidate for
+a 42 s NanoBench flight).  At 64 a batch on a 42 s flight holds about 0.4 GB, and the default
+4 rounds of 2 parameters on the five shared flights keep about 1.2 GB of traces; the wall time
+hardly grows with the points (the batch is vectorised)."""
+RANGE_TOUCH = 1e-9
+"""A value or interval end within this fraction of its range from a bound reaches it."""
 FITTED_AERO = AeroOptions(drag=True)
 """Effects simulated while fitting: rotor drag on (its coefficient is fitted, 0 allowed)."""
 
@@ -190,6 +203,38 @@ class Fit:
                 "evaluations": len(self.history)}
 
 
+def check_grid(rounds: int, points: int) -> None:
+    """A ConfigError unless ``rounds`` >= 1 and :data:`MIN_POINTS` <= ``points`` <=
+    :data:`MAX_POINTS` (see there)."""
+    if rounds < 1:
+        raise ConfigError(f"calibration needs --rounds >= 1, got {rounds}")
+    if not MIN_POINTS <= points <= MAX_POINTS:
+        raise ConfigError(f"calibration needs --points >= {MIN_POINTS} and <= {MAX_POINTS} (grid points per "
+                          f"parameter and round, each a model flown through every flight), got {points}")
+
+
+def range_warnings(values: dict[str, float], intervals: dict[str, tuple[float, float]],
+                   spans: dict[str, tuple[float, float]]) -> list[str]:
+    """Warnings for the fitted ``values`` whose allowed range (``spans``, lo, hi) may have cut
+    the fit short: a value at an end of its range, or, short of that, its uncertainty interval
+    (``intervals``, :meth:`Fit.interval`) reaching (touching or crossing) a bound.  One per
+    parameter and bound, naming the parameter, its value, interval and the bound."""
+    out: list[str] = []
+    for p, v in values.items():
+        lo, hi = spans[p]
+        ilo, ihi = intervals[p]
+        tol = RANGE_TOUCH * (hi - lo)
+        for side, bound, at, reach in (("lower", lo, v <= lo + tol, ilo <= lo + tol),
+                                       ("upper", hi, v >= hi - tol, ihi >= hi - tol)):
+            if at:
+                out.append(f"{p} = {v:g} is at the {side} end of its range [{lo:g}, {hi:g}]: the best "
+                           "fit may lie beyond it")
+            elif reach:
+                out.append(f"{p} = {v:g}: its uncertainty interval [{ilo:g}, {ihi:g}] reaches the {side} "
+                           f"bound {bound:g} of its range [{lo:g}, {hi:g}]: the best fit may lie beyond it")
+    return out
+
+
 def _grid(p: Param, centre: float, step: float, points: int, first: bool) -> np.ndarray:
     if first:
         g = np.linspace(p.lo, p.hi, points)
@@ -232,9 +277,7 @@ def fit(
                           f"choose from {', '.join(PARAMS)}")
     if len(set(params)) != len(params):
         raise ConfigError("each calibration parameter may be named once")
-    if rounds < 1 or points < 4:
-        # with 3 points a refined grid (±one step around the best) would not be any finer
-        raise ConfigError("calibration needs rounds >= 1 and points >= 4")
+    check_grid(rounds, points)
     if not flights:
         raise ConfigError("calibration needs at least one real flight")
     ctrls = [controller] * len(flights) if isinstance(controller, str) else list(controller)
