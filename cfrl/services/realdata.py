@@ -216,7 +216,9 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
     them; ``uri`` a ``sim://`` URI); ``fast`` flies them on the numpy path instead (no
     CRTP, seconds for a whole flight).  ``seconds`` replays only the flight's first seconds.
     The gap is judged over ``window`` (:func:`cfrl.realdata.judged_window`: ``manoeuvre``,
-    ``flight`` or ``A:B`` s).  A corrupt flight raises LogFileError unless ``allow_corrupt``.
+    ``flight`` or ``A:B`` s); the summary's ``window`` names the window judged, and where the
+    flight shows no manoeuvre (one that ends in the air) ``manoeuvre`` judges the whole flight
+    and ``warnings`` says so.  A corrupt flight raises LogFileError unless ``allow_corrupt``.
     The simulated flight is written as a log to ``out`` when given.  ``estimate_error`` has
     the simulated controller see the flight's own estimate error
     (:func:`cfrl.realdata.estimate_error.logged_estimate_error`; through the link a track file the simulated
@@ -250,11 +252,13 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
                  "state_samples": lr.state_samples, "estimate_error_rms_m": lr.estimate_error_rms_m,
                  "converge_s": lr.converge_s}
     gap = _gap(flight, trace, window)
+    judged = _windows(flight, window)
     summary: dict[str, Any] = {"command": "sim replay", "log": str(path), "path": "fast" if fast else "link",
                                "controller": ctrl,
                                "controller_from": "--controller" if controller else
                                flight.metadata.get("controller_from", "default"),
-                               "window": _windows(flight, window),
+                               "window": judged,
+                               "warnings": [judged["warning"]] if judged["warning"] else [],
                                "issues": [i.to_dict() for i in issues],
                                "gains": gid if ctrl == "mellinger" else None,
                                "gains_sha256": gsha if ctrl == "mellinger" else None,
@@ -357,16 +361,19 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
     Each flight flies with its own controller (told from its data, or ``controller`` for
     all); Mellinger flights with ``gains``.  The objective and the gaps are judged over
     ``window``.  An existing model ``name`` is replaced only with ``force`` (checked before
-    any fitting).  A fitted value at the end of its range is reported in ``warnings``: the
-    optimum may lie beyond it.  ``effects`` switches on identified effects
+    any fitting), as are ``rounds`` and ``points`` (:func:`cfrl.sim.calibrate.check_grid`).  A
+    fitted value at the end of its range, or whose uncertainty interval reaches a bound, is
+    reported in ``warnings`` (:func:`cfrl.sim.calibrate.range_warnings`): the optimum may lie
+    beyond it.  ``effects`` switches on identified effects
     (:data:`EFFECT_SWITCHES`: ``battery``, ``compensation``, ``trim``, ``thrust_curve``) for
     the candidates; the motor trim and the thrust curve's scale are identified from the
     fitted flights' data (:mod:`cfrl.realdata.identify`).
     Each fitted value comes with its uncertainty, the range within 5 % of the best objective.
     """
-    from cfrl.sim.calibrate import DEFAULT_FIT, PARAMS, fit
+    from cfrl.sim.calibrate import DEFAULT_FIT, PARAMS, check_grid, fit, range_warnings
     from cfrl.sim.models import check_new
 
+    check_grid(rounds, points)  # before any work
     check_new(name, force=force)
     from cfrl.sim.models import models_dir
 
@@ -402,9 +409,7 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
         rows_held.append({"flight": f.name, "controller": c, "before": _gap(f, before, window).to_dict(),
                           "after": _gap(f, after, window).to_dict()})
     span = {p: (ranges or {}).get(p, (PARAMS[p].lo, PARAMS[p].hi)) for p in plist}
-    warnings = [f"{p} = {res.values[p]:g} is at the {'lower' if res.values[p] <= span[p][0] else 'upper'} "
-                f"end of its range [{span[p][0]:g}, {span[p][1]:g}]: the best fit may lie beyond it"
-                for p in plist if res.values[p] <= span[p][0] or res.values[p] >= span[p][1]]
+    warnings = range_warnings({p: res.values[p] for p in plist}, {p: res.interval(p) for p in plist}, span)
     ctrls = sorted(set(ctrl_fit + ctrl_held))
     info = {"base": "cf2x", "fitted": res.values, "params": list(res.params),
             "controller": ctrls[0] if len(ctrls) == 1 else ctrls,
