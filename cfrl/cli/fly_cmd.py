@@ -14,6 +14,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from cfrl.cli.connect_cmd import URI_HELP
 from cfrl.cli.live_opt import LiveCommand, announce_live, live_option, log_config_option
 from cfrl.cli.render import console, err_console, kv_table, print_json, print_sim_lateness, xyz_table
+from cfrl.services.verdict import raise_if_failed
 
 app = typer.Typer(help="Fly test trajectories on a drone: preflight, take off, fly, land, report.",
                   no_args_is_help=True)
@@ -66,13 +67,15 @@ def fly_and_report(job: Callable[[Callable[[str, float | None], None]], Any], *,
     """What every flight command does around its job: say where the live view is, run
     ``job(progress)`` under a progress bar (none with ``--json``), then print the summary as
     JSON or through ``render``, the ``files`` it wrote and the simulator's lateness; a log that
-    could not be written still ends in an error after the results (:func:`log_failed`)."""
+    could not be written still ends in an error after the results (:func:`log_failed`), and so
+    does a flight whose verdict failed (exit 7, :func:`~cfrl.services.verdict.raise_if_failed`)."""
     announce_live(live_port, json_out)
     with live(not json_out) as progress:
         s = job(progress).summary
     if json_out:
         print_json(s)
         log_failed(s)
+        raise_if_failed(s)
         return
     render(s)
     for key in files:
@@ -80,6 +83,7 @@ def fly_and_report(job: Callable[[Callable[[str, float | None], None]], Any], *,
             console.print(f"{key}: {escape(str(s[key]))}")
     print_sim_lateness(s)
     log_failed(s)
+    raise_if_failed(s)
 
 
 def render_tracking(s: dict, title: str) -> None:
@@ -111,6 +115,8 @@ def helix(
     uri: str | None = typer.Option(None, "--uri", help=URI_HELP),
     live_port: int | None = live_option(),
     log_config: list[Path] | None = log_config_option(),
+    max_rmse: float | None = typer.Option(None, "--max-rmse", help="Verdict: exit 7 after the flight "
+                                          "when the tracking RMSE on any axis is above this, m."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Preflight, take off, fly the report's helix at constant speed, land; per-axis tracking.
@@ -123,7 +129,7 @@ def helix(
         lambda progress: fly_helix(deck=deck, height=height, radius=radius, turns=turns, speed=speed,
                                    duration=duration, z0=z0, gains=gains, log=log_spec(log, log_path),
                                    uri=uri, setpoints=setpoints, plot=plot, progress=progress,
-                                   live=live_port, log_configs=log_config),
+                                   live=live_port, log_configs=log_config, max_rmse=max_rmse),
         live_port=live_port, json_out=json_out, files=("log", "plot"),
         render=lambda s: render_tracking(s, f"helix tracking, {s['deck']} deck, {s['speed_m_s']:.3f} m/s "
                                             f"({s['gains'] or 'current gains'})"))
@@ -144,6 +150,9 @@ def step(
     uri: str | None = typer.Option(None, "--uri", help=URI_HELP),
     live_port: int | None = live_option(),
     log_config: list[Path] | None = log_config_option(),
+    max_rmse: float | None = typer.Option(None, "--max-rmse", help="Verdict: exit 7 after the flight "
+                                          "when the RMSE against the step reference on any axis is "
+                                          "above this, m."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """The report's step test flown: rise time, settling time, overshoot, peak.
@@ -156,7 +165,7 @@ def step(
         lambda progress: fly_step(axis=axis, size=size, deck=deck, z0=z0, settle_s=settle,
                                   duration=duration, gains=gains, log=log_spec(log, log_path), uri=uri,
                                   setpoints=setpoints, progress=progress, live=live_port,
-                                  log_configs=log_config),
+                                  log_configs=log_config, max_rmse=max_rmse),
         live_port=live_port, json_out=json_out,
         render=lambda s: console.print(kv_table(f"step {size:+g} m along {axis} ({s['deck']} deck)", {
             "rise time [s]": s["rise_time_s"], "settling time [s]": s["settling_time_s"],

@@ -28,6 +28,8 @@ def hover(
     uri: str | None = typer.Option(None, "--uri", help=URI_HELP),
     live_port: int | None = live_option(),
     log_config: list[Path] | None = log_config_option(),
+    tolerance: float = typer.Option(0.05, "--tolerance", help="Verdict: exit 7 after the flight when "
+                                    "the drone ends farther than this from the target, m."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly a hover policy: the actor runs here at its control rate on the drone's state
@@ -40,7 +42,7 @@ def hover(
     fly_and_report(
         lambda progress: hover_job(policy=policy, target=target, duration=duration, deck=deck, gains=gains,
                                    log=log_spec(log, log_path), uri=uri, progress=progress,
-                                   live=live_port, log_configs=log_config),
+                                   live=live_port, log_configs=log_config, tolerance=tolerance),
         live_port=live_port, json_out=json_out, render=_render)
 
 

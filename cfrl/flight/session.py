@@ -25,7 +25,7 @@ from cfrl.flight import units
 from cfrl.flight.connection import Drone
 from cfrl.flight.safety import InterruptGuard, OperatorInterrupt, SafetyMonitor, TiltAbort
 from cfrl.flight.shaping import SetpointShaper
-from cfrl.flight.streams import DroneStreams
+from cfrl.flight.streams import DroneStreams, StateSample
 
 SETPOINT_MODES = ("shaped", "position", "full_state")
 
@@ -38,6 +38,32 @@ TAKEOFF_TOLERANCE_M = 0.07
 """Takeoff is complete when the altitude estimate is this close to the target, m."""
 LAND_SPEED_M_S = 0.4
 """Descent speed of the landing manoeuvre, m/s."""
+
+
+STILL_M_S = 0.05
+"""Below this vertical speed (m/s) a drone that has not reached its take-off height has
+stalled: it hovers where its thrust and its controller's error balance."""
+
+
+def takeoff_diagnosis(state: StateSample | None, height: float) -> str:
+    """What a take-off that did not reach ``height`` m measured, and its likely cause."""
+    if state is None:
+        return "no state estimate arrived from the drone"
+    z, vz = float(state.pos[2]), float(state.vel[2])
+    if not math.isfinite(z):
+        return "the drone's altitude estimate is not a number"
+    short = height - z
+    if z < LANDED_Z_M:
+        return (f"the drone stayed on the ground (estimate {z:.2f} m): its motors cannot lift it, or "
+                "the controller's feed-forward is far too low for this drone (cfrl gains trim)")
+    if abs(vz) < STILL_M_S and short > 0:
+        return (f"hovered at {z:.2f} m, {100 * short:.0f} cm below the take-off height: the controller's "
+                "feed-forward mass is too low for this drone (cfrl gains trim --model NAME writes one "
+                "from a calibrated model)")
+    if abs(vz) < STILL_M_S:
+        return (f"hovered at {z:.2f} m, {-100 * short:.0f} cm above the take-off height: the controller's "
+                "feed-forward is too high for this drone (cfrl gains trim)")
+    return f"still moving at {z:.2f} m ({vz:+.2f} m/s): a slow or oscillating climb"
 
 
 class FlightSession:
@@ -159,9 +185,12 @@ class FlightSession:
         self.cf.high_level_commander.takeoff(height, duration_s, yaw=0.0)
         self.airborne = True
         t0 = time.monotonic()
-        self.wait_until(lambda: time.monotonic() - t0 >= duration_s
-                        and abs(self._z() - height) < TAKEOFF_TOLERANCE_M,
-                        duration_s + 3.0, f"the takeoff to {height:.2f} m")
+        try:
+            self.wait_until(lambda: time.monotonic() - t0 >= duration_s
+                            and abs(self._z() - height) < TAKEOFF_TOLERANCE_M,
+                            duration_s + 3.0, f"the takeoff to {height:.2f} m")
+        except FlightError as exc:
+            raise FlightError(f"{exc}: {takeoff_diagnosis(self.streams.latest(), height)}") from exc
 
     def go_to(self, pos: np.ndarray, duration_s: float, yaw: float = 0.0) -> None:
         """High-level go-to an absolute position (m) over ``duration_s``, then wait for it."""

@@ -23,7 +23,9 @@ from cfrl.services.flight_run import (
     flight_limits,
     run_flight,
 )
+from cfrl.services.inputs import require_finite
 from cfrl.services.outputs import write_with
+from cfrl.services.verdict import check_threshold, rmse_verdict
 
 
 def helix_metrics(flight: TrajectoryFlight) -> tuple[TrackingMetrics, TrackingMetrics | None]:
@@ -72,12 +74,16 @@ def fly_helix(*, deck: str = "flow", height: float = 0.5, radius: float = 0.3, t
               gains: str | MellingerGains | None = None, log: LogSpec = None, uri: str | None = None,
               setpoints: str = "shaped", rate_hz: float = 50.0, limits: FlightLimits | None = None,
               plot: Path | None = None, progress: Progress | None = None,
-              live: int | None = None, log_configs: list[Path] | None = None) -> FlightResult:
+              live: int | None = None, log_configs: list[Path] | None = None,
+              max_rmse: float | None = None) -> FlightResult:
     """Preflight, take off, fly the helix at constant speed, land; tracking error per axis
     from the drone's state estimate (and from ``simTruth`` when the drone offers it).
 
     ``speed`` m/s sets the duration from the path length; otherwise ``duration`` s (default 10,
-    as ``cfrl sim fly helix``)."""
+    as ``cfrl sim fly helix``).  ``max_rmse`` m: the summary's ``verdict`` fails when the
+    estimate's RMSE on any axis is above it."""
+    require_finite(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0)
+    check_threshold(max_rmse, "--max-rmse")
     if radius < 0 or turns <= 0 or height < 0 or z0 <= 0.1:
         raise ConfigError("helix needs radius >= 0, turns > 0, height >= 0 and a start above 0.1 m")
     if speed is not None and duration is not None:
@@ -108,6 +114,7 @@ def fly_helix(*, deck: str = "flow", height: float = 0.5, radius: float = 0.3, t
                          log=log, limits=lim, progress=progress, setpoints=setpoints, rate_hz=rate_hz,
                          body=body, trajectory="helix", outputs=[(plot, "plot")], live=live,
                          log_configs=log_configs)
+    summary["verdict"] = rmse_verdict(summary["rmse_m"], max_rmse)
     flight = holder.get("flight")
     if plot is not None and flight is not None:
         summary["plot"] = str(_plot(flight, Path(plot), f"helix, {deck} deck ({summary['uri']})"))
@@ -119,10 +126,13 @@ def fly_step(*, axis: str = "z", size: float = 0.5, deck: str = "flow", z0: floa
              log: LogSpec = None, uri: str | None = None, setpoints: str = "shaped",
              rate_hz: float = 50.0, limits: FlightLimits | None = None,
              progress: Progress | None = None, live: int | None = None,
-             log_configs: list[Path] | None = None) -> FlightResult:
+             log_configs: list[Path] | None = None, max_rmse: float | None = None) -> FlightResult:
     """The report's step test flown: hover at (0, 0, z0), step ``size`` m along ``axis``;
     rise time, settling time, overshoot and peak (python-control's step_info) from the
-    drone's estimate (and truth, on the simulator)."""
+    drone's estimate (and truth, on the simulator), and the tracking RMSE against the step
+    reference (``max_rmse`` m: the summary's ``verdict`` fails above it on any axis)."""
+    require_finite(size=size, z0=z0, settle=settle_s, duration=duration)
+    check_threshold(max_rmse, "--max-rmse")
     if axis not in AXES:
         raise ConfigError(f"axis must be x, y or z, got {axis!r}")
     if size == 0 or abs(size) > 1.0:
@@ -146,7 +156,9 @@ def fly_step(*, axis: str = "z", size: float = 0.5, deck: str = "flow", z0: floa
         flight = fly(ctx.session, step, step.duration, f"step {size:+g} m along {axis}")
         holder["flight"] = flight
         est, tru = step_metrics(flight, step)
-        out: dict[str, Any] = {**est.to_dict(), "axis": axis, "size_m": size, "clock": flight.clock}
+        track = tracking(flight.estimate.pos, flight.estimate.ref)
+        out: dict[str, Any] = {**est.to_dict(), "axis": axis, "size_m": size, "clock": flight.clock,
+                               "rmse_m": track.rmse_m, "max_error_m": track.max_error_m}
         if tru is not None:
             out["truth"] = tru.to_dict()
         return out
@@ -154,6 +166,7 @@ def fly_step(*, axis: str = "z", size: float = 0.5, deck: str = "flow", z0: floa
     summary = run_flight(command="fly step", command_line=line, uri=uri, deck=deck, gains=gains,
                          log=log, limits=lim, progress=progress, setpoints=setpoints, rate_hz=rate_hz,
                          body=body, trajectory="step", live=live, log_configs=log_configs)
+    summary["verdict"] = rmse_verdict(summary["rmse_m"], max_rmse)
     return FlightResult(summary=summary, flight=holder.get("flight"))
 
 

@@ -27,16 +27,23 @@ from cfrl.services.flight_run import (
     run_flight,
     target_uri,
 )
+from cfrl.services.inputs import require_finite
+from cfrl.services.verdict import check_threshold, hover_verdict
 
 ARRIVE_M = 0.05
 """A hover counts as arrived within this distance of the target, m (as ``cfrl eval hover``)."""
+TOLERANCE_M = 0.05
+"""Default ``--tolerance``: a hover that ends farther from its target than this failed, m."""
+MIN_DURATION_S = 1.0
+MAX_DURATION_S = 600.0
+"""``--duration`` bounds, s: at least one second of policy, at most a battery's worth."""
 
 
 def hover(*, policy: str, target: tuple[float, float, float] | None = None, duration: float = 10.0,
           deck: str = "any", gains: str | MellingerGains | None = None, log: LogSpec = None,
           uri: str | None = None, limits: FlightLimits | None = None, hold_s: float = 2.0,
           progress: Progress | None = None, live: int | None = None,
-          log_configs: list[Path] | None = None) -> FlightResult:
+          log_configs: list[Path] | None = None, tolerance: float = TOLERANCE_M) -> FlightResult:
     """Fly a learned hover policy on the host at its control rate from wherever the drone is,
     toward ``target`` (default: the policy's own), then land.
 
@@ -47,7 +54,13 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
     motor-power path), refused with one line on any other URI before anything connects;
     ``gains`` does not apply to them.  Reports the final distance, the time to come within
     5 cm, and the per-axis RMSE and max error against the target over the last ``hold_s``
-    seconds."""
+    seconds.  The summary's ``verdict`` fails when the drone ends more than ``tolerance`` m
+    from the target."""
+    require_finite(target=target, duration=duration, tolerance=tolerance)
+    check_threshold(tolerance, "--tolerance")
+    if not MIN_DURATION_S <= duration <= MAX_DURATION_S:
+        raise ConfigError(f"--duration must be in [{MIN_DURATION_S:g}, {MAX_DURATION_S:g}] s, "
+                          f"got {duration:g}")
     from cfrl.rl.hover.lowlevel_policy import LowLevelPolicy
     from cfrl.services.hover_lowlevel import load_any_policy
 
@@ -55,8 +68,6 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
     lowlevel = isinstance(pol, LowLevelPolicy)
     if not lowlevel:
         check_flyable(pol.approach)
-    if duration <= 0:
-        raise ConfigError("duration must be positive")
     flown_uri = target_uri(uri, deck)
     if lowlevel:
         check_lowlevel_uri(pol.approach, flown_uri)
@@ -91,6 +102,7 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
                          extra_attachments={"policy_manifest.json": json.dumps(
                              pol.manifest, indent=2, sort_keys=True).encode()}, live=live,
                          log_configs=log_configs)
+    summary["verdict"] = hover_verdict(summary["final_distance_m"], tolerance)
     summary["warnings"] = warnings
     summary["policy"] = f"hover/{pol.name}"
     summary["policy_version_id"] = pol.version_id

@@ -1,0 +1,72 @@
+"""Honest verdicts: a flight that flew but missed exits 7 with one line, after its results;
+a take-off that stalls says what it measured and why (issue 24)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from cfrl.cli.main import run
+from cfrl.services.verdict import hover_verdict, rmse_verdict
+
+FWCAL_URI = "sim://?deck=lighthouse&model=nanobench-cf21-fwcal"
+
+
+def test_the_verdicts_judge_their_bars() -> None:
+    assert hover_verdict(0.049, 0.05)["passed"] and not hover_verdict(0.051, 0.05)["passed"]
+    assert not hover_verdict(float("nan"), 0.05)["passed"]
+    v = rmse_verdict({"x": 0.004, "y": 0.012, "z": 0.001}, 0.01)
+    assert not v["passed"] and "y 12.0 mm" in v["reason"] and "x" not in v["reason"].split(":")[1]
+    assert rmse_verdict({"x": 0.004, "y": 0.009, "z": 0.001}, 0.01)["passed"]
+    assert rmse_verdict({"x": 1.0}, None) is None
+
+
+@pytest.mark.timeout(240)
+def test_a_stalled_takeoff_names_its_height_and_the_feed_forward(shipped: Path,
+                                                                 capsys: pytest.CaptureFixture) -> None:
+    # The firmware's default feed-forward on the calibrated CF2.1: the real trefoil flight
+    # holds ~9.6 cm under its setpoint; the take-off to 0.5 m stalls about that far below.
+    code = run(["fly", "helix", "--deck", "lighthouse", "--uri", FWCAL_URI, "--gains", "firmware"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 7
+    assert len(err) == 1 and "hovered at 0.4" in err[0] and "below the take-off height" in err[0]
+    assert "cfrl gains trim" in err[0] and err[0].endswith("landed")
+
+
+@pytest.mark.timeout(240)
+def test_a_hover_that_misses_its_tolerance_exits_7_after_its_results(shipped: Path,
+                                                                     capsys: pytest.CaptureFixture) -> None:
+    # The CF2X's own v1 on the CF2X, held to a 1 mm bar it cannot meet (the Lighthouse
+    # estimate alone has 1.5 mm of noise per axis): the flight's results print, then one line.
+    code = run(["hover", "--policy", "v1", "--uri", "sim://?deck=lighthouse", "--duration", "3",
+                "--tolerance", "0.001", "--json"])
+    cap = capsys.readouterr()
+    out = json.loads(cap.out[cap.out.index("{"):])
+    assert code == 7
+    assert out["verdict"]["passed"] is False and out["final_distance_m"] > 0.001
+    err = cap.err.strip().splitlines()
+    assert len(err) == 1 and "missed the target" in err[0] and "--tolerance" in err[0]
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["hover", "--policy", "v1", "--target", "nan", "0", "1"], "--target"),
+    (["hover", "--policy", "v1", "--duration", "nan"], "--duration"),
+    (["hover", "--policy", "v1", "--duration", "1e-9"], "--duration"),
+    (["hover", "--policy", "v1", "--tolerance", "0"], "--tolerance"),
+    (["fly", "helix", "--radius", "nan"], "--radius"),
+    (["fly", "helix", "--turns", "inf"], "--turns"),
+    (["fly", "helix", "--height", "nan"], "--height"),
+    (["fly", "helix", "--max-rmse", "-1"], "--max-rmse"),
+    (["fly", "step", "--size", "nan"], "--size"),
+    (["fly", "step", "--settle", "nan"], "--settle"),
+])
+@pytest.mark.timeout(60)
+def test_a_non_finite_or_out_of_range_number_is_refused_before_connecting(
+        shipped: Path, argv: list[str], flag: str, capsys: pytest.CaptureFixture) -> None:
+    # a URI that cannot connect: a refusal that came after connecting would be exit 4
+    code = run([*argv, "--uri", "radio://0/80/2M/E7E7E7E7E7"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2, err
+    assert len(err) == 1 and flag in err[0]
