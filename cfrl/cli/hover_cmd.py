@@ -28,6 +28,14 @@ def hover(
     uri: str | None = typer.Option(None, "--uri", help=URI_HELP),
     live_port: int | None = live_option(),
     log_config: list[Path] | None = log_config_option(),
+    model: str | None = typer.Option(None, "--model", help="The drone's airframe model (cf2x or a "
+                                     "calibrated NAME); a sim:// drone's is known without it. A policy "
+                                     "trained on another is refused unless --force."),
+    check_model: str | None = typer.Option(None, "--check-model", help="Twin preflight: fly the policy "
+                                           "on this model in the fast simulation first; refuse the flight "
+                                           "(exit 5) if it misses there."),
+    force: bool = typer.Option(False, "--force", help="Fly a policy on an airframe or gain set other "
+                               "than the ones it was trained on."),
     tolerance: float = typer.Option(0.05, "--tolerance", help="Verdict: exit 7 after the flight when "
                                     "the drone ends farther than this from the target, m."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -35,14 +43,19 @@ def hover(
     """Fly a hover policy: the actor runs here at its control rate on the drone's state
     estimate and gyro, sends position setpoints, and the drone lands at the end.
 
+    The policy flies on the gain set it was trained on, and only on its own airframe model
+    (--force to override). Exit 7 when the drone ends beyond --tolerance of the target.
+
     Example: cfrl hover --policy latest --target 0 0 1 --log
+    Example: cfrl hover --policy v1 --model cf2x --check-model cf2x --uri radio://0/80/2M/E7E7E7E7E7
     """
     from cfrl.services.hover_flight import hover as hover_job
 
     fly_and_report(
         lambda progress: hover_job(policy=policy, target=target, duration=duration, deck=deck, gains=gains,
                                    log=log_spec(log, log_path), uri=uri, progress=progress,
-                                   live=live_port, log_configs=log_config, tolerance=tolerance),
+                                   live=live_port, log_configs=log_config, tolerance=tolerance,
+                                   force=force, model=model, check_model=check_model),
         live_port=live_port, json_out=json_out, render=_render)
 
 

@@ -44,6 +44,11 @@ def hover(
     members: int | None = typer.Option(None, "--members", help="With --model: members of the population "
                                        "the manifest's evaluation flies (member 0 the model itself; "
                                        "default 20)."),
+    gains: str | None = typer.Option(None, "--gains", help="Mellinger gain set the policy flies on (a "
+                                     "closed-loop policy's deltas; a low-level one's take-off and "
+                                     "landing), recorded in its manifest. Default: with a calibrated "
+                                     "--model, the newest set trimmed for it (cfrl gains trim); else "
+                                     "the firmware's."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a hover policy (target [0, 0, 1]) and write the next policies/hover/vN.
@@ -100,7 +105,7 @@ def hover(
 
         s = train_hover_job(approach=approach, config=config, timesteps=timesteps, seed=seed,
                             progress=progress, keep_zip=keep_zip, disturbance=wind, model=model,
-                            randomize=randomize, members=members)
+                            randomize=randomize, members=members, gains=gains)
     if json_out:
         print_json(s)
         return

@@ -22,6 +22,7 @@ pure-rl the override is released before the session responds.
 
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import dataclass, field
 
@@ -32,6 +33,11 @@ from cfrl.flight import paramio
 from cfrl.flight.policy_loop import PolicyTicks, start_event
 from cfrl.flight.session import FlightSession
 
+MEASURE_HEIGHT_M = 0.3
+"""Take-off height at which a policy centred on the drone's own hover command measures it, m."""
+MEASURE_S = 0.6
+"""How long the drone's thrust is logged there, s (60 samples at 100 Hz)."""
+MEASURE_MIN_SAMPLES = 10
 MANUAL_PWM_MIN = 10001.0
 MANUAL_PWM_MAX = 60000.0
 """cflib's ``send_setpoint_manual`` maps 0–100 % onto these PWM counts."""
@@ -51,6 +57,9 @@ class LowLevelFlight:
     late_ticks: int
     onboard_ms: np.ndarray = field(default_factory=lambda: np.empty(0))
     """Per tick, the drone's timestamp of the state it acted on, ms."""
+    hover_command: float | None = None
+    """The hover command measured after take-off and flown about, PWM counts (None: the
+    policy's own ``hover_pwm``)."""
 
 
 def check_lowlevel_uri(approach: str, uri: str) -> None:
@@ -78,9 +87,54 @@ def _queue_param(session: FlightSession, name: str, value: int) -> None:
     session.cf.param.set_value(name, str(int(value)))
 
 
+def measure_hover_command(session: FlightSession, approach: str) -> float:
+    """Take off to :data:`MEASURE_HEIGHT_M` with the high-level commander and log what the
+    drone commands to hold itself there for :data:`MEASURE_S`: the command a low-level
+    policy's actions are centred on, PWM counts (median of the samples).  ``rates`` streams a
+    collective thrust into the controller's path, so the controller's own ``stabilizer.thrust``
+    (before the firmware's battery compensation); ``pure-rl`` overrides the motor ratios, so the
+    mean of ``motor.m1..m4`` (after it).  At a steady hover either is the drone's own, whatever
+    its mass or battery."""
+    from cflib.crazyflie.log import LogConfig
+
+    names = ["motor.m1", "motor.m2", "motor.m3", "motor.m4"] if approach == "pure-rl" \
+        else ["stabilizer.thrust"]
+    session.takeoff(MEASURE_HEIGHT_M, 1.5)
+    conf = LogConfig(name="cfrlHoverCmd", period_in_ms=10)
+    for n in names:
+        conf.add_variable(n, "uint16_t" if n.startswith("motor.") else "float")
+    samples: list[float] = []
+    conf.data_received_cb.add_callback(
+        lambda _ts, data, _lc: samples.append(float(np.mean([data[n] for n in names]))))
+    session.cf.log.add_config(conf)
+    conf.start()
+    try:
+        session.sleep(MEASURE_S)
+    finally:
+        conf.stop()
+        conf.delete()
+    if len(samples) < MEASURE_MIN_SAMPLES:
+        raise FlightError(f"measuring the hover command: {len(samples)} samples of {', '.join(names)} in "
+                          f"{MEASURE_S:g} s (at least {MEASURE_MIN_SAMPLES} needed)")
+    value = float(np.median(samples))
+    ceiling = MANUAL_PWM_MAX if approach == "rates" else 65535.0
+    if not 0.0 < value <= ceiling:
+        raise FlightError(f"the drone hovers at a command of {value:.0f}, which a {approach} policy "
+                          "cannot stream")
+    session.event("hover_command", f"{value:.0f} PWM counts ({', '.join(names)}, median of {len(samples)})")
+    return value
+
+
 def run_lowlevel_policy(session: FlightSession, policy, target: np.ndarray, duration_s: float
                         ) -> LowLevelFlight:
-    """Fly ``policy`` toward ``target`` (m) for ``duration_s`` at its control rate."""
+    """Fly ``policy`` toward ``target`` (m) for ``duration_s`` at its control rate; a policy
+    centred on the drone's own hover command (``hover_from_takeoff``) measures it first
+    (:func:`measure_hover_command`) and starts from that hover."""
+    measured = None
+    if policy.hover_from_takeoff:
+        measured = measure_hover_command(session, policy.approach)
+        policy = copy.copy(policy)
+        policy.hover_pwm = measured
     clock = PolicyTicks(session, policy, target, duration_s, say_every=20)
     target = clock.target
     policy.reset()
@@ -134,4 +188,4 @@ def run_lowlevel_policy(session: FlightSession, policy, target: np.ndarray, dura
     return LowLevelFlight(t0_host=clock.t0_host, t=np.asarray(clock.host_t),
                           states=np.asarray(clock.states), commands=np.asarray(cmds), actions=actions,
                           ticks=clock.ticks, late_ticks=clock.late,
-                          onboard_ms=np.asarray(clock.onboard_ms, dtype=float))
+                          onboard_ms=np.asarray(clock.onboard_ms, dtype=float), hover_command=measured)

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from cfrl import __version__
-from cfrl.errors import ConfigError
+from cfrl.errors import CfrlError, ConfigError
 from cfrl.rl.common.policy import WEIGHTS_FILE, load_policy, policy_manifest
 from cfrl.rl.common.registry import policies_root, write_version
 from cfrl.rl.hover.config import HoverEnvConfig
@@ -98,6 +98,28 @@ def rerun_recorded_evaluation(policy: str, root: Path | None = None) -> dict[str
     return ev
 
 
+def training_gains(model: str | None, gains: str | None, root: Path | None = None) -> Any:
+    """The gain set a policy trains on (a :class:`~cfrl.rl.common.registry.GainsRef`), or None
+    for the firmware's (the report's CF2X without ``--gains``).  ``gains`` when given; for a
+    calibrated ``model`` the newest version whose feed-forward was trimmed for it
+    (``cfrl gains trim`` or ``cfrl tune --sim --model``), ConfigError when there is none."""
+    from cfrl.rl.common import registry
+
+    if gains is not None:
+        return registry.resolve_gains_ref(gains, root)
+    if model is None or model == "cf2x":
+        return None
+    for name in reversed(registry.list_versions("gains", root)):
+        try:
+            v = registry.resolve("gains", name, root)
+        except CfrlError:  # a version that does not verify is no candidate
+            continue
+        if (v.manifest.get("feed_forward") or {}).get("model") == model:
+            return registry.resolve_gains_ref(name, root)
+    raise ConfigError(f"no gain set under policies/gains has {model}'s feed-forward: make one with "
+                      f"cfrl gains trim --model {model}, or pass --gains")
+
+
 def training_wind(kind: str, magnitude_n: float, axes: str | Sequence[str], switch_every: int,
                   order: str) -> TrainingWind:
     """The validated training disturbance from ``cfrl train hover --disturbance …`` options
@@ -111,7 +133,8 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
                     seed: int = 0, root: Path | None = None, progress: Progress | None = None,
                     keep_zip: bool = False, overrides: dict[str, Any] | None = None,
                     disturbance: TrainingWind | None = None, model: str | None = None,
-                    randomize: bool = False, members: int | None = None) -> dict[str, Any]:
+                    randomize: bool = False, members: int | None = None,
+                    gains: str | None = None) -> dict[str, Any]:
     """Train, evaluate and write the next hover version; return the ``--json`` summary.
 
     ``overrides`` changes fields of the preset's learner config, and of its env config under
@@ -119,13 +142,17 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
     ``disturbance`` trains (and evaluates) under that wind, recorded in the manifest.
     ``model`` trains on that named model with its effects (``randomize``: a fresh population
     member each episode) and records the policy's evaluation across ``members`` members
-    around it (default 20; :mod:`cfrl.services.hover_population`).
+    around it (default 20; :mod:`cfrl.services.hover_population`).  ``gains`` is the Mellinger
+    set the policy flies on (a closed-loop policy's deltas, a low-level one's take-off and
+    landing), recorded in the manifest; default: for a calibrated model, the newest gain set
+    whose feed-forward was trimmed for it (:func:`training_gains`), else the firmware's.
     """
     if seed < 0:
         raise ConfigError("--seed must be >= 0")
     from cfrl.services import hover_population as hp
 
     named = hp.check_training(approach, config, model, randomize, members)
+    gref = training_gains(named.name if named is not None else None, gains, root)
     members = hp.DEFAULT_MEMBERS if members is None else members
     check_folder((root or policies_root()) / "hover", "policies folder")  # before training
     if approach == "rates" and config == "report":
@@ -138,9 +165,11 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
 
         return train_lowlevel_job(approach, timesteps=timesteps, seed=seed, root=root,
                                   progress=progress, overrides=overrides, named=named,
-                                  randomize=randomize, members=members)
+                                  randomize=randomize, members=members, gains=gref)
     job_t0 = time.perf_counter()
     env, cfg = preset(config, approach, timesteps)
+    if gref is not None:
+        env = env.replace(gains=gref.version_id or gref.ident)
     if overrides:
         changes = dict(overrides)
         env = env.replace(**changes.pop("env", {}))
@@ -187,6 +216,9 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
             outcome.model.save(t / "sb3_model.zip")
             files["sb3_model.zip"] = t / "sb3_model.zip"
         manifest = _manifest(outcome, evaluation, started, check, keep_zip, wind)
+        if gref is not None:
+            manifest["gains"]["version_id"] = gref.version_id
+            manifest["reproduce"] += f" --gains {gref.ident.removeprefix('gains/')}"
         if named is not None:
             # the model trained on, and the policy across the population around it
             manifest["sim_model"] = hp.model_record(named, randomize, hp.Spread())

@@ -24,11 +24,14 @@ from cfrl.services.flight_run import (
     check_inside,
     command_line,
     flight_limits,
+    gain_set,
     run_flight,
     target_uri,
 )
+from cfrl.services.hover_pairing import check_pairing, flown_model, pairing, twin_preflight
 from cfrl.services.inputs import require_finite
 from cfrl.services.verdict import check_threshold, hover_verdict
+from cfrl.sim.models import load_named
 
 ARRIVE_M = 0.05
 """A hover counts as arrived within this distance of the target, m (as ``cfrl eval hover``)."""
@@ -43,7 +46,8 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
           deck: str = "any", gains: str | MellingerGains | None = None, log: LogSpec = None,
           uri: str | None = None, limits: FlightLimits | None = None, hold_s: float = 2.0,
           progress: Progress | None = None, live: int | None = None,
-          log_configs: list[Path] | None = None, tolerance: float = TOLERANCE_M) -> FlightResult:
+          log_configs: list[Path] | None = None, tolerance: float = TOLERANCE_M, force: bool = False,
+          model: str | None = None, check_model: str | None = None) -> FlightResult:
     """Fly a learned hover policy on the host at its control rate from wherever the drone is,
     toward ``target`` (default: the policy's own), then land.
 
@@ -55,7 +59,13 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
     ``gains`` does not apply to them.  Reports the final distance, the time to come within
     5 cm, and the per-axis RMSE and max error against the target over the last ``hold_s``
     seconds.  The summary's ``verdict`` fails when the drone ends more than ``tolerance`` m
-    from the target."""
+    from the target.
+
+    The policy flies on the airframe and gain set it was trained on
+    (:mod:`cfrl.services.hover_pairing`): a drone of another model (``model`` as declared, or
+    the ``sim://`` drone's own) or other ``gains`` is refused unless ``force``; with
+    ``check_model`` the policy first flies that model in the fast simulation and the flight is
+    refused (exit 5) when it misses there."""
     require_finite(target=target, duration=duration, tolerance=tolerance)
     check_threshold(tolerance, "--tolerance")
     if not MIN_DURATION_S <= duration <= MAX_DURATION_S:
@@ -71,13 +81,24 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
     flown_uri = target_uri(uri, deck)
     if lowlevel:
         check_lowlevel_uri(pol.approach, flown_uri)
-    warnings = _airframe_warnings(pol.manifest, flown_uri)
+    pair = pairing(pol.manifest)
+    for name in (model, check_model):
+        if name is not None:
+            load_named(name)  # an unknown model fails here, before anything flies
+    given_sha = gain_set(gains)[2] if gains is not None else None
+    warnings = check_pairing(pol.name, pair, flown_model(flown_uri, model), given_sha, force)
     goal = np.asarray(target if target is not None else pol.target, dtype=float)
     lim = flight_limits(limits)
     check_inside(goal[None], lim, "target")
     if goal[2] < 0.2:
         raise ConfigError("the hover target must be at least 0.2 m above the floor")
-    gain_spec = None if lowlevel else (gains if gains is not None else pol.env.gains)
+    # the set the policy was trained on, unless the operator chose another; a low-level
+    # policy's take-off and landing fly it (older low-level versions record none: the drone's)
+    gain_spec = gains if gains is not None else (pair.gains_spec if lowlevel else pol.env.gains)
+    twin = None
+    if check_model is not None:
+        twin = twin_preflight(pol, check_model, goal, duration, tolerance,
+                              None if lowlevel else (gains if gains is not None else pol.env.gains))
     line = command_line(["hover"], {"policy": policy, "target": list(goal) if target else None,
                                      "duration": duration, "deck": deck, "uri": uri, "log": bool(log),
                                      "gains": gains if isinstance(gains, str) and not lowlevel else None})
@@ -91,6 +112,7 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
         holder["flight"] = flown
         out = _hover_summary(ctx, flown, goal, duration, hold_s)
         if lowlevel:
+            out["hover_command_pwm"] = {"measured": flown.hover_command, "trained": pol.hover_pwm}
             out["controller"] = ("PID rate loop (stabilizer.controller = 1)" if pol.approach == "rates"
                                  else "motor-power override (motorPowerSet)")
         return out
@@ -103,27 +125,13 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
                              pol.manifest, indent=2, sort_keys=True).encode()}, live=live,
                          log_configs=log_configs)
     summary["verdict"] = hover_verdict(summary["final_distance_m"], tolerance)
+    summary["trained_on"] = pair.to_dict()
+    summary["twin_preflight"] = twin
     summary["warnings"] = warnings
     summary["policy"] = f"hover/{pol.name}"
     summary["policy_version_id"] = pol.version_id
     summary["approach"] = pol.approach
     return FlightResult(summary=summary, flight=holder.get("flight"))  # type: ignore[arg-type]
-
-
-def _airframe_warnings(manifest: dict[str, Any], uri: str) -> list[str]:
-    """A line when a policy trained on one airframe flies a simulated drone of another (a
-    real drone's airframe is the operator's to know): a low-level policy's actions are centred
-    on its own airframe's hover command, so on another it climbs or sinks."""
-    if not uri.startswith("sim://"):
-        return []
-    from cfrl.firmware.options import parse_uri
-
-    trained = (manifest.get("sim_model") or {}).get("name", "cf2x")
-    flown = parse_uri(uri).model
-    if trained == flown:
-        return []
-    return [f"this policy was trained on the {trained} airframe; the simulated drone is {flown} "
-            f"(fly it on sim://?model={trained})"]
 
 
 def _hover_summary(ctx: FlightContext, pf: PolicyFlight | LowLevelFlight, goal: np.ndarray, duration: float,

@@ -158,7 +158,7 @@ def population_simulation(env: LowLevelEnvConfig, named: NamedModel, randomize: 
 def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 0,
                        root: Path | None = None, progress: Progress | None = None,
                        overrides: dict[str, Any] | None = None, named: NamedModel | None = None,
-                       randomize: bool = False, members: int = 20) -> dict[str, Any]:
+                       randomize: bool = False, members: int = 20, gains: Any = None) -> dict[str, Any]:
     """Train a ``fast`` low-level policy, evaluate it, write the next hover version.
 
     With ``named`` the policy trains on that model and its effects
@@ -216,12 +216,16 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
             "training_converged": outcome.converged, "training_converged_at": outcome.converged_at,
             "weights_from_timestep": outcome.best_at,
             "evaluation": evaluation,
-            "policy": lowlevel_manifest(env, outcome.net, outcome.hover_pwm),
+            "policy": lowlevel_manifest(env, outcome.net, outcome.hover_pwm, hover_from_takeoff=True),
             "created_utc": started,
             "software": {"cfrl": __version__, "torch": torch.__version__, "numpy": np.__version__,
                          "python": platform.python_version()},
             "reproduce": f"cfrl train hover --approach {approach} --config fast --seed {seed}",
         }
+        if gains is not None:
+            # the set its take-off and landing fly (cfrl hover pushes it and checks it)
+            manifest["gains"] = {"id": gains.ident, "sha256": gains.sha256, "version_id": gains.version_id}
+            manifest["reproduce"] += f" --gains {gains.ident.removeprefix('gains/')}"
         if named is not None:
             from cfrl.services import hover_population as hp
 

@@ -48,6 +48,11 @@ class LowLevelPolicy:
     manifest: dict[str, Any]
     version_id: str = ""
     """The registry's content id of the version (``sha256:…``)."""
+    hover_from_takeoff: bool = False
+    """Centre the actions on the drone's own hover command, measured after a take-off
+    (:func:`cfrl.flight.lowlevel_loop.measure_hover_command`), instead of ``hover_pwm`` (the
+    airframe's it was trained on): a heavier drone or a sagging battery then stays balanced.
+    Versions made before it fly ``hover_pwm`` from the floor, as they were verified."""
     history: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
@@ -110,12 +115,20 @@ class LowLevelPolicy:
         return thrust, a[1:4] * np.asarray(self.env.max_rate_dps)
 
 
-def lowlevel_manifest(env: LowLevelEnvConfig, net: Mlp, hover_pwm: float) -> dict[str, Any]:
+HOVER_FROM_TAKEOFF = "takeoff"
+"""The manifest's ``hover_pwm_from`` for a policy centred on the hover command measured in flight."""
+
+
+def lowlevel_manifest(env: LowLevelEnvConfig, net: Mlp, hover_pwm: float,
+                      hover_from_takeoff: bool = False) -> dict[str, Any]:
     """The ``policy`` section of a low-level version's manifest."""
-    return {"file": WEIGHTS_FILE, "format": LOWLEVEL_FORMAT, "output": net.output,
-            "hidden_activation": net.hidden, "approach": env.approach, "obs_dim": env.obs_dim,
-            "action_dim": 4, "control_hz": env.control_hz, "target": list(env.target),
-            "hover_pwm": hover_pwm, "hidden": [int(w.shape[0]) for w in net.weights[:-1]]}
+    out = {"file": WEIGHTS_FILE, "format": LOWLEVEL_FORMAT, "output": net.output,
+           "hidden_activation": net.hidden, "approach": env.approach, "obs_dim": env.obs_dim,
+           "action_dim": 4, "control_hz": env.control_hz, "target": list(env.target),
+           "hover_pwm": hover_pwm, "hidden": [int(w.shape[0]) for w in net.weights[:-1]]}
+    if hover_from_takeoff:
+        out["hover_pwm_from"] = HOVER_FROM_TAKEOFF
+    return out
 
 
 def policy_from_version(v: Version) -> LowLevelPolicy:
@@ -125,7 +138,8 @@ def policy_from_version(v: Version) -> LowLevelPolicy:
                            lambda env: (env.obs_dim, 4, "tanh"), env_what="low-level env config")
     return LowLevelPolicy(name=v.name, path=v.path, env=s.env, net=s.net,
                           hover_pwm=float(s.section["hover_pwm"]), weights_sha256=s.weights_sha256,
-                          manifest=v.manifest, version_id=v.id)
+                          manifest=v.manifest, version_id=v.id,
+                          hover_from_takeoff=s.section.get("hover_pwm_from") == HOVER_FROM_TAKEOFF)
 
 
 def load_lowlevel_policy(spec: str | Path, root: Path | None = None) -> LowLevelPolicy:

@@ -1,0 +1,93 @@
+#!/usr/bin/env bash
+# The lab workflow, end to end on a lab's own real flights, each step's figure printed:
+#
+#   1. calibrate a model of the lab's Crazyflie on its real flights (cfrl sim calibrate)
+#   2. trim the controllers' feed-forward to it               (cfrl gains trim)
+#   3. tune the Mellinger on it, starting from that trim      (cfrl tune --sim --model)
+#   4. train hover policies on it: closed-loop and rates      (cfrl train hover --model)
+#   5. fly the helix and both policies on sim://?model=…      (cfrl fly helix, cfrl hover)
+#
+# Usage: scripts/lab_workflow.sh [--name NAME] [--holdout CSV] [--seed N] [FLIGHT.csv ...]
+#   FLIGHT.csv   NanoBench-format flights to fit (default: the shared Crazyflie 2.1 flights,
+#                the fast helix held out)
+#   --holdout    a flight judged but not fitted (default with the shared flights: the fast helix)
+#   --name       the model's name (default lab-cf21)
+# Everything is written under $CFRL_POLICIES (default: a fresh folder under /tmp, printed), so
+# the repository's shipped policies/ stay as they are; flight logs go beside it.  Each step
+# prints "step <name> <seconds> s" and its figure; the script stops at the first step that
+# fails (a verdict included: the helix must track within --max-rmse, the hovers end within 5 cm).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+CFRL=${CFRL:-.venv/bin/cfrl}
+PY=${PY:-.venv/bin/python}
+NAME=lab-cf21
+HOLDOUT=""
+SEED=0
+FLIGHTS=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --name) NAME=$2; shift 2 ;;
+    --holdout) HOLDOUT=$2; shift 2 ;;
+    --seed) SEED=$2; shift 2 ;;
+    -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
+    *) FLIGHTS+=("$1"); shift ;;
+  esac
+done
+if [ ${#FLIGHTS[@]} -eq 0 ]; then
+  SHARED=${CFRL_REAL_FLIGHTS:-../shared/data/real_flights}
+  FLIGHTS=("$SHARED/nanobench_B2_circle_slow_rep1.csv" "$SHARED/nanobench_B5_helix_slow_rep1.csv"
+           "$SHARED/nanobench_B2_circle_fast_rep2.csv" "$SHARED/nanobench_B9_trefoil_fast_rep12.csv")
+  [ -n "$HOLDOUT" ] || HOLDOUT="$SHARED/nanobench_B5_helix_fast_rep1.csv"
+fi
+export CFRL_POLICIES=${CFRL_POLICIES:-$(mktemp -d /tmp/cfrl-lab.XXXXXX)}
+export CFRL_SIM_EEPROM=${CFRL_SIM_EEPROM:-$CFRL_POLICIES/eeprom.json}
+LOGS=$CFRL_POLICIES/flight_logs
+mkdir -p "$LOGS"
+URI="sim://?deck=lighthouse&model=$NAME"
+echo "lab workflow: model $NAME, policies and logs under $CFRL_POLICIES"
+for f in "${FLIGHTS[@]}" ${HOLDOUT:+"$HOLDOUT"}; do
+  echo "flight $(basename "$f") sha256 $(sha256sum "$f" | cut -d' ' -f1)"
+done
+
+# run STEP-NAME FIELD-PRINTER cfrl-args...: time one cfrl command (--json), keep its output,
+# print its figure through a small Python expression over the JSON object `d`
+run() {
+  local name=$1 figure=$2; shift 2
+  local t0 t1 out=$CFRL_POLICIES/$name.json
+  t0=$(date +%s%N)
+  "$CFRL" "$@" --json > "$out"
+  t1=$(date +%s%N)
+  awk -v n="$name" -v a="$t0" -v b="$t1" 'BEGIN { printf "step %s %.1f s\n", n, (b - a) / 1e9 }'
+  "$PY" - "$out" "$figure" <<'PYEOF'
+import json, sys
+text = open(sys.argv[1]).read()
+d = json.loads(text[text.index("{"):])
+print("  " + eval(sys.argv[2], {"d": d}))
+PYEOF
+}
+last_version() { "$PY" -c 'import json,sys; print(json.load(open(sys.argv[1]))["version"])' "$1"; }
+
+HOLD=()
+[ -n "$HOLDOUT" ] && HOLD=(--holdout "$HOLDOUT")
+run calibrate '"fitted " + ", ".join(f"{k} {v:.4g}" for k, v in d["fitted"].items()) + f"; path RMS difference {d[\"objective_after_m\"]*100:.1f} cm (before {d[\"objective_before_m\"]*100:.1f} cm)"' \
+  sim calibrate "${FLIGHTS[@]}" "${HOLD[@]}" --fit thrust_curve_k,drag_k \
+  --effects battery,compensation,thrust_curve --rounds 3 --points 5 --name "$NAME" --force
+run trim '"hover command " + f"{d[\"feed_forward\"][\"hover_command\"]:.0f}" + f" counts: ctrlMel.mass {d[\"feed_forward\"][\"mass\"]:.4g} kg, massThrust {d[\"feed_forward\"][\"mass_thrust\"]:.0f}; helix z RMSE {d[\"helix\"][\"base\"][\"rmse_m\"][\"z\"]*1000:.1f} mm -> {d[\"helix\"][\"trimmed\"][\"rmse_m\"][\"z\"]*1000:.1f} mm"' \
+  gains trim --model "$NAME"
+run tune '"tuned " + d["version"] + ": helix RMSE " + " / ".join(f"{a} {d[\"helix_rmse_m\"][\"tuned\"][a]*1000:.1f}" for a in "xyz") + " mm on the model"' \
+  tune --sim --model "$NAME" --seed "$SEED"
+GAINS=$(last_version "$CFRL_POLICIES/tune.json")
+run train_closed_loop '"closed-loop " + d["version"] + f": final distance {d[\"evaluation\"][0][\"final_distance_m\"]*100:.1f} cm from the start, unstable across the population {100*(d[\"population_evaluation\"] or {}).get(\"unstable_fraction\", float(\"nan\")):.0f} %"' \
+  train hover --approach closed-loop --config fast --model "$NAME" --randomize --seed "$SEED" --gains "$GAINS"
+CLOSED=$(last_version "$CFRL_POLICIES/train_closed_loop.json")
+run train_rates '"rates " + d["version"] + f": final distance {d[\"evaluation\"][0][\"final_distance_m\"]*100:.1f} cm from the start"' \
+  train hover --approach rates --config fast --model "$NAME" --randomize --seed "$SEED" --gains "$GAINS"
+RATES=$(last_version "$CFRL_POLICIES/train_rates.json")
+run fly_helix '"helix with " + d["gains"] + ": RMSE " + " / ".join(f"{a} {d[\"rmse_m\"][a]*1000:.1f}" for a in "xyz") + " mm"' \
+  fly helix --deck lighthouse --uri "$URI" --gains "$GAINS" --max-rmse 0.01 --log "$LOGS/helix.mcap" 
+run hover_closed_loop '"hover " + d["policy"] + f": final distance {d[\"final_distance_m\"]*100:.1f} cm"' \
+  hover --policy "$CLOSED" --uri "$URI" --log "$LOGS/hover_closed_loop.mcap"
+run hover_rates '"hover " + d["policy"] + f": final distance {d[\"final_distance_m\"]*100:.1f} cm"' \
+  hover --policy "$RATES" --uri "$URI" --log "$LOGS/hover_rates.mcap"
+echo "done: gains $GAINS, policies $CLOSED (closed-loop) and $RATES (rates) under $CFRL_POLICIES"
