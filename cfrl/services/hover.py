@@ -102,7 +102,8 @@ def training_gains(model: str | None, gains: str | None, root: Path | None = Non
     """The gain set a policy trains on (a :class:`~cfrl.rl.common.registry.GainsRef`), or None
     for the firmware's (the report's CF2X without ``--gains``).  ``gains`` when given; for a
     calibrated ``model`` the newest version whose feed-forward was trimmed for it
-    (``cfrl gains trim`` or ``cfrl tune --sim --model``), ConfigError when there is none."""
+    (``cfrl gains trim`` or ``cfrl tune --sim --model``); without one, the firmware's (logged:
+    a drone that needs a trim then stalls at take-off, and the flight says so)."""
     from cfrl.rl.common import registry
 
     if gains is not None:
@@ -116,8 +117,9 @@ def training_gains(model: str | None, gains: str | None, root: Path | None = Non
             continue
         if (v.manifest.get("feed_forward") or {}).get("model") == model:
             return registry.resolve_gains_ref(name, root)
-    raise ConfigError(f"no gain set under policies/gains has {model}'s feed-forward: make one with "
-                      f"cfrl gains trim --model {model}, or pass --gains")
+    _log.warning("no gain set under policies/gains has %s's feed-forward: training on the firmware's "
+                 "(cfrl gains trim --model %s makes one)", model, model)
+    return None
 
 
 def training_wind(kind: str, magnitude_n: float, axes: str | Sequence[str], switch_every: int,

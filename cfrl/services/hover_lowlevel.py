@@ -149,8 +149,10 @@ def population_simulation(env: LowLevelEnvConfig, named: NamedModel, randomize: 
     draw = redraw_members(named, randomize, seed)
 
     def batch(n: int, batch_seed: int) -> PopulationLowLevelBatch:
+        # each member centred on its own hover command, as the flown policy is on the hover
+        # it measures after take-off (a heavier or weaker drone stays balanced)
         return PopulationLowLevelBatch(env, draw(n), seed=batch_seed, redraw=draw, hover_pwm=hover_pwm,
-                                       nominal=named.model)
+                                       nominal=named.model, member_hover=True)
 
     return Simulation(batch=batch, rollout=nominal_rollout(named, hover_pwm))
 
@@ -190,7 +192,7 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
         evaluation["flown_on"] = named.name
         population = hp.population_evaluation(lambda o: np.clip(outcome.net(o), -1.0, 1.0), env, named.name,
                                                members, hp.POPULATION_SEED, True, cfg.final_eval_steps,
-                                               cfg.goal_tol_m, hover_pwm=hover_pwm)
+                                               cfg.goal_tol_m, hover_pwm=hover_pwm, member_hover=True)
 
     from cfrl.analysis.hover_plots import plot_learning_curve, plot_trajectories_3d
 
@@ -216,7 +218,8 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
             "training_converged": outcome.converged, "training_converged_at": outcome.converged_at,
             "weights_from_timestep": outcome.best_at,
             "evaluation": evaluation,
-            "policy": lowlevel_manifest(env, outcome.net, outcome.hover_pwm, hover_from_takeoff=True),
+            "policy": lowlevel_manifest(env, outcome.net, outcome.hover_pwm,
+                                        hover_from_takeoff=named is not None),
             "created_utc": started,
             "software": {"cfrl": __version__, "torch": torch.__version__, "numpy": np.__version__,
                          "python": platform.python_version()},

@@ -96,21 +96,24 @@ def population_evaluation(actor: Callable[[np.ndarray], np.ndarray], env: HoverE
                           model: str,
                           members: int = DEFAULT_MEMBERS, seed: int = POPULATION_SEED,
                           randomize: bool = True, steps: int = 200, arrive_m: float = 0.05,
-                          spread: Spread = Spread(), hover_pwm: float | None = None) -> dict[str, Any]:
+                          spread: Spread = Spread(), hover_pwm: float | None = None,
+                          member_hover: bool = False) -> dict[str, Any]:
     """``actor`` flown by ``members`` members around ``model`` from the env's start and
     [3, 3, 3], ``steps`` actions each (see the module notes).  A low-level policy's actions
     are centred on ``hover_pwm`` (its manifest's; default the model's plain hover PWM), and
     the record adds, per member, the headroom its approach leaves above hover
     (:func:`~cfrl.rl.hover.lowlevel_population.approach_headroom` at the end of the episode:
     negative where no policy of that approach can hold the member in the air) and the
-    fraction of such members."""
+    fraction of such members.  ``member_hover``: each member centred on its own hover command
+    (a policy that measures its drone's after take-off)."""
     check_members(members)
     named = load_named(model)
     pop = sample(named.model, named.effects, members, seed, spread, randomize)
     starts = np.array([env.start, UNSEEN_START], dtype=float)
     extra: dict[str, Any] = {}
     if isinstance(env, LowLevelEnvConfig):
-        res = lowlevel_population_rollout(actor, env, pop, starts, steps, arrive_m, hover_pwm)
+        res = lowlevel_population_rollout(actor, env, pop, starts, steps, arrive_m, hover_pwm,
+                                          member_hover=member_hover)
         # judged at the end of the episode, the battery at its lowest
         room = approach_headroom(env.approach, pop.models, pop.effects, steps * env.period_s)
         extra = {"hover_pwm": hover_pwm, "members_hover_headroom": [float(v) for v in room],
@@ -145,9 +148,10 @@ def eval_hover_population_job(policy: str, model: str, randomize: bool = False,
     train_cfg = pol.manifest.get("config", {}).get("train", {})
     arrive = float(train_cfg.get("goal_tol_m", 0.05))
     t0 = time.perf_counter()
-    hover_pwm = pol.hover_pwm if isinstance(pol, LowLevelPolicy) else None
+    low = isinstance(pol, LowLevelPolicy)
     ev = population_evaluation(pol.act_batch, pol.env, model, members, seed, randomize,
-                               steps or default_steps(pol), arrive, hover_pwm=hover_pwm)
+                               steps or default_steps(pol), arrive, hover_pwm=pol.hover_pwm if low else None,
+                               member_hover=low and pol.hover_from_takeoff)
     return {"command": "eval hover", "policy": pol.name, "path": str(pol.path), "approach": pol.approach,
             "weights_sha256": pol.weights_sha256, "version_id": pol.version_id,
             "target": pol.target.tolist(), "trained_on": pol.manifest.get("sim_model"),

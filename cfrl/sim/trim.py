@@ -27,6 +27,7 @@ PWM seen by the rotor map carries the weight.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -83,6 +84,32 @@ def hover_command(model: CF2X, effects: Effects, ceiling: float = PWM_MAX) -> fl
         else:
             hi = mid
     return 0.5 * (lo + hi)
+
+
+def hover_commands(models: Sequence[CF2X], effects: Sequence[Effects], ceiling: float = PWM_MAX,
+                   t_s: float = 0.0) -> np.ndarray:
+    """:func:`hover_command` of many drones at once (K,), each its own airframe and effects
+    (one batched :class:`~cfrl.sim.effects.Actuator`), ``t_s`` s into a flight; ``inf`` for a
+    drone that ``ceiling`` cannot hold in the air."""
+    k = len(models)
+    need = np.array([hover_need(m) for m in models])
+    v_rest = np.array([e.v_rest for e in effects])
+    r_load = np.array([e.r_load for e in effects])
+    drop = np.array([e.drop_per_s for e in effects])
+
+    def mean_seen(c: np.ndarray) -> np.ndarray:
+        volts = v_rest - r_load * np.clip(c, 0.0, None) / 65536.0 - drop * t_s
+        act = Actuator(list(effects), STEP_S, list(models))
+        act.v_filtered = volts.copy()
+        return act.step(np.repeat(c[:, None], 4, axis=1), volts)[1].mean(axis=1)
+
+    lo, hi = np.zeros(k), np.full(k, float(ceiling))
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        low = mean_seen(mid) < need
+        lo, hi = np.where(low, mid, lo), np.where(low, hi, mid)
+    out = 0.5 * (lo + hi)
+    return np.where(mean_seen(np.full(k, float(ceiling))) < need, np.inf, out)
 
 
 @dataclass(frozen=True)

@@ -156,13 +156,20 @@ class LowLevelBatch:
         else:
             self.thrust_gain[rows], self.weight_n[rows], self.tau_s[rows] = 1.0, 0.0, 0.0
         self.alpha[rows] = np.minimum(1.0, DT / np.maximum(self.tau_s[rows], 1e-9))
-        self.motor_pwm[rows] = np.where(floor[:, None], 0.0, self.hover_pwm)
+        hover = self.hover_col()
+        self.motor_pwm[rows] = np.where(floor[:, None], 0.0, hover[rows] if np.ndim(hover) else hover)
         self.history[rows] = 0.0
         self.steps[rows] = 0
         self.time_s[rows] = 0.0
         self.start[rows] = new
         if self.rates is not None:
             self.rates.reset(rows, s.quat)
+
+    def hover_col(self) -> float | np.ndarray:
+        """The command the actions are centred on: ``hover_pwm`` (one for all), or per drone
+        as a column (n, 1) where ``hover_pwm`` holds one per drone (n,)."""
+        h = self.hover_pwm
+        return h[:, None] if isinstance(h, np.ndarray) else h
 
     # --- observation -------------------------------------------------------------------
     def observe(self) -> np.ndarray:
@@ -176,13 +183,14 @@ class LowLevelBatch:
         dr = np.c_[(self.thrust_gain - 1.0) / max(cfg.thrust_frac, 1e-9),
                    self.weight_n / max(cfg.mass_frac * self.model.mass * GRAVITY, 1e-9),
                    self.tau_s / max(cfg.motor_tau_max_s, 1e-9)]
-        return np.concatenate([dr, self.motor_pwm / self.hover_pwm - 1.0], axis=1).astype(np.float32)
+        return np.concatenate([dr, self.motor_pwm / self.hover_col() - 1.0], axis=1).astype(np.float32)
 
     # --- execution ---------------------------------------------------------------------
     def commands(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """rates: (thrust PWM (n,), body rates deg/s (n, 3)) of actions in [−1, 1]."""
         cfg = self.cfg
-        thrust = np.clip(self.hover_pwm * (1.0 + cfg.thrust_span * a[:, 0]),
+        hover = self.hover_col()
+        thrust = np.clip((hover[:, 0] if np.ndim(hover) else hover) * (1.0 + cfg.thrust_span * a[:, 0]),
                          MANUAL_THRUST_MIN, MANUAL_THRUST_MAX)
         return thrust, a[:, 1:4] * np.asarray(cfg.max_rate_dps)
 
@@ -201,7 +209,7 @@ class LowLevelBatch:
         # thrust-map gain on the PWM (an affine PWM→RPM map: the same as scaling its slope),
         # then the motor's first-order lag
         if self.rates is None:
-            u = np.clip(self.hover_pwm * (1.0 + cfg.pwm_span * a) * gain, 0.0, PWM_MAX)
+            u = np.clip(self.hover_col() * (1.0 + cfg.pwm_span * a) * gain, 0.0, PWM_MAX)
         else:
             thrust, rates = self.commands(a)
         for _ in range(self.inner):

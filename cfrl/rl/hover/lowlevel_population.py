@@ -54,6 +54,7 @@ from cfrl.rl.hover.population_batch import EffectsLoop
 from cfrl.sim.effects import Effects
 from cfrl.sim.population import Population, Spread
 from cfrl.sim.trim import hover_command as trim_hover_command
+from cfrl.sim.trim import hover_commands as trim_hover_commands
 from cfrl.sim.trim import hover_need, steady_seen_pwm
 
 Redraw = Callable[[int], Population]
@@ -111,8 +112,10 @@ class PopulationLowLevelBatch(LowLevelBatch):
 
     def __init__(self, cfg: LowLevelEnvConfig, pop: Population, seed: int | None = 0,
                  redraw: Redraw | None = None, hover_pwm: float | None = None,
-                 nominal: CF2X | None = None, spread: Spread = Spread()) -> None:
+                 nominal: CF2X | None = None, spread: Spread = Spread(),
+                 member_hover: bool = False) -> None:
         self._ready = False
+        self._member_hover: np.ndarray | None = None
         self._redraw = redraw
         self.nominal = nominal or pop.models[0]
         self.spread = spread
@@ -123,6 +126,8 @@ class PopulationLowLevelBatch(LowLevelBatch):
         self.phys = self.loop.physics
         if hover_pwm is not None:
             self.hover_pwm = float(hover_pwm)
+        if member_hover:
+            self._member_hover = self._hover_commands(self.pop)
         self._ready = True
         self.reset(np.ones(self.n, dtype=bool))
 
@@ -140,6 +145,8 @@ class PopulationLowLevelBatch(LowLevelBatch):
             loop.set_members(rows, fresh.models, [flown_effects(self.cfg.approach, e) for e in fresh.effects])
             self.phys = loop.physics
             self.pop = Population(loop.models, loop.effects, self.pop.seed, self.pop.spread)
+            if self._member_hover is not None:
+                self._member_hover[rows] = self._hover_commands(fresh)
         super().reset(rows, starts)
         loop.reset(rows, self.phys.state().copy())
         s = self.phys.state()
@@ -158,6 +165,21 @@ class PopulationLowLevelBatch(LowLevelBatch):
         load = loop.u_last.mean(axis=1) / 65536.0
         loop.act.v_filtered[rows] = (v_rest - r_load * np.clip(load, 0.0, None))[rows]
 
+    def _hover_commands(self, pop: Population) -> np.ndarray:
+        """Each member's own hover command through the approach's effects (a member the
+        approach cannot hold in the air: its ceiling), PWM counts."""
+        top = command_ceiling(self.cfg.approach)
+        h = trim_hover_commands(pop.models, [flown_effects(self.cfg.approach, e) for e in pop.effects], top)
+        return np.minimum(h, top)
+
+    def hover_col(self) -> float | np.ndarray:
+        """With ``member_hover`` each member's own hover command (n, 1): what a policy centred
+        on the hover it measures after take-off flies on that drone
+        (:func:`cfrl.flight.lowlevel_loop.measure_hover_command`); else ``hover_pwm``."""
+        if self._member_hover is None:
+            return self.hover_pwm
+        return self._member_hover[:, None]
+
     def privileged(self) -> np.ndarray:
         """Critic-only input (n, 7): each member's thrust map and mass relative to the nominal
         model (over their spreads), its motor lag (over the spread's maximum) and the motor
@@ -168,25 +190,28 @@ class PopulationLowLevelBatch(LowLevelBatch):
         tau = np.array([m.motor_tau for m in self.pop.models])
         dr = np.c_[scale / max(sp.thrust_map, 1e-9), mass / max(sp.mass, 1e-9),
                    tau / max(sp.motor_tau_max, 1e-9)]
-        return np.concatenate([dr, self.motor_pwm / self.hover_pwm - 1.0], axis=1).astype(np.float32)
+        return np.concatenate([dr, self.motor_pwm / self.hover_col() - 1.0], axis=1).astype(np.float32)
 
 
 def lowlevel_population_rollout(actor: Callable[[np.ndarray], np.ndarray], env: LowLevelEnvConfig,
                                 pop: Population, starts: np.ndarray, steps: int, arrive_m: float = 0.05,
                                 hover_pwm: float | None = None, settle_steps: int = 0,
-                                wind_n: np.ndarray | None = None) -> list[EpisodeResult]:
+                                wind_n: np.ndarray | None = None,
+                                member_hover: bool = False) -> list[EpisodeResult]:
     """Every member of ``pop`` flies one episode of ``steps`` actions from each start (S, 3)
     in one batch, results start-major (start s, member i at s · len(pop) + i); as
     :func:`cfrl.rl.hover.lowlevel_eval.rollout`: level and still starts, no noise, the
     report's reward.  ``hover_pwm``: the policy's (its manifest's), else the nominal model's
-    plain hover PWM; ``wind_n`` a constant force (3,) or (len(pop) · S, 3), N, on each drone."""
+    plain hover PWM (``member_hover``: each member's own, as a policy centred on its measured
+    hover flies); ``wind_n`` a constant force (3,) or (len(pop) · S, 3), N, on each drone."""
     starts = np.atleast_2d(np.asarray(starts, dtype=float))
     if not len(pop):
         raise ConfigError("a population needs at least one member")
     m = len(pop)
     big = Population(pop.models * len(starts), pop.effects * len(starts), pop.seed, pop.spread)
     per = np.repeat(starts, m, axis=0)
-    batch = PopulationLowLevelBatch(env.replace(max_steps=steps), big, hover_pwm=hover_pwm)
+    batch = PopulationLowLevelBatch(env.replace(max_steps=steps), big, hover_pwm=hover_pwm,
+                                    member_hover=member_hover)
     if wind_n is not None:
         batch.wind_n = np.array(np.broadcast_to(np.asarray(wind_n, dtype=float), (len(big), 3)))
     batch.reset(np.ones(len(big), dtype=bool), per)
