@@ -10,6 +10,9 @@ under ``evaluation.superseded`` with the reason, and re-seals the version (its f
 unchanged; only the manifest and, where the registry has one, its id change).
 
 Usage: .venv/bin/python scripts/rerecord_hover_evaluation.py v1 [v2 ...] --why "..."
+
+The re-sealed version has a new id, so its pins no longer hold: run
+``scripts/pin_shipped.py`` afterwards (it re-pins the package and ``policies/pins.json``).
 """
 
 from __future__ import annotations

@@ -3,7 +3,9 @@
 A version is sealed only if every file its manifest lists is present with the listed sha256,
 nothing unlisted or linked is in the folder and (for gains) ``gains.json`` gives the recorded
 ``gains_sha256``: sealing records what is there, it does not bless an edit.  The manifest's
-bytes, the weights and the gains are not touched; modes are set to 0755/0644.
+bytes, the weights and the gains are not touched; modes are set to 0755/0644.  A version
+sealed here is pinned in ``ROOT/pins.json`` as ``write_version`` pins a new one (for the
+shipped ``policies/``, run ``scripts/pin_shipped.py`` afterwards to pin it in the package).
 
     .venv/bin/python scripts/seal_versions.py [ROOT]    # default: ./policies
 """
@@ -35,6 +37,7 @@ def seal(path: Path, kind: str) -> str:
     os.chmod(path, registry.DIR_MODE)
     for f in path.rglob("*"):
         os.chmod(f, registry.DIR_MODE if f.is_dir() else registry.FILE_MODE)
+    registry.pin_version(path.parent.parent, kind, path.name, registry.pin_entry(manifest, raw, v.id))
     return v.id
 
 

@@ -16,15 +16,19 @@ def list_(
     kind: str | None = typer.Option(None, "--kind", help="hover or gains (default: both)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
-    """List stored versions, each checked against its manifest's sha256.
+    """List stored versions, each checked against its manifest's sha256 and its pin; exit 2
+    after the listing when one fails.
 
     Example: cfrl policies list --kind hover
     """
-    from cfrl.services.policies import list_policies_job
+    from cfrl.services.policies import failed_versions_error, list_policies_job
 
     s = list_policies_job(kind=kind)
+    failed = failed_versions_error(s)
     if json_out:
         print_json(s)
+        if failed:
+            raise failed
         return
     t = Table(title=escape(f"versions under {s['root']}"))
     for col in ("kind", "version", "id", "approach", "config", "timesteps", "wall [s]", "converged",
@@ -40,6 +44,8 @@ def list_(
                   ", ".join(f"{100 * d:.1f}" for d in finals if d is not None),
                   "yes" if r["valid"] else f"[red]no[/]: {escape(r.get('error', ''))}")
     console.print(t)
+    if failed:
+        raise failed
 
 
 @app.command("show")

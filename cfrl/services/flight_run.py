@@ -165,7 +165,11 @@ def known_set(drone: Drone, current: dict[str, float]) -> tuple[str, str] | None
 
     candidates: list[tuple[str, MellingerGains, str]] = [
         (name, g, g.sha256()) for name, g in NAMED_SETS.items() if name != "default"]
-    for v in list_versions("gains"):
+    try:
+        names = list_versions("gains")
+    except ArtifactError:
+        names = []  # no usable policies folder: the named sets only
+    for v in names:
         try:
             candidates.append(resolve_gains(v))
         except (ArtifactError, GainError):

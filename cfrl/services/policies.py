@@ -25,7 +25,9 @@ def _brief(kind: str, name: str, manifest: dict[str, Any], vid: str) -> dict[str
 
 def list_policies_job(kind: str | None = None, root: Path | None = None) -> dict[str, Any]:
     """Every stored version (verified) of ``kind`` or of all kinds; a version that fails
-    its checks is listed with ``valid: false`` and the reason, not hidden."""
+    its checks is listed with ``valid: false`` and the reason, not hidden, and named in
+    ``failed`` (the command then ends in an error, :func:`failed_versions_error`).  A
+    policies folder that is a file is refused."""
     if kind is not None and kind not in KINDS:
         raise ConfigError(f"unknown kind {kind!r}; choose one of {', '.join(KINDS)}")
     rows = []
@@ -36,7 +38,20 @@ def list_policies_job(kind: str | None = None, root: Path | None = None) -> dict
                 rows.append(_brief(k, name, v.manifest, v.id))
             except ArtifactError as exc:
                 rows.append({"kind": k, "version": name, "valid": False, "error": str(exc)})
-    return {"command": "policies list", "root": str(root or policies_root()), "versions": rows}
+    failed = [f"{r['kind']}/{r['version']}" for r in rows if not r["valid"]]
+    return {"command": "policies list", "root": str(root or policies_root()), "versions": rows,
+            "failed": failed}
+
+
+def failed_versions_error(summary: dict[str, Any]) -> ArtifactError | None:
+    """The one-line error a listing ends with when some version failed its checks (the
+    listing itself says why, version by version); None when every version verified."""
+    failed = summary.get("failed") or []
+    if not failed:
+        return None
+    more = f" and {len(failed) - 3} more" if len(failed) > 3 else ""
+    return ArtifactError(f"{len(failed)} of {len(summary['versions'])} versions under {summary['root']} "
+                         f"failed their checks: {', '.join(failed[:3])}{more} (listed above)")
 
 
 def show_policy_job(version: str, kind: str = "hover", root: Path | None = None) -> dict[str, Any]:

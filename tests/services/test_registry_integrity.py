@@ -114,7 +114,8 @@ def test_an_unlisted_file_is_refused(root: Path, capsys: pytest.CaptureFixture) 
     (v / "notes.txt").write_text("hello")
     _refused(["hover", "--policy", "v1"], capsys, "notes.txt", "not listed")
     assert load_policy is not None
-    rows = json.loads(_stdout(["policies", "list", "--json"], capsys))["versions"]
+    assert run(["policies", "list", "--json"]) == 2  # listed, then one line naming it
+    rows = json.loads(capsys.readouterr().out)["versions"]
     bad = [r for r in rows if r["kind"] == "hover"][0]
     assert bad["valid"] is False and "notes.txt" in bad["error"]
 
