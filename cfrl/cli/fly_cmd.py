@@ -23,16 +23,23 @@ GAINS_HELP = ("Push and verify this gain set first (v1, latest, firmware, report
               "default: fly the drone's current gains.")
 LOG_HELP = "Record the flight to flight_logs/UTCTIME-COMMAND.mcap, or to LOG_PATH when given."
 LOG_PATH_HELP = "Where --log writes (optional; after --log)."
+OVERWRITE_HELP = "Replace the --log file if it exists (default: an existing log is refused)."
 SETPOINTS_HELP = ("How references are streamed: shaped (position setpoints with the velocity "
                   "feed-forward folded in), position (plain), full_state (firmware that decodes it).")
 
 
-def log_spec(log: bool, log_path: Path | None) -> bool | Path:
-    """The service's ``log`` argument from ``--log [LOG_PATH]``."""
-    if log_path is not None and not log:
-        from cfrl.errors import ConfigError
+def log_spec(log: bool, log_path: Path | None, overwrite: bool = False) -> Any:
+    """The service's ``log`` argument from ``--log [LOG_PATH] [--overwrite]``."""
+    from cfrl.errors import ConfigError
 
+    if log_path is not None and not log:
         raise ConfigError(f"{log_path}: a log path needs --log before it")
+    if overwrite:
+        if not log:
+            raise ConfigError("--overwrite replaces a --log file; give --log too")
+        from cfrl.services.flight_run import LogTo
+
+        return LogTo(log_path, overwrite=True)
     return log_path if log_path is not None else log
 
 
@@ -106,6 +113,7 @@ def helix(
     gains: str | None = typer.Option(None, "--gains", help=GAINS_HELP),
     log: bool = typer.Option(False, "--log", help=LOG_HELP),
     log_path: Path | None = typer.Argument(None, help=LOG_PATH_HELP, show_default=False),
+    overwrite: bool = typer.Option(False, "--overwrite", help=OVERWRITE_HELP),
     setpoints: str = typer.Option("shaped", "--setpoints", help=SETPOINTS_HELP),
     plot: Path | None = typer.Option(None, "--plot", help="Write X/Y/Z-vs-time and 3D plot (PNG)."),
     uri: str | None = typer.Option(None, "--uri", help=URI_HELP),
@@ -121,7 +129,8 @@ def helix(
 
     fly_and_report(
         lambda progress: fly_helix(deck=deck, height=height, radius=radius, turns=turns, speed=speed,
-                                   duration=duration, z0=z0, gains=gains, log=log_spec(log, log_path),
+                                   duration=duration, z0=z0, gains=gains,
+                                   log=log_spec(log, log_path, overwrite),
                                    uri=uri, setpoints=setpoints, plot=plot, progress=progress,
                                    live=live_port, log_configs=log_config),
         live_port=live_port, json_out=json_out, files=("log", "plot"),
@@ -140,6 +149,7 @@ def step(
     gains: str | None = typer.Option(None, "--gains", help=GAINS_HELP),
     log: bool = typer.Option(False, "--log", help=LOG_HELP),
     log_path: Path | None = typer.Argument(None, help=LOG_PATH_HELP, show_default=False),
+    overwrite: bool = typer.Option(False, "--overwrite", help=OVERWRITE_HELP),
     setpoints: str = typer.Option("shaped", "--setpoints", help=SETPOINTS_HELP),
     uri: str | None = typer.Option(None, "--uri", help=URI_HELP),
     live_port: int | None = live_option(),
@@ -154,7 +164,8 @@ def step(
 
     fly_and_report(
         lambda progress: fly_step(axis=axis, size=size, deck=deck, z0=z0, settle_s=settle,
-                                  duration=duration, gains=gains, log=log_spec(log, log_path), uri=uri,
+                                  duration=duration, gains=gains,
+                                  log=log_spec(log, log_path, overwrite), uri=uri,
                                   setpoints=setpoints, progress=progress, live=live_port,
                                   log_configs=log_config),
         live_port=live_port, json_out=json_out,

@@ -8,7 +8,7 @@ import typer
 from rich.markup import escape
 
 from cfrl.cli.connect_cmd import URI_HELP
-from cfrl.cli.fly_cmd import LOG_HELP, LOG_PATH_HELP, fly_and_report, log_spec
+from cfrl.cli.fly_cmd import LOG_HELP, LOG_PATH_HELP, OVERWRITE_HELP, fly_and_report, log_spec
 from cfrl.cli.live_opt import LiveCommand, live_option, log_config_option
 from cfrl.cli.render import console, kv_table, xyz_table
 
@@ -25,6 +25,7 @@ def hover(
                                      "(default: the one it was trained with)."),
     log: bool = typer.Option(False, "--log", help=LOG_HELP),
     log_path: Path | None = typer.Argument(None, help=LOG_PATH_HELP, show_default=False),
+    overwrite: bool = typer.Option(False, "--overwrite", help=OVERWRITE_HELP),
     uri: str | None = typer.Option(None, "--uri", help=URI_HELP),
     live_port: int | None = live_option(),
     log_config: list[Path] | None = log_config_option(),
@@ -39,7 +40,7 @@ def hover(
 
     fly_and_report(
         lambda progress: hover_job(policy=policy, target=target, duration=duration, deck=deck, gains=gains,
-                                   log=log_spec(log, log_path), uri=uri, progress=progress,
+                                   log=log_spec(log, log_path, overwrite), uri=uri, progress=progress,
                                    live=live_port, log_configs=log_config),
         live_port=live_port, json_out=json_out, render=_render)
 

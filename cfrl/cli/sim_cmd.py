@@ -34,6 +34,8 @@ def helix(
     drag: bool = typer.Option(False, "--drag", help="Simulate rotor drag."),
     gui: bool = typer.Option(False, "--gui", help="Show the pybullet window (needs a display)."),
     log: Path | None = typer.Option(None, "--log", help="Record the flight as an MCAP flight log."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace the --log file if it exists "
+                                   "(default: an existing log is refused)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly the report's helix (0.5 m rise, 0.3 m radius, one turn) and report tracking error.
@@ -44,7 +46,7 @@ def helix(
 
     res = sim_helix(gains=gains, backend=backend, height=height, radius=radius, turns=turns,
                     duration=duration, model=model, plot=plot, ground_effect=ground_effect,
-                    drag=drag, gui=gui, log=log)
+                    drag=drag, gui=gui, log=log, overwrite=overwrite)
     s = res.summary
     if json_out:
         print_json(s)

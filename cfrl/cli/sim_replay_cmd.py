@@ -56,6 +56,8 @@ def replay(
                                                             "v1, latest, a file); PID flies its defaults."),
     model: str = typer.Option("cf2x", "--model", help="Airframe model: cf2x or a calibrated NAME."),
     out: Path | None = typer.Option(None, "--log", help="Write the simulated flight to this MCAP."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace the --log file if it exists "
+                                   "(default: an existing log is refused)."),
     fast: bool = typer.Option(False, "--fast", help="Fly on the numpy path (no CRTP, no real-time "
                                                      "pacing) instead of through the simulated Crazyflie."),
     uri: str | None = typer.Option(None, "--uri", help="The simulated Crazyflie to fly "
@@ -85,7 +87,7 @@ def replay(
 
     with _bar(True, "replaying") as progress:
         s = run_replay(log, controller, gains, model, out, fast, uri, seconds, progress, window,
-                       allow_corrupt, estimate_error).summary
+                       allow_corrupt, estimate_error, overwrite).summary
     if json_out:
         print_json(s)
         return

@@ -10,7 +10,9 @@ are interpolated linearly, setpoints and motor commands are held (they step).  T
 own estimate is the only position such a folder has, so it stands in for the truth.
 
 Used: ``stateEstimate.x/y/z`` m (required), ``ctrltarget.x/y/z`` m (required; or
-``posCtl.targetX/Y/Z``, what cfclient's own ``PID_tuning/Position.json`` logs) and
+``posCtl.targetX/Y/Z``, what cfclient's own ``PID_tuning/Position.json`` logs, or
+``setpoint.x/y/z`` m and ``setpoint.yaw`` deg, the setpoints the host streamed as
+``cfrl logs export --csv`` writes them where the flight logged no controller setpoint) and
 ``ctrltarget.yaw`` (the yaw *rate* setpoint, deg/s: the firmware logs
 ``setpoint.attitudeRate.yaw`` there; the heading at rest is held as the yaw setpoint),
 ``stateEstimate.vx/vy/vz`` m/s (else differentiated),
@@ -36,7 +38,7 @@ from cfrl.realdata.flight import Attitude, RealFlight, SetpointStream, held_head
 FORMAT = "cfclient"
 _STAMP = re.compile(r"^(?P<block>.+)-(?P<stamp>\d{8}T\d{2}-\d{2}-\d{2})$")
 _STAMP_FMT = "%Y%m%dT%H-%M-%S"
-_HELD_PREFIXES = ("ctrltarget.", "motor.")
+_HELD_PREFIXES = ("ctrltarget.", "motor.", "setpoint.")
 HOST_COLUMN = "host_time_s"
 """Host time, s since the UNIX epoch, that ``cfrl logs export --csv`` adds after the variables."""
 
@@ -148,12 +150,17 @@ def read_cfclient(path: str | Path) -> RealFlight:
         alias = f"posCtl.target{a.upper()}"
         if f"ctrltarget.{a}" not in variables and alias in variables:
             variables[f"ctrltarget.{a}"] = variables[alias]
+    # A cfrl export of a flight that logged no controller setpoint: the host's streamed ones.
+    host_sp = all(f"ctrltarget.{a}" not in variables and f"setpoint.{a}" in variables for a in "xyz")
+    if host_sp:
+        for a in "xyz":
+            variables[f"ctrltarget.{a}"] = variables[f"setpoint.{a}"]
     for need in ("stateEstimate.x", "stateEstimate.y", "stateEstimate.z",
                  "ctrltarget.x", "ctrltarget.y", "ctrltarget.z"):
         if need not in variables or len(variables[need][0]) == 0:
             raise LogFileError(f"{path}: no samples of {need} in any log file; cfrl needs the state "
-                               "estimate and the controller's setpoint (ctrltarget.* or "
-                               "posCtl.target*) to use a flight")
+                               "estimate and the controller's setpoint (ctrltarget.*, "
+                               "posCtl.target* or setpoint.*) to use a flight")
     base_ts = variables["stateEstimate.x"][0]
     keep = np.concatenate([[True], np.diff(base_ts) > 0])  # duplicate timestamps add nothing
     base_ts = base_ts[keep]
@@ -194,6 +201,9 @@ def read_cfclient(path: str | Path) -> RealFlight:
     active = np.any(sp_pos != 0.0, axis=1) | (yaw_rate != 0.0)
     if motors is not None:
         active |= np.any(motors > 0.0, axis=1)
+    heading = held_heading(quat, active)
+    if host_sp and "setpoint.yaw" in raw:  # the host sent the heading itself
+        heading = np.where(active, np.radians(raw["setpoint.yaw"]), 0.0)
     gyro = np.radians(np.stack([raw[f"gyro.{a}"] for a in "xyz"], axis=1)) \
         if all(f"gyro.{a}" in raw for a in "xyz") else None
     folder = path if path.is_dir() else path.parent
@@ -205,7 +215,7 @@ def read_cfclient(path: str | Path) -> RealFlight:
     return RealFlight(
         name=folder.name if path.is_dir() else path.stem, fmt=FORMAT, source=str(path),
         sha256=digest.hexdigest(), t=t, start_unix=start, truth=est, truth_source="estimate",
-        setpoint=SetpointStream(t=t, pos=sp_pos, yaw=held_heading(quat, active), active=active,
+        setpoint=SetpointStream(t=t, pos=sp_pos, yaw=heading, active=active,
                                 yaw_rate=yaw_rate), estimate=est,
         gyro=gyro, motors=motors, vbat=raw.get("pm.vbat"), raw=raw,
         metadata={"blocks": sorted(blocks), "start_time_from": start_from},

@@ -38,8 +38,20 @@ from cfrl.services.outputs import check_output
 
 FLIGHT_LOG_DIR = Path("flight_logs")
 
-LogSpec = bool | str | Path | None
-"""``None``/``False``: no log; ``True``: ``flight_logs/<UTC time>-<command>.mcap``; a path."""
+
+
+@dataclass(frozen=True)
+class LogTo:
+    """A log to ``path`` (``None``: the default path) that may replace an existing file
+    (``--overwrite``); any other log spec refuses a file that exists."""
+
+    path: Path | None = None
+    overwrite: bool = False
+
+
+LogSpec = bool | str | Path | LogTo | None
+"""``None``/``False``: no log; ``True``: ``flight_logs/<UTC time>-<command>.mcap``; a path;
+:class:`LogTo`.  An existing file is refused unless the spec is a ``LogTo(overwrite=True)``."""
 
 
 def flight_limits(limits: FlightLimits | None) -> FlightLimits:
@@ -89,9 +101,18 @@ def default_log_path(command: str, now: datetime | None = None) -> Path:
 def log_path_for(log: LogSpec, command: str) -> Path | None:
     if log is None or log is False:
         return None
+    if isinstance(log, LogTo):
+        return log.path if log.path is not None else default_log_path(command)
     if log is True:
         return default_log_path(command)
     return Path(log)
+
+
+def check_log(log: LogSpec, command: str) -> Path | None:
+    """The log's path, checked before connecting: writable, and not an earlier log unless
+    the spec says to overwrite it."""
+    overwrite = isinstance(log, LogTo) and log.overwrite
+    return check_output(log_path_for(log, command), "flight log", overwrite=overwrite)
 
 
 def param_snapshot(drone: Drone) -> dict[str, float | int | str]:
@@ -206,7 +227,7 @@ def run_flight(*, command: str, command_line: str, uri: str | None, deck: str,
     # Resolve and validate the gain set before connecting: a bad set never reaches a drone.
     gref = gains_ref(gains) if gains is not None else None
     gid, gset, gsha = (gref.ident, gref.gains, gref.sha256) if gref else (None, None, None)
-    path = check_output(log_path_for(log, command), "flight log")
+    path = check_log(log, command)
     for out_path, what in outputs:
         check_output(out_path, what)
     say = progress or (lambda text, frac: None)

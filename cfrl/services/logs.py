@@ -15,7 +15,7 @@ from typing import Any
 from cfrl.analysis.compare import Comparison, FlightSeries, compare
 from cfrl.errors import ConfigError, LogTruncatedError
 from cfrl.services.outputs import check_folder, check_output, write_with
-from cfrl.telemetry.export import export_csv
+from cfrl.telemetry.export import export_blocks, export_csv
 from cfrl.telemetry.flightlog import FlightLog
 from cfrl.telemetry.reader import read_flight
 
@@ -92,10 +92,11 @@ def log_export_csv(path: str | Path, out_dir: str | Path | None = None) -> LogsR
     log = read_flight(path)
     out = Path(out_dir) if out_dir is not None else Path(log.path).parent
     files = export_csv(log, out)
+    blocks = export_blocks(log)
     summary = {"path": log.path, "complete": log.complete,
-               "files": [{"block": n, "path": str(f), "rows": len(log.log_blocks[n]),
-                          "columns": list(log.log_blocks[n].columns)}
-                         for n, f in zip(log.log_blocks, files, strict=True)],
+               "files": [{"block": n, "path": str(f), "rows": len(blocks[n]),
+                          "columns": list(blocks[n].columns)}
+                         for n, f in zip(blocks, files, strict=True)],
                "warnings": log.warnings}
     return LogsReport(summary=summary, logs=[log], warnings=log.warnings)
 

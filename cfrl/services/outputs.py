@@ -28,12 +28,14 @@ def _existing_ancestor(path: Path) -> Path:
     return p
 
 
-def check_output(path: str | Path | None, what: str) -> Path | None:
+def check_output(path: str | Path | None, what: str, *, overwrite: bool = True) -> Path | None:
     """``path`` if a file can be written there, else :class:`OutputError` naming it.
 
     Refused: a folder, a device or other non-regular file (``/dev/null`` excepted), a place
-    where no file can be created (``/proc``, read-only, no permission).  Nothing is left
-    behind by the check: a probe file is created beside the target and removed."""
+    where no file can be created (``/proc``, read-only, no permission), and, with
+    ``overwrite=False`` (a flight log: an earlier flight is not replaced without a word), a
+    file that exists.  Nothing is left behind by the check: a probe file is created beside
+    the target and removed."""
     if path is None:
         return None
     p = Path(path)
@@ -52,6 +54,8 @@ def check_output(path: str | Path | None, what: str) -> Path | None:
             if os.path.realpath(p) == os.devnull:
                 return p
             raise OutputError(f"{what} {p} is not a regular file (a device or a pipe)")
+        if not overwrite:
+            raise OutputError(f"{what} {p} already exists; give another path, or --overwrite to replace it")
     base = _existing_ancestor(p)
     _probe(base, p, what)
     if st is not None and not os.access(p, os.W_OK):

@@ -209,7 +209,8 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
            model: str = "cf2x", out: str | Path | None = None, fast: bool = False,
            uri: str | None = None, seconds: float | None = None,
            progress: Progress | None = None, window: str = "manoeuvre",
-           allow_corrupt: bool = False, estimate_error: bool = False) -> RealDataReport:
+           allow_corrupt: bool = False, estimate_error: bool = False,
+           overwrite: bool = False) -> RealDataReport:
     """Fly a real flight's setpoints in simulation and measure the sim-to-real gap.
 
     By default through the simulated Crazyflie over cflib (real time, as a drone receives
@@ -219,14 +220,17 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
     ``flight`` or ``A:B`` s); the summary's ``window`` names the window judged, and where the
     flight shows no manoeuvre (one that ends in the air) ``manoeuvre`` judges the whole flight
     and ``warnings`` says so.  A corrupt flight raises LogFileError unless ``allow_corrupt``.
-    The simulated flight is written as a log to ``out`` when given.  ``estimate_error`` has
+    The simulated flight is written as a log to ``out`` when given (an existing file only
+    with ``overwrite``).  ``estimate_error`` has
     the simulated controller see the flight's own estimate error
     (:func:`cfrl.realdata.estimate_error.logged_estimate_error`; through the link a track file the simulated
     Crazyflie reads, :mod:`cfrl.firmware.estimate_track`).
     """
     from cfrl.realdata.flight import head
 
-    check_output(out, "--log")
+    if overwrite and out is None:
+        raise ConfigError("--overwrite replaces a --log file; give --log too")
+    check_output(out, "--log", overwrite=overwrite)
     flight = load_real(path)
     issues = vet(flight, allow_corrupt)
     if seconds is not None:

@@ -54,12 +54,16 @@ def sim_helix(
     drag: bool = False,
     gui: bool = False,
     log: Path | None = None,
+    overwrite: bool = False,
 ) -> SimResult:
-    """Fly the report's helix in simulation; per-axis RMSE and max error against it."""
+    """Fly the report's helix in simulation; per-axis RMSE and max error against it.  An
+    existing ``log`` is refused unless ``overwrite``."""
     if duration <= 0 or radius < 0 or turns <= 0:
         raise ConfigError("helix needs duration > 0, radius >= 0, turns > 0")
+    if overwrite and log is None:
+        raise ConfigError("--overwrite replaces a --log file; give --log too")
     check_output(plot, "--plot")  # before flying: a flight is not wasted on a bad path
-    check_output(log, "--log")
+    check_output(log, "--log", overwrite=overwrite)
     gid, g, sha = _gains(gains)
     mname, model, maero = _model(model)
     traj = Helix(radius=radius, height=height, turns=turns, duration=duration)
