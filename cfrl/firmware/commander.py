@@ -18,6 +18,12 @@ Priorities (``commander.c``): the high-level commander writes at 1, streamed set
 a lower priority cannot overwrite a higher one until notify_setpoint_stop relaxes it, and a
 streamed setpoint stops the high-level planner.  Units here are the firmware's: m, m/s,
 degrees, deg/s, PWM counts.
+
+Non-finite values: neither C decoder checks its floats, and a NaN or ±inf roll, pitch, yaw rate,
+position or velocity would sit in the commander's slot (at the streaming priority, above the
+high-level commander) while the controller fails on it every millisecond.  The simulation
+refuses such a packet at decode instead (:class:`NonFiniteSetpoint`, before the legacy thrust
+lock is touched): the firmware drops it and counts it, and the setpoint in force stays.
 """
 
 from __future__ import annotations
@@ -83,6 +89,18 @@ class FwSetpoint:
 
     def copy(self) -> FwSetpoint:
         return replace(self, pos=list(self.pos), vel=list(self.vel), acc=list(self.acc))
+
+
+class NonFiniteSetpoint(ValueError):
+    """A setpoint packet carrying NaN or ±inf: dropped by the firmware (see the module)."""
+
+
+def _check_finite(sp: FwSetpoint, what: str) -> FwSetpoint:
+    values = (*sp.pos, *sp.vel, *sp.acc, sp.roll, sp.pitch, sp.yaw, sp.roll_rate,
+              sp.pitch_rate, sp.yaw_rate, sp.thrust)
+    if not all(math.isfinite(v) for v in values):
+        raise NonFiniteSetpoint(f"{what} setpoint with a non-finite value")
+    return sp
 
 
 _F4 = struct.Struct("<ffff")
@@ -185,6 +203,7 @@ def decode_generic(data: bytes) -> FwSetpoint | None:
 
     Types the simulation does not decode (CPPM emulation, alt-hold) and unknown
     types give the all-zero setpoint, as the firmware's zeroed setpoint without a decoder.
+    Raises :class:`NonFiniteSetpoint` for a payload with a NaN or infinite float.
     """
     if not data:
         return None
@@ -195,7 +214,7 @@ def decode_generic(data: bytes) -> FwSetpoint | None:
     body = data[1:]
     if size is not None and len(body) != size:
         return None
-    return decoder(body)
+    return _check_finite(decoder(body), f"generic type {kind}")
 
 
 @dataclass
@@ -222,12 +241,16 @@ class LegacyDecoder:
     def decode(self, data: bytes, active_priority: int) -> FwSetpoint | None:
         """Decode one ``<fffH`` packet (None for a wrong size).
 
-        Raises :class:`~cfrl.firmware.cfassert.FirmwareAssert` in carefree mode, as
+        Raises :class:`NonFiniteSetpoint` for a NaN or infinite roll, pitch or yaw rate, before
+        anything (the thrust lock) changes.  Raises
+        :class:`~cfrl.firmware.cfassert.FirmwareAssert` in carefree mode, as
         ``yawModeUpdate``'s ``ASSERT(false)``: after the thrust lock is updated, before the
         setpoint reaches the commander."""
         if len(data) != 14:
             return None
         roll, pitch, yaw, thrust = struct.unpack("<fffH", data)
+        if not (math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(yaw)):
+            raise NonFiniteSetpoint("legacy setpoint with a non-finite roll, pitch or yaw rate")
         m = self.modes
         if active_priority == PRIORITY_DISABLE:
             self.thrust_locked = True

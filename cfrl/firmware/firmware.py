@@ -47,8 +47,9 @@ Controllers: ``stabilizer.controller`` 2 selects the Mellinger, 1 the PID, 0 (au
 default) the PID, as the firmware; when :mod:`cfrl.control.pid` cannot be imported the
 simulation is Mellinger-only (1 and 0 fly the Mellinger and the console says so).  Values 3–5
 (INDI, Brescianini, Lee) are stored but not simulated: the controller in use stays.  A
-non-finite controller output (a NaN setpoint or gain) gives zero motors, as the STM32's
-float-to-integer conversion does, and restarts the controller.
+non-finite controller output (a NaN gain) gives zero motors, as the STM32's float-to-integer
+conversion does, and restarts the controller; a streamed setpoint with a NaN or infinite value
+is dropped at decode and counted (:attr:`Firmware.setpoints_refused`).
 """
 
 from __future__ import annotations
@@ -88,6 +89,7 @@ from cfrl.firmware.commander import (
     Commander,
     FwSetpoint,
     LegacyDecoder,
+    NonFiniteSetpoint,
     StabMode,
     decode_generic,
 )
@@ -183,6 +185,9 @@ class Firmware:
         """The last unexpected errors met while handling packets or ticking (for diagnosis);
         each is also logged (``cfrl.sim``) and counted in :attr:`error_count`."""
         self.error_count = 0
+        self.setpoints_refused = 0
+        """Streamed setpoint packets dropped for a NaN or infinite value (see
+        :mod:`cfrl.firmware.commander`): not errors of the firmware, the sender's."""
         self._inbox: collections.deque[tuple[Packet, Any]] = collections.deque()
         self.inbox_dropped = 0
         """Packets dropped because :data:`INBOX_MAX` were already waiting."""
@@ -468,13 +473,21 @@ class Firmware:
             return self.param_service.handle(pk)
         if port == crtp.PORT_LOG:
             return self.logs.handle(pk, client, self.uptime_ms)
-        if port == crtp.PORT_SETPOINT_GENERIC:
-            self._generic_setpoint(pk)
-            return []
-        if port == crtp.PORT_COMMANDER and pk.channel == 0:
-            sp = self.legacy.decode(pk.data, self.commander.priority)
-            if sp is not None:
-                self._stream(sp)
+        try:
+            if port == crtp.PORT_SETPOINT_GENERIC:
+                self._generic_setpoint(pk)
+                return []
+            if port == crtp.PORT_COMMANDER and pk.channel == 0:
+                sp = self.legacy.decode(pk.data, self.commander.priority)
+                if sp is not None:
+                    self._stream(sp)
+                return []
+        except NonFiniteSetpoint as exc:
+            # dropped at decode: the setpoint in force (and its priority) stays as it was
+            self.setpoints_refused += 1
+            if self.setpoints_refused <= 5 or self.setpoints_refused % 1000 == 0:
+                log.warning("simulated firmware: dropped %s (%d so far)", exc,
+                            self.setpoints_refused)
             return []
         if port == crtp.PORT_SETPOINT_HL:
             r = self.hlc.handle(pk, self.now_ms / 1000.0)
