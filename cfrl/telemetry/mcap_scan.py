@@ -12,7 +12,12 @@ The reader needs more than mcap's :class:`~mcap.stream_reader.StreamReader` give
   offset; each MessageIndex entry against the message at that offset inside the chunk before it;
   Statistics, attachment and metadata indexes and summary offsets against what the data holds.
   Foxglove's ``@mcap/core`` reads through the footer, summary and indexes, so a file whose
-  index does not match its data is not complete even when every message was recovered.
+  index does not match its data is not complete even when every message was recovered.  A file
+  written without indexes (the official writer's ``IndexType.NONE``: no ChunkIndex, no
+  MessageIndex records) is valid and read by streaming; what it has is checked.
+- Bytes after the closing magic (something appended to a whole log) are counted, not taken for
+  a missing summary: the log is read whole, but a reader that looks for the footer at the end of
+  the file does not find it.
 
 Offsets in the texts are byte offsets into the file.  The result lists the records found, in file
 order, with chunks expanded into the schema, channel and message records inside them.
@@ -112,7 +117,9 @@ class ScanResult:
     ``corrupt_chunks``: chunks whose data failed its CRC or did not decompress.  ``damage``:
     where the file's framing or records are broken, one sentence each.  ``index_problems``: where
     the summary and indexes disagree with the data.  ``ends_early``: the file stops inside a
-    record (a cut copy, a killed writer) rather than being damaged inside.
+    record (a cut copy, a killed writer) rather than being damaged inside.  ``trailing_bytes``:
+    bytes after the closing magic (a whole log with something appended; a reader that looks for
+    the footer at the end of the file does not find it).
     """
 
     records: list[McapRecord] = field(default_factory=list)
@@ -124,6 +131,7 @@ class ScanResult:
     ends_early: bool = False
     skipped_bytes: int = 0
     magic_ok: bool = True
+    trailing_bytes: int = 0
 
 
 def _parse(op: int, body: bytes) -> McapRecord:
@@ -280,6 +288,10 @@ def scan(data: bytes) -> ScanResult:
         if footer is not None:
             if data[pos:pos + 8] == MAGIC and pos + 8 == size:
                 res.closed, res.bytes_read = True, size
+            elif data[pos:pos + 8] == MAGIC:
+                # whole up to its closing magic, then bytes the writer never wrote
+                res.closed, res.bytes_read = True, pos + 8
+                res.trailing_bytes = size - pos - 8
             else:
                 res.damage.append(f"the closing magic bytes after the footer (byte {pos:,}) are damaged")
             break
@@ -460,7 +472,9 @@ def _check_summary(data: bytes, footer: tuple[int, Footer], data_end_pos: int | 
         _check_chunk_index(ci, positions, chunks, probs)
     listed = {ci.chunk_start_offset for ci in chunk_indexes}
     for cpos in chunks:
-        if cpos not in listed:
+        # no ChunkIndex at all is an unindexed file (the writer's IndexType.NONE or MESSAGE):
+        # valid, read by streaming; once there are some, every chunk must be listed
+        if chunk_indexes and cpos not in listed:
             probs.add("ci", f"the chunk at byte {cpos:,} is missing from the ChunkIndex records")
     for spos, _, r in summary:
         if isinstance(r, Statistics):
@@ -518,7 +532,8 @@ def _check_chunk_index(ci: ChunkIndex, positions: dict[int, tuple[int, McapRecor
         if got is None or not isinstance(got[1], MessageIndex) or got[1].channel_id != ch:
             probs.add("ci", f"{where} points to byte {off:,} for channel {ch}'s message index, "
                             "where there is none")
-    if info.ok:
+    if info.ok and (ci.message_index_offsets or ci.message_index_length or info.index_pos):
+        # (a chunk written without message indexes, IndexType.CHUNK, has none to check)
         have = {ch for ch, _ in info.messages.values()}
         if set(ci.message_index_offsets) != have:
             probs.add("ci", f"{where} indexes channels {sorted(ci.message_index_offsets)}; the chunk "

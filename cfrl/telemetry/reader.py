@@ -202,7 +202,8 @@ def read_flight(path: str | Path) -> FlightLog:
         col.add(rec)
     col.finish()
     good = res.bytes_read - res.skipped_bytes
-    complete = res.closed and not res.damage and not res.index_problems and res.corrupt_chunks == 0
+    complete = (res.closed and not res.damage and not res.index_problems and res.corrupt_chunks == 0
+                and not res.trailing_bytes)
     if not col.rows["state"]:
         if not res.closed or res.damage or res.corrupt_chunks:
             where = (f"was cut off at byte {res.bytes_read:,} of {size:,}" if res.ends_early else
@@ -244,6 +245,9 @@ def _what(res: ScanResult, size: int) -> str:
         pct = 100.0 * res.bytes_read / size if size else 0.0
         return f"truncated at byte {res.bytes_read:,} of {size:,} ({pct:.0f} % read)"
     parts = []
+    if res.trailing_bytes:
+        parts.append(f"{res.trailing_bytes:,} bytes of trailing data after the footer (readers that "
+                     "look for the footer at the end of the file, Foxglove's among them, refuse it)")
     if res.corrupt_chunks:
         parts.append(f"{res.corrupt_chunks} chunk(s) fail their CRC")
     if any("fails its CRC or" not in d for d in res.damage):
