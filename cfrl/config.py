@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -121,10 +120,9 @@ def load_config(path: Path | None = None) -> CfrlConfig:
         return CfrlConfig()
     if not path.is_file():
         raise ConfigError(f"config file {path} does not exist")
-    try:
-        doc = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from exc
+    from cfrl.safeload import loads_toml, read_text
+
+    doc = loads_toml(read_text(path, "a cfrl config file (TOML)"), path)
     unknown = set(doc) - {"uri", "flight"}
     if unknown:
         raise ConfigError(f"{path}: unknown keys {', '.join(sorted(unknown))} (known: uri, flight)")

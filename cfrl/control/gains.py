@@ -150,24 +150,12 @@ def from_mapping(values: Mapping[str, Any], base: MellingerGains = FIRMWARE_DEFA
 
 
 def _read_structured(path: Path) -> Any:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise GainError(f"{path}: not a text file (byte {exc.start} is not UTF-8); "
-                        "a gain file is JSON or YAML") from exc
-    except OSError as exc:
-        raise GainError(f"{path}: cannot be read ({exc.strerror})") from exc
-    if path.suffix.lower() in {".yaml", ".yml"}:
-        import yaml
+    from cfrl.safeload import loads_json, loads_yaml, read_text
 
-        try:
-            return yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise GainError(f"{path}: not valid YAML ({exc.__class__.__name__})") from exc
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise GainError(f"{path}: not valid JSON (line {exc.lineno}: {exc.msg})") from exc
+    text = read_text(path, "a gain file (JSON or YAML)", GainError)
+    if path.suffix.lower() in {".yaml", ".yml"}:
+        return loads_yaml(text, path, GainError)
+    return loads_json(text, path, GainError)
 
 
 def load_file(path: str | Path) -> MellingerGains:

@@ -29,6 +29,11 @@ FORMAT = "cfrl-sim-eeprom"
 
 _LOCK = threading.Lock()  # one process may run several simulated drones on one file
 
+MAX_FILE_BYTES = 16 * 0x1FFF
+"""The largest EEPROM file read: 16 times the 24AA64's 8 KiB (``mem_eeprom.EEPROM_SIZE``), room
+for every parameter it can hold written as JSON and its config block as hex; a larger file (or
+a device such as ``/dev/zero``, which never ends) is refused after that many bytes."""
+
 
 def default_path() -> Path:
     """``$CFRL_SIM_EEPROM`` if set, else ``.cfrl/sim_eeprom.json`` under the current directory."""
@@ -45,10 +50,13 @@ class Eeprom:
     def _doc(self) -> dict:
         if not self.path.exists():
             return {"params": {}}
+        from cfrl.safeload import loads_json, read_text
+
         try:
-            doc = json.loads(self.path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise ConfigError(f"simulated EEPROM {self.path} is unreadable: {exc}") from exc
+            doc = loads_json(read_text(self.path, f"a {FORMAT} file", max_bytes=MAX_FILE_BYTES),
+                             self.path)
+        except ConfigError as exc:
+            raise ConfigError(f"simulated EEPROM unreadable: {exc}") from exc
         if not isinstance(doc, dict) or doc.get("format") != FORMAT or not isinstance(
                 doc.get("params"), dict):
             raise ConfigError(f"simulated EEPROM {self.path} is not a {FORMAT} file")
@@ -84,6 +92,26 @@ class Eeprom:
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
+
+    def check(self) -> None:
+        """:class:`ConfigError` unless the file is absent or a readable EEPROM file, and the
+        simulation can write it (a temporary file beside it, then a rename): so a bad or
+        unwritable ``eeprom=`` is refused before a drone powers on.  Nothing is left behind."""
+        p = self.path
+        with _LOCK:
+            self._read()
+        base = p.parent
+        while not base.exists() and base != base.parent:
+            base = base.parent
+        if not base.is_dir():
+            raise ConfigError(f"simulated EEPROM {p}: {base} is not a folder")
+        try:
+            fd, probe = tempfile.mkstemp(prefix=".eeprom-probe-", dir=base)
+        except OSError as exc:
+            raise ConfigError(f"simulated EEPROM {p} cannot be written: no file can be created "
+                              f"in {base} ({exc.strerror or exc})") from exc
+        os.close(fd)
+        os.unlink(probe)
 
     def load(self) -> dict[str, float | int]:
         """Every stored value (empty when the file does not exist yet)."""

@@ -15,6 +15,7 @@ track without it leaves the attitude alone).
 
 from __future__ import annotations
 
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -54,8 +55,12 @@ def load_track(path: Path) -> EstimateTrack:
         with np.load(path) as z:
             t, pos, vel = (np.asarray(z[k], dtype=float) for k in ("t", "pos", "vel"))
             att = np.asarray(z["att"], dtype=float) if "att" in z.files else None
-    except (OSError, KeyError, ValueError) as exc:
-        raise ConfigError(f"sim:// option estimate_error={path}: not a readable track ({exc})") from None
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        # numpy's refusal of a non-array file is a paragraph about pickles: not for the user
+        reason = ("not a .npz file of arrays" if "pickle" in str(exc) or isinstance(
+            exc, EOFError | zipfile.BadZipFile) else str(exc).splitlines()[0] if str(exc) else
+            type(exc).__name__)
+        raise ConfigError(f"sim:// option estimate_error={path}: not a readable track ({reason})") from None
     n = len(t)
     if n < 1 or pos.shape != (n, 3) or vel.shape != (n, 3) or np.any(np.diff(t) < 0):
         raise ConfigError(f"sim:// option estimate_error={path}: needs t (T,) rising, pos and vel (T, 3)")

@@ -15,7 +15,6 @@ import io
 from collections.abc import Mapping
 from pathlib import Path
 
-import yaml
 from cflib.crazyflie.param import PersistentParamState
 from cflib.localization.param_io import ParamFileManager
 
@@ -32,17 +31,10 @@ def read_param_file(path: str | Path) -> dict[str, PersistentParamState]:
         raise GainError(f"{p} is a folder, not a cfclient parameter file")
     if not p.is_file():
         raise GainError(f"{p} does not exist")
-    try:
-        text = p.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise GainError(f"{p}: not a text file (byte {exc.start} is not UTF-8); "
-                        "a cfclient parameter file is YAML") from exc
-    except OSError as exc:
-        raise GainError(f"{p}: cannot be read ({exc.strerror})") from exc
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise GainError(f"{p}: not valid YAML ({exc.__class__.__name__})") from exc
+    from cfrl.safeload import loads_yaml, read_text
+
+    text = read_text(p, "a cfclient parameter file (YAML)", GainError)
+    doc = loads_yaml(text, p, GainError)
     if not isinstance(doc, dict):
         raise GainError(f"{p}: not a cfclient persistent_param_state document")
     params = doc.get(ParamFileManager.PARAMS_ID)

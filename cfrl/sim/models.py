@@ -126,10 +126,12 @@ def load_named(name: str, root: Path | None = None) -> NamedModel:
         known = ", ".join(list_models(root))
         raise ConfigError(f"unknown model {name!r} (not in {models_dir(root)} nor {SHIPPED_DIR}); "
                           f"known: {known}")
+    from cfrl.safeload import loads_json, read_text
+
     try:
-        doc = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ArtifactError(f"{path}: not a readable model file ({exc})") from exc
+        doc = loads_json(read_text(path, "a cfrl model file (JSON)"), path)
+    except ConfigError as exc:
+        raise ArtifactError(f"not a readable model file: {exc}") from exc
     if not isinstance(doc, dict) or doc.get("format_version") != FORMAT_VERSION:
         raise ArtifactError(f"{path}: not a cfrl model file of format version {FORMAT_VERSION}")
     aero_doc = doc.get("aero", {})
