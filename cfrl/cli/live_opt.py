@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import typer
 from typer.core import TyperCommand
 
 DEFAULT_LIVE_PORT = 8765
+_NUMBER = re.compile(r"-\d+(\.\d*)?")
 LIVE_HELP = (f"Stream the flight to Foxglove while it flies: a WebSocket server on PORT "
              f"(default {DEFAULT_LIVE_PORT}); in Foxglove, open connection ws://127.0.0.1:PORT.")
 
@@ -15,20 +17,23 @@ LIVE_HELP = (f"Stream the flight to Foxglove while it flies: a WebSocket server 
 def live_option() -> Any:
     """``--live`` alone means port 8765; ``--live 9000`` picks the port (the command must be
     registered with ``cls=LiveCommand``, which supplies the port when none is given)."""
-    return typer.Option(None, "--live", help=LIVE_HELP, metavar="[PORT]", show_default=False)
+    return typer.Option(None, "--live", help=LIVE_HELP, metavar="[PORT]", show_default=False,
+                        min=1, max=65535)
 
 
 def fill_bare_live(args: list[str]) -> list[str]:
     """``args`` with a bare ``--live`` (last, or followed by another option) written as
     ``--live=8765``.  That is click's rule for an option whose value may be left out: the next
     word is the value unless it starts with ``-`` and is more than ``-``; after ``--`` nothing
-    is an option."""
+    is an option.  A negative number (``--live -1``) is kept as the value, to be refused as a
+    port rather than taken for an unknown option."""
     out: list[str] = []
     for i, word in enumerate(args):
         if word == "--":
             return out + args[i:]
         nxt = args[i + 1] if i + 1 < len(args) else None
-        if word == "--live" and (nxt is None or (nxt.startswith("-") and len(nxt) > 1)):
+        if word == "--live" and (nxt is None or (nxt.startswith("-") and len(nxt) > 1
+                                                 and not _NUMBER.fullmatch(nxt))):
             word = f"--live={DEFAULT_LIVE_PORT}"
         out.append(word)
     return out
@@ -46,7 +51,18 @@ class LiveCommand(TyperCommand):
 
 
 def announce_live(port: int | None, quiet: bool) -> None:
-    """Say where to point Foxglove before the flight starts."""
+    """Say where to point Foxglove before the flight starts; first refuse (ConfigError) a
+    port the live view could not listen on, so no "live view" line comes before the error."""
+    if port is None:
+        return
+    from cfrl.services.live_view import check_live_port
+
+    check_live_port(port)
+    print_live(port, quiet)
+
+
+def print_live(port: int | None, quiet: bool) -> None:
+    """The "live view" line (for a view already listening on ``port``)."""
     if port is not None and not quiet:
         from cfrl.cli.render import console
 

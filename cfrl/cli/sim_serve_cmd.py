@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from cfrl.cli.live_opt import announce_live, live_option
+from cfrl.cli.live_opt import live_option, print_live
 from cfrl.cli.render import console, err_console, print_json
 from cfrl.errors import ConfigError
 
@@ -66,13 +66,13 @@ def serve(
 
     def ready(server: object) -> None:
         attach_live(server)
+        print_live(live_port, json_out)  # once the server and the view are both up
         for warning in server.warnings:  # type: ignore[attr-defined]
             err_console.print(f"warning: {warning}", highlight=False, markup=False)
         if not json_out:
             console.print(f"serving a simulated Crazyflie ({deck} deck) at "
                           f"[bold]{server.uri}[/] - Ctrl-C to stop", highlight=False)  # type: ignore[attr-defined]
 
-    announce_live(live_port, json_out)
     try:
         with sim_live(live_port) as attach_live:
             summary = serve_sim(host=host, port=port, duration_s=duration, stop=stop, on_ready=ready,

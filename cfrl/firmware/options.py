@@ -19,7 +19,9 @@
   (``cfrl sim calibrate``), flown with the aero effects it was fitted with.
 
 cflib's radio options that tools append (``safelink``, ``autoping``, ``ackfilter``) are
-accepted and ignored; any other name is an error.
+accepted and ignored; any other name, or an option given twice, is an error.  ``seed`` is 0 to
+2³²-1.  :func:`parse_uri` also reads the files the options name (:meth:`SimOptions.check_files`),
+so a file the drone could not use is bad input before any link driver loads.
 """
 
 from __future__ import annotations
@@ -81,6 +83,8 @@ class SimOptions:
             raise ConfigError(f"vbat={self.vbat:g}: a LiPo cell is between 3.3 and 4.2 V")
         if not all(math.isfinite(f) and abs(f) <= 1.0 for f in self.wind):
             raise ConfigError(f"wind={self.wind}: each component must be within ±1 N")
+        if isinstance(self.seed, bool) or not 0 <= self.seed < 2**32:
+            raise ConfigError(f"seed={self.seed}: must be an integer from 0 to {2**32 - 1}")
         from cfrl.sim.models import check_name
 
         check_name(self.model)
@@ -88,6 +92,21 @@ class SimOptions:
             raise ConfigError(f"estimate_error={self.estimate_error}: no such file")
         if self.physics_dt not in (None, 0.001, 0.002):
             raise ConfigError(f"physics_dt={self.physics_dt:g}: 0.001 or 0.002 s")
+
+    def check_files(self) -> None:
+        """Read what the options name, as the drone will at power-on: the EEPROM file (and
+        that it can be written), the model and the estimate-error track.  ConfigError (or
+        ArtifactError for a damaged model file, both exit 2) here, before a link driver
+        loads, where the driver would turn them into a failed connection."""
+        from cfrl.firmware.eeprom import Eeprom
+        from cfrl.firmware.estimate_track import load_track
+        from cfrl.sim.models import load_named
+
+        if self.eeprom is not None:
+            Eeprom(self.eeprom).check()
+        load_named(self.model)
+        if self.estimate_error is not None:
+            load_track(Path(self.estimate_error))
 
     def with_changes(self, **changes: object) -> SimOptions:
         """A validated copy with some options changed."""
@@ -104,15 +123,24 @@ def _number(key: str, text: str) -> float:
     return value
 
 
-def parse_uri(uri: str) -> SimOptions:
-    """Options from a ``sim://`` URI (ConfigError for another scheme or a bad option)."""
-    parts = urlsplit(uri)
+def parse_uri(uri: str, check_files: bool = True) -> SimOptions:
+    """Options from a ``sim://`` URI (ConfigError for another scheme, a bad or repeated option,
+    or, with ``check_files``, a file it names that the drone could not use: see
+    :meth:`SimOptions.check_files`)."""
+    try:
+        parts = urlsplit(uri)
+    except ValueError as exc:
+        raise ConfigError(f"{uri!r} is not a well-formed URI ({exc})") from None
     if parts.scheme != SCHEME:
         raise ConfigError(f"{uri!r} is not a sim:// URI")
     fields: dict[str, object] = {}
+    seen: set[str] = set()
     for key, text in parse_qsl(parts.query, keep_blank_values=True):
         if key in _IGNORED:
             continue
+        if key in seen:
+            raise ConfigError(f"sim:// option {key} is given twice; give it once")
+        seen.add(key)
         if key in ("deck", "backend", "model"):
             fields[key] = text
         elif key in ("loss", "latency_ms", "vbat", "drop_after_s"):
@@ -139,4 +167,7 @@ def parse_uri(uri: str) -> SimOptions:
             raise ConfigError(
                 f"unknown sim:// option {key!r}; known: deck, loss, latency_ms, drop_after_s, "
                 "vbat, seed, backend, eeprom, wind, model, estimate_error")
-    return SimOptions(**fields)  # type: ignore[arg-type]
+    opts = SimOptions(**fields)  # type: ignore[arg-type]
+    if check_files:
+        opts.check_files()
+    return opts

@@ -131,9 +131,59 @@ class Drone:
             pass
 
 
+URI_FORMS = "radio://DONGLE/CHANNEL[/RATE[/ADDRESS]], usb://N, udp://HOST:PORT or sim://[?options]"
+_SCHEMES = ("radio", "usb", "udp", "sim", "serial", "tcp", "prrt")
+"""cflib's link drivers' schemes, and cfrl's ``sim``."""
+
+
+def check_uri(uri: str) -> None:
+    """:class:`ConfigError` for a URI no link driver could take (bad input, exit 2): an
+    unknown scheme, a UDP URI without a host or a numeric port, a radio URI whose channel,
+    data rate or address cannot be read.  A well-formed URI that nothing answers is found
+    when connecting (:class:`LinkError`, exit 4)."""
+    try:
+        parts = urlsplit(uri)
+        scheme = parts.scheme.lower()
+        if "://" not in uri or scheme not in _SCHEMES:
+            raise ValueError("not a Crazyflie URI")
+        if scheme == "udp":
+            if not parts.hostname:
+                raise ValueError("no host")
+            if parts.port is None:  # .port raises ValueError for a non-numeric or huge port
+                raise ValueError("no port")
+            if parts.port == 0:
+                raise ValueError("port 0")
+        elif scheme == "radio":
+            _check_radio(parts.netloc, parts.path)
+        elif scheme == "usb" and not parts.netloc.isdigit():
+            raise ValueError("the USB device is a number")
+    except ValueError as exc:
+        raise ConfigError(f"{uri!r} is not a well-formed URI ({exc}); give {URI_FORMS}") from None
+
+
+def _check_radio(netloc: str, path: str) -> None:
+    """cflib's ``RadioDriver.parse_uri`` rules: a dongle index or serial, then a channel
+    0-125, a data rate 250K/1M/2M and a hex address of up to 10 digits, each optional."""
+    if not netloc or not netloc.isalnum():
+        raise ValueError("the dongle is a number or a serial")
+    fields = [f for f in path.strip("/").split("/")] if path.strip("/") else []
+    if len(fields) > 3:
+        raise ValueError("too many path parts")
+    if fields and not (fields[0].isdigit() and int(fields[0]) <= 125):
+        raise ValueError(f"channel {fields[0]!r} is not 0-125")
+    if len(fields) > 1 and fields[1] not in ("250K", "1M", "2M"):
+        raise ValueError(f"data rate {fields[1]!r} is not 250K, 1M or 2M")
+    if len(fields) > 2:
+        addr = fields[2]
+        if not (0 < len(addr) <= 10 and all(c in "0123456789abcdefABCDEF" for c in addr)):
+            raise ValueError(f"address {addr!r} is not up to 10 hex digits")
+
+
 def connect(uri: str, timeout_s: float = 20.0) -> Drone:
     """Open ``uri``, download the TOCs and every parameter value; raise :class:`LinkError`
-    if that does not finish within ``timeout_s`` seconds."""
+    if that does not finish within ``timeout_s`` seconds (:class:`ConfigError` at once for a
+    malformed URI, :func:`check_uri`)."""
+    check_uri(uri)
     ensure_drivers()
     cf = Crazyflie(rw_cache=_toc_cache_dir())
     done = threading.Event()

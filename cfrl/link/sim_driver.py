@@ -45,7 +45,7 @@ class SimDriver(CRTPDriver):
             raise WrongUriType("Not a sim URI")
         if self.board is not None:
             raise Exception("Link already open!")
-        opts = parse_uri(uri)
+        opts = parse_uri(uri, check_files=False)  # checked by cfrl before a driver loads
         self.uri = uri
         self._link_error_callback = link_error_callback
         self._faults = LinkFaults(opts.loss, opts.latency_ms, opts.drop_after_s, opts.seed)

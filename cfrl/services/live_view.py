@@ -45,6 +45,26 @@ def read_log_configs(paths: list[Path] | None) -> ExtraBlocks:
     return ExtraBlocks(tuple(specs), {f"logconfig-{Path(p).name}": Path(p).read_bytes() for p in paths})
 
 
+def check_live_port(port: int, host: str = "127.0.0.1") -> None:
+    """ConfigError, worded as :class:`cfrl.telemetry.live.LiveView` words it, when the live
+    view could not listen on ``host``:``port`` (taken, or not a port): a TCP socket is bound
+    there and closed at once (``SO_REUSEADDR``, as the view's server binds), so a command can
+    refuse before it says where to point Foxglove."""
+    import socket
+
+    if isinstance(port, bool) or not 1 <= port <= 65535:
+        raise ConfigError(f"--live {port}: a TCP port is 1 to 65535")
+    probe = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    try:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        probe.bind((host, port))
+    except OSError as exc:
+        raise ConfigError(f"cannot start the live view on {host}:{port}: "
+                          f"{exc.strerror or exc}") from None
+    finally:
+        probe.close()
+
+
 def open_live(port: int | None, host: str = "127.0.0.1") -> Any:
     """A started :class:`cfrl.telemetry.live.LiveView` on ``port``, or None when ``port`` is None.
 

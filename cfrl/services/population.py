@@ -131,6 +131,8 @@ def check_gains(spec: str, model: str, n: int = 100, seed: int = 0,
     file) across the population around ``model`` (``real_errors``: see :func:`evaluate`)."""
     from cfrl.rl.common.registry import resolve_gains
 
+    if isinstance(seed, bool) or not 0 <= seed < 2**32:
+        raise ConfigError(f"--seed {seed}: the population seed is 0 to {2**32 - 1}")
     gid, g, _ = resolve_gains(spec)
     return {"command": "gains check", **evaluate(g, gid, model, n, seed, randomize,
                                                  real_errors=real_errors)}

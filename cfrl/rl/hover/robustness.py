@@ -41,6 +41,10 @@ in z (firmware kp_xy 0.4, kp_z 1.25 N/m), the integrators add at most 0.1 N (x/y
 away and the curves say nothing more."""
 
 
+MAX_POINTS = 1000
+"""The most magnitudes one sweep flies."""
+
+
 def parse_magnitudes(text: str | Sequence[float]) -> tuple[float, ...]:
     """Magnitudes (N) from ``"0,0.02,0.05"`` or ``"START:STOP:STEP"`` (STOP included when the
     steps land on it), or a sequence of numbers.  Each within ±1 N; negative ones push the
@@ -57,7 +61,10 @@ def parse_magnitudes(text: str | Sequence[float]) -> tuple[float, ...]:
                     raise ConfigError(f"--magnitudes {text!r}: STEP must be positive, all finite")
                 if stop < start:
                     raise ConfigError(f"--magnitudes {text!r}: STOP is below START")
-                n = int(math.floor((stop - start) / step + 1e-9)) + 1
+                q = (stop - start) / step + 1e-9
+                if not q < MAX_POINTS:  # refused before a list of them is built (q may be inf)
+                    raise ConfigError(f"--magnitudes {text!r} gives more than {MAX_POINTS} points")
+                n = int(math.floor(q)) + 1
                 # k·STEP from START, rounded to 1e-12 N so 0.1 reads 0.1, not 0.30000000000000004
                 values = [round(start + k * step, 12) for k in range(n)]
             else:
@@ -68,8 +75,8 @@ def parse_magnitudes(text: str | Sequence[float]) -> tuple[float, ...]:
         values = [float(v) for v in text]
     if not values:
         raise ConfigError("give at least one disturbance magnitude (N)")
-    if len(values) > 1000:
-        raise ConfigError(f"--magnitudes gives {len(values)} points; at most 1000")
+    if len(values) > MAX_POINTS:
+        raise ConfigError(f"--magnitudes gives {len(values)} points; at most {MAX_POINTS}")
     for v in values:
         if not (math.isfinite(v) and abs(v) <= MAX_MAGNITUDE_N):
             raise ConfigError(f"disturbance magnitude {v:g} N outside ±{MAX_MAGNITUDE_N:g} N")
