@@ -18,7 +18,8 @@ def hover(
                                "version folder."),
     target: tuple[float, float, float] | None = typer.Option(
         None, "--target", help="Hover point x y z, m (default: the policy's own target)."),
-    duration: float = typer.Option(10.0, "--duration", help="Time the policy flies, s."),
+    duration: float = typer.Option(15.0, "--duration", help="Time the policy flies, s (a closed-loop "
+                                   "policy from the floor needs about 10 s to arrive)."),
     deck: str = typer.Option("any", "--deck", help="Positioning deck the flight needs: flow, lighthouse, "
                              "or any (whichever the drone has; a bare sim:// has flow)."),
     gains: str | None = typer.Option(None, "--gains", help="Mellinger gain set under the policy "

@@ -42,7 +42,7 @@ MAX_DURATION_S = 600.0
 """``--duration`` bounds, s: at least one second of policy, at most a battery's worth."""
 
 
-def hover(*, policy: str, target: tuple[float, float, float] | None = None, duration: float = 10.0,
+def hover(*, policy: str, target: tuple[float, float, float] | None = None, duration: float = 15.0,
           deck: str = "any", gains: str | MellingerGains | None = None, log: LogSpec = None,
           uri: str | None = None, limits: FlightLimits | None = None, hold_s: float = 2.0,
           progress: Progress | None = None, live: int | None = None,

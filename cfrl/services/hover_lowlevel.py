@@ -178,6 +178,11 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
     sim, fly, hover_pwm = None, lowlevel_rollout, None
     if named is not None:
         hover_pwm = model_hover_pwm(approach, named)
+        if approach == "rates" and "thrust_headroom" not in (overrides or {}).get("env", {}):
+            from cfrl.rl.hover.lowlevel_population import command_ceiling
+
+            # the upper half of the thrust action spans what the ceiling leaves above hover
+            env = env.replace(thrust_headroom=round(command_ceiling(approach) / hover_pwm - 1.0, 6))
         sim = population_simulation(env, named, randomize, seed, hover_pwm)
         fly = sim.rollout
     load_before = _host_load()

@@ -89,6 +89,10 @@ class LowLevelEnvConfig:
     thrust_span: float = 0.6
     """rates: collective thrust PWM = hover PWM · (1 + thrust_span · a₀), kept inside what
     cflib's manual setpoint carries (10001–60000)."""
+    thrust_headroom: float | None = None
+    """rates: with it, a positive a₀ spans at most this fraction above hover (the headroom
+    the command ceiling leaves the airframe: 6 % on the calibrated CF2.1, where the symmetric
+    span would saturate 90 % of the upper half of the action range); None: symmetric."""
     max_rate_dps: tuple[float, float, float] = (200.0, 200.0, 90.0)
     """rates: body-rate command = a₁₋₃ · this, deg/s (roll, pitch standard sign, yaw)."""
     pos_clip_m: float = 1.0
@@ -156,8 +160,17 @@ class LowLevelEnvConfig:
         """A copy with some fields changed (validated on construction)."""
         return dataclasses.replace(self, **changes)
 
+    def up_span(self) -> float:
+        """rates: the span of a positive a₀ (see ``thrust_headroom``)."""
+        if self.thrust_headroom is None:
+            return self.thrust_span
+        return min(self.thrust_span, self.thrust_headroom)
+
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        if d["thrust_headroom"] is None:  # written only when set: older manifests read back the same
+            del d["thrust_headroom"]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LowLevelEnvConfig:

@@ -190,7 +190,10 @@ class LowLevelBatch:
         """rates: (thrust PWM (n,), body rates deg/s (n, 3)) of actions in [−1, 1]."""
         cfg = self.cfg
         hover = self.hover_col()
-        thrust = np.clip((hover[:, 0] if np.ndim(hover) else hover) * (1.0 + cfg.thrust_span * a[:, 0]),
+        a0 = a[:, 0]
+        span = cfg.thrust_span if cfg.thrust_headroom is None else np.where(a0 > 0.0, cfg.up_span(),
+                                                                            cfg.thrust_span)
+        thrust = np.clip((hover[:, 0] if np.ndim(hover) else hover) * (1.0 + span * a0),
                          MANUAL_THRUST_MIN, MANUAL_THRUST_MAX)
         return thrust, a[:, 1:4] * np.asarray(cfg.max_rate_dps)
 

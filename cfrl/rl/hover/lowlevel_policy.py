@@ -110,7 +110,8 @@ class LowLevelPolicy:
         if self.approach != "rates":
             raise ArtifactError(f"a {self.approach} policy commands motors, not rates")
         a = np.asarray(a, dtype=float)
-        thrust = float(np.clip(self.hover_pwm * (1.0 + self.env.thrust_span * a[0]),
+        span = self.env.up_span() if a[0] > 0.0 else self.env.thrust_span
+        thrust = float(np.clip(self.hover_pwm * (1.0 + span * a[0]),
                                MANUAL_THRUST_MIN, MANUAL_THRUST_MAX))
         return thrust, a[1:4] * np.asarray(self.env.max_rate_dps)
 
