@@ -149,6 +149,8 @@ CASES: list[tuple[list[str], int, str]] = [
     (["policies", "list", "--kind", "bogus"], 2, "unknown kind 'bogus'"),
     (["gains", "show", "v9"], 2, "no gains version v9"),
     (["gains", "check", "v9"], 2, "no gains version v9"),
+    (["gains", "trim", "--model", "nope"], 2, "unknown model 'nope'"),
+    (["gains", "trim", "--model", "cf2x", "--gains", "v99"], 2, "no gains version v99"),
     (["gains", "check", "binary.bin"], 2, "not a text file"),
     (["gains", "check", "v1", "--model", "nope"], 2, "nope"),
     (["eval", "hover", "--policy", "v1", "--episodes", "0"], 2, "--episodes"),
@@ -175,7 +177,7 @@ CASES: list[tuple[list[str], int, str]] = [
     (["fly", "step", "--axis", "w"], 2, "axis must be x, y or z"),
     (["fly", "step", "--size", "3"], 2, "at most 1 m"),
     (["hover", "--policy", "v1", "--target", "0", "0", "0.1"], 2, "at least 0.2 m"),
-    (["hover", "--policy", "v1", "--duration", "0"], 2, "duration must be positive"),
+    (["hover", "--policy", "v1", "--duration", "0"], 2, "--duration must be in [1, 600] s"),
     (["hover", "--policy", "v1", "--target", "50", "0", "1"], 2, "geofence"),
     # usage errors: one line too
     (["fly", "helix", "--bogus"], 2, "No such option: --bogus"),

@@ -199,3 +199,48 @@ def test_train_on_the_model_and_eval_reproduces_the_manifest(tmp_path: Path, mon
     assert again["flown_on"] == MODEL
     for k in ("origin", "report_unseen"):
         assert again[k]["final_distance_m"] == pytest.approx(m["evaluation"][k]["final_distance_m"], abs=1e-9)
+
+
+@pytest.mark.parametrize("approach", ["rates", "pure-rl"])
+def test_each_member_centred_on_its_own_hover_holds_where_the_nominal_centre_does_not(approach: str) -> None:
+    """A policy centred on the hover command its drone measures after take-off: with
+    ``member_hover`` every member's zero action is that member's own hover command (solved
+    member by member, independently of the batch), so zero actions hold every member of a
+    randomised population within 1 cm for 1 s; centred on the nominal's, the heavier and
+    weaker members sink and the lighter ones climb (their thrust is off by up to ~8 %).  The
+    members' motor trims are not spread here: a trimmed motor tilts a drone that flies no
+    correction, which no centre of the collective command can hold."""
+    from cfrl.rl.hover.lowlevel_population import PopulationLowLevelBatch, flown_effects
+    from cfrl.sim.trim import hover_command as one_hover
+
+    named = load_named("nanobench-cf21-fwcal")
+    env = lowlevel_preset(approach)[0]
+    pop = sample(named.model, named.effects, 12, 3, Spread(trim=0.0), True)
+    ceiling = 60000.0 if approach == "rates" else 65535.0
+    batch = PopulationLowLevelBatch(env, pop, member_hover=True)
+    want = [min(one_hover(m, flown_effects(approach, e), ceiling), ceiling)
+            for m, e in zip(pop.models, pop.effects, strict=True)]
+    assert batch.hover_col()[:, 0] == pytest.approx(want, rel=1e-9)
+    starts = np.array([[0.0, 0.0, 1.0]])
+    still = lambda o: np.zeros((len(o), 4))  # noqa: E731
+    own = lowlevel_population_rollout(still, env, pop, starts, 100, hover_pwm=want[0], member_hover=True)
+    nom = lowlevel_population_rollout(still, env, pop, starts, 100, hover_pwm=want[0])
+    dz_own = np.array([r.pos[-1, 2] - 1.0 for r in own])
+    dz_nom = np.array([r.pos[-1, 2] - 1.0 for r in nom])
+    hovers = np.isfinite([one_hover(m, flown_effects(approach, e), ceiling)
+                          for m, e in zip(pop.models, pop.effects, strict=True)])
+    assert np.all(np.abs(dz_own[hovers]) < 0.01), dz_own
+    assert np.max(np.abs(dz_nom)) > 0.03, dz_nom
+
+
+def test_the_rates_thrust_action_spans_the_headroom_above_hover() -> None:
+    from cfrl.rl.hover.lowlevel_policy import LowLevelPolicy
+
+    env = lowlevel_preset("rates")[0].replace(thrust_headroom=0.05)
+    assert env.up_span() == 0.05 and lowlevel_preset("rates")[0].up_span() == env.thrust_span
+    assert "thrust_headroom" not in lowlevel_preset("rates")[0].to_dict()
+    pol = LowLevelPolicy(name="t", path=None, env=env, net=None, hover_pwm=50000.0,  # type: ignore[arg-type]
+                         weights_sha256="", manifest={})
+    assert pol.rate_command(np.array([1.0, 0, 0, 0]))[0] == pytest.approx(52500.0)
+    assert pol.rate_command(np.array([-1.0, 0, 0, 0]))[0] == pytest.approx(50000.0 * (1 - env.thrust_span))
+    assert pol.rate_command(np.array([0.0, 0, 0, 0]))[0] == pytest.approx(50000.0)
