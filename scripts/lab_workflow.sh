@@ -50,44 +50,51 @@ for f in "${FLIGHTS[@]}" ${HOLDOUT:+"$HOLDOUT"}; do
   echo "flight $(basename "$f") sha256 $(sha256sum "$f" | cut -d' ' -f1)"
 done
 
-# run STEP-NAME FIELD-PRINTER cfrl-args...: time one cfrl command (--json), keep its output,
-# print its figure through a small Python expression over the JSON object `d`
+# run STEP-NAME cfrl-args...: time one cfrl command (--json), keep its output under
+# $CFRL_POLICIES and print its figure (scripts/lab_figure.py).  A flight whose verdict failed
+# (exit 7: it flew and landed, but missed its bar) is reported and the workflow goes on, ending
+# non-zero; any other failure stops it.
+MISSED=()
 run() {
-  local name=$1 figure=$2; shift 2
-  local t0 t1 out=$CFRL_POLICIES/$name.json
+  local name=$1; shift
+  local t0 t1 rc=0 out=$CFRL_POLICIES/$name.json
   t0=$(date +%s%N)
-  "$CFRL" "$@" --json > "$out"
+  "$CFRL" "$@" --json > "$out" || rc=$?
   t1=$(date +%s%N)
+  if [ "$rc" -ne 0 ] && [ "$rc" -ne 7 ]; then
+    echo "step $name failed (exit $rc)" >&2
+    exit "$rc"
+  fi
+  [ "$rc" -eq 7 ] && MISSED+=("$name")
   awk -v n="$name" -v a="$t0" -v b="$t1" 'BEGIN { printf "step %s %.1f s\n", n, (b - a) / 1e9 }'
-  "$PY" - "$out" "$figure" <<'PYEOF'
-import json, sys
-text = open(sys.argv[1]).read()
-d = json.loads(text[text.index("{"):])
-print("  " + eval(sys.argv[2], {"d": d}))
-PYEOF
+  "$PY" scripts/lab_figure.py "$name" "$out"
 }
 last_version() { "$PY" -c 'import json,sys; print(json.load(open(sys.argv[1]))["version"])' "$1"; }
 
 HOLD=()
 [ -n "$HOLDOUT" ] && HOLD=(--holdout "$HOLDOUT")
-run calibrate '"fitted " + ", ".join(f"{k} {v:.4g}" for k, v in d["fitted"].items()) + f"; path RMS difference {d[\"objective_after_m\"]*100:.1f} cm (before {d[\"objective_before_m\"]*100:.1f} cm)"' \
+run calibrate \
   sim calibrate "${FLIGHTS[@]}" "${HOLD[@]}" --fit thrust_curve_k,drag_k \
   --effects battery,compensation,thrust_curve --rounds 3 --points 5 --name "$NAME" --force
-run trim '"hover command " + f"{d[\"feed_forward\"][\"hover_command\"]:.0f}" + f" counts: ctrlMel.mass {d[\"feed_forward\"][\"mass\"]:.4g} kg, massThrust {d[\"feed_forward\"][\"mass_thrust\"]:.0f}; helix z RMSE {d[\"helix\"][\"base\"][\"rmse_m\"][\"z\"]*1000:.1f} mm -> {d[\"helix\"][\"trimmed\"][\"rmse_m\"][\"z\"]*1000:.1f} mm"' \
+run trim \
   gains trim --model "$NAME"
-run tune '"tuned " + d["version"] + ": helix RMSE " + " / ".join(f"{a} {d[\"helix_rmse_m\"][\"tuned\"][a]*1000:.1f}" for a in "xyz") + " mm on the model"' \
+run tune \
   tune --sim --model "$NAME" --seed "$SEED"
 GAINS=$(last_version "$CFRL_POLICIES/tune.json")
-run train_closed_loop '"closed-loop " + d["version"] + f": final distance {d[\"evaluation\"][0][\"final_distance_m\"]*100:.1f} cm from the start, unstable across the population {100*(d[\"population_evaluation\"] or {}).get(\"unstable_fraction\", float(\"nan\")):.0f} %"' \
+run train_closed_loop \
   train hover --approach closed-loop --config fast --model "$NAME" --randomize --seed "$SEED" --gains "$GAINS"
 CLOSED=$(last_version "$CFRL_POLICIES/train_closed_loop.json")
-run train_rates '"rates " + d["version"] + f": final distance {d[\"evaluation\"][0][\"final_distance_m\"]*100:.1f} cm from the start"' \
+run train_rates \
   train hover --approach rates --config fast --model "$NAME" --randomize --seed "$SEED" --gains "$GAINS"
 RATES=$(last_version "$CFRL_POLICIES/train_rates.json")
-run fly_helix '"helix with " + d["gains"] + ": RMSE " + " / ".join(f"{a} {d[\"rmse_m\"][a]*1000:.1f}" for a in "xyz") + " mm"' \
+run fly_helix \
   fly helix --deck lighthouse --uri "$URI" --gains "$GAINS" --max-rmse 0.01 --log "$LOGS/helix.mcap" 
-run hover_closed_loop '"hover " + d["policy"] + f": final distance {d[\"final_distance_m\"]*100:.1f} cm"' \
+run hover_closed_loop \
   hover --policy "$CLOSED" --uri "$URI" --log "$LOGS/hover_closed_loop.mcap"
-run hover_rates '"hover " + d["policy"] + f": final distance {d[\"final_distance_m\"]*100:.1f} cm"' \
+run hover_rates \
   hover --policy "$RATES" --uri "$URI" --log "$LOGS/hover_rates.mcap"
 echo "done: gains $GAINS, policies $CLOSED (closed-loop) and $RATES (rates) under $CFRL_POLICIES"
+if [ ${#MISSED[@]} -gt 0 ]; then
+  echo "missed their verdicts: ${MISSED[*]}" >&2
+  exit 7
+fi

@@ -57,11 +57,13 @@ def _episode_dicts(res: Sequence[EpisodeResult]) -> list[dict[str, Any]]:
 
 
 def evaluate_final(actor: Callable[[np.ndarray], np.ndarray], env: HoverEnvConfig, steps: int,
-                   arrive_m: float) -> tuple[dict[str, Any], list[EpisodeResult]]:
+                   arrive_m: float, fly: Callable[..., list[EpisodeResult]] = rollout
+                   ) -> tuple[dict[str, Any], list[EpisodeResult]]:
     """The manifest's evaluation: the env's start and the unseen start [3, 3, 3], ``steps``
-    actions each, flown together as one batch of two (as recorded at training time)."""
+    actions each, flown together as one batch of two (as recorded at training time) by
+    ``fly`` (the report's CF2X; a policy trained on a calibrated model flies that model)."""
     starts = np.array([env.start, UNSEEN_START], dtype=float)
-    res = rollout(actor, env, starts, steps, arrive_m)
+    res = fly(actor, env, starts, steps, arrive_m)
     origin, unseen = res
     ok = (not origin.crashed and not unseen.crashed and origin.final_distance_m < ORIGIN_TOL_M
           and unseen.final_distance_m < UNSEEN_TOL_M)
@@ -71,16 +73,18 @@ def evaluate_final(actor: Callable[[np.ndarray], np.ndarray], env: HoverEnvConfi
     return ev, res
 
 
-def final_evaluation(outcome: TrainOutcome) -> tuple[dict[str, Any], list[EpisodeResult]]:
-    """The origin-style start and the unseen start [3, 3, 3], full-length episodes."""
+def final_evaluation(outcome: TrainOutcome, fly: Callable[..., list[EpisodeResult]] = rollout
+                     ) -> tuple[dict[str, Any], list[EpisodeResult]]:
+    """The origin-style start and the unseen start [3, 3, 3], full-length episodes, flown by
+    ``fly`` (see :func:`evaluate_final`)."""
     env, cfg = outcome.env, outcome.train
     actor = actor_of(outcome.net, env.approach)
-    ev, res = evaluate_final(actor, env, cfg.final_eval_steps, cfg.goal_tol_m)
+    ev, res = evaluate_final(actor, env, cfg.final_eval_steps, cfg.goal_tol_m, fly)
     ev["training_evaluation"] = _episode_dicts(outcome.last_eval)
     # beside the recorded pair: the origin, [3, 3, 3] and the held-out starts, one batch
     from cfrl.services.hover_lowlevel import evaluation_starts, judge
 
-    held = rollout(actor, env, evaluation_starts(env.start), cfg.final_eval_steps, cfg.goal_tol_m)
+    held = fly(actor, env, evaluation_starts(env.start), cfg.final_eval_steps, cfg.goal_tol_m)
     ev["heldout"] = judge(held, env.target)
     return ev, res
 
@@ -94,8 +98,22 @@ def rerun_recorded_evaluation(policy: str, root: Path | None = None) -> dict[str
     train_cfg = pol.manifest.get("config", {}).get("train", {})
     steps = int(recorded.get("steps") or train_cfg.get("final_eval_steps", 200))
     arrive = float(recorded.get("arrive_m") or train_cfg.get("goal_tol_m", 0.05))
-    ev, _ = evaluate_final(pol.act_batch, pol.env, steps, arrive)
+    ev, _ = evaluate_final(pol.act_batch, pol.env, steps, arrive, _home_rollout(pol.manifest))
+    if pol.manifest.get("sim_model"):
+        ev["flown_on"] = pol.manifest["sim_model"]["name"]
     return ev
+
+
+def _home_rollout(manifest: dict[str, Any]) -> Callable[..., list[EpisodeResult]]:
+    """The flights a closed-loop version's own evaluation flies: the calibrated model it was
+    trained on with its effects (``sim_model``), else the report's CF2X."""
+    sm = manifest.get("sim_model")
+    if not sm:
+        return rollout
+    from cfrl.services.hover_population import nominal_rollout
+    from cfrl.sim.models import load_named
+
+    return nominal_rollout(load_named(sm["name"]))
 
 
 def training_gains(model: str | None, gains: str | None, root: Path | None = None) -> Any:
@@ -191,7 +209,9 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
         sim = {"venv": PopulationVecEnv(env, cfg.n_envs, draw, seed=seed),
                "eval_rollout": hp.nominal_rollout(named)}
     outcome = train(env, cfg, seed=seed, progress=announce_loop(progress, _log, "training hover"), **sim)
-    evaluation, res = final_evaluation(outcome)
+    evaluation, res = final_evaluation(outcome, sim["eval_rollout"] if named is not None else rollout)
+    if named is not None:
+        evaluation["flown_on"] = named.name
     population = None
     if named is not None:
         population = hp.population_evaluation(actor_of(outcome.net, env.approach), env, named.name,

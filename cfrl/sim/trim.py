@@ -67,23 +67,9 @@ def hover_need(model: CF2X) -> float:
 def hover_command(model: CF2X, effects: Effects, ceiling: float = PWM_MAX) -> float:
     """The steady command (PWM counts, the same on every motor, at most ``ceiling``) with
     which ``model`` hovers through ``effects``: the four motors' mean seen PWM at its hover
-    need, by bisection on :func:`steady_seen_pwm` (monotonic in the command up to the cap);
-    ``inf`` where even ``ceiling`` is too weak."""
-    need = hover_need(model)
-
-    def mean_seen(c: float) -> float:
-        return float(steady_seen_pwm(np.array([c]), model, effects)[0].mean())
-
-    if mean_seen(ceiling) < need:
-        return float("inf")
-    lo, hi = 0.0, ceiling
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if mean_seen(mid) < need:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+    need, by bisection on the actuator's steady output (monotonic in the command up to the
+    cap); ``inf`` where even ``ceiling`` is too weak.  One drone of :func:`hover_commands`."""
+    return float(hover_commands([model], [effects], ceiling)[0])
 
 
 def hover_commands(models: Sequence[CF2X], effects: Sequence[Effects], ceiling: float = PWM_MAX,
