@@ -14,9 +14,10 @@ def _mm(r: dict[str, float]) -> str:
 
 
 def _calibrate(d: dict[str, Any]) -> str:
-    fitted = ", ".join(f"{k} {v:.4g}" for k, v in (d.get("fitted") or {}).items())
-    return (f"fitted {fitted}; path RMS difference {100 * d['objective_after_m']:.1f} cm "
-            f"(before {100 * d['objective_before_m']:.1f} cm)")
+    values = ", ".join(f"{k} {v:.4g}" for k, v in (d.get("values") or {}).items())
+    held = [f"{r['flight']} {100 * r['after']['path_rms_3d_m']:.1f} cm (before "
+            f"{100 * r['before']['path_rms_3d_m']:.1f} cm)" for r in d.get("held_out") or []]
+    return f"fitted {values}" + (f"; held out: path RMS difference {', '.join(held)}" if held else "")
 
 
 def _trim(d: dict[str, Any]) -> str:
@@ -56,7 +57,7 @@ def main() -> None:
     d = json.loads(text[text.index("{"):])
     try:
         line = FIGURES[step](d)
-    except (KeyError, TypeError, IndexError, ValueError) as exc:  # a figure the output lacks
+    except Exception as exc:  # noqa: BLE001 - a figure the output lacks never stops the workflow
         line = f"(no figure: {exc!r})"
     if (d.get("verdict") or {}).get("passed") is False:
         line += "  MISSED: " + d["verdict"]["reason"]

@@ -251,7 +251,7 @@ def test_a_policy_flight_lasts_its_duration_on_the_drone_s_clock(env: Path, tmp_
     monkeypatch.setattr(realtime, "time", _SlowClock(0.7))
     log_path = env / "slow.mcap"
     rc, s = _run_json(["hover", "--policy", "v1", "--duration", "3", "--deck", "lighthouse",
-                       "--log", str(log_path), "--json"])
+                       "--tolerance", "10", "--log", str(log_path), "--json"])
     assert rc == 0, s
     log = read_flight(log_path)
     start, end = (log.first_event(p).t for p in ("trajectory_start", "trajectory_end"))
@@ -273,7 +273,7 @@ def test_hover_flies_a_verified_policy_to_the_target_and_lands(env: Path, tmp_pa
     monkeypatch.setenv("CFRL_POLICIES", str(root))
     log_path = env / "hover.mcap"
     rc, s = _run_json(["hover", "--policy", "v1", "--target", "0.2", "-0.1", "0.8", "--duration", "8",
-                       "--deck", "lighthouse", "--log", str(log_path), "--json"])
+                       "--tolerance", "0.1", "--deck", "lighthouse", "--log", str(log_path), "--json"])
     assert rc == 0, s
     assert s["policy"] == "hover/v1" and s["approach"] == "closed-loop" and s["target"] == [0.2, -0.1, 0.8]
     assert s["final_distance_m"] < 0.10 and s["truth_final_distance_m"] < 0.10, s

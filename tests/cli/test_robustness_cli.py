@@ -97,7 +97,7 @@ def test_hover_against_wind_behind_crtp_is_blown_downwind(env: Path) -> None:
     # policy step moves the setpoint at most 5 cm upwind, so the drone settles downwind
     log = env / "wind.mcap"
     rc, out = _run(["hover", "--policy", "v2", "--deck", "lighthouse", "--duration", "3", "--json",
-                    "--uri", "sim://?deck=lighthouse&wind=0.03,0,0", "--log", str(log)])
+                    "--tolerance", "1", "--uri", "sim://?deck=lighthouse&wind=0.03,0,0", "--log", str(log)])
     assert rc == 0, out
     s = json.loads(out)
     assert s["policy"] == "hover/v2" and "wind=0.03,0,0" in s["uri"]

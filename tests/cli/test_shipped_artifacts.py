@@ -46,7 +46,7 @@ def test_shipped_hover_policy_flies_sim_to_its_fixed_point(shipped: Path, tmp_pa
     from cfrl.telemetry import read_flight
 
     log = tmp_path / "hover.mcap"
-    assert run(["hover", "--policy", "v1", "--uri", "sim://?deck=lighthouse", "--json",
+    assert run(["hover", "--policy", "v1", "--uri", "sim://?deck=lighthouse", "--tolerance", "0.1", "--json",
                 "--log", str(log)]) == 0
     out = printed_json()
     assert out["approach"] == "closed-loop"

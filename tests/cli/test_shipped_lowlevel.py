@@ -46,7 +46,7 @@ def test_shipped_rates_policy_flies_sim_lighthouse_to_within_10cm(shipped: Path,
 
     name = _latest("rates")
     log = tmp_path / "rates.mcap"
-    assert run(["hover", "--policy", name, "--uri", "sim://?deck=lighthouse", "--json",
+    assert run(["hover", "--policy", name, "--uri", "sim://?deck=lighthouse", "--tolerance", "0.1", "--json",
                 "--log", str(log)]) == 0
     out = printed_json()
     assert out["approach"] == "rates"
@@ -97,7 +97,7 @@ def test_shipped_pure_rl_policy_flies_sim(shipped: Path, printed_json) -> None:
     recorded = json.loads((shipped / "hover" / name / "manifest.json").read_text())["evaluation"]["origin"]
     assert recorded["time_to_reach_s"] is not None and recorded["time_to_reach_s"] < 4.0
     assert run(["hover", "--policy", name, "--uri", "sim://?backend=numpy", "--duration", "5",
-                "--json"]) == 0
+                "--tolerance", "0.1", "--json"]) == 0
     out = printed_json()
     assert out["approach"] == "pure-rl" and out["controller"].startswith("motor-power override")
     # one command per tick of the policy's own 100 Hz clock, none skipped
@@ -120,6 +120,6 @@ def test_shipped_model_trained_pure_rl_policy_flies_its_model_on_sim(shipped: Pa
     recorded = json.loads((shipped / "hover" / "v7" / "manifest.json").read_text())
     assert recorded["sim_model"]["name"] == "nanobench-cf21-id"
     assert run(["hover", "--policy", "v7", "--uri", "sim://?backend=numpy&model=nanobench-cf21-id",
-                "--duration", "8", "--json"]) == 0
+                "--tolerance", "0.1", "--duration", "8", "--json"]) == 0
     out = printed_json()
     assert out["truth_final_distance_m"] < 0.10 and out["warnings"] == []
