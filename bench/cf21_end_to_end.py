@@ -3,7 +3,8 @@ Crazyflie 2.1 (``nanobench-cf21-fwcal``) flown through the real CLI and cflib on
 ``sim://?deck=lighthouse&model=nanobench-cf21-fwcal``, judged on the issue-24 bars:
 
 - ``cfrl fly helix`` with the set tuned for the model (and the firmware set plus the model's
-  feed-forward): RMSE per axis (estimate and ground truth), the bar 1 cm on every axis;
+  feed-forward): RMSE per axis (estimate and ground truth), the bar 1 cm on every axis; with
+  the firmware's own set: the stalled take-off's one line;
 - ``cfrl hover`` with the closed-loop and the rates versions for the model: final distance,
   the bar 5 cm; and ``cfrl eval hover --model … --randomize --members 100``: the unstable
   fraction, the bar 5 %;
@@ -12,7 +13,7 @@ Crazyflie 2.1 (``nanobench-cf21-fwcal``) flown through the real CLI and cflib on
 Each flight records the simulated drone's own lateness (a starved host skips ticks, and the
 figures then describe the host as much as the drone).
 
-    .venv/bin/python bench/cf21_end_to_end.py --tuned v5 --trimmed v4 --closed-loop v8 --rates v9
+    .venv/bin/python bench/cf21_end_to_end.py --tuned v5 --trimmed v4 --closed-loop v8
 """
 
 from __future__ import annotations
@@ -69,17 +70,17 @@ def main() -> None:
     ap.add_argument("--tuned", required=True, help="the gain version tuned for the model")
     ap.add_argument("--trimmed", required=True, help="the firmware set with the model's feed-forward")
     ap.add_argument("--closed-loop", required=True, dest="closed")
-    ap.add_argument("--rates", required=True)
+    ap.add_argument("--rates", default=None, help="a rates version for the model (none shipped yet)")
     ap.add_argument("--members", type=int, default=100)
     a = ap.parse_args()
     load = os.getloadavg()
     code, _, line = cfrl("hover", "--policy", "v1", "--uri", URI)
     result: dict[str, Any] = {
         "model": MODEL, "uri": URI,
-        "helix": {a.tuned: helix(a.tuned), a.trimmed: helix(a.trimmed)},
-        "hover": {a.closed: hover(a.closed), a.rates: hover(a.rates)},
+        "helix": {a.tuned: helix(a.tuned), a.trimmed: helix(a.trimmed), "firmware": helix("firmware")},
+        "hover": {p: hover(p) for p in (a.closed, a.rates) if p},
         "cf2x_policy_refused": {"exit_code": code, "line": line},
-        "population": {a.closed: population(a.closed, a.members), a.rates: population(a.rates, a.members)},
+        "population": {p: population(p, a.members) for p in (a.closed, a.rates) if p},
     }
     path = write_result("cf21_end_to_end", result, load)
     print(json.dumps(result, indent=2)[:6000])

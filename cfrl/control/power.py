@@ -24,6 +24,10 @@ PWM_MAX = 65535
 _F32 = np.float32
 
 
+INT32_MAX = 2147483647.0
+INT32_MIN = -2147483648.0
+
+
 def _f32_array(x: Any) -> np.ndarray:
     return np.asarray(x, dtype=np.float32)
 
@@ -46,10 +50,13 @@ def power_distribution(
     # fuzz tests send such setpoints); numpy's overflow warning says nothing more
     with np.errstate(over="ignore"):
         t, rr, pp, yy = f(thrust), f(r), f(p), f(yaw)
-    m1 = ops.trunc(_out(t - rr + pp + yy))
-    m2 = ops.trunc(_out(t - rr - pp - yy))
-    m3 = ops.trunc(_out(t + rr - pp + yy))
-    m4 = ops.trunc(_out(t + rr + pp - yy))
+    # the motors are int32 in the C: the STM32's float-to-int conversion (VCVT) saturates at
+    # the int32 range, so a thrust of 1e14 is INT32_MAX and the cap below gives exactly 65535
+    # (in float64 the difference of two numbers near 1e14 would round off by one)
+    m1 = ops.clip(ops.trunc(_out(t - rr + pp + yy)), INT32_MIN, INT32_MAX)
+    m2 = ops.clip(ops.trunc(_out(t - rr - pp - yy)), INT32_MIN, INT32_MAX)
+    m3 = ops.clip(ops.trunc(_out(t + rr - pp + yy)), INT32_MIN, INT32_MAX)
+    m4 = ops.clip(ops.trunc(_out(t + rr + pp - yy)), INT32_MIN, INT32_MAX)
     highest = ops.maximum(ops.maximum(m1, m2), ops.maximum(m3, m4))
     reduction = ops.maximum(highest - PWM_MAX, 0.0)
     return (
