@@ -5,7 +5,8 @@ VENV=${1:-.venv}
 CFRL="$VENV/bin/cfrl"
 OUT=${CFRL_DEMO_OUT:-flight_logs/demo}
 mkdir -p "$OUT"
-# the simulated drone's EEPROM lives beside the demo's logs, so the demo leaves nothing else behind
+# the simulated drone's EEPROM lives beside the demo's logs, so the demo leaves nothing else behind;
+# the demo owns its logs, so a second run replaces them (--overwrite)
 export CFRL_SIM_EEPROM="$OUT/sim_eeprom.json"
 rm -f "$CFRL_SIM_EEPROM"
 
@@ -21,22 +22,22 @@ step "cfrl params push v1 --persist: the TD3-tuned gain set, verified and stored
 "$CFRL" params push v1 --persist --uri "sim://?deck=lighthouse"
 
 step "cfrl fly helix --deck lighthouse --log: flies the stored v1 gains"
-"$CFRL" fly helix --deck lighthouse --log "$OUT/helix_v1_lighthouse.mcap"
+"$CFRL" fly helix --deck lighthouse --overwrite --log "$OUT/helix_v1_lighthouse.mcap"
 
 step "cfrl fly helix --deck lighthouse --gains firmware --log: the firmware defaults, for comparison"
-"$CFRL" fly helix --deck lighthouse --gains firmware --log "$OUT/helix_firmware_lighthouse.mcap"
+"$CFRL" fly helix --deck lighthouse --gains firmware --overwrite --log "$OUT/helix_firmware_lighthouse.mcap"
 
 step "cfrl fly helix --deck flow --log: the Flow deck's relative estimate drifts"
-"$CFRL" fly helix --deck flow --gains firmware --log "$OUT/helix_firmware_flow.mcap"
+"$CFRL" fly helix --deck flow --gains firmware --overwrite --log "$OUT/helix_firmware_flow.mcap"
 
 if [ -d policies/hover/v1 ]; then
   step "cfrl hover --policy v1 --log: the learned closed-loop hover policy flies the drone to [0, 0, 1]"
-  "$CFRL" hover --policy v1 --uri "sim://?deck=lighthouse" --log "$OUT/hover_v1.mcap"
+  "$CFRL" hover --policy v1 --uri "sim://?deck=lighthouse" --tolerance 0.1 --overwrite --log "$OUT/hover_v1.mcap"
 fi
 
 if [ -d policies/hover/v5 ]; then
   step "cfrl hover --policy v5 --log: the low-level rates policy (thrust and body rates through the firmware's PID rate loop)"
-  "$CFRL" hover --policy v5 --uri "sim://?deck=lighthouse" --log "$OUT/hover_v5_rates.mcap"
+  "$CFRL" hover --policy v5 --uri "sim://?deck=lighthouse" --tolerance 0.1 --overwrite --log "$OUT/hover_v5_rates.mcap"
 fi
 
 step "cfrl params reset: gains back to the firmware defaults, EEPROM cleared"
