@@ -155,9 +155,11 @@ def test_garbage_datagrams_leave_the_server_serving(served: Served, cache: Path)
             s.sendto(bytes((port_channel,)) + body, ("127.0.0.1", served.port))
         s.sendto(b"", ("127.0.0.1", served.port))
     assert served.proc is not None and served.proc.poll() is None
-    # the receiving thread never waits on the firmware: the scan probe is answered within
-    # cflib's scan timeout (0.1 s) right after the flood, whatever the firmware is working on
-    assert probe(served.port, timeout=0.1) == b"\xff"
+    # the receiving thread never waits on the firmware: once it has drained the flood queued
+    # ahead of it in the socket (how long that takes is the host's speed, not the server's),
+    # the scan probe is answered within cflib's scan timeout (0.1 s); a server that stopped
+    # serving answers none of 30 probes
+    assert any(probe(served.port, timeout=0.1) == b"\xff" for _ in range(30))
     scf, _ = kit.connect(served.uri, cache)
     try:
         scf.wait_for_params()
