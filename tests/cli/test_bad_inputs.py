@@ -9,7 +9,6 @@ flown or a model trained, so each takes well under a second after the first impo
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -17,6 +16,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from workdir_kit import tree_state
 
 from cfrl.cli.main import run
 
@@ -65,14 +65,7 @@ def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
         yield w
 
 
-def _state(w: Path) -> dict[str, str]:
-    out = {}
-    for p in sorted(w.rglob("*")):
-        if p.is_file() and not p.is_symlink():
-            out[str(p.relative_to(w))] = hashlib.sha256(p.read_bytes()).hexdigest()
-        elif p.is_dir():
-            out[str(p.relative_to(w)) + "/"] = ""
-    return out
+_state = tree_state
 
 
 # (argv, exit code, words the one line must contain); PATHS: binary.bin, adir … in `work`.

@@ -9,13 +9,13 @@ The expected words come from what the input is, not from the code under test.
 
 from __future__ import annotations
 
-import hashlib
 import shutil
 import socket
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from workdir_kit import tree_state
 
 from cfrl.cli.main import run
 
@@ -73,14 +73,7 @@ def work(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
         yield w
 
 
-def _state(w: Path) -> dict[str, str]:
-    out = {}
-    for p in sorted(w.rglob("*")):
-        if p.is_file() and not p.is_symlink():
-            out[str(p.relative_to(w))] = hashlib.sha256(p.read_bytes()).hexdigest()
-        elif p.is_dir():
-            out[str(p.relative_to(w)) + "/"] = ""
-    return out
+_state = tree_state
 
 
 def _connect(uri: str) -> list[str]:
