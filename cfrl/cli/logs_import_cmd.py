@@ -20,6 +20,8 @@ def import_log(
                                    "or estimate (the onboard state estimate)."),
     allow_corrupt: bool = typer.Option(False, "--allow-corrupt",
                                        help="Import a flight even when its data are corrupt."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace the --out file if it exists "
+                                   "(without it an existing log is refused)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Import a real flight file as a cfrl flight log.
@@ -33,7 +35,7 @@ def import_log(
     """
     from cfrl.services.realdata import import_log as run_import
 
-    s = run_import(file, fmt, out, state, allow_corrupt).summary
+    s = run_import(file, fmt, out, state, allow_corrupt, overwrite).summary
     for i in s["issues"]:
         err_console.print(f"[yellow]warning:[/yellow] {escape(i['message'])}")
     if json_out:

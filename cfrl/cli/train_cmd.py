@@ -49,6 +49,10 @@ def hover(
                                      "landing), recorded in its manifest. Default: with a calibrated "
                                      "--model, the newest set trimmed for it (cfrl gains trim); else "
                                      "the firmware's."),
+    max_wall_s: float | None = typer.Option(None, "--max-wall-s", metavar="SECONDS",
+                                            help="Stop training after this much wall time, s "
+                                            "(default: the preset's; pure-rl and rates fast stop at "
+                                            "280 s). Recorded in the manifest's reproduce line."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a hover policy (target [0, 0, 1]) and write the next policies/hover/vN.
@@ -105,7 +109,7 @@ def hover(
 
         s = train_hover_job(approach=approach, config=config, timesteps=timesteps, seed=seed,
                             progress=progress, keep_zip=keep_zip, disturbance=wind, model=model,
-                            randomize=randomize, members=members, gains=gains)
+                            randomize=randomize, members=members, gains=gains, max_wall_s=max_wall_s)
     if json_out:
         print_json(s)
         return

@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import logging
+import math
 import platform
 import tempfile
 import time
@@ -37,6 +38,10 @@ _log = logging.getLogger(__name__)
 
 UNSEEN_START = (3.0, 3.0, 3.0)
 """The report's generalisation start, never used for training or early stopping."""
+CLIMB_BELOW_M = 0.05
+"""The ``climb_below_m`` of a closed-loop (discrete, open-loop) policy trained with
+``--model``, m: the env's ``min_setpoint_z_m``, above the 1 cm a drone rests at and its estimate
+noise."""
 ORIGIN_TOL_M = 0.05
 UNSEEN_TOL_M = 0.10
 """The issue's convergence targets: final distance from the origin start and from [3, 3, 3]."""
@@ -154,8 +159,12 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
                     keep_zip: bool = False, overrides: dict[str, Any] | None = None,
                     disturbance: TrainingWind | None = None, model: str | None = None,
                     randomize: bool = False, members: int | None = None,
-                    gains: str | None = None) -> dict[str, Any]:
+                    gains: str | None = None, max_wall_s: float | None = None) -> dict[str, Any]:
     """Train, evaluate and write the next hover version; return the ``--json`` summary.
+
+    ``max_wall_s`` stops the training after that much wall time, s (default the preset's:
+    none for the SB3 approaches, 280 s for the low-level ones); the manifest records it and
+    its ``reproduce`` line repeats it.
 
     ``overrides`` changes fields of the preset's learner config, and of its env config under
     the key ``env`` (benchmarks and tests use it; the manifest records the result).
@@ -169,6 +178,10 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
     """
     if seed < 0:
         raise ConfigError("--seed must be >= 0")
+    if max_wall_s is not None:
+        if not (math.isfinite(max_wall_s) and max_wall_s > 0):
+            raise ConfigError(f"--max-wall-s must be a positive number of seconds, got {max_wall_s!r}")
+        overrides = {**(overrides or {}), "max_wall_s": float(max_wall_s)}
     from cfrl.services import hover_population as hp
 
     named = hp.check_training(approach, config, model, randomize, members)
@@ -185,11 +198,16 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
 
         return train_lowlevel_job(approach, timesteps=timesteps, seed=seed, root=root,
                                   progress=progress, overrides=overrides, named=named,
-                                  randomize=randomize, members=members, gains=gref)
+                                  randomize=randomize, members=members, gains=gref,
+                                  max_wall_s=max_wall_s)
     job_t0 = time.perf_counter()
     env, cfg = preset(config, approach, timesteps)
     if gref is not None:
         env = env.replace(gains=gref.version_id or gref.ident)
+    asked = (overrides or {}).get("env", {})
+    if named is not None and approach != "pure-rl" and "climb_below_m" not in asked:
+        # a drone with a few % headroom lifts only if it climbs straight off the floor
+        env = env.replace(climb_below_m=CLIMB_BELOW_M)
     if overrides:
         changes = dict(overrides)
         env = env.replace(**changes.pop("env", {}))
@@ -238,6 +256,8 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
             outcome.model.save(t / "sb3_model.zip")
             files["sb3_model.zip"] = t / "sb3_model.zip"
         manifest = _manifest(outcome, evaluation, started, check, keep_zip, wind)
+        if max_wall_s is not None:
+            manifest["reproduce"] += f" --max-wall-s {max_wall_s:g}"
         if gref is not None:
             manifest["gains"]["version_id"] = gref.version_id
             manifest["reproduce"] += f" --gains {gref.ident.removeprefix('gains/')}"

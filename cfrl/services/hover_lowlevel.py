@@ -160,7 +160,8 @@ def population_simulation(env: LowLevelEnvConfig, named: NamedModel, randomize: 
 def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 0,
                        root: Path | None = None, progress: Progress | None = None,
                        overrides: dict[str, Any] | None = None, named: NamedModel | None = None,
-                       randomize: bool = False, members: int = 20, gains: Any = None) -> dict[str, Any]:
+                       randomize: bool = False, members: int = 20, gains: Any = None,
+                       max_wall_s: float | None = None) -> dict[str, Any]:
     """Train a ``fast`` low-level policy, evaluate it, write the next hover version.
 
     With ``named`` the policy trains on that model and its effects
@@ -228,7 +229,9 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
             "created_utc": started,
             "software": {"cfrl": __version__, "torch": torch.__version__, "numpy": np.__version__,
                          "python": platform.python_version()},
-            "reproduce": f"cfrl train hover --approach {approach} --config fast --seed {seed}",
+            "reproduce": f"cfrl train hover --approach {approach} --config fast --seed {seed}"
+                         + (f" --timesteps {timesteps}" if timesteps is not None else "")
+                         + (f" --max-wall-s {max_wall_s:g}" if max_wall_s is not None else ""),
         }
         if gains is not None:
             # the set its take-off and landing fly (cfrl hover pushes it and checks it)

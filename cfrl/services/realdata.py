@@ -94,8 +94,12 @@ def _windows(flight: RealFlight, window: str) -> dict[str, Any]:
 # -- cfrl logs import ------------------------------------------------------------------------
 
 def import_log(path: str | Path, fmt: str | None = None, out: str | Path | None = None,
-               state: str = "truth", allow_corrupt: bool = False) -> RealDataReport:
+               state: str = "truth", allow_corrupt: bool = False,
+               overwrite: bool = False) -> RealDataReport:
     """Convert a real flight file into a cfrl flight log (MCAP).
+
+    An existing ``out`` (or default destination) is refused unless ``overwrite``: a log
+    already there, an earlier import or a flight, is not replaced without a word.
 
     ``state`` picks what ``/cf/state`` holds: ``truth`` (motion capture when the file has it,
     else the estimate) or ``estimate`` (the onboard state estimate, as a cfrl flight records).
@@ -104,13 +108,13 @@ def import_log(path: str | Path, fmt: str | None = None, out: str | Path | None 
 
     if state not in STATE_SOURCES:
         raise ConfigError(f"state must be one of {', '.join(STATE_SOURCES)}, got {state!r}")
-    check_output(out, "--out")
+    check_output(out, "--out", overwrite=overwrite)
     flight = load_flight(path, fmt)
     issues = vet(flight, allow_corrupt)
     if state == "estimate" and flight.estimate is not None:
         flight.truth, flight.truth_source = flight.estimate, "estimate"
     dest = Path(out) if out is not None else IMPORT_DIR / f"{flight.name}.mcap"
-    check_output(dest, "--out")
+    check_output(dest, "--out", overwrite=overwrite)
     meta = flight.metadata
     info: dict[str, Any] = {
         "command": shlex.join(["cfrl", "logs", "import", str(path), "--format", flight.fmt]),

@@ -135,9 +135,9 @@ CASES: list[tuple[list[str], int, str]] = [
     # a real radio with no Crazyradio: cflib's logged traceback stays out of it
     (["connect", "--uri", "radio://0/80/2M/E7E7E7E7E7"], 4, "Crazyradio"),
     # the artifact registries
-    (["hover", "--policy", "v9"], 2, "no hover version v9"),
+    (["hover", "--policy", "v99"], 2, "no hover version v99"),
     (["hover", "--policy", "adir"], 2, "no manifest.json"),
-    (["policies", "show", "v9"], 2, "no hover version v9"),
+    (["policies", "show", "v99"], 2, "no hover version v99"),
     (["policies", "show", "[bold]x[/]"], 2, "[bold]x[/]"),
     (["policies", "list", "--kind", "bogus"], 2, "unknown kind 'bogus'"),
     (["gains", "show", "v9"], 2, "no gains version v9"),

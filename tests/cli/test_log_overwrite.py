@@ -92,6 +92,20 @@ def test_an_existing_log_is_refused_and_kept(env: Path, argv: list[str], no_link
         assert log.read_bytes() == EARLIER
 
 
+@pytest.mark.timeout(60)
+def test_logs_import_refuses_an_existing_log_unless_overwrite(env: Path, capsys: pytest.CaptureFixture) -> None:
+    flight = _real_flight()
+    if not flight.exists():
+        pytest.fail(f"the shared flights are needed: {flight}")
+    log = env / "imported.mcap"
+    log.write_bytes(EARLIER)
+    _refused(["logs", "import", str(flight), "--out", str(log)], capsys, str(log), "already exists",
+             "--overwrite")
+    assert log.read_bytes() == EARLIER
+    assert run(["logs", "import", str(flight), "--out", str(log), "--overwrite", "--json"]) == 0
+    assert log.read_bytes() != EARLIER and read_flight(log).complete
+
+
 @pytest.mark.parametrize("argv", [SHORT_HELIX, ["fly", "step"], ["hover", "--policy", "v1"],
                                   ["sim", "fly", "helix"]])
 def test_overwrite_without_a_log_is_refused(env: Path, argv: list[str], no_link: None,

@@ -159,3 +159,30 @@ def test_vec_env_staggers_the_first_episodes() -> None:
         _, _, done, _ = venv.step(np.zeros((64, 4)))
         ends.append(int(done.sum()))
     assert sum(ends) == 64 and max(ends) < 10  # every env finished once, not all together
+
+
+@pytest.mark.parametrize("approach", ["closed-loop", "open-loop"])
+def test_climb_below_drops_the_horizontal_move_of_a_drone_on_the_floor(approach: str) -> None:
+    # the report's reward is −‖pos + Δ − target‖² with Δ the move executed: on the floor
+    # (z 0.01 m, below 0.05 m) a move (+1, 0, +1) · 0.05 m executes as (0, 0, 0.05)
+    on = HoverBatch(HoverEnvConfig(approach=approach, climb_below_m=0.05, **QUICK), n=1, seed=0)
+    off = HoverBatch(HoverEnvConfig(approach=approach, **QUICK), n=1, seed=0)
+    a = np.array([[1.0, 0.0, 1.0]])
+    _, r_on, *_ = on.step(a)
+    _, r_off, *_ = off.step(a)
+    assert r_on[0] == pytest.approx(-(1.0 - 0.06) ** 2)
+    assert r_off[0] == pytest.approx(-(0.05 ** 2 + (1.0 - 0.06) ** 2))
+    # in the air the move is the report's, whatever the field
+    air = HoverBatch(HoverEnvConfig(approach=approach, climb_below_m=0.05, start=(0.0, 0.0, 0.5), **QUICK),
+                     n=1, seed=0)
+    _, r_air, *_ = air.step(a)
+    assert r_air[0] == pytest.approx(-(0.05 ** 2 + (1.0 - 0.55) ** 2))
+
+
+def test_climb_below_is_written_only_when_set() -> None:
+    # a manifest written before the field existed reads back as the config it was
+    assert "climb_below_m" not in HoverEnvConfig().to_dict()
+    cfg = HoverEnvConfig(climb_below_m=0.05)
+    assert HoverEnvConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ConfigError, match="climb_below_m"):
+        HoverEnvConfig(climb_below_m=-0.1)

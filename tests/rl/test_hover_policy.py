@@ -161,3 +161,19 @@ def test_weights_export_is_the_same_bytes_every_time_and_reads_as_safetensors(tm
     (tmp_path / "w.safetensors").write_bytes(blob)
     with safe_open(str(tmp_path / "w.safetensors"), "np") as st:
         assert st.metadata() == {"format": FORMAT, "output": "tanh", "hidden": "relu"}
+
+
+def test_a_policy_trained_to_climb_first_climbs_straight_off_the_floor_in_flight(tmp_path: Path) -> None:
+    # the flight's setpoint (policy_loop) follows the env's rule: below climb_below_m the
+    # horizontal part of the move is dropped, above it the move is the network's
+    _write(tmp_path, HoverEnvConfig(climb_below_m=0.05), _net([12, 8, 3]))
+    pol = load_policy("v1", root=tmp_path)
+    floor = np.zeros(12)
+    floor[2] = 0.01
+    move = pol.delta(floor)
+    assert move[:2].tolist() == [0.0, 0.0]
+    air = floor.copy()
+    air[2] = 0.5
+    full = pol.act(air) * pol.action_scale
+    np.testing.assert_allclose(pol.delta(air), full)
+    assert np.abs(full[:2]).max() > 0.0

@@ -246,7 +246,7 @@ def _tree(root: Path) -> list[str]:
     (["eval", "hover", "--policy", "v1", "--model", "nope"], "unknown model 'nope'"),
     (["eval", "hover", "--policy", "v1", "--randomize"], "--randomize needs --model"),
     (["eval", "hover", "--policy", "v1", "--model", MODEL, "--members", "0"], "--members must be at least 1"),
-    (["eval", "hover", "--policy", "v9", "--model", MODEL], "v9"),
+    (["eval", "hover", "--policy", "v99", "--model", MODEL], "v99"),
     (["eval", "hover", "--policy", "v1", "--model", MODEL, "--seed", "-1"], "--seed must be >= 0"),
     (["eval", "hover", "--policy", "v1", "--episodes", "2", "--seed", "-1"], "--seed must be >= 0"),
     (["eval", "hover", "--policy", "v1", "--model", MODEL, "--start", "1", "1", "1"], "do not apply"),

@@ -22,7 +22,7 @@ import numpy as np
 
 from cfrl.errors import ArtifactError
 from cfrl.rl.common.registry import Version, resolve
-from cfrl.rl.hover.batch import OBS_LIMIT, action_dim
+from cfrl.rl.hover.batch import OBS_LIMIT, action_dim, climb_first
 from cfrl.rl.hover.config import OBSERVATION_LAYOUT, PRIMITIVES, HoverEnvConfig
 
 WEIGHTS_FILE = "actor.safetensors"
@@ -223,8 +223,12 @@ class HoverPolicy:
             raise ArtifactError("a pure-rl policy commands motors, not a displacement")
         a = self.act(state12, target)
         if self.approach == "discrete":
-            return np.asarray(PRIMITIVES[int(a)], dtype=float) * self.action_scale
-        return np.asarray(a, dtype=float) * self.action_scale
+            d = np.asarray(PRIMITIVES[int(a)], dtype=float) * self.action_scale
+        else:
+            d = np.asarray(a, dtype=float) * self.action_scale
+        # on the floor a version trained with climb_below_m climbs straight up, as in training
+        z = np.array([float(state12[2])])
+        return climb_first(d[None], z, self.env.climb_below_m)[0]
 
     def setpoint(self, state12: np.ndarray, target: np.ndarray | None = None) -> np.ndarray:
         """Position setpoint pos + Δ (3,), m, world frame; for closed-loop and discrete raised

@@ -13,6 +13,8 @@ How an action is executed (``HoverEnvConfig.approach``):
   ``min_setpoint_z_m`` is raised to it: a drone resting on the floor cannot reach one there).
   A drone of the batch that has arrived is frozen (physics and controller state restored)
   while the others finish, so a batched step is exactly N independent steps.
+  With ``climb_below_m`` a drone lower than that climbs straight up (Δ's horizontal part
+  dropped; so for ``discrete`` and ``open-loop`` too).
 - ``discrete``: the same, with Δ one of the motion primitives (stay, ±x, ±y, ±z) times the scale.
 - ``open-loop``: the same setpoint, but the controller runs for exactly one control period and
   nobody checks where the drone got to (with ``open_loop_zoh`` its motor commands are computed
@@ -62,6 +64,16 @@ def observe(state: DroneState) -> np.ndarray:
     """The 12-D observations (N, 12) float32 of ``state`` (layout ``OBSERVATION_LAYOUT``)."""
     obs = np.concatenate([state.pos, rpy_from_quat(state.quat), state.vel, state.omega], axis=1)
     return np.clip(obs, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+
+
+def climb_first(delta: np.ndarray, z: np.ndarray, below_m: float) -> np.ndarray:
+    """``delta`` (n, 3), m, with the horizontal part dropped for drones lower than
+    ``below_m`` (z (n,), m; see ``HoverEnvConfig.climb_below_m``); 0 leaves it as it is."""
+    if below_m <= 0.0:
+        return delta
+    out = np.array(delta, dtype=float)
+    out[np.asarray(z) < below_m, :2] = 0.0
+    return out
 
 
 class HoverBatch:
@@ -216,7 +228,7 @@ class HoverBatch:
             self.time_s += cfg.period_s
             aim = np.array(self.phys.state().pos)
         else:
-            delta = self.deltas(action)
+            delta = climb_first(self.deltas(action), p0[:, 2], cfg.climb_below_m)
             aim = p0 + delta
             if cfg.approach == "open-loop":
                 self._fly_period(aim, zoh=cfg.open_loop_zoh)

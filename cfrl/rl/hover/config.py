@@ -101,6 +101,13 @@ class HoverEnvConfig:
     """closed-loop / discrete: setpoints are raised to at least this height, m.  A drone
     resting on the floor cannot slide to a setpoint on it (every such step would end at the
     timeout); from the floor any move first lifts it off."""
+    climb_below_m: float = 0.0
+    """closed-loop / discrete / open-loop: while the drone is lower than this, m, a move's
+    horizontal part is dropped and the setpoint climbs straight up (0: off, the report's
+    env).  A first setpoint with a lateral offset makes the controller tilt a drone that is
+    still on the floor, and a drone with a few % of thrust headroom then never lifts
+    (measured: 17 of 100 randomised members around ``nanobench-cf21-fwcal`` under hover v8,
+    none with the same weights climbing straight up)."""
     open_loop_zoh: bool = False
     """open-loop: compute the motor commands once per control period and hold them (a
     zero-order hold) instead of running the controller at 500 Hz through the period."""
@@ -139,6 +146,9 @@ class HoverEnvConfig:
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["disturbance"] = [s.to_dict() for s in self.disturbance]
+        if not self.climb_below_m:
+            # versions trained before the field existed record the same config they did
+            del d["climb_below_m"]
         return d
 
     @classmethod
@@ -187,6 +197,8 @@ def _check(cfg: HoverEnvConfig) -> None:
     for name, v, lo, hi in checks:
         if not (isinstance(v, int | float) and lo < v <= hi):
             raise ConfigError(f"{name} must lie in ({lo:g}, {hi:g}], got {v!r}")
+    if not (isinstance(cfg.climb_below_m, int | float) and 0.0 <= cfg.climb_below_m <= 1.0):
+        raise ConfigError(f"climb_below_m must lie in [0, 1], got {cfg.climb_below_m!r}")
     if cfg.step_timeout_s < cfg.period_s:
         raise ConfigError("step_timeout_s must be at least one control period")
     if not isinstance(cfg.max_steps, int) or cfg.max_steps < 1:
