@@ -179,6 +179,8 @@ CASES: list[tuple[list[str], int, str]] = [
     # training and simulation jobs
     (["train", "hover", "--approach", "bogus"], 2, "bogus"),
     (["train", "hover", "--seed", "-1"], 2, "--seed"),
+    (["train", "hover", "--max-wall-s", "0"], 2, "--max-wall-s"),
+    (["train", "hover", "--approach", "rates", "--max-wall-s", "nan"], 2, "--max-wall-s"),
     (["tune", "--sim", "--config", "nope"], 2, "nope"),
     (["robustness", "--policy", "v1", "--magnitudes", "abc"], 2, "abc"),
     (["robustness", "--policy", "v1", "--axes", "q"], 2, "q"),
