@@ -57,6 +57,9 @@ class LowLevelFlight:
     late_ticks: int
     onboard_ms: np.ndarray = field(default_factory=lambda: np.empty(0))
     """Per tick, the drone's timestamp of the state it acted on, ms."""
+    motor_writes_skipped: int | None = None
+    """pure-rl: ticks whose motor commands were not sent, the previous tick's still in flight
+    (:class:`MotorWrites`)."""
     hover_command: float | None = None
     """The hover command measured after take-off and flown about, PWM counts (None: the
     policy's own ``hover_pwm``)."""
@@ -85,6 +88,41 @@ def _set_param(session: FlightSession, name: str, value: int) -> None:
 def _queue_param(session: FlightSession, name: str, value: int) -> None:
     """Queue a parameter write (cflib sends them in order; no wait for the echo)."""
     session.cf.param.set_value(name, str(int(value)))
+
+
+class MotorWrites:
+    """The four ``motorPowerSet.m1..m4`` writes of each tick, at most one tick's in flight.
+
+    cflib sends parameter writes one at a time, each waiting for the firmware's echo.  When
+    the round trip outgrows a tick (a loaded host: measured up to 6 queued writes with three
+    busy processes beside a flight), queued ticks would reach the motors later and later; so
+    a tick whose predecessor's writes have not all been echoed is not queued (counted in
+    ``skipped``), the motors keep the last commands, and no command is ever older than the
+    one in flight.  The echo of ``m4``, written last, marks a tick's set as arrived."""
+
+    def __init__(self, session: FlightSession) -> None:
+        self.session = session
+        self.queued = 0
+        self.echoed = 0
+        self.skipped = 0
+        session.cf.param.add_update_callback(group="motorPowerSet", name="m4", cb=self._echo)
+
+    def _echo(self, _name: str, _value: str) -> None:
+        self.echoed += 1
+
+    def offer(self, pwm: np.ndarray) -> bool:
+        """Queue one tick's four commands (PWM counts) unless the last tick's are in flight;
+        True if queued."""
+        if self.queued > self.echoed:
+            self.skipped += 1
+            return False
+        for k in range(4):
+            _queue_param(self.session, f"motorPowerSet.m{k + 1}", int(pwm[k]))
+        self.queued += 1
+        return True
+
+    def close(self) -> None:
+        self.session.cf.param.remove_update_callback(group="motorPowerSet", name="m4", cb=self._echo)
 
 
 def measure_hover_command(session: FlightSession, approach: str) -> float:
@@ -141,6 +179,7 @@ def run_lowlevel_policy(session: FlightSession, policy, target: np.ndarray, dura
     motors = policy.approach == "pure-rl"
     cmds = []
     start_event(session, policy, target)
+    writes = MotorWrites(session) if motors else None
     if not motors:
         _set_param(session, "stabilizer.controller", 1)  # the firmware's PID: its rate loop
     session.airborne = True
@@ -149,8 +188,8 @@ def run_lowlevel_policy(session: FlightSession, policy, target: np.ndarray, dura
             a = policy.act(x, target)
             if motors:
                 pwm = policy.motor_pwm(a)
-                for k in range(4):
-                    _queue_param(session, f"motorPowerSet.m{k + 1}", int(pwm[k]))
+                assert writes is not None
+                writes.offer(pwm)
                 if i == 0:
                     _set_param(session, "motorPowerSet.enable", 1)
                 sent = session.send(target)
@@ -168,13 +207,18 @@ def run_lowlevel_policy(session: FlightSession, policy, target: np.ndarray, dura
             clock.sent(i, x, sent)
             cmds.append(np.asarray(cmd, dtype=float))
     finally:
-        if motors:
+        if writes is not None:
             # release the override first: whatever comes next (landing, an abort's
             # response) is flown by the controller on the streamed setpoints
             try:
                 _set_param(session, "motorPowerSet.enable", 0)
             except Exception:  # noqa: BLE001 - the link may be gone; the watchdog stops the motors
                 pass
+            writes.close()
+            if writes.skipped:
+                session.event("motor_writes_skipped",
+                              f"{writes.skipped} of {writes.skipped + writes.queued} ticks kept the last "
+                              "motor commands (the previous tick's writes not yet echoed)")
         elif session.streaming:
             # hold the position reached while the session takes over (it lands from here)
             s = session.streams.latest()
@@ -188,4 +232,5 @@ def run_lowlevel_policy(session: FlightSession, policy, target: np.ndarray, dura
     return LowLevelFlight(t0_host=clock.t0_host, t=np.asarray(clock.host_t),
                           states=np.asarray(clock.states), commands=np.asarray(cmds), actions=actions,
                           ticks=clock.ticks, late_ticks=clock.late,
-                          onboard_ms=np.asarray(clock.onboard_ms, dtype=float), hover_command=measured)
+                          onboard_ms=np.asarray(clock.onboard_ms, dtype=float), hover_command=measured,
+                          motor_writes_skipped=writes.skipped if writes is not None else None)

@@ -155,6 +155,8 @@ def _hover_summary(ctx: FlightContext, pf: PolicyFlight | LowLevelFlight, goal: 
         "final_distance_m": float(np.linalg.norm(pos[last].mean(axis=0) - goal)),
         "time_to_reach_s": float(t[reach[0]]) if reach.size else None,
         "actions": pf.actions, "ticks": pf.ticks, "late_ticks": pf.late_ticks, "duration_s": duration}
+    if isinstance(pf, LowLevelFlight) and pf.motor_writes_skipped is not None:
+        out["motor_writes_skipped"] = pf.motor_writes_skipped
     if ctx.streams.has_truth:
         th, tob, tv = ctx.streams.snapshot("truth")
         from cfrl.flight.units import host_times

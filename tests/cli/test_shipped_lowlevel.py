@@ -106,6 +106,9 @@ def test_shipped_pure_rl_policy_flies_sim(shipped: Path, printed_json) -> None:
     assert out["approach"] == "pure-rl" and out["controller"].startswith("motor-power override")
     # one command per tick of the policy's own 100 Hz clock, none skipped
     assert out["ticks"] == 500 and out["actions"] == 500
+    # the motors never fly a command older than the one in flight (MotorWrites); on an idle
+    # host none is skipped, on a loaded one a few are
+    assert 0 <= out["motor_writes_skipped"] < 500
     assert out["time_to_reach_s"] is not None
     # The evaluation ends 3.9 cm from the target; the flight adds the estimator's error and a
     # tick of link delay on each command, which the policy (trained on the true state) holds
