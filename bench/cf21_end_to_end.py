@@ -13,7 +13,7 @@ Crazyflie 2.1 (``nanobench-cf21-fwcal``) flown through the real CLI and cflib on
 Each flight records the simulated drone's own lateness (a starved host skips ticks, and the
 figures then describe the host as much as the drone).
 
-    .venv/bin/python bench/cf21_end_to_end.py --tuned v5 --trimmed v4 --closed-loop v8
+    .venv/bin/python bench/cf21_end_to_end.py --tuned v5 --trimmed v4 --closed-loop v9
 """
 
 from __future__ import annotations

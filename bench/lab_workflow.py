@@ -1,7 +1,8 @@
 """The lab workflow timed on the shared real flights: ``scripts/lab_workflow.sh`` end to end
-(calibrate → trim → tune → train closed-loop and rates hover → fly the helix and both
-policies on ``sim://?model=…``) on a fresh policies folder, every step's wall time and figure
-recorded with the flights' names and sha256.
+(calibrate → trim → tune → train a closed-loop hover policy → fly the helix and the policy
+on ``sim://?model=…``) on a fresh policies folder, every step's wall time and figure recorded
+with the flights' names and sha256.  Arguments go to the script (``--rates`` adds the rates
+policy; the result records them).
 
     .venv/bin/python bench/lab_workflow.py            # writes bench/results/lab_workflow.json
 
@@ -46,7 +47,7 @@ def main() -> int:
     flights = [{"flight": m.group(1), "sha256": m.group(2)}
                for m in (re.match(r"^flight (\S+) sha256 ([0-9a-f]{64})$", x) for x in lines) if m]
     err = proc.stderr.strip().splitlines()
-    result = {"exit_code": proc.returncode, "wall_s": wall,
+    result = {"script_args": sys.argv[1:], "exit_code": proc.returncode, "wall_s": wall,
               "within_15_min": proc.returncode == 0 and wall <= BAR_S, "steps_s": steps,
               "figures": figures, "flights": flights,
               "error": err[-1] if proc.returncode and err else None}

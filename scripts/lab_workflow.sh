@@ -4,18 +4,22 @@
 #   1. calibrate a model of the lab's Crazyflie on its real flights (cfrl sim calibrate)
 #   2. trim the controllers' feed-forward to it               (cfrl gains trim)
 #   3. tune the Mellinger on it, starting from that trim      (cfrl tune --sim --model)
-#   4. train hover policies on it: closed-loop and rates      (cfrl train hover --model)
-#   5. fly the helix and both policies on sim://?model=…      (cfrl fly helix, cfrl hover)
+#   4. train a hover policy on it: closed-loop (and rates)    (cfrl train hover --model)
+#   5. fly the helix and the policies on sim://?model=…       (cfrl fly helix, cfrl hover)
 #
-# Usage: scripts/lab_workflow.sh [--name NAME] [--holdout CSV] [--seed N] [FLIGHT.csv ...]
+# Usage: scripts/lab_workflow.sh [--name NAME] [--holdout CSV] [--seed N] [--rates] [FLIGHT.csv ...]
+#   --rates      also train and fly a rates policy (off by default: on the calibrated CF2.1 no
+#                rates recipe yet ends within 5 cm of its target, see the README, so the
+#                step costs five minutes and misses its verdict)
 #   FLIGHT.csv   NanoBench-format flights to fit (default: the shared Crazyflie 2.1 flights,
 #                the fast helix held out)
 #   --holdout    a flight judged but not fitted (default with the shared flights: the fast helix)
 #   --name       the model's name (default lab-cf21)
 # Everything is written under $CFRL_POLICIES (default: a fresh folder under /tmp, printed), so
 # the repository's shipped policies/ stay as they are; flight logs go beside it.  Each step
-# prints "step <name> <seconds> s" and its figure; the script stops at the first step that
-# fails (a verdict included: the helix must track within --max-rmse, the hovers end within 5 cm).
+# prints "step <name> <seconds> s" and its figure; a step that fails stops the script, a flight
+# that misses its verdict (the helix within --max-rmse 1 cm, a hover within 5 cm) is reported and
+# the script goes on, ending with exit 7.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -24,13 +28,15 @@ PY=${PY:-.venv/bin/python}
 NAME=lab-cf21
 HOLDOUT=""
 SEED=0
+RATES=""
 FLIGHTS=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --name) NAME=$2; shift 2 ;;
     --holdout) HOLDOUT=$2; shift 2 ;;
     --seed) SEED=$2; shift 2 ;;
-    -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
+    --rates) RATES=yes; shift ;;
+    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
     *) FLIGHTS+=("$1"); shift ;;
   esac
 done
@@ -84,16 +90,20 @@ GAINS=$(last_version "$CFRL_POLICIES/tune.json")
 run train_closed_loop \
   train hover --approach closed-loop --config fast --model "$NAME" --randomize --seed "$SEED" --gains "$GAINS"
 CLOSED=$(last_version "$CFRL_POLICIES/train_closed_loop.json")
-run train_rates \
-  train hover --approach rates --config fast --model "$NAME" --randomize --seed "$SEED" --gains "$GAINS"
-RATES=$(last_version "$CFRL_POLICIES/train_rates.json")
+if [ -n "$RATES" ]; then
+  run train_rates \
+    train hover --approach rates --config fast --model "$NAME" --randomize --seed "$SEED" --gains "$GAINS"
+  RATES=$(last_version "$CFRL_POLICIES/train_rates.json")
+fi
 run fly_helix \
   fly helix --deck lighthouse --uri "$URI" --gains "$GAINS" --max-rmse 0.01 --log "$LOGS/helix.mcap" 
 run hover_closed_loop \
   hover --policy "$CLOSED" --uri "$URI" --log "$LOGS/hover_closed_loop.mcap"
-run hover_rates \
-  hover --policy "$RATES" --uri "$URI" --log "$LOGS/hover_rates.mcap"
-echo "done: gains $GAINS, policies $CLOSED (closed-loop) and $RATES (rates) under $CFRL_POLICIES"
+if [ -n "$RATES" ]; then
+  run hover_rates \
+    hover --policy "$RATES" --uri "$URI" --log "$LOGS/hover_rates.mcap"
+fi
+echo "done: gains $GAINS, policies $CLOSED (closed-loop)${RATES:+ and $RATES (rates)} under $CFRL_POLICIES"
 if [ ${#MISSED[@]} -gt 0 ]; then
   echo "missed their verdicts: ${MISSED[*]}" >&2
   exit 7

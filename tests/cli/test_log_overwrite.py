@@ -93,7 +93,8 @@ def test_an_existing_log_is_refused_and_kept(env: Path, argv: list[str], no_link
 
 
 @pytest.mark.timeout(60)
-def test_logs_import_refuses_an_existing_log_unless_overwrite(env: Path, capsys: pytest.CaptureFixture) -> None:
+def test_logs_import_refuses_an_existing_log_unless_overwrite(env: Path,
+                                                              capsys: pytest.CaptureFixture) -> None:
     flight = _real_flight()
     if not flight.exists():
         pytest.fail(f"the shared flights are needed: {flight}")
