@@ -147,7 +147,7 @@ CASES: list[tuple[list[str], int, str]] = [
     (["gains", "check", "binary.bin"], 2, "not a text file"),
     (["gains", "check", "v1", "--model", "nope"], 2, "nope"),
     (["eval", "hover", "--policy", "v1", "--episodes", "0"], 2, "--episodes"),
-    (["eval", "hover", "--policy", "v9"], 2, "no hover version v9"),
+    (["eval", "hover", "--policy", "v99"], 2, "no hover version v99"),
     # flight logs
     (["logs", "info", "text.mcap"], 2, "text.mcap"),
     (["logs", "info", "missing.mcap"], 2, "missing.mcap"),
