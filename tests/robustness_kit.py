@@ -13,9 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cfrl.rl.common.policy import WEIGHTS_FILE, Mlp, policy_manifest
+from cfrl.rl.common.policy import WEIGHTS_FILE, Mlp
 from cfrl.rl.common.registry import Version, write_version
 from cfrl.rl.hover.config import HoverEnvConfig
+from cfrl.rl.hover.policy import policy_manifest
 
 
 def proportional_net(target: tuple[float, float, float], gain: float) -> Mlp:

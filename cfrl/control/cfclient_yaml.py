@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from cfrl.control.gains import GROUP, MellingerGains, from_mapping
 from cfrl.errors import GainError
 
 TYPE = "persistent_param_state"
@@ -20,8 +19,9 @@ VERSION = "1"
 FIELDS = ("is_stored", "default_value", "stored_value")
 
 
-def gains_from_cfclient(doc: dict[str, Any]) -> MellingerGains:
-    """Gains from a cfclient document: stored ``ctrlMel`` values over the firmware defaults.
+def stored_values(doc: dict[str, Any], group: str) -> dict[str, Any]:
+    """The stored values of ``group``'s parameters in a cfclient document, by full name
+    (:func:`cfrl.control.gains.load_file` makes a gain set of them over the firmware defaults).
 
     Parameters of other groups are ignored: a cfclient file may hold a whole drone's state.
     """
@@ -36,13 +36,13 @@ def gains_from_cfclient(doc: dict[str, Any]) -> MellingerGains:
     params = doc.get("params") or {}
     if not isinstance(params, dict):
         raise GainError("cfclient document: 'params' is not a mapping")
-    values: dict[str, float] = {}
+    values: dict[str, Any] = {}
     for name, entry in params.items():
         if not isinstance(entry, dict):
             raise GainError(f"cfclient entry {name} is not a mapping")
         missing = [f for f in FIELDS if f not in entry]
         if missing:
             raise GainError(f"cfclient entry {name} lacks {', '.join(missing)}")
-        if str(name).startswith(GROUP + ".") and entry["is_stored"]:
+        if str(name).startswith(group + ".") and entry["is_stored"]:
             values[name] = entry["stored_value"]
-    return from_mapping(values)
+    return values

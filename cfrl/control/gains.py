@@ -16,6 +16,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
+from cfrl.control import cfclient_yaml
 from cfrl.errors import GainError
 
 GROUP = "ctrlMel"
@@ -158,6 +159,12 @@ def _read_structured(path: Path) -> Any:
     return loads_json(text, path, GainError)
 
 
+def gains_from_cfclient(doc: dict[str, Any]) -> MellingerGains:
+    """Gains from a cfclient document: its stored ``ctrlMel`` values over the firmware
+    defaults (checked as cflib's ``ParamFileManager`` checks a file)."""
+    return from_mapping(cfclient_yaml.stored_values(doc, GROUP))
+
+
 def load_file(path: str | Path) -> MellingerGains:
     """Read a gain file: JSON or YAML, flat ``{name: value}``, ``{"gains": {...}}``, or a
     cfclient persistent-parameter YAML (its ``stored_value`` entries of group ``ctrlMel``)."""
@@ -170,9 +177,7 @@ def load_file(path: str | Path) -> MellingerGains:
     data = _read_structured(path)
     if not isinstance(data, dict):
         raise GainError(f"{path}: expected a mapping of gain names to values")
-    if data.get("type") == "persistent_param_state":
-        from cfrl.control.cfclient_yaml import gains_from_cfclient
-
+    if data.get("type") == cfclient_yaml.TYPE:
         return gains_from_cfclient(data)
     if "gains" in data:
         data = data["gains"]

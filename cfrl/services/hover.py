@@ -24,10 +24,11 @@ import numpy as np
 
 from cfrl import __version__
 from cfrl.errors import CfrlError, ConfigError
-from cfrl.rl.common.policy import WEIGHTS_FILE, load_policy, policy_manifest
+from cfrl.rl.common.policy import WEIGHTS_FILE
 from cfrl.rl.common.registry import policies_root, write_version
 from cfrl.rl.hover.config import HoverEnvConfig
 from cfrl.rl.hover.eval import EpisodeResult, rollout
+from cfrl.rl.hover.policy import load_policy, policy_manifest
 from cfrl.rl.hover.train import Progress, TrainOutcome, actor_of, train
 from cfrl.rl.hover.train_config import preset
 from cfrl.rl.hover.wind import TrainingWind, force_steps
@@ -344,7 +345,8 @@ def eval_hover_job(policy: str = "latest", start: Sequence[float] | None = None,
         raise ConfigError("--max-steps must be at least 1")
     check_output(plot, "--plot")
     from cfrl.rl.hover.lowlevel_policy import LowLevelPolicy
-    from cfrl.services.hover_lowlevel import default_steps, load_any_policy, mean_distance, rollout_any
+    from cfrl.rl.hover.policy import default_steps, load_any_policy
+    from cfrl.services.hover_lowlevel import mean_distance, rollout_any
 
     pol = load_any_policy(policy, root)
     if start is not None:

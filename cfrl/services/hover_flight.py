@@ -72,7 +72,7 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
         raise ConfigError(f"--duration must be in [{MIN_DURATION_S:g}, {MAX_DURATION_S:g}] s, "
                           f"got {duration:g}")
     from cfrl.rl.hover.lowlevel_policy import LowLevelPolicy
-    from cfrl.services.hover_lowlevel import load_any_policy
+    from cfrl.rl.hover.policy import load_any_policy
 
     pol = load_any_policy(policy)  # verified (sha256 of every file) before anything else
     lowlevel = isinstance(pol, LowLevelPolicy)

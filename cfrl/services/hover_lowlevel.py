@@ -24,7 +24,7 @@ import numpy as np
 from cfrl import __version__
 from cfrl.errors import ConfigError
 from cfrl.rl.common.policy import WEIGHTS_FILE
-from cfrl.rl.common.registry import resolve, write_version
+from cfrl.rl.common.registry import write_version
 from cfrl.rl.hover.eval import EpisodeResult
 from cfrl.rl.hover.heldout import (
     HELDOUT_STARTS,
@@ -36,13 +36,10 @@ from cfrl.rl.hover.heldout import (
 from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig, lowlevel_preset
 from cfrl.rl.hover.lowlevel_eval import mean_distance
 from cfrl.rl.hover.lowlevel_eval import rollout as lowlevel_rollout
-from cfrl.rl.hover.lowlevel_policy import (
-    LowLevelPolicy,
-    is_lowlevel,
-    lowlevel_manifest,
-    policy_from_version,
-)
-from cfrl.rl.hover.td3_torch import EvalRollout, LowLevelOutcome, Progress, Simulation, train_lowlevel
+from cfrl.rl.hover.lowlevel_policy import LowLevelPolicy, lowlevel_manifest
+from cfrl.rl.hover.lowlevel_train import train_lowlevel
+from cfrl.rl.hover.policy import default_steps, load_any_policy
+from cfrl.rl.hover.td3_torch import EvalRollout, LowLevelOutcome, Progress, Simulation
 from cfrl.sim.models import NamedModel, load_named
 from cfrl.sim.population import Spread, sample
 
@@ -258,23 +255,6 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
             "population_evaluation": v.manifest.get("population_evaluation")}
 
 
-def load_any_policy(spec: str, root: Path | None = None) -> Any:
-    """A verified hover policy of any approach: :class:`LowLevelPolicy` or
-    :class:`cfrl.rl.common.policy.HoverPolicy`."""
-    v = resolve("hover", spec, root)
-    if is_lowlevel(v.manifest):
-        return policy_from_version(v)
-    from cfrl.rl.common.policy import policy_from_version as hover_policy_from_version
-
-    return hover_policy_from_version(v)
-
-
-def default_steps(pol: Any) -> int:
-    """A policy's own evaluation length: its preset's ``final_eval_steps`` (actions)."""
-    fallback = 1500 if isinstance(pol, LowLevelPolicy) else 200
-    return int(pol.manifest.get("config", {}).get("train", {}).get("final_eval_steps", fallback))
-
-
 def home_rollout(pol: LowLevelPolicy) -> EvalRollout:
     """The flights a low-level policy's own evaluations fly: the model it was trained on with
     its effects (a version trained with ``--model``, its ``sim_model``), else the env's
@@ -322,5 +302,4 @@ def heldout_evaluation(spec: str, root: Path | None = None, steps: int | None = 
             **judge(res, pol.env.target)}
 
 
-__all__ = ["LowLevelEnvConfig", "heldout_evaluation", "judge", "load_any_policy", "rollout_any",
-           "train_lowlevel_job"]
+__all__ = ["LowLevelEnvConfig", "heldout_evaluation", "judge", "rollout_any", "train_lowlevel_job"]

@@ -136,7 +136,7 @@ def eval_hover_population_job(policy: str, model: str, randomize: bool = False,
     import time
 
     from cfrl.rl.hover.lowlevel_policy import LowLevelPolicy
-    from cfrl.services.hover_lowlevel import default_steps, load_any_policy
+    from cfrl.rl.hover.policy import default_steps, load_any_policy
 
     check_members(members)
     if steps is not None and steps < 1:

@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 
 from cfrl.errors import ConfigError
-from cfrl.rl.common.policy import HoverPolicy
 from cfrl.rl.common.registry import policies_root
 from cfrl.rl.common.runner import TaskProgress, executor_name, local_cores
+from cfrl.rl.hover.policy import HoverPolicy
 from cfrl.rl.hover.robustness import (
     DEFAULT_AXES,
     DEFAULT_MAGNITUDES,
@@ -43,7 +43,7 @@ class RobustnessResult:
 
 def _labelled(specs: Sequence[str], root: Path | None, labels: Sequence[str] | None
               ) -> list[tuple[str, HoverPolicy]]:
-    from cfrl.services.hover_lowlevel import load_any_policy
+    from cfrl.rl.hover.policy import load_any_policy
 
     pols = [load_any_policy(s, root) for s in specs]
     if labels is not None:

@@ -211,9 +211,10 @@ def _proportional_policy(root: Path) -> Path:
     """
     import numpy as np
 
-    from cfrl.rl.common.policy import WEIGHTS_FILE, Mlp, policy_manifest
+    from cfrl.rl.common.policy import WEIGHTS_FILE, Mlp
     from cfrl.rl.common.registry import write_version
     from cfrl.rl.hover.config import HoverEnvConfig
+    from cfrl.rl.hover.policy import policy_manifest
 
     env = HoverEnvConfig(approach="closed-loop", target=(0.0, 0.0, 1.0))
     gain = 20.0

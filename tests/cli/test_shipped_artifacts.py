@@ -27,7 +27,7 @@ def _fixed_point(policy: str, root: Path) -> np.ndarray:
     """Where a closed-loop policy stops asking to move, from its network alone: iterate
     p ← p + action_scale · a(p) at rest (zero attitude, velocity and rates) until it settles.
     A second implementation of the policy's end point: no simulator, no controller."""
-    from cfrl.rl.common.policy import load_policy
+    from cfrl.rl.hover.policy import load_policy
 
     pol = load_policy(policy, root)
     p = np.asarray(pol.env.start, dtype=float)

@@ -3,7 +3,7 @@ import json
 import pytest
 
 from cfrl.control import gains as g
-from cfrl.control.cfclient_yaml import gains_from_cfclient
+from cfrl.control.gains import gains_from_cfclient
 from cfrl.errors import GainError
 
 

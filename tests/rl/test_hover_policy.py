@@ -9,9 +9,10 @@ import pytest
 from safetensors.numpy import load
 
 from cfrl.errors import ArtifactError
-from cfrl.rl.common.policy import WEIGHTS_FILE, Mlp, load_policy, mlp_from_sb3, policy_manifest
+from cfrl.rl.common.policy import WEIGHTS_FILE, Mlp, mlp_from_sb3
 from cfrl.rl.common.registry import write_version
 from cfrl.rl.hover.config import HoverEnvConfig
+from cfrl.rl.hover.policy import load_policy, policy_manifest
 from cfrl.rl.hover.train import make_model
 from cfrl.rl.hover.train_config import preset
 from cfrl.rl.hover.vec_env import HoverVecEnv

@@ -10,7 +10,8 @@ from cfrl.rl.hover import td3_torch
 from cfrl.rl.hover.eval import EpisodeResult
 from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig, LowLevelTrainConfig
 from cfrl.rl.hover.lowlevel_env import LowLevelBatch
-from cfrl.rl.hover.td3_torch import TrainingRun, train_lowlevel
+from cfrl.rl.hover.lowlevel_train import train_lowlevel
+from cfrl.rl.hover.td3_torch import TrainingRun
 
 TINY = dict(n_envs=32, timesteps=3072, eval_every=1024, eval_steps=40, eval_random_starts=1,
             learning_starts=512, batch_size=64, buffer_size=4096, curriculum_steps=2048,

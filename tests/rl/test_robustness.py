@@ -11,8 +11,8 @@ import pytest
 from robustness_kit import write_proportional_policy
 
 from cfrl.errors import ArtifactError, ConfigError
-from cfrl.rl.common.policy import HoverPolicy, load_policy
 from cfrl.rl.hover.eval import rollout
+from cfrl.rl.hover.policy import HoverPolicy, load_policy
 from cfrl.rl.hover.robustness import SweepConfig, evaluate_group, parse_magnitudes, plan, sweep
 from cfrl.rl.hover.wind import with_disturbance
 from cfrl.services.robustness import robustness_job

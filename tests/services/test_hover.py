@@ -14,7 +14,8 @@ import pytest
 
 from cfrl.cli.main import run
 from cfrl.errors import ArtifactError
-from cfrl.rl.common.policy import WEIGHTS_FILE, load_policy
+from cfrl.rl.common.policy import WEIGHTS_FILE
+from cfrl.rl.hover.policy import load_policy
 from cfrl.services.hover import eval_hover_job, train_hover_job
 
 # A hundred transitions, one evaluation at the end, short episodes: the run is about the

@@ -22,8 +22,8 @@ from cfrl.cli.main import run
 from cfrl.control.gains import FIRMWARE_DEFAULTS
 from cfrl.control.setpoint import Setpoint
 from cfrl.model import DEFAULT_MODEL
-from cfrl.rl.common.policy import load_policy
 from cfrl.rl.hover.config import HoverEnvConfig
+from cfrl.rl.hover.policy import load_policy
 from cfrl.rl.hover.population_batch import EffectsLoop, PopulationVecEnv, population_rollout
 from cfrl.services.hover import eval_hover_job, train_hover_job
 from cfrl.services.hover_population import eval_hover_population_job, redraw_members

@@ -20,7 +20,8 @@ from cfrl.cli.main import run
 from cfrl.control.gains import REPORT_TUNED
 from cfrl.errors import ArtifactError
 from cfrl.rl.common import registry
-from cfrl.rl.common.policy import WEIGHTS_FILE, load_policy
+from cfrl.rl.common.policy import WEIGHTS_FILE
+from cfrl.rl.hover.policy import load_policy
 from tests.robustness_kit import write_proportional_policy
 
 

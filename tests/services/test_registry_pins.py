@@ -21,7 +21,8 @@ from cfrl.control import gains as g
 from cfrl.control.gains import REPORT_TUNED
 from cfrl.errors import ArtifactError
 from cfrl.rl.common import registry
-from cfrl.rl.common.policy import WEIGHTS_FILE, load_policy
+from cfrl.rl.common.policy import WEIGHTS_FILE
+from cfrl.rl.hover.policy import load_policy
 from tests.robustness_kit import write_proportional_policy
 
 REPO = Path(__file__).resolve().parents[2]

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from cfrl.cli.main import run
-from cfrl.rl.common.policy import load_policy
 from cfrl.rl.hover.config import HoverEnvConfig
+from cfrl.rl.hover.policy import load_policy
 from cfrl.rl.hover.wind import TrainingWind
 from cfrl.services.hover import train_hover_job, training_wind
 from cfrl.services.robustness import training_disturbance

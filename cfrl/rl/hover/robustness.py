@@ -25,10 +25,10 @@ from typing import Any
 import numpy as np
 
 from cfrl.errors import ArtifactError, ConfigError
-from cfrl.rl.common.policy import HoverPolicy
 from cfrl.rl.common.registry import resolve_gains
 from cfrl.rl.common.runner import TaskProgress, run_tasks
 from cfrl.rl.hover.eval import rollout
+from cfrl.rl.hover.policy import HoverPolicy
 from cfrl.sim.disturbances import MAX_MAGNITUDE_N, StepDisturbance, force_at, parse_axes
 
 DEFAULT_AXES: tuple[str, ...] = ("x", "z", "xyz")

@@ -240,17 +240,6 @@ class TrainingRun:
                                profile_s=self.prof)
 
 
-def train_lowlevel(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
-                   progress: Progress | None = None, sim: Simulation | None = None) -> LowLevelOutcome:
-    """Train with ``cfg.algo`` until converged, out of timesteps or out of wall time; ``sim``
-    replaces the env's own batch and evaluation flights (a population around a model)."""
-    if cfg.algo == "ppo":
-        from cfrl.rl.hover.ppo_torch import train_ppo
-
-        return train_ppo(env, cfg, seed, progress, sim)
-    return train_td3(env, cfg, seed, progress, sim)
-
-
 def train_td3(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
               progress: Progress | None = None, sim: Simulation | None = None) -> LowLevelOutcome:
     """TD3 until converged, out of timesteps or out of wall time."""
