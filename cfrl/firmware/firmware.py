@@ -23,14 +23,8 @@ thread, which works the queue before each tick, as the firmware's CRTP tasks tak
 from their queues.  The queue is bounded (:data:`INBOX_MAX`, oldest dropped and
 counted), so no burst of datagrams can hold up the link or the tick.
 
-Parameters that act: ``ctrlMel.*`` (the Mellinger's gains, taken as sent, no bounds),
-``pid_attitude`` / ``pid_rate`` / ``velCtlPid`` / ``posCtlPid`` (routed to the PID port),
-``stabilizer.controller`` and ``stabilizer.stop``, ``kalman.resetEstimation`` and
-``kalman.initialX/Y/Z``, ``hlCommander.*``, ``flightmode.*`` (legacy commander), ``supervisor.*``,
-``pm.lowVoltage`` / ``pm.criticalLowVoltage``, ``motorPowerSet.*``, ``powerDist.idleThrust``;
-``deck.*`` are read-only and follow the deck option.  ``stabilizer.estimator`` reads 2 (Kalman)
-with a positioning deck and 1 without, and is stored when written: the estimate always
-follows the deck model.  The others hold what is written (subsystems not simulated).
+Which parameters act and how the controller is selected: :mod:`cfrl.firmware.fw_params`;
+the ports and the packet intake: :mod:`cfrl.firmware.fw_ports`.
 
 A failed ``ASSERT`` (:mod:`cfrl.firmware.cfassert`: the carefree ``flightmode.yawMode`` 0 on a
 legacy setpoint, ``system.doAssert``) does what ``assertFail`` does: motors stopped at once, the
@@ -42,14 +36,6 @@ snapshot.  Its boot prints the assert on the console and fails the self test
 (``system.selftestPassed`` 0): from then on the drone answers its link but its stabilizer,
 estimator and supervisor never run and its motors stay off, until a power cycle
 (:class:`~cfrl.firmware.board.SimCrazyflie`'s power switch or a new ``sim://`` connection).
-
-Controllers: ``stabilizer.controller`` 2 selects the Mellinger, 1 the PID, 0 (auto, the
-default) the PID, as the firmware; when :mod:`cfrl.control.pid` cannot be imported the
-simulation is Mellinger-only (1 and 0 fly the Mellinger and the console says so).  Values 3–5
-(INDI, Brescianini, Lee) are stored but not simulated: the controller in use stays.  A
-non-finite controller output (a NaN gain) gives zero motors, as the STM32's float-to-integer
-conversion does, and restarts the controller; a streamed setpoint with a NaN or infinite value
-is dropped at decode and counted (:attr:`Firmware.setpoints_refused`).
 """
 
 from __future__ import annotations
@@ -58,25 +44,19 @@ import collections
 import dataclasses
 import logging
 import math
-import struct
 import threading
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from cfrl.control.gains import GAIN_NAMES
-from cfrl.control.gains import GROUP as MEL_GROUP
 from cfrl.control.mellinger import ControlOutput
 from cfrl.control.stabilizer import Stabilizer
-from cfrl.errors import CfrlError
 from cfrl.firmware import crtp
 from cfrl.firmware.battery import STATE_SHUTDOWN, Battery
 from cfrl.firmware.catalog import log_entries, param_specs
 from cfrl.firmware.cfassert import (
-    DO_ASSERT_LINE,
     REBOOT_MS,
-    SYSTEM_FILE,
     AssertSnapshot,
     FirmwareAssert,
     boot_lines,
@@ -84,19 +64,18 @@ from cfrl.firmware.cfassert import (
     snapshot_text,
 )
 from cfrl.firmware.commander import (
-    PRIORITY_CRTP,
     PRIORITY_HIGHLEVEL,
     Commander,
     FwSetpoint,
     LegacyDecoder,
-    NonFiniteSetpoint,
     StabMode,
-    decode_generic,
 )
-from cfrl.firmware.crtp import Packet, reply
+from cfrl.firmware.crtp import Packet
 from cfrl.firmware.eeprom import Eeprom
 from cfrl.firmware.estimate_track import load_track
 from cfrl.firmware.estimator import DeckEstimator
+from cfrl.firmware.fw_params import PID_AVAILABLE, ParamBindings
+from cfrl.firmware.fw_ports import DEVICE_TYPE, FIRMWARE_VERSION, INBOX_MAX, PROTOCOL_VERSION, CrtpPorts
 from cfrl.firmware.hlc import HighLevelCommander
 from cfrl.firmware.log_sources import log_getters
 from cfrl.firmware.logs import LogService, LogTable
@@ -105,21 +84,15 @@ from cfrl.firmware.options import SimOptions
 from cfrl.firmware.params import ParamService, ParamTable
 from cfrl.firmware.setpoints import STOP, for_mellinger, for_pid, level_out
 from cfrl.firmware.supervisor import Supervisor
-from cfrl.firmware.version import FIRMWARE_RELEASE
 from cfrl.geometry import RAD2DEG, quat_mul, yaw_from_quat
 from cfrl.sim.backend import make_physics
 from cfrl.sim.effects import Actuator, drag_force
 from cfrl.sim.models import load_named
 from cfrl.sim.state import DroneState
 
-PROTOCOL_VERSION = 12
-FIRMWARE_VERSION = FIRMWARE_RELEASE
-DEVICE_TYPE = "Crazyflie 2.1"
 LINK_TIMEOUT_MS = 1000
 """No packet for this long and the link counts as down (the radio link's activity timeout)."""
 
-INBOX_MAX = 1024
-"""Packets queued for the firmware's thread at most (a flood beyond it drops the oldest)."""
 ERRORS_KEPT = 20
 SETPOINT_JOURNAL_MAX = 30_000
 """Streamed setpoints kept in :attr:`Firmware.setpoint_journal` (10 min at 50 Hz)."""
@@ -127,18 +100,9 @@ SETPOINT_JOURNAL_MAX = 30_000
 Emit = Callable[[bytes, Any], None]
 log = logging.getLogger("cfrl.sim")
 
-try:  # the PID port is optional: without it the simulation flies the Mellinger only
-    from cfrl.control import pid as _pid_module
-
-    PID_AVAILABLE = True
-except ImportError:
-    _pid_module = None
-    PID_AVAILABLE = False
-
-_PID_GROUPS = ("pid_attitude", "pid_rate", "velCtlPid", "posCtlPid")
 
 
-class Firmware:
+class Firmware(ParamBindings, CrtpPorts):
     """One powered-on simulated Crazyflie (see the module docstring)."""
 
     def __init__(self, options: SimOptions, emit: Emit) -> None:
@@ -258,109 +222,6 @@ class Firmware:
                                    int(p["cpu.flash"]), snap):
                 self.console(line)
 
-    # -- parameters ------------------------------------------------------------------------
-    def _param_ctype(self, name: str) -> Any:
-        i = self.params.toc.ids.get(name)
-        return None if i is None else self.params.specs[i].entry.ctype
-
-    def _bind_params(self) -> None:
-        p = self.params
-        p.on_write(MEL_GROUP + ".*", lambda n, v: self._set_gain(n, v))
-        for group in _PID_GROUPS:
-            p.on_write(group + ".*", lambda n, v: self._set_pid(n, v))
-        p.on_write("stabilizer.controller", lambda n, v: self._select_controller(int(v)))
-        p.on_write("stabilizer.stop", lambda n, v: setattr(self.supervisor, "param_stop", v != 0))
-        p.on_write("kalman.resetEstimation", lambda n, v: self._request_reset(v))
-        p.on_write("hlCommander.*", lambda n, v: self._apply_hlc_params())
-        p.on_write("flightmode.*", lambda n, v: self._apply_flightmode())
-        p.on_write("supervisor.*", lambda n, v: self._apply_supervisor_params())
-        p.on_write("pm.*", lambda n, v: self._apply_pm_params())
-        p.on_write("system.assertInfo", lambda n, v: self._request_assert_dump(v))
-        p.on_write("system.doAssert", lambda n, v: self._do_assert(v))
-        # apply power-on values (firmware defaults or EEPROM) to the subsystems
-        for name in GAIN_NAMES:
-            self._set_gain(f"{MEL_GROUP}.{name}", p[f"{MEL_GROUP}.{name}"])
-        if PID_AVAILABLE:
-            for name, value in p.by_name().items():
-                if name.split(".")[0] in _PID_GROUPS and name in p.stored_at_boot:
-                    self._set_pid(name, value)
-        self._apply_hlc_params()
-        self._apply_flightmode()
-        self._apply_supervisor_params()
-        self._apply_pm_params()
-        self._select_controller(int(p["stabilizer.controller"]))
-
-    def _set_gain(self, name: str, value: float | int) -> None:
-        short = name.split(".", 1)[1]
-        if short in GAIN_NAMES:
-            # the firmware takes what it is sent: no bounds check here
-            self.stabilizer.gains = dataclasses.replace(self.stabilizer.gains, **{short: float(value)})
-
-    def _set_pid(self, name: str, value: float | int) -> None:
-        if not PID_AVAILABLE:
-            return
-        try:
-            self.stabilizer.pid.set_param(name, value)
-        except CfrlError as exc:
-            self.console(f"PID: {name} not applied ({exc})")
-
-    def _select_controller(self, value: int) -> None:
-        self.controller_value = value
-        if value == 2:
-            self.stabilizer.select("mellinger")
-        elif value in (0, 1):
-            if PID_AVAILABLE:
-                self.stabilizer.select("pid")
-            else:
-                self.stabilizer.select("mellinger")
-                if value == 1:
-                    self.console("CTRL: PID not in this simulation, flying Mellinger")
-        else:
-            self.console(f"CTRL: controller {value} not simulated, keeping {self.stabilizer.controller}")
-
-    def _request_assert_dump(self, value: float | int) -> None:
-        # printed by the idle hook (after the write's echo), which sets the parameter back to 0
-        if value:
-            self._dump_assert_info = True
-
-    def _do_assert(self, value: float | int) -> None:
-        # system.c doAssertCallback, run after the write is echoed into the transmit queue
-        # (paramWriteProcess), so the reset loses the echo
-        if value:
-            raise FirmwareAssert(SYSTEM_FILE, DO_ASSERT_LINE)
-
-    def _request_reset(self, value: float | int) -> None:
-        if value:
-            self._reset_pending = True
-
-    def _apply_hlc_params(self) -> None:
-        p = self.params
-        self.hlc.takeoff_velocity = float(p["hlCommander.vtoff"])
-        self.hlc.landing_velocity = float(p["hlCommander.vland"])
-        self.hlc.group_mask = int(p["hlCommander.groupmask"])
-
-    def _apply_flightmode(self) -> None:
-        p, m = self.params, self.legacy.modes
-        m.althold = bool(p["flightmode.althold"])
-        m.poshold = bool(p["flightmode.poshold"])
-        m.pos_set = bool(p["flightmode.posSet"])
-        m.yaw_mode = int(p["flightmode.yawMode"])
-        m.roll_angle = p["flightmode.stabModeRoll"] == 1
-        m.pitch_angle = p["flightmode.stabModePitch"] == 1
-        m.yaw_angle = p["flightmode.stabModeYaw"] == 1
-
-    def _apply_supervisor_params(self) -> None:
-        p, c = self.params, self.supervisor.config
-        c.preflight_timeout_ms = int(p["supervisor.prefltTimeout"])
-        c.landed_timeout_ms = int(p["supervisor.landedTimeout"])
-        c.spinup_timeout_ms = int(p["supervisor.spinupTimeout"])
-        c.tumble_check = bool(p["supervisor.tmblChckEn"])
-        c.crash_detect_gs = float(p["supervisor.crashDetectGs"])
-
-    def _apply_pm_params(self) -> None:
-        self.battery.low_voltage = float(self.params["pm.lowVoltage"])
-        self.battery.critical_voltage = float(self.params["pm.criticalLowVoltage"])
-
     # -- console ---------------------------------------------------------------------------
     def console(self, text: str) -> None:
         """Print a line on the console port (CRTP port 0), as the firmware's DEBUG_PRINT."""
@@ -385,208 +246,6 @@ class Firmware:
         # a held NaN setpoint fails every tick: log the first few and then every 1000th
         if self.error_count <= 5 or self.error_count % 1000 == 0:
             log.warning("simulated firmware (error %d): %s", self.error_count, text)
-
-    # -- CRTP in ---------------------------------------------------------------------------
-    def receive(self, raw: bytes, client: Any = None) -> None:
-        """Handle one raw packet from ``client`` now (under :attr:`lock`); replies go to
-        ``client`` through ``emit``.  For single-threaded callers; links use :meth:`post`."""
-        pk = Packet.parse(raw)
-        if pk is None or self.halted_until_ms is not None:
-            return
-        with self.lock:
-            self._seen(client)
-            self._handle(pk, client)
-
-    def post(self, raw: bytes, client: Any = None) -> None:
-        """Take one raw packet from a link thread without waiting (see the module docstring)."""
-        pk = Packet.parse(raw)
-        if pk is None or self.halted_until_ms is not None:
-            return  # a resetting STM32 takes nothing (the nRF51 acknowledges it on the radio)
-        self._seen(client)
-        answers = self._link_layer(pk)
-        if answers is not None:
-            for r in answers:
-                self._send(r, client)
-            return
-        if self.lock.acquire(blocking=False):
-            # no tick running: handled here and now (after what was queued before it), so a
-            # starved firmware thread does not delay requests that find the firmware idle
-            try:
-                self._work_inbox()
-                self._handle(pk, client)
-            finally:
-                self.lock.release()
-            return
-        if len(self._inbox) >= INBOX_MAX:
-            self._inbox.popleft()
-            self.inbox_dropped += 1
-        self._inbox.append((pk, client))
-        if self.wake is not None:
-            self.wake()
-
-    def _seen(self, client: Any) -> None:
-        # plain assignments (atomic under the GIL): the link is up, the console goes there
-        self.rx_count += 1
-        self.last_client = client
-        self.last_rx_ms = self.now_ms
-
-    def _work_inbox(self) -> None:
-        """Handle the queued packets (on the firmware's thread, under :attr:`lock`)."""
-        inbox = self._inbox
-        while inbox:
-            pk, client = inbox.popleft()
-            self._handle(pk, client)
-
-    def _handle(self, pk: Packet, client: Any) -> None:
-        if self.halted_until_ms is not None:
-            return  # queued before the assert: the reset loses it
-        try:
-            replies = self._dispatch(pk, client)
-        except FirmwareAssert as exc:
-            self._assert_fail(exc)
-            return  # a reply queued for sending is lost with the reset
-        except Exception as exc:
-            # a packet no handler anticipated: ignored, as the firmware would not crash on
-            # it either; kept for diagnosis
-            self.record_error(f"{pk.port}:{pk.channel} {pk.data.hex()}: "
-                              f"{type(exc).__name__}: {exc}")
-            replies = []
-        for r in replies:
-            self._send(r, client)
-
-    def _link_layer(self, pk: Packet) -> list[Packet] | None:
-        """Answers that depend on nothing the firmware's thread changes; None for the rest."""
-        port, ch = pk.port, pk.channel
-        if port == crtp.PORT_LINK and ch in (0, 1):
-            return self._dispatch(pk, None)
-        if port == crtp.PORT_PLATFORM and ch == 1:
-            return self._platform(pk)
-        if port == crtp.PORT_PARAM and ch == 0:
-            return self.param_service.handle(pk)  # the TOC, fixed at boot
-        if port == crtp.PORT_LOG and ch == 0:
-            return self.logs.handle(pk, None, 0)  # the TOC, fixed at boot
-        return None
-
-    def _dispatch(self, pk: Packet, client: Any) -> list[Packet]:
-        port = pk.port
-        if port == crtp.PORT_PARAM:
-            return self.param_service.handle(pk)
-        if port == crtp.PORT_LOG:
-            return self.logs.handle(pk, client, self.uptime_ms)
-        try:
-            if port == crtp.PORT_SETPOINT_GENERIC:
-                self._generic_setpoint(pk)
-                return []
-            if port == crtp.PORT_COMMANDER and pk.channel == 0:
-                sp = self.legacy.decode(pk.data, self.commander.priority)
-                if sp is not None:
-                    self._stream(sp)
-                return []
-        except NonFiniteSetpoint as exc:
-            # dropped at decode: the setpoint in force (and its priority) stays as it was
-            self.setpoints_refused += 1
-            if self.setpoints_refused <= 5 or self.setpoints_refused % 1000 == 0:
-                log.warning("simulated firmware: dropped %s (%d so far)", exc,
-                            self.setpoints_refused)
-            return []
-        if port == crtp.PORT_SETPOINT_HL:
-            r = self.hlc.handle(pk, self.now_ms / 1000.0)
-            return [r] if r is not None else []
-        if port == crtp.PORT_SUPERVISOR:
-            return self._supervisor_port(pk)
-        if port == crtp.PORT_LOCALIZATION:
-            self._localization(pk)
-            return []
-        if port == crtp.PORT_PLATFORM:
-            return self._platform(pk)
-        if port == crtp.PORT_MEM:
-            return self.memory.handle(pk)
-        if port == crtp.PORT_LINK:
-            if pk.channel == 0:
-                return [pk]
-            if pk.channel == 1:
-                return [reply(pk, b"Bitcraze Crazyflie".ljust(crtp.MAX_DATA, b"\0"))]
-        return []
-
-    def _stream(self, sp: FwSetpoint) -> None:
-        if self.commander.set(sp, PRIORITY_CRTP, self.now_ms):
-            # a streamed setpoint makes the high-level planner forget its move
-            self.hlc.planner.stop()
-            self.setpoint_journal.append((self.uptime_ms, tuple(sp.pos)))
-
-    def _generic_setpoint(self, pk: Packet) -> None:
-        if pk.channel == 0:
-            sp = decode_generic(pk.data)
-            if sp is not None:
-                self._stream(sp)
-        elif pk.channel == 1 and pk.data[:1] == b"\x00" and len(pk.data) == 5:
-            self.hlc.tell_state(np.array(self.estimator.est.pos), np.array(self.estimator.est.vel),
-                                math.radians(self._yaw_deg()))
-            self.commander.relax()
-
-    def _supervisor_port(self, pk: Packet) -> list[Packet]:
-        sup = self.supervisor
-        if not pk.data:
-            return []
-        cmd = pk.data[0]
-        if pk.channel == 1:
-            if cmd == 0x01 and len(pk.data) >= 2:
-                ok = sup.request_arming(bool(pk.data[1]))
-                return [reply(pk, bytes((0x81, int(ok), int(sup.armed))))]
-            if cmd == 0x02:
-                ok = sup.request_crash_recovery()
-                return [reply(pk, bytes((0x82, int(ok), int(not sup.crashed))))]
-            if cmd == 0x03:
-                sup.emergency_stop = True
-            elif cmd == 0x04:
-                sup.emergency_watchdog_ms = self.now_ms
-            return []
-        if pk.channel == 0:
-            bits = sup.info
-            if cmd == 0x0C:
-                return [reply(pk, bytes((0x8C,)) + struct.pack("<H", bits))]
-            if 0x01 <= cmd <= 0x0B:
-                return [reply(pk, bytes((0x80 | cmd, (bits >> (cmd - 1)) & 1)))]
-        return []
-
-    def _localization(self, pk: Packet) -> None:
-        if pk.channel == 0 and len(pk.data) == 12:
-            self.ext_pos = list(struct.unpack("<fff", pk.data))
-        elif pk.channel == 1 and pk.data:
-            kind = pk.data[0]
-            if kind == 3:
-                self.supervisor.emergency_stop = True
-            elif kind == 4:
-                self.supervisor.emergency_watchdog_ms = self.now_ms
-            elif kind == 8 and len(pk.data) == 29:
-                v = struct.unpack("<7f", pk.data[1:])
-                self.ext_pos, self.ext_quat = list(v[:3]), list(v[3:])
-
-    def _platform(self, pk: Packet) -> list[Packet]:
-        if not pk.data:
-            return []
-        cmd = pk.data[0]
-        sup = self.supervisor
-        if pk.channel == 0:
-            if cmd == 0:
-                return [pk]
-            if cmd == 1:
-                ok = sup.request_arming(bool(pk.data[1])) if len(pk.data) >= 2 else False
-                return [reply(pk, bytes((1, int(ok), int(sup.armed))))]
-            if cmd == 2:
-                ok = sup.request_crash_recovery()
-                return [reply(pk, bytes((2, int(ok), int(not sup.crashed))))]
-            if cmd == 3:
-                return [reply(pk, b"")]
-            return [pk]
-        if pk.channel == 1:
-            if cmd == 0:
-                return [reply(pk, struct.pack("<Bi", 0, PROTOCOL_VERSION))]
-            if cmd == 1:
-                return [reply(pk, b"\x01" + FIRMWARE_VERSION.encode()[: crtp.MAX_DATA - 1])]
-            if cmd == 2:
-                return [reply(pk, b"\x02" + DEVICE_TYPE.encode())]
-        return []
 
     # -- the 1 kHz loop --------------------------------------------------------------------
     def _yaw_deg(self) -> float:
@@ -804,3 +463,6 @@ class Firmware:
         finally:
             self.lock.release()
         return True
+
+
+__all__ = ["DEVICE_TYPE", "FIRMWARE_VERSION", "INBOX_MAX", "PID_AVAILABLE", "PROTOCOL_VERSION", "Firmware"]

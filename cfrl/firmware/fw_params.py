@@ -1,0 +1,165 @@
+"""The simulated firmware's parameters that act: each write routed to the subsystem it sets.
+
+Mixed into :class:`cfrl.firmware.firmware.Firmware` (its ``params``, ``stabilizer``,
+``supervisor``, ``hlc``, ``legacy`` and ``battery``): ``ctrlMel.*`` to the Mellinger's gains
+(taken as sent, no bounds, as the firmware), the PID groups to the PID port,
+``stabilizer.controller`` to the controller selection, ``hlCommander.*``, ``flightmode.*``,
+``supervisor.*``, ``pm.*`` to their subsystems, and ``system.assertInfo`` / ``doAssert`` /
+``kalman.resetEstimation`` to requests the tick acts on.
+
+Parameters that act: ``ctrlMel.*`` (the Mellinger's gains, taken as sent, no bounds),
+``pid_attitude`` / ``pid_rate`` / ``velCtlPid`` / ``posCtlPid`` (routed to the PID port),
+``stabilizer.controller`` and ``stabilizer.stop``, ``kalman.resetEstimation`` and
+``kalman.initialX/Y/Z``, ``hlCommander.*``, ``flightmode.*`` (legacy commander), ``supervisor.*``,
+``pm.lowVoltage`` / ``pm.criticalLowVoltage``, ``motorPowerSet.*``, ``powerDist.idleThrust``;
+``deck.*`` are read-only and follow the deck option.  ``stabilizer.estimator`` reads 2 (Kalman)
+with a positioning deck and 1 without, and is stored when written: the estimate always
+follows the deck model.  The others hold what is written (subsystems not simulated).
+
+Controllers: ``stabilizer.controller`` 2 selects the Mellinger, 1 the PID, 0 (auto, the
+default) the PID, as the firmware; when :mod:`cfrl.control.pid` cannot be imported the
+simulation is Mellinger-only (1 and 0 fly the Mellinger and the console says so).  Values 3–5
+(INDI, Brescianini, Lee) are stored but not simulated: the controller in use stays.  A
+non-finite controller output (a NaN gain) gives zero motors, as the STM32's float-to-integer
+conversion does, and restarts the controller; a streamed setpoint with a NaN or infinite value
+is dropped at decode and counted (:attr:`Firmware.setpoints_refused`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from cfrl.control.gains import GAIN_NAMES
+from cfrl.control.gains import GROUP as MEL_GROUP
+from cfrl.errors import CfrlError
+from cfrl.firmware.cfassert import DO_ASSERT_LINE, SYSTEM_FILE, FirmwareAssert
+
+try:  # the PID port is optional: without it the simulation flies the Mellinger only
+    from cfrl.control import pid as _pid_module
+
+    PID_AVAILABLE = True
+except ImportError:
+    _pid_module = None
+    PID_AVAILABLE = False
+
+_PID_GROUPS = ("pid_attitude", "pid_rate", "velCtlPid", "posCtlPid")
+
+
+class ParamBindings:
+    """Parameter writes to subsystems (see the module notes); state lives on the firmware."""
+
+    params: Any
+    stabilizer: Any
+    supervisor: Any
+    hlc: Any
+    legacy: Any
+    battery: Any
+    controller_value: int
+    _dump_assert_info: bool
+    _reset_pending: bool
+
+    def console(self, text: str) -> None:  # the firmware's console
+        raise NotImplementedError
+
+    def _param_ctype(self, name: str) -> Any:
+        i = self.params.toc.ids.get(name)
+        return None if i is None else self.params.specs[i].entry.ctype
+
+    def _bind_params(self) -> None:
+        p = self.params
+        p.on_write(MEL_GROUP + ".*", lambda n, v: self._set_gain(n, v))
+        for group in _PID_GROUPS:
+            p.on_write(group + ".*", lambda n, v: self._set_pid(n, v))
+        p.on_write("stabilizer.controller", lambda n, v: self._select_controller(int(v)))
+        p.on_write("stabilizer.stop", lambda n, v: setattr(self.supervisor, "param_stop", v != 0))
+        p.on_write("kalman.resetEstimation", lambda n, v: self._request_reset(v))
+        p.on_write("hlCommander.*", lambda n, v: self._apply_hlc_params())
+        p.on_write("flightmode.*", lambda n, v: self._apply_flightmode())
+        p.on_write("supervisor.*", lambda n, v: self._apply_supervisor_params())
+        p.on_write("pm.*", lambda n, v: self._apply_pm_params())
+        p.on_write("system.assertInfo", lambda n, v: self._request_assert_dump(v))
+        p.on_write("system.doAssert", lambda n, v: self._do_assert(v))
+        # apply power-on values (firmware defaults or EEPROM) to the subsystems
+        for name in GAIN_NAMES:
+            self._set_gain(f"{MEL_GROUP}.{name}", p[f"{MEL_GROUP}.{name}"])
+        if PID_AVAILABLE:
+            for name, value in p.by_name().items():
+                if name.split(".")[0] in _PID_GROUPS and name in p.stored_at_boot:
+                    self._set_pid(name, value)
+        self._apply_hlc_params()
+        self._apply_flightmode()
+        self._apply_supervisor_params()
+        self._apply_pm_params()
+        self._select_controller(int(p["stabilizer.controller"]))
+
+    def _set_gain(self, name: str, value: float | int) -> None:
+        short = name.split(".", 1)[1]
+        if short in GAIN_NAMES:
+            # the firmware takes what it is sent: no bounds check here
+            self.stabilizer.gains = dataclasses.replace(self.stabilizer.gains, **{short: float(value)})
+
+    def _set_pid(self, name: str, value: float | int) -> None:
+        if not PID_AVAILABLE:
+            return
+        try:
+            self.stabilizer.pid.set_param(name, value)
+        except CfrlError as exc:
+            self.console(f"PID: {name} not applied ({exc})")
+
+    def _select_controller(self, value: int) -> None:
+        self.controller_value = value
+        if value == 2:
+            self.stabilizer.select("mellinger")
+        elif value in (0, 1):
+            if PID_AVAILABLE:
+                self.stabilizer.select("pid")
+            else:
+                self.stabilizer.select("mellinger")
+                if value == 1:
+                    self.console("CTRL: PID not in this simulation, flying Mellinger")
+        else:
+            self.console(f"CTRL: controller {value} not simulated, keeping {self.stabilizer.controller}")
+
+    def _request_assert_dump(self, value: float | int) -> None:
+        # printed by the idle hook (after the write's echo), which sets the parameter back to 0
+        if value:
+            self._dump_assert_info = True
+
+    def _do_assert(self, value: float | int) -> None:
+        # system.c doAssertCallback, run after the write is echoed into the transmit queue
+        # (paramWriteProcess), so the reset loses the echo
+        if value:
+            raise FirmwareAssert(SYSTEM_FILE, DO_ASSERT_LINE)
+
+    def _request_reset(self, value: float | int) -> None:
+        if value:
+            self._reset_pending = True
+
+    def _apply_hlc_params(self) -> None:
+        p = self.params
+        self.hlc.takeoff_velocity = float(p["hlCommander.vtoff"])
+        self.hlc.landing_velocity = float(p["hlCommander.vland"])
+        self.hlc.group_mask = int(p["hlCommander.groupmask"])
+
+    def _apply_flightmode(self) -> None:
+        p, m = self.params, self.legacy.modes
+        m.althold = bool(p["flightmode.althold"])
+        m.poshold = bool(p["flightmode.poshold"])
+        m.pos_set = bool(p["flightmode.posSet"])
+        m.yaw_mode = int(p["flightmode.yawMode"])
+        m.roll_angle = p["flightmode.stabModeRoll"] == 1
+        m.pitch_angle = p["flightmode.stabModePitch"] == 1
+        m.yaw_angle = p["flightmode.stabModeYaw"] == 1
+
+    def _apply_supervisor_params(self) -> None:
+        p, c = self.params, self.supervisor.config
+        c.preflight_timeout_ms = int(p["supervisor.prefltTimeout"])
+        c.landed_timeout_ms = int(p["supervisor.landedTimeout"])
+        c.spinup_timeout_ms = int(p["supervisor.spinupTimeout"])
+        c.tumble_check = bool(p["supervisor.tmblChckEn"])
+        c.crash_detect_gs = float(p["supervisor.crashDetectGs"])
+
+    def _apply_pm_params(self) -> None:
+        self.battery.low_voltage = float(self.params["pm.lowVoltage"])
+        self.battery.critical_voltage = float(self.params["pm.criticalLowVoltage"])
