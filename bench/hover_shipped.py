@@ -1,4 +1,4 @@
-"""The shipped hover policies as the README quotes them: `cfrl eval hover` and `cfrl hover`.
+"""The shipped hover policies as docs/artifacts.md describes them: `cfrl eval hover` and `cfrl hover`.
 
 For each shipped version, runs ``cfrl eval hover --policy vN --json`` (the fast simulation, from
 the training start and from the unseen start [3, 3, 3]) and, for the closed- and open-loop

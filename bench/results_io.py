@@ -1,11 +1,12 @@
 """One way to write a benchmark's result file under ``bench/results/``.
 
-Every figure the README quotes comes from a JSON file written here by the bench script that
-measured it. The file carries where and when it was measured (commit, date, host load, cores),
-so a figure can always be traced to a run. README figures cite their source with an HTML
-comment right after the number, ``0.7 mm <!--r:FILE:KEY-->`` (FILE relative to
-``bench/results/``, KEY a dot path into the JSON, list items by index); the README-figure test
-checks each cited number against its file.
+Every figure the README and docs/ quote comes from a JSON file written here by the bench
+script that measured it. The file carries where and when it was measured (commit, date, host
+load, cores), so a figure can always be traced to a run. The figures cite their source with an
+HTML comment right after the number, ``0.7 mm <!--r:FILE:KEY-->`` (FILE relative to
+``bench/results/``, KEY a dot path into the JSON, list items by index); the figure test
+(tests/test_readme_figures.py, over README.md and docs/*.md) checks each cited number against
+its file.
 
     from results_io import write_result
     write_result("sim_speed", {"numpy_batched": {"drone_steps_per_s": 1.37e6}})

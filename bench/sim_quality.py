@@ -1,6 +1,6 @@
 """Simulation quality: the firmware gains on the report's 10 s helix, both physics backends.
 
-Measures what the README's "Simulation quality" paragraph quotes: per-axis RMSE of the
+Measures what the "Simulation quality" paragraph of docs/benchmarks.md quotes: per-axis RMSE of the
 Mellinger (firmware defaults) on both backends, the RMS distance between the two backends'
 paths (plain, and with ground effect and drag on), and the firmware PID on the same helix.
 Writes ``bench/results/sim_quality.json`` via ``results_io``.

@@ -9,7 +9,7 @@
 #
 # Usage: scripts/lab_workflow.sh [--name NAME] [--holdout CSV] [--seed N] [--rates] [FLIGHT.csv ...]
 #   --rates      also train and fly a rates policy (off by default: on the calibrated CF2.1 no
-#                rates recipe yet ends within 5 cm of its target, see the README, so the
+#                rates recipe yet ends within 5 cm of its target, see docs/lab-cf21.md, so the
 #                step costs five minutes and misses its verdict)
 #   FLIGHT.csv   NanoBench-format flights to fit (default: the shared Crazyflie 2.1 flights,
 #                the fast helix held out)

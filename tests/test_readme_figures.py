@@ -1,4 +1,4 @@
-"""Every figure the README quotes comes from a result file a bench script wrote.
+"""Every figure the README and docs/ quote comes from a result file a bench script wrote.
 
 Convention (bench/results_io.py): a number is followed by its unit, if any, and then
 ``<!--r:FILE:KEY-->`` — FILE relative to ``bench/results/``, KEY a dot path into the JSON (list
@@ -8,9 +8,13 @@ the test also accepts the scale of the unit shown (mm, ms ×1000; cm, % ×100; �
 Checked here:
 - every citation resolves to a number in a file written by ``results_io`` (with its meta);
 - the number shown equals the file's value rounded to the digits shown;
-- every number in the README's "Benchmarks and figures" section, and in any README table
-  holding a citation (the firmware cross-check table among them), carries a citation. Numbers
-  in code spans (commands, options) are not figures. An uncited number fails, listed by line.
+- every number in docs/benchmarks.md (the "Benchmarks and figures" the README held), in the
+  README's "Headline figures" section, and in any table holding a citation in the README or any
+  docs/*.md (the firmware cross-check table in docs/architecture.md among them), carries a
+  citation. Numbers in code spans (commands, options) are not figures. An uncited number
+  fails, listed by file and line.
+
+The same checks read README.md and every docs/*.md, each file on its own.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
+DOCS = ROOT / "docs"
 RESULTS = ROOT / "bench" / "results"
 
 CITE = re.compile(r"<!--r:([^:>]+):([^>*]+?)(?:\*([0-9.eE+-]+))?-->")
@@ -32,11 +37,30 @@ CITE = re.compile(r"<!--r:([^:>]+):([^>*]+?)(?:\*([0-9.eE+-]+))?-->")
 NUMBER = re.compile(r"(?<![\w.])(?<!\w[−-])[−-]?\d{1,3}(?:,\d{3})+(?:\.\d+)?(?![\w])"
                     r"|(?<![\w.])(?<!\w[−-])[−-]?\d+(?:\.\d+)?(?:[eE][−-]?\d+)?(?![\w.])")
 UNIT_SCALE = {"mm": 1e3, "ms": 1e3, "cm": 1e2, "%": 1e2, "µs": 1e6, "us": 1e6}
-SECTION = "## Benchmarks and figures"
+SECTIONS = {"README.md": "## Headline figures"}
+"""Files whose one section is checked whole (every number cited), by path from the root."""
+WHOLE = {"docs/benchmarks.md"}
+"""Files checked whole: the figures moved out of the README."""
 
 
-def _lines() -> list[str]:
-    return README.read_text().splitlines()
+def _files() -> list[Path]:
+    """README.md and every docs/*.md."""
+    return [README, *sorted(DOCS.glob("*.md"))]
+
+
+def _name(path: Path) -> str:
+    return str(path.relative_to(ROOT))
+
+
+def _lines(path: Path) -> list[str]:
+    return path.read_text().splitlines()
+
+
+def test_the_checked_files_and_sections_exist() -> None:
+    names = {_name(p) for p in _files()}
+    assert set(SECTIONS) | WHOLE <= names, sorted(set(SECTIONS) | WHOLE - names)
+    for name, section in SECTIONS.items():
+        assert section in _lines(ROOT / name), f"{name} has no {section!r} section"
 
 
 def _strip_code(line: str) -> str:
@@ -68,17 +92,18 @@ def _lookup(file: str, key: str) -> float:
     return float(node)
 
 
-def _citations() -> list[tuple[int, str, str, str, float | None, str]]:
-    """(line, number shown, file, key, explicit scale, unit) for every citation."""
+def _citations(path: Path) -> list[tuple[int, str, str, str, float | None, str]]:
+    """(line, number shown, file, key, explicit scale, unit) for every citation in ``path``."""
     out = []
-    for n, line in enumerate(_lines(), start=1):
+    for n, line in enumerate(_lines(path), start=1):
         for m in CITE.finditer(line):
             before = _strip_code(line[:m.start()])
             nums = list(NUMBER.finditer(before))
-            assert nums, f"README line {n}: citation {m.group(0)} follows no number"
+            assert nums, f"{_name(path)} line {n}: citation {m.group(0)} follows no number"
             last = nums[-1]
             unit = before[last.end():].strip().split(" ")[0] if before[last.end():].strip() else ""
-            assert "|" not in before[last.end():], (n, m.group(0), "cited outside its number's cell")
+            assert "|" not in before[last.end():], (_name(path), n, m.group(0),
+                                                    "cited outside its number's cell")
             out.append((n, last.group(0), m.group(1), m.group(2),
                         float(m.group(3)) if m.group(3) else None, unit))
     return out
@@ -91,24 +116,32 @@ def _matches(shown: str, value: float, scale: float) -> bool:
         or abs(x - v) <= 0.5 * 10.0 ** -decimals * (1 + 1e-9)
 
 
-def test_every_citation_resolves_and_shows_its_value_rounded() -> None:
-    cites = _citations()
-    assert cites, "the README cites no result file"
+@pytest.mark.parametrize("name", [_name(p) for p in _files()])
+def test_every_citation_resolves_and_shows_its_value_rounded(name: str) -> None:
+    cites = _citations(ROOT / name)
+    if name in SECTIONS or name in WHOLE:
+        assert cites, f"{name} cites no result file"
     wrong = []
     for n, shown, file, key, scale, unit in cites:
         value = _lookup(file, key)
         scales = [scale] if scale is not None else [1.0] + ([UNIT_SCALE[unit]] if unit in UNIT_SCALE else [])
         if not any(_matches(shown, value, s) for s in scales):
-            wrong.append(f"line {n}: shows {shown} {unit}, {file}:{key} = {value!r} (scales {scales})")
-    assert not wrong, "README figures differ from their result files:\n" + "\n".join(wrong)
+            wrong.append(f"{name} line {n}: shows {shown} {unit}, {file}:{key} = {value!r} (scales {scales})")
+    assert not wrong, f"{name} figures differ from their result files:\n" + "\n".join(wrong)
 
 
-def _checked_lines() -> list[tuple[int, str]]:
-    """The figures section, and every table that holds at least one citation."""
-    lines = _lines()
-    start = next(i for i, ln in enumerate(lines) if ln.strip() == SECTION)
-    end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
-    keep = set(range(start + 1, end))
+def _checked_lines(path: Path) -> list[tuple[int, str]]:
+    """The file's figures section (or all of it), and every table holding a citation."""
+    lines = _lines(path)
+    keep: set[int] = set()
+    if _name(path) in WHOLE:
+        keep = set(range(len(lines)))
+    elif _name(path) in SECTIONS:
+        section = SECTIONS[_name(path)]
+        assert section in lines, f"{_name(path)} has no {section!r} section"
+        start = lines.index(section)
+        end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+        keep = set(range(start + 1, end))
     i = 0
     while i < len(lines):  # tables: runs of lines starting with '|'
         if lines[i].startswith("|"):
@@ -135,20 +168,21 @@ def _uncited(line: str) -> list[str]:
     return [m.group(0) for m in NUMBER.finditer(masked) if m.start() not in cited_ends]
 
 
-def test_every_figure_in_the_figures_section_and_measured_tables_is_cited() -> None:
+@pytest.mark.parametrize("name", [_name(p) for p in _files()])
+def test_every_figure_in_the_figures_sections_and_measured_tables_is_cited(name: str) -> None:
     missing = []
-    for n, line in _checked_lines():
+    for n, line in _checked_lines(ROOT / name):
         if re.fullmatch(r"\|?[\s:|-]+\|?", line.strip() or "x"):
             continue  # a table's separator row
         nums = _uncited(line)
         if nums:
             missing.append(f"line {n}: {', '.join(nums)}   | {line.strip()[:100]}")
-    assert not missing, ("README numbers without a result-file citation (cite them, put "
+    assert not missing, (f"{name}: numbers without a result-file citation (cite them, put "
                          "commands in code spans, or remove them):\n" + "\n".join(missing))
 
 
 def test_the_firmware_cross_check_table_is_backed() -> None:
-    text = README.read_text()
+    text = (DOCS / "architecture.md").read_text()
     assert "<!--r:firmware_crosscheck.json:" in text
     assert "<!--r:pid_firmware_crosscheck.json:" in text
 

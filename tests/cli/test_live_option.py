@@ -1,4 +1,4 @@
-"""``--live [PORT]``: the port may be left out (8765), as the README's examples use it.
+"""``--live [PORT]``: the port may be left out (8765), as the examples in docs/commands.md use it.
 
 Parsed by the real commands (no flight: ``make_context`` parses and converts only), so a typer
 upgrade that changes how an option's value is read shows here.

@@ -1,4 +1,5 @@
-"""The forms the README and the commands' own examples show work as written."""
+"""The forms the command reference (docs/commands.md) and the commands' own examples show
+work as written."""
 
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ def here(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     monkeypatch.setenv("CFRL_SIM_EEPROM", str(tmp_path / "eeprom.json"))
     monkeypatch.setenv("CFRL_POLICIES", str(REPO / "policies"))
     monkeypatch.delenv("CFRL_URI", raising=False)
-    monkeypatch.chdir(REPO)  # `policies/gains/v1` as the README writes it
+    monkeypatch.chdir(REPO)  # `policies/gains/v1` as docs/commands.md writes it
     return tmp_path
 
 

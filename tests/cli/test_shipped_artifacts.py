@@ -1,4 +1,4 @@
-"""The artifacts shipped under policies/ load, verify and do what the README says."""
+"""The artifacts shipped under policies/ load, verify and do what docs/artifacts.md says."""
 
 from __future__ import annotations
 

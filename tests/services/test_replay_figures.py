@@ -1,4 +1,4 @@
-"""The sim-to-real figures the README quotes are what the code flies now.
+"""The sim-to-real figures docs/benchmarks.md quotes are what the code flies now.
 
 ``bench/results/sim_to_real_fwcal_esterr.json`` records issue 19's verdict (the replay with
 each flight's own estimate error, ``nanobench-cf21-fwcal``).  The fast path is deterministic,

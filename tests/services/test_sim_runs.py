@@ -38,7 +38,7 @@ def test_helix_plot_written_and_the_summary_is_the_trace_s_error(tmp_path):
         assert s["rmse_m"][a] == pytest.approx(math.sqrt(float((err[:, i] ** 2).mean())), rel=1e-12)
         assert s["max_error_m"][a] == pytest.approx(float(abs(err[:, i]).max()), rel=1e-12)
     # and the flight is the firmware-gain helix of bench/results/sim_quality.json, to half
-    # the 0.1 mm the README shows it with
+    # the 0.1 mm docs/benchmarks.md shows it with
     import json
     from pathlib import Path
 

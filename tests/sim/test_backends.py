@@ -55,7 +55,7 @@ def test_helix_rmse_is_the_figure_in_bench_results(helix_traces):
                      .read_text())["mellinger_firmware"]
     for b in BACKENDS:
         m = tracking(helix_traces[b].pos, helix_traces[b].ref)
-        # the same deterministic flight; the README shows these to 0.1 mm, so a change of
+        # the same deterministic flight; docs/benchmarks.md shows these to 0.1 mm, so a change of
         # 0.05 mm would make its figure wrong: rerun bench/sim_quality.py when the physics or
         # the controller changes on purpose
         assert m.rmse_m == pytest.approx(rec[b]["rmse_m"], abs=5e-5), b
