@@ -52,7 +52,7 @@ SETS = ("tuned", "default", "random")
 """The three gain sets every report compares, in table order."""
 LABELS = {"tuned": "tuned", "default": "default", "random": "random-initial"}
 # The report's step-response table ("Randomly initialized vs Tuned vs Default"), for the
-# side-by-side in report.md.  Its simulator and default set differ from ours (see README).
+# side-by-side in report.md.  Its simulator and default set differ from ours (see docs/benchmarks.md).
 PAPER_STEP = {
     "random": {"rise_time_s": 1.557, "settling_time_s": 2.445, "overshoot": 0.548, "peak": 1.0546},
     "tuned": {"rise_time_s": 0.649, "settling_time_s": 1.199, "overshoot": 0.0373, "peak": 1.000},
