@@ -85,7 +85,7 @@ def check_pairing(pol_name: str, pair: Pairing, model: str | None, gains_sha256:
 def twin_preflight(pol: Any, model: str, goal: np.ndarray, duration_s: float, tolerance_m: float,
                    gains: str | None) -> dict[str, Any]:
     """Fly ``pol`` on ``model`` in the fast simulation (its effects; the closed-loop ones on
-    ``gains``) from its own start to ``goal`` for ``duration_s``; PreflightError (exit 5)
+    ``gains``) from its own start to ``goal`` for ``duration_s`` of simulated time; PreflightError (exit 5)
     when it ends farther than ``tolerance_m`` from the goal or crashes, else what it measured."""
     from cfrl.rl.hover.lowlevel_policy import LowLevelPolicy
     from cfrl.services.hover_lowlevel import nominal_rollout as lowlevel_nominal
@@ -100,12 +100,14 @@ def twin_preflight(pol: Any, model: str, goal: np.ndarray, duration_s: float, to
         from cfrl.rl.hover.lowlevel_population import hover_command
 
         fly = lowlevel_nominal(named, hover_command(pol.approach, named.model, named.effects))
+        (res,) = fly(pol.act_batch, env, start, steps, 0.05)
     else:
         if gains is not None:
             env = env.replace(gains=gains)
-        fly = nominal_rollout(named)
-    (res,) = fly(pol.act_batch, env, start, steps, 0.05)
-    out = {"model": model, "start": start[0].tolist(), "steps": steps,
+        # as long as the flight: a closed-loop action lasts until the drone arrives (or a
+        # step timeout), so on a drone that never lifts 1 s each, not one control period
+        (res,) = nominal_rollout(named)(pol.act_batch, env, start, steps, 0.05, max_time_s=duration_s)
+    out = {"model": model, "start": start[0].tolist(), "steps": res.steps, "flown_s": float(res.t[-1]),
            "final_distance_m": float(res.final_distance_m), "crashed": bool(res.crashed)}
     if res.crashed or not res.final_distance_m <= tolerance_m:
         what = "crashed" if res.crashed else f"ended {100 * res.final_distance_m:.1f} cm from the target"

@@ -195,7 +195,8 @@ def nominal_rollout(named: NamedModel) -> Callable[..., list[EpisodeResult]]:
     nominal = sample(named.model, named.effects, 1, 0, Spread(), False)
 
     def fly(actor: Callable[[np.ndarray], np.ndarray], env: HoverEnvConfig, starts: np.ndarray,
-            steps: int, arrive_m: float = 0.05, settle_steps: int = 0) -> list[EpisodeResult]:
-        return population_rollout(actor, env, nominal, starts, steps, arrive_m, settle_steps)
+            steps: int, arrive_m: float = 0.05, settle_steps: int = 0,
+            max_time_s: float | None = None) -> list[EpisodeResult]:
+        return population_rollout(actor, env, nominal, starts, steps, arrive_m, settle_steps, max_time_s)
 
     return fly

@@ -55,7 +55,27 @@ def test_the_twin_preflight_refuses_a_policy_that_misses_on_the_model(shipped: P
     assert code == 5 and len(err) == 1
     assert "twin preflight" in err[0] and FWCAL in err[0] and "cm from the target" in err[0]
     # on its own airframe the twin passes, and the flight goes on to the (absent) radio
+    # (in 15 s, the default flight: from the floor v1 needs about 10 s to arrive)
     code = run(["hover", "--policy", "v1", "--uri", RADIO, "--model", "cf2x", "--check-model", "cf2x",
-                "--duration", "5"])
+                "--duration", "15"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 4, err
+
+
+@pytest.mark.timeout(240)
+def test_the_twin_preflight_flies_as_long_as_the_flight(shipped: Path) -> None:
+    # a closed-loop action lasts until the drone arrives or its step timeout (1 s): the twin
+    # flies the flight's duration of simulated time, not duration x 50 actions (on a drone that
+    # never lifts, 50 times the flight)
+    import numpy as np
+
+    from cfrl.errors import PreflightError
+    from cfrl.rl.hover.policy import load_policy
+    from cfrl.services.hover_pairing import twin_preflight
+
+    pol = load_policy("v1", shipped)
+    goal = np.array(pol.env.target)
+    out = twin_preflight(pol, "cf2x", goal, 15.0, 0.05, None)
+    assert 15.0 <= out["flown_s"] < 15.0 + pol.env.step_timeout_s + 1e-9, out
+    with pytest.raises(PreflightError, match="cm from the target"):
+        twin_preflight(pol, FWCAL, goal, 2.0, 0.05, None)

@@ -55,7 +55,7 @@ def fly_episodes(batch: EpisodeBatch, obs: np.ndarray, starts: np.ndarray, targe
                  actor: Callable[[np.ndarray], np.ndarray], steps: int, arrive_m: float,
                  settle_steps: int = 0,
                  reward_of: Callable[[np.ndarray, dict[str, Any]], np.ndarray] = lambda r, info: r,
-                 ) -> list[EpisodeResult]:
+                 max_time_s: float | None = None) -> list[EpisodeResult]:
     """The evaluation loop every hover approach shares: up to ``steps`` actions on a batch
     just reset to ``starts`` (K, 3) m (its first observation ``obs``), the report's metrics
     per episode.
@@ -63,7 +63,9 @@ def fly_episodes(batch: EpisodeBatch, obs: np.ndarray, starts: np.ndarray, targe
     ``reward_of(reward, info)`` picks the per-step reward the report scores (K,).  An episode
     that crashes stops there (its reward per step counts the steps it flew); with
     ``settle_steps`` > 0 it also ends once it has stayed within ``arrive_m`` of ``target`` for
-    that many consecutive actions.  A finished episode's trace holds its last point.
+    that many consecutive actions; with ``max_time_s`` once its episode time reaches that (s:
+    a closed-loop action lasts until the drone arrives or times out, so a number of actions is
+    not a length of flight).  A finished episode's trace holds its last point.
     """
     k = starts.shape[0]
     alive = np.ones(k, dtype=bool)
@@ -90,6 +92,8 @@ def fly_episodes(batch: EpisodeBatch, obs: np.ndarray, starts: np.ndarray, targe
         inside = np.where(info["distance_m"] <= arrive_m, inside + 1, 0)
         if settle_steps > 0:
             alive &= inside < settle_steps
+        if max_time_s is not None:
+            alive &= batch.time_s < max_time_s - 1e-9
         if not alive.any():
             break
     t_arr = np.stack(t_log, axis=1)

@@ -206,11 +206,11 @@ class PopulationVecEnv(HoverVecEnv):
 
 def population_rollout(actor: Callable[[np.ndarray], np.ndarray], env: HoverEnvConfig, pop: Population,
                        starts: np.ndarray, steps: int, arrive_m: float = 0.05,
-                       settle_steps: int = 0) -> list[EpisodeResult]:
+                       settle_steps: int = 0, max_time_s: float | None = None) -> list[EpisodeResult]:
     """Every member of ``pop`` flies one episode of ``steps`` actions from each start (S, 3),
     all in one batch; results start-major (start s, member i at s · len(pop) + i).  As
     :func:`cfrl.rl.hover.eval.rollout`: no disturbance beyond ``env.disturbance``, no noise;
-    ``settle_steps`` as there."""
+    ``settle_steps`` and ``max_time_s`` as :func:`~cfrl.rl.hover.eval.fly_episodes`'."""
     starts = np.atleast_2d(np.asarray(starts, dtype=float))
     m = len(pop)
     big = Population(pop.models * len(starts), pop.effects * len(starts), pop.seed, pop.spread)
@@ -218,4 +218,4 @@ def population_rollout(actor: Callable[[np.ndarray], np.ndarray], env: HoverEnvC
     batch = PopulationHoverBatch(env.replace(max_steps=steps, start_low=None, start_high=None), big, seed=0)
     obs = batch.reset(np.ones(len(big), dtype=bool), per)
     return fly_episodes(batch, obs, per, np.asarray(env.target, dtype=float), actor, steps, arrive_m,
-                        settle_steps)
+                        settle_steps, max_time_s=max_time_s)
