@@ -51,6 +51,7 @@ _SUBAPPS: list[tuple[str, str | None]] = [
     ("eval_cmd", "eval"),
     ("policies_cmd", "policies"),
     ("robustness_cmd", None),
+    ("fleet_cmd", "fleet"),
 ]
 
 

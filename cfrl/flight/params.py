@@ -208,6 +208,12 @@ def push(drone: Drone, gains: MellingerGains, gains_id: str, *, persist: bool = 
     return report
 
 
+def undo(drone: Drone, report: PushReport) -> list[str]:
+    """Write back the values a verified push found (its ``changes``' old values, RAM only);
+    return the names that could not be restored."""
+    return _restore(drone, {c.name: c.old for c in report.changes}, {})
+
+
 @dataclass
 class ResetReport:
     """What :func:`reset` did: values before and after, and which EEPROM entries it cleared."""

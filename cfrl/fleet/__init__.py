@@ -1,0 +1,1 @@
+"""Many Crazyflies at once: the fleet file and what is done to every drone in it."""
