@@ -177,6 +177,11 @@ CASES: list[tuple[list[str], int, str]] = [
     (["fly", "helix", "--radius", "abc"], 2, "--radius"),
     (["logs", "info"], 2, "Missing argument"),
     # training and simulation jobs
+    # a fleet: the file and the gain set are checked before any link opens
+    (["fleet", "status", "--fleet", "missing.yaml"], 2, "missing.yaml does not exist"),
+    (["fleet", "status", "--fleet", "binary.bin"], 2, "binary.bin"),
+    (["fleet", "params", "push", "nope", "--fleet", "missing.yaml"], 2, "unknown gain set 'nope'"),
+    (["fleet", "params", "push", "v1", "--fleet", "bad.json"], 2, "bad.json"),
     (["train", "hover", "--approach", "bogus"], 2, "bogus"),
     (["train", "hover", "--seed", "-1"], 2, "--seed"),
     (["train", "hover", "--max-wall-s", "0"], 2, "--max-wall-s"),
