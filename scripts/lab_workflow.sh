@@ -8,9 +8,9 @@
 #   5. fly the helix and the policies on sim://?model=…       (cfrl fly helix, cfrl hover)
 #
 # Usage: scripts/lab_workflow.sh [--name NAME] [--holdout CSV] [--seed N] [--rates] [FLIGHT.csv ...]
-#   --rates      also train and fly a rates policy (off by default: on the calibrated CF2.1 no
-#                rates recipe yet ends within 5 cm of its target, see docs/lab-cf21.md, so the
-#                step costs five minutes and misses its verdict)
+#   --rates      also train and fly a rates policy (off by default: the recipe that holds the
+#                calibrated CF2.1, 4.5 M steps, takes about 13 minutes on 2 cores, past the
+#                workflow's 15-minute budget with the rest; see docs/lab-cf21.md)
 #   FLIGHT.csv   NanoBench-format flights to fit (default: the shared Crazyflie 2.1 flights,
 #                the fast helix held out)
 #   --holdout    a flight judged but not fitted (default with the shared flights: the fast helix)
@@ -92,7 +92,8 @@ run train_closed_loop \
 CLOSED=$(last_version "$CFRL_POLICIES/train_closed_loop.json")
 if [ -n "$RATES" ]; then
   run train_rates \
-    train hover --approach rates --config fast --model "$NAME" --randomize --seed "$SEED" --gains "$GAINS"
+    train hover --approach rates --config fast --model "$NAME" --randomize --seed "$SEED" --gains "$GAINS" \
+    --timesteps 4500000 --max-wall-s 1500
   RATES=$(last_version "$CFRL_POLICIES/train_rates.json")
 fi
 run fly_helix \

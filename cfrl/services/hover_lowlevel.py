@@ -181,6 +181,13 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
 
             # the upper half of the thrust action spans what the ceiling leaves above hover
             env = env.replace(thrust_headroom=round(command_ceiling(approach) / hover_pwm - 1.0, 6))
+            asked = (overrides or {}).get("env", {})
+            if "thrust_span" not in asked and env.thrust_headroom < env.thrust_span:
+                # the lower half spans the same: with the exploration noise an asymmetric span
+                # lowers the mean thrust, the policy learns to push up against it, and its
+                # deterministic fixed point sits centimetres high (measured on fwcal: 8.3 cm
+                # high without noise, 2.9 cm with it; symmetric, the model itself ends 1.3 cm off)
+                env = env.replace(thrust_span=env.thrust_headroom)
         sim = population_simulation(env, named, randomize, seed, hover_pwm)
         fly = sim.rollout
     load_before = _host_load()
