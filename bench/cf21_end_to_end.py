@@ -13,7 +13,8 @@ Crazyflie 2.1 (``nanobench-cf21-fwcal``) flown through the real CLI and cflib on
 Each flight records the simulated drone's own lateness (a starved host skips ticks, and the
 figures then describe the host as much as the drone).
 
-    .venv/bin/python bench/cf21_end_to_end.py --tuned v5 --trimmed v4 --closed-loop v9
+    .venv/bin/python bench/cf21_end_to_end.py --tuned v5 --trimmed v4 --closed-loop v9 --rates v10
+    .venv/bin/python bench/cf21_end_to_end.py --population-only v9 v10   # no real-time flight
 """
 
 from __future__ import annotations
@@ -65,14 +66,38 @@ def population(policy: str, members: int) -> dict[str, Any]:
     return {"exit_code": code, **{k: d.get(k) for k in d if k not in ("members_hover_headroom",)}}
 
 
+def population_only(policies: list[str], members: int) -> None:
+    """``--population-only``: the fast simulation's verdicts alone (no flight through the
+    real-time ``sim://``, whose figures a starved host would spoil), written to
+    ``bench/results/cf21_population.json``."""
+    load = os.getloadavg()
+    result = {"model": MODEL, "population": {p: population(p, members) for p in policies},
+              "evaluation": {p: evaluation(p) for p in policies}}
+    path = write_result("cf21_population", result, load)
+    print(f"wrote {path}")
+
+
+def evaluation(policy: str) -> dict[str, Any]:
+    """``cfrl eval hover``: a version trained on the model flies the model itself (fast simulation)."""
+    code, d, err = cfrl("eval", "hover", "--policy", policy, "--json", timeout=1800.0)
+    return {"exit_code": code, "error": err if code else None, **(d or {})}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--tuned", required=True, help="the gain version tuned for the model")
-    ap.add_argument("--trimmed", required=True, help="the firmware set with the model's feed-forward")
-    ap.add_argument("--closed-loop", required=True, dest="closed")
-    ap.add_argument("--rates", default=None, help="a rates version for the model (none shipped yet)")
+    ap.add_argument("--population-only", nargs="+", metavar="VERSION", default=None,
+                    help="only the population and model evaluations of these versions")
+    ap.add_argument("--tuned", help="the gain version tuned for the model")
+    ap.add_argument("--trimmed", help="the firmware set with the model's feed-forward")
+    ap.add_argument("--closed-loop", dest="closed")
+    ap.add_argument("--rates", default=None, help="a rates version for the model")
     ap.add_argument("--members", type=int, default=100)
     a = ap.parse_args()
+    if a.population_only:
+        population_only(a.population_only, a.members)
+        return
+    if not (a.tuned and a.trimmed and a.closed):
+        ap.error("--tuned, --trimmed and --closed-loop are needed (or --population-only)")
     load = os.getloadavg()
     code, _, line = cfrl("hover", "--policy", "v1", "--uri", URI)
     result: dict[str, Any] = {

@@ -176,10 +176,19 @@ def test_the_default_helix_log_exports_to_csv_and_imports_back(helix_log: tuple[
     np.testing.assert_array_equal(back.estimate.pos[:, 0], st.columns["stateEstimate.x"][keep])
     # Over the helix the setpoint imported is, at each state sample, one the host streamed.
     streamed = np.array([[s.data[k] for k in "xyz"] for s in f.setpoints if s.kind == "position"])
-    host_of_sample = st.t[keep]  # the imported times run on the drone's clock: events by sample
+    # The imported times run on the drone's clock.  An event is placed on it as the export
+    # places the setpoints: at the first host_setpoint row sent at or after it (its Timestamp,
+    # the send time on the drone's clock).  Placing it by the host time at which the state
+    # samples arrived instead would move it by the link's and a late drone's delay (0.3 s on
+    # a starved host).
+    with open(blocks["host_setpoint"], newline="") as fh:
+        rows = [(int(r["Timestamp"]), float(r["host_time_s"])) for r in csv.DictReader(fh)]
+    sent_ms = np.array([r[0] for r in rows])
+    sent_host = np.array([r[1] for r in rows])
 
     def at(phase: str) -> float:
-        i = int(np.searchsorted(host_of_sample, f.first_event(phase).t))
+        ms = sent_ms[min(int(np.searchsorted(sent_host, f.first_event(phase).t - 1e-9)), len(rows) - 1)]
+        i = int(np.searchsorted(back.onboard_ms, ms))
         return float(back.t[min(i, len(back.t) - 1)])
 
     t_start, t_end = at("trajectory_start"), at("trajectory_end")
