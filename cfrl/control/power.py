@@ -11,6 +11,8 @@ separate compensation (the battery's sag shows in ``pm.vbat`` only).
 
 from __future__ import annotations
 
+import math
+import struct
 from typing import Any
 
 import numpy as np
@@ -21,11 +23,21 @@ from cfrl.model import CF2X
 PWM_MAX = 65535
 
 
-_F32 = np.float32
-
 
 INT32_MAX = 2147483647.0
 INT32_MIN = -2147483648.0
+
+
+_F32_PACK = struct.Struct("<f")
+
+
+def _round32(x: Any) -> float:
+    """``x`` rounded to the nearest float32, as a plain float; ±inf beyond float32's range
+    (as the C conversion and ``np.float32`` give)."""
+    try:
+        return _F32_PACK.unpack(_F32_PACK.pack(x))[0]
+    except OverflowError:
+        return math.copysign(math.inf, x)
 
 
 def _f32_array(x: Any) -> np.ndarray:
@@ -45,18 +57,28 @@ def power_distribution(
     p = ops.trunc(pitch / 2.0)
     # the firmware sums in float32 (control->thrust is a float, the int16 terms convert to
     # float exactly): every partial sum rounds to float32 before the int32 truncation
-    f = _F32 if ops is SCALAR else _f32_array
-    # a thrust beyond float32's range becomes inf as the C's float conversion makes it (the
-    # fuzz tests send such setpoints); numpy's overflow warning says nothing more
-    with np.errstate(over="ignore"):
-        t, rr, pp, yy = f(thrust), f(r), f(p), f(yaw)
+    if ops is SCALAR:
+        # one drone, every tick: float32 rounding on plain floats (a double holds any sum of
+        # two float32 exactly enough that rounding it once gives the float32 sum)
+        t, rr, pp, yy = _round32(thrust), _round32(r), _round32(p), _round32(yaw)
+        s1 = _round32(_round32(_round32(t - rr) + pp) + yy)
+        s2 = _round32(_round32(_round32(t - rr) - pp) - yy)
+        s3 = _round32(_round32(_round32(t + rr) - pp) + yy)
+        s4 = _round32(_round32(_round32(t + rr) + pp) - yy)
+    else:
+        # a thrust beyond float32's range becomes inf as the C's float conversion makes it
+        # (the fuzz tests send such setpoints); numpy's overflow warning says nothing more
+        with np.errstate(over="ignore"):
+            t, rr, pp, yy = _f32_array(thrust), _f32_array(r), _f32_array(p), _f32_array(yaw)
+        s1, s2 = _out(t - rr + pp + yy), _out(t - rr - pp - yy)
+        s3, s4 = _out(t + rr - pp + yy), _out(t + rr + pp - yy)
     # the motors are int32 in the C: the STM32's float-to-int conversion (VCVT) saturates at
     # the int32 range, so a thrust of 1e14 is INT32_MAX and the cap below gives exactly 65535
     # (in float64 the difference of two numbers near 1e14 would round off by one)
-    m1 = ops.clip(ops.trunc(_out(t - rr + pp + yy)), INT32_MIN, INT32_MAX)
-    m2 = ops.clip(ops.trunc(_out(t - rr - pp - yy)), INT32_MIN, INT32_MAX)
-    m3 = ops.clip(ops.trunc(_out(t + rr - pp + yy)), INT32_MIN, INT32_MAX)
-    m4 = ops.clip(ops.trunc(_out(t + rr + pp - yy)), INT32_MIN, INT32_MAX)
+    m1 = ops.clip(ops.trunc(s1), INT32_MIN, INT32_MAX)
+    m2 = ops.clip(ops.trunc(s2), INT32_MIN, INT32_MAX)
+    m3 = ops.clip(ops.trunc(s3), INT32_MIN, INT32_MAX)
+    m4 = ops.clip(ops.trunc(s4), INT32_MIN, INT32_MAX)
     highest = ops.maximum(ops.maximum(m1, m2), ops.maximum(m3, m4))
     reduction = ops.maximum(highest - PWM_MAX, 0.0)
     return (

@@ -86,7 +86,7 @@ from cfrl.firmware.setpoints import STOP, for_mellinger, for_pid, level_out
 from cfrl.firmware.supervisor import Supervisor
 from cfrl.geometry import RAD2DEG, quat_mul, yaw_from_quat
 from cfrl.sim.backend import make_physics
-from cfrl.sim.effects import Actuator, drag_force
+from cfrl.sim.effects import Actuator
 from cfrl.sim.models import load_named
 from cfrl.sim.state import DroneState
 
@@ -253,30 +253,31 @@ class Firmware(ParamBindings, CrtpPorts):
         return yaw_from_quat(x, y, z, w) * RAD2DEG
 
     def _step_physics(self) -> None:
-        pwm = np.array([self.pwm], dtype=float)
+        # plain floats all the way (Actuator.step_one, PybulletPhysics.truth): this runs every
+        # 1 ms of wall time, and numpy on four numbers costs more than the arithmetic
+        pwm: list[float] = [float(x) for x in self.pwm]
         if self._actuator is not None and self._effects is not None:
             act = self._actuator
             if self._override_actuator is not None and self.params["motorPowerSet.enable"]:
                 act = self._override_actuator
-            _, pwm = act.step(pwm, np.array([self.battery.vbat]))
+            _, pwm = act.step_one(pwm, float(self.battery.vbat))
             if self._override_actuator is not None:
                 # one battery filter (stabilizer.c runs it every tick, override or not)
                 other = self._override_actuator if act is self._actuator else self._actuator
                 other.v_filtered = act.v_filtered.copy()
             if self._effects.drag_k:
-                drag = drag_force(np.array([self.truth_vel]), self.model.mass,
-                                  np.array([self._effects.drag_k]))
-                self.physics.external_force[:] = np.array(self.options.wind, dtype=float) + drag
-        self.physics.step(pwm)
-        s = self.physics.state()
-        vel = s.vel[0].tolist()
+                k = -self.model.mass * self._effects.drag_k  # as drag_force: −m·k·v
+                w = self.options.wind
+                self.physics.external_force[0] = [float(w[i]) + k * self.truth_vel[i] for i in range(3)]
+        self.physics.step(np.array([pwm]))
+        pos, vel, quat, omega, rpm = self.physics.truth()
         dt = self.options.physics_step
         self.truth_acc = [(vel[i] - self.truth_vel[i]) / dt for i in range(3)]
-        self.truth_pos = s.pos[0].tolist()
+        self.truth_pos = pos
         self.truth_vel = vel
-        self.truth_quat = s.quat[0].tolist()
-        self.truth_omega = s.omega[0].tolist()
-        self.truth_rpm = s.rpm[0].tolist()
+        self.truth_quat = quat
+        self.truth_omega = omega
+        self.truth_rpm = rpm
 
     def tick(self) -> None:
         """Advance the firmware by one millisecond (queued packets first)."""

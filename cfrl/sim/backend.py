@@ -33,6 +33,11 @@ class Physics(Protocol):
 
     def state(self) -> DroneState: ...
 
+    def truth(self) -> tuple[list[float], list[float], list[float], list[float], list[float]]:
+        """Drone 0 as plain lists: (position m, velocity m/s, quaternion xyzw, body rates
+        rad/s, rotor speeds RPM)."""
+        ...
+
     def close(self) -> None: ...
 
 

@@ -39,6 +39,7 @@ All functions are batched over N drones with per-drone parameters (arrays of sha
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -220,6 +221,41 @@ class Actuator:
         """(ratios the firmware writes (N, 4), the PWM the model's rotor map sees (N, 4)) for
         controller commands ``u`` (N, 4) at loaded battery voltage ``vbat`` (N,) V."""
         u = np.asarray(u, dtype=float)
+        if len(self.effects) == 1:
+            ratio1, seen1 = self.step_one(u[0].tolist(), float(np.asarray(vbat, dtype=float).reshape(-1)[0]))
+            return np.array([ratio1]), np.array([seen1])
+        return self._step_batch(u, vbat)
+
+    def step_one(self, u: Sequence[float], vbat: float) -> tuple[list[float], list[float]]:
+        """:meth:`step` for a single drone on plain floats: (the four ratios, the four PWM the
+        rotor map sees) for commands ``u`` at ``vbat`` V.
+
+        The same operations in the same order as the batched path, so the same IEEE doubles
+        (a test holds the two equal); a numpy call on a (1, 4) array costs about a
+        microsecond, and the simulated firmware runs this every 1 ms tick of wall time."""
+        e = self.effects[0]
+        v = float(self.v_filtered[0]) + float(self._alpha) * (vbat - float(self.v_filtered[0]))
+        self.v_filtered = np.array([v])
+        ratio = compensate_one(u, v, e.compensation_curve) if e.compensation else [float(x) for x in u]
+        scale = vbat / e.v_ref
+        seen = [_clip_pwm(r * scale * t) if e.battery else _clip_pwm(r * t)
+                for r, t in zip(ratio, e.motor_trim, strict=True)]
+        if e.thrust_curve_k > 0.0:
+            seen = self._through_curve_one(seen)
+        return ratio, seen
+
+    def _through_curve_one(self, seen: list[float]) -> list[float]:
+        e = self.effects[0]
+        kf = float(self._kf[0, 0])
+        scale, const = float(self._map[0][0, 0]), float(self._map[1][0, 0])
+        out: list[float] = []
+        for s in seen:
+            thrust = e.thrust_curve_k * _nanmax(_thrust_curve_one(s * e.v_ref / PWM_MAX), 0.0)
+            pwm = (math.sqrt(thrust / kf) - const) / scale
+            out.append(_nanmin(pwm, PWM_MAX) if s > 0.0 and pwm > 0.0 else 0.0)
+        return out
+
+    def _step_batch(self, u: np.ndarray, vbat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self.v_filtered = self.v_filtered + self._alpha * (vbat - self.v_filtered)
         # (the uniform cases skip their np.where: this runs once per 1 ms step of a replay)
         if self._comp.all():
@@ -250,6 +286,58 @@ class Actuator:
         pwm = (np.sqrt(thrust / self._kf) - const) / scale
         # below the map's lowest rotor speed (its offset) the rotor stops: a thrust under ~2 % of hover
         return np.where((seen > 0.0) & (pwm > 0.0), np.minimum(pwm, PWM_MAX), 0.0)
+
+
+def _nanmax(a: float, b: float) -> float:
+    """``np.maximum`` on two floats: a NaN in ``a`` propagates."""
+    return a if a >= b or a != a else b
+
+
+def _nanmin(a: float, b: float) -> float:
+    """``np.minimum`` on two floats: a NaN in ``a`` propagates."""
+    return a if a <= b or a != a else b
+
+
+def _clip_pwm(x: float) -> float:
+    return _nanmin(_nanmax(x, 0.0), PWM_MAX)
+
+
+def _thrust_curve_one(volts: float) -> float:
+    c0, c1, c2, c3 = VMOTOR2THRUST
+    return c0 + volts * (c1 + volts * (c2 + volts * c3))
+
+
+def _motor_voltage_one(thrust_n: float) -> float:
+    c0, c1, c2, c3 = VMOTOR2THRUST
+    p = -c2 / (3.0 * c3)
+    r = c1 / (3.0 * c3)
+    q = p**3 + (c2 * c1 - 3.0 * c3 * (c0 - thrust_n)) / (6.0 * c3 * c3)
+    qrp = math.sqrt(q * q + (r - p * p) ** 3)
+    return math.cbrt(q + qrp) + math.cbrt(q - qrp) + p
+
+
+def compensate_one(u: Sequence[float], v: float, curve: str) -> list[float]:
+    """:func:`compensate` for one drone on plain floats: the four ratios for commands ``u`` at
+    the filtered battery voltage ``v`` V, the same doubles as the batched function."""
+    v_ok = v >= FW_VBAT_MIN
+    vv = _nanmax(v, FW_VBAT_MIN)
+    p = []
+    for x in u:
+        x = float(x)
+        pos = _nanmax(x, 0.0)
+        if curve == "cubic":
+            thrust = pos / PWM_MAX * FW_THRUST_MAX_N
+            c = PWM_MAX * _motor_voltage_one(_nanmax(thrust, FW_THRUST_MIN_N)) / vv
+            y = c if thrust >= FW_THRUST_MIN_N and v_ok else 0.0
+        else:
+            t = pos / 65536.0 * FW_THRUST_FULL_G
+            y = PWM_MAX * (FW_VOLTS_A * t * t + FW_VOLTS_B * t) / vv if v_ok else x
+        p.append(y if x > 0.0 else 0.0)
+    top = p[0]
+    for y in p[1:]:
+        top = _nanmax(top, y) if top == top else top
+    excess = _nanmax(top - PWM_MAX, 0.0)
+    return [_nanmin(_nanmax(y - excess, 0.0), PWM_MAX) for y in p]
 
 
 def drag_force(vel: np.ndarray, mass: float, k: np.ndarray) -> np.ndarray:

@@ -84,6 +84,10 @@ class NumpyPhysics:
     def state(self) -> DroneState:
         return self._s
 
+    def truth(self) -> tuple[list[float], list[float], list[float], list[float], list[float]]:
+        """Drone 0's state as plain lists (see :meth:`DroneState.first`)."""
+        return self._s.first()
+
     def close(self) -> None:
         pass
 

@@ -17,7 +17,7 @@ from cfrl.sim._quiet import quiet_stderr
 with quiet_stderr():  # pybullet prints a build-time banner on import
     import pybullet as pb
 
-from cfrl.control.power import pwm_to_rpm
+from cfrl.control.power import PWM_MAX, pwm_to_rpm
 from cfrl.errors import ConfigError
 from cfrl.geometry import rotation_matrices
 from cfrl.model import CF2X, DEFAULT_MODEL, GRAVITY
@@ -59,6 +59,7 @@ class PybulletPhysics:
         arm = ROTOR_XY * model.arm
         self._rotor_pos = [[float(x), float(y), 0.0] for x, y in arm]
         self._rpm = np.zeros((1, 4))
+        self._yaw_sign = [float(x) for x in YAW_SIGN]
 
     def reset(self, state: DroneState) -> None:
         c = self._cid
@@ -86,20 +87,48 @@ class PybulletPhysics:
         return DroneState(pos=np.array([pos]), vel=np.array([vel]), quat=np.array([quat]),
                           omega=np.array([omega]), rpm=self._rpm.copy())
 
+    def truth(self) -> tuple[list[float], list[float], list[float], list[float], list[float]]:
+        """:meth:`state` as plain lists: (position m, velocity m/s, quaternion xyzw, body
+        rates rad/s, rotor speeds RPM), without building arrays (the simulated firmware reads
+        it every physics step)."""
+        c = self._cid
+        pos, quat = pb.getBasePositionAndOrientation(self._body, physicsClientId=c)
+        vel, w = pb.getBaseVelocity(self._body, physicsClientId=c)
+        r = self._rot(quat)
+        omega = [r[0] * w[0] + r[3] * w[1] + r[6] * w[2],
+                 r[1] * w[0] + r[4] * w[1] + r[7] * w[2],
+                 r[2] * w[0] + r[5] * w[1] + r[8] * w[2]]
+        return list(pos), list(vel), list(quat), omega, self._rpm[0].tolist()
+
+    def _rotor_speeds(self, pwm: np.ndarray) -> list[float]:
+        """The rotor speeds (RPM) after this step for PWM (1, 4): :func:`pwm_to_rpm` and
+        :func:`motor_step` on plain floats, the same doubles."""
+        m = self.model
+        row = pwm[0].tolist() if isinstance(pwm, np.ndarray) else [float(x) for x in pwm[0]]
+        cmd = [m.pwm2rpm_scale * min(x, float(PWM_MAX)) + m.pwm2rpm_const if x > 0.0 else 0.0 for x in row]
+        tau = m.motor_tau
+        if tau <= 0.0:
+            return cmd
+        alpha = min(1.0, self.dt / tau)
+        return [r + alpha * (x - r) for r, x in zip(self._rpm[0].tolist(), cmd, strict=True)]
+
     def step(self, pwm: np.ndarray) -> None:
         c, b, m = self._cid, self._body, self.model
-        self._rpm = motor_step(self._rpm, pwm_to_rpm(pwm, m), m, self.dt)
         pos, quat = pb.getBasePositionAndOrientation(b, physicsClientId=c)
-        if self.aero.ground_effect or self.aero.drag:
+        if self.aero.ground_effect or self.aero.drag or isinstance(m.motor_tau, np.ndarray):
+            self._rpm = motor_step(self._rpm, pwm_to_rpm(pwm, m), m, self.dt)
             rot = rotation_matrices(np.array([quat]))
             f = rotor_thrusts(self._rpm, np.array([pos]), rot, m, self.aero)[0].tolist()
+            rpm = self._rpm[0].tolist()
         else:
-            f = (m.kf * self._rpm[0] * self._rpm[0]).tolist()
+            rpm = self._rotor_speeds(pwm)
+            self._rpm = np.array([rpm])
+            f = [m.kf * x * x for x in rpm]
         for i in range(4):
             pb.applyExternalForce(b, -1, [0.0, 0.0, f[i]], self._rotor_pos[i], pb.LINK_FRAME,
                                   physicsClientId=c)
-        rpm2 = (self._rpm[0] * self._rpm[0]).tolist()
-        tau_z = m.km * float(sum(s * r for s, r in zip(YAW_SIGN.tolist(), rpm2, strict=True)))
+        rpm2 = [x * x for x in rpm]
+        tau_z = m.km * float(sum(s * r for s, r in zip(self._yaw_sign, rpm2, strict=True)))
         r = self._rot(quat)
         # Torques are given in the world frame: pybullet's LINK_FRAME torque on a base is
         # not reliable across versions.
@@ -111,9 +140,9 @@ class PybulletPhysics:
             d = drag_body((rm.T @ np.array(vel))[None, :], self._rpm, m)[0]
             pb.applyExternalForce(b, -1, d.tolist(), [0.0, 0.0, 0.0], pb.LINK_FRAME,
                                   physicsClientId=c)
-        if np.any(self.external_force):
-            pb.applyExternalForce(b, -1, self.external_force[0].tolist(), pos, pb.WORLD_FRAME,
-                                  physicsClientId=c)
+        ext = self.external_force[0].tolist()
+        if ext[0] or ext[1] or ext[2]:
+            pb.applyExternalForce(b, -1, ext, pos, pb.WORLD_FRAME, physicsClientId=c)
         pb.stepSimulation(physicsClientId=c)
         self.time += self.dt
 

@@ -31,6 +31,12 @@ class DroneState:
         return cls(pos=p, vel=np.zeros((n, 3)), quat=q, omega=np.zeros((n, 3)),
                    rpm=np.zeros((n, 4)))
 
+    def first(self) -> tuple[list[float], list[float], list[float], list[float], list[float]]:
+        """Drone 0 as plain lists: (position m, velocity m/s, quaternion xyzw, body rates
+        rad/s, rotor speeds RPM)."""
+        return (self.pos[0].tolist(), self.vel[0].tolist(), self.quat[0].tolist(),
+                self.omega[0].tolist(), self.rpm[0].tolist())
+
     def copy(self) -> DroneState:
         return DroneState(self.pos.copy(), self.vel.copy(), self.quat.copy(),
                           self.omega.copy(), self.rpm.copy())

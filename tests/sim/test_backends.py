@@ -121,3 +121,28 @@ def test_backends_agree_with_ground_effect_and_drag_near_the_floor():
     plain = fly(low, backend="numpy")
     # near the floor the ground effect pushes the drone up before the integrator adapts
     assert (a.pos[:, 2] - plain.pos[:, 2]).max() > 1e-3
+
+
+@pytest.mark.parametrize("tau", [0.0, 0.02])
+def test_pybullet_single_drone_rotor_speeds_are_the_batched_functions_doubles(tau):
+    """The pybullet backend computes one drone's rotor speeds on plain floats; they must be
+    ``motor_step(pwm_to_rpm(...))`` exactly (the numpy backend's path), NaN and the cap included."""
+    import dataclasses
+
+    from cfrl.control.power import pwm_to_rpm
+    from cfrl.sim.aero import motor_step
+
+    model = dataclasses.replace(DEFAULT_MODEL, motor_tau=tau)
+    phys = make_physics("pybullet", n=1, dt=0.001, model=model)
+    rng = np.random.default_rng(3)
+    try:
+        for i in range(500):
+            pwm = rng.uniform(-1000.0, 80000.0, (1, 4))
+            if i % 50 == 0:
+                pwm[0, 2] = np.nan
+            before = phys.state().rpm.copy()
+            want = motor_step(before, pwm_to_rpm(pwm, model), model, 0.001)
+            phys.step(pwm)
+            assert np.array_equal(phys.state().rpm, want, equal_nan=True)
+    finally:
+        phys.close()

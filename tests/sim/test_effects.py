@@ -187,3 +187,27 @@ def test_the_simulated_crazyflie_flies_the_thrust_curve(tmp_policies, tmp_path):
     want = 0.6 * (c0 + c1 * vm + c2 * vm**2 + c3 * vm**3)
     rpm = fw.physics.state().rpm[0]
     assert np.allclose(DEFAULT_MODEL.kf * rpm**2, want, rtol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["nanobench-cf21-fwcal", "nanobench-cf21-fw", "nanobench-cf21-id"])
+def test_one_drone_path_gives_the_batched_doubles(name):
+    """The simulated firmware runs ``Actuator.step_one`` (plain floats) every tick; a population
+    runs the batched arrays.  The same drone must get the same doubles from both, bit for bit,
+    at the edges too: stopped and negative commands, the cap, a battery under 2 V, a NaN."""
+    named = load_named(name)
+    effs = [named.effects, Effects(compensation=True), Effects(battery=True, motor_trim=(1.0, 0.9, 1.05, 1.0))]
+    rng = np.random.default_rng(7)
+    for e in effs:
+        one = Actuator([e], 0.001, [named.model])
+        two = Actuator([e, e], 0.001, [named.model, named.model])  # N = 2: the batched path
+        for i in range(3000):
+            u = rng.uniform(-5000.0, 90000.0, 4)
+            u[i % 4] = 0.0 if i % 3 == 0 else u[i % 4]
+            if i % 97 == 0:
+                u[1] = np.nan
+            v = float(rng.uniform(1.5, 4.3)) if i % 5 else 4.0
+            r1, s1 = one.step_one(u.tolist(), v)
+            r2, s2 = two.step(np.array([u, u]), np.array([v, v]))
+            assert np.array_equal(np.array(r1), r2[0], equal_nan=True), (e, u, v)
+            assert np.array_equal(np.array(s1), s2[0], equal_nan=True), (e, u, v)
+            assert one.v_filtered[0] == two.v_filtered[0]
