@@ -106,6 +106,14 @@ class TrajPoint:
     omega: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors, the same products and differences (np.cross's generic
+    path costs ~100 µs on 3-vectors; this runs every trajectory tick)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def flat_rates(acc: np.ndarray, jerk: np.ndarray, yaw: float, yaw_rate: float) -> np.ndarray:
     """Body rates (rad/s) that follow ``acc`` / ``jerk`` (world, m/s², m/s³) at ``yaw``."""
     thrust = acc + np.array([0.0, 0.0, GRAVITY])
@@ -114,9 +122,9 @@ def flat_rates(acc: np.ndarray, jerk: np.ndarray, yaw: float, yaw_rate: float) -
         return np.zeros(3)
     zb = thrust / norm
     xc = np.array([np.cos(yaw), np.sin(yaw), 0.0])  # NaN for ±inf, as cosf (math.cos raises)
-    yb = np.cross(zb, xc)
+    yb = _cross3(zb, xc)
     yb /= max(float(np.linalg.norm(yb)), 1e-9)
-    xb = np.cross(yb, zb)
+    xb = _cross3(yb, zb)
     h = (jerk - float(zb @ jerk) * zb) / norm
     return np.array([-float(h @ yb), float(h @ xb), yaw_rate * float(zb[2])])
 

@@ -93,3 +93,14 @@ def test_stopped_commander_outputs_the_zero_setpoint_and_remembers_the_state() -
     hl.handle(Packet(8, 0, struct.pack("<BBff?f", 7, 0, 0.5, 0.0, True, 1.0)), t=0.0)
     sp = hl.setpoint(1.0, np.zeros(3), np.zeros(3), 0.0)
     assert sp.pos == pytest.approx([0.2, 0.1, 0.5]) and sp.yaw == pytest.approx(math.degrees(0.5))
+
+
+def test_flat_rates_cross_product_is_numpys_to_the_bit():
+    from cfrl.firmware.planner import _cross3
+
+    rng = np.random.default_rng(5)
+    for i in range(2000):
+        a, b = rng.normal(size=3) * (1e8 if i % 3 else 1e-8), rng.normal(size=3)
+        if i % 100 == 0:
+            b[1] = np.nan
+        assert np.array_equal(_cross3(a, b), np.cross(a, b), equal_nan=True)

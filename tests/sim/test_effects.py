@@ -195,7 +195,8 @@ def test_one_drone_path_gives_the_batched_doubles(name):
     runs the batched arrays.  The same drone must get the same doubles from both, bit for bit,
     at the edges too: stopped and negative commands, the cap, a battery under 2 V, a NaN."""
     named = load_named(name)
-    effs = [named.effects, Effects(compensation=True), Effects(battery=True, motor_trim=(1.0, 0.9, 1.05, 1.0))]
+    trimmed = Effects(battery=True, motor_trim=(1.0, 0.9, 1.05, 1.0))
+    effs = [named.effects, Effects(compensation=True), trimmed]
     rng = np.random.default_rng(7)
     for e in effs:
         one = Actuator([e], 0.001, [named.model])
