@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from pathlib import Path
 
 import typer
@@ -39,7 +40,7 @@ def status(
     """
     from cfrl.services.fleet import fleet_status
 
-    with err_console.status("connecting to the fleet…", spinner="dots") if not json_out else _null():
+    with err_console.status("connecting to the fleet…", spinner="dots") if not json_out else nullcontext():
         s = fleet_status(fleet)
     if json_out:
         print_json(s)
@@ -90,9 +91,3 @@ def push(
     for d in s["drones"]:
         t.add_row(escape(d["name"]), escape(d["uri"]), str(d["changed"]), "yes" if d["verified"] else "no")
     console.print(t)
-
-
-def _null():  # noqa: ANN202 - a do-nothing context manager
-    from contextlib import nullcontext
-
-    return nullcontext()

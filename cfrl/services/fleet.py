@@ -108,7 +108,7 @@ def fleet_status(fleet_file: str | Path, limits: FlightLimits | None = None,
 def fleet_push(gainset: str, fleet_file: str | Path, limits: FlightLimits | None = None
                ) -> dict[str, Any]:
     """Push one gain set to every enabled drone, all or none (see the module notes)."""
-    ref = gains_ref(gainset)  # resolved and validated once, before any link
+    ref = gains_ref(gainset)  # resolved (files, id) and bounds-checked once, before any link
     validate(ref.gains)
     fleet: Fleet = load_fleet(fleet_file)
     lim = flight_limits(limits)
@@ -128,8 +128,8 @@ def fleet_push(gainset: str, fleet_file: str | Path, limits: FlightLimits | None
         failed = [(d, r) for d, r in zip(drones, reports, strict=True) if isinstance(r, BaseException)]
         if failed:
             done = [(d, r) for d, r in zip(drones, reports, strict=True) if isinstance(r, fparams.PushReport)]
-            undone = _each(tuple(d for d, _ in done),
-                           lambda d: fparams.undo(by_name[d.name], dict(done)[d]))  # type: ignore[arg-type]
+            pushed = dict(done)
+            undone = _each(tuple(pushed), lambda d: fparams.undo(by_name[d.name], pushed[d]))  # type: ignore[arg-type]
             stuck = [f"{d.name} ({', '.join(u) if isinstance(u, list) else _why(u)})"
                      for (d, _), u in zip(done, undone, strict=True) if not isinstance(u, list) or u]
             what = "; ".join(f"{d.name}: {_why(r)}" for d, r in failed)
