@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
 from rich.markup import escape
 from rich.table import Table
 
-from cfrl.cli.render import console, digest, print_json
+from cfrl.cli.render import console, digest, err_console, print_json
 
 app = typer.Typer(help="List and inspect stored policies and gain sets.", no_args_is_help=True)
 
@@ -82,3 +84,58 @@ def show(
     for rel, sha in sorted(m.get("files", {}).items()):
         t.add_row(escape(rel), digest(sha, 16))
     console.print(t)
+
+
+@app.command("reproduce")
+def reproduce(
+    version: str = typer.Argument(..., help="vN, latest or a version id."),
+    kind: str = typer.Option("hover", "--kind", help="hover or gains."),
+    tolerance_m: float = typer.Option(0.005, "--tolerance-m",
+                                      help="How far each evaluation distance (final distance, helix "
+                                           "RMSE) may move when the bytes differ, m."),
+    keep: Path | None = typer.Option(None, "--keep", help="Copy the remade version folder here "
+                                     "(a new folder); by default it is deleted."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Retrain a stored version from its manifest's recipe and compare: identical bytes, or the
+    evaluation within the tolerance with the first difference named; exit 8 when neither.
+
+    The recipe runs as a user would run it, in a fresh process on a scratch copy of the
+    calibrated models and gain sets; policies/ is never written.  The verdict lists what differs
+    between the software that made the version and this one (commit, packages, CPU features,
+    threads).  A closed-loop hover or a tune takes seconds to minutes; a low-level policy's
+    recipe can take many minutes.
+
+    Example: cfrl policies reproduce v1 --kind gains
+    """
+    from cfrl.services.reproduce import NotReproduced
+    from cfrl.services.reproduce import reproduce as reproduce_job
+
+    def announce(r: object) -> None:
+        if not json_out:
+            err_console.print(f"remaking {kind} {version}: {r.line}", highlight=False, markup=False)  # type: ignore[attr-defined]
+
+    try:
+        s = reproduce_job(version, kind=kind, tolerance_m=tolerance_m, keep=keep, on_recipe=announce)
+    except NotReproduced as exc:
+        _render_reproduce(exc.summary, json_out)  # type: ignore[attr-defined]
+        raise
+    _render_reproduce(s, json_out)
+
+
+def _render_reproduce(s: dict, json_out: bool) -> None:
+    if json_out:
+        print_json(s)
+        return
+    t = Table(title=escape(f"{s['kind']} {s['version']} remade: {s['verdict']}"))
+    for col in ("figure", "stored", "remade", "tolerance", "within"):
+        t.add_column(escape(col))
+    for row in s["quality"]:
+        t.add_row(escape(row["figure"]), *(f"{row[k]:.4g}" if row[k] is not None else "-"
+                                           for k in ("stored", "remade", "tolerance")),
+                  "yes" if row["within"] else "[red]no[/]")
+    console.print(t)
+    console.print(f"{escape(s['primary'])}: " + ("the same bytes" if s["bytes_equal"] else
+                                                  f"differs, first at {escape(s['first_difference'])}"))
+    for line in s["software_differences"]:
+        console.print(f"  {escape(line)}", highlight=False)

@@ -13,7 +13,6 @@ import csv
 import io
 import logging
 import math
-import platform
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -22,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from cfrl import __version__
 from cfrl.errors import CfrlError, ConfigError
+from cfrl.rl.common import provenance
 from cfrl.rl.common.policy import WEIGHTS_FILE
 from cfrl.rl.common.registry import policies_root, write_version
 from cfrl.rl.hover.config import HoverEnvConfig
@@ -268,6 +267,10 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
             manifest["population_evaluation"] = population
             manifest["reproduce"] += f" --model {named.name}" + (" --randomize" if randomize else "") \
                 + f" --members {members}"
+        extra = provenance.beyond_flags(overrides)
+        if extra:
+            # the reproduce line alone would not remake it (cfrl policies reproduce refuses)
+            manifest["reproduce_overrides"] = extra
         v = write_version("hover", files, manifest, root=root)
     return {"command": "train hover", "version": v.name, "id": v.id, "path": str(v.path),
             "approach": approach,
@@ -285,8 +288,6 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
 
 def _manifest(outcome: TrainOutcome, evaluation: dict[str, Any], started: str, check: float,
               keep_zip: bool, wind: TrainingWind | None = None) -> dict[str, Any]:
-    import stable_baselines3
-    import torch
 
     return {
         "approach": outcome.env.approach,
@@ -306,9 +307,7 @@ def _manifest(outcome: TrainOutcome, evaluation: dict[str, Any], started: str, c
         "resume_zip": ("sb3_model.zip: the last model, for resuming training only, never loaded to fly"
                        if keep_zip else None),
         "created_utc": started,
-        "software": {"cfrl": __version__, "stable_baselines3": stable_baselines3.__version__,
-                     "torch": torch.__version__, "numpy": np.__version__,
-                     "python": platform.python_version()},
+        "software": provenance.software(),
         "reproduce": f"cfrl train hover --approach {outcome.env.approach} --config {outcome.train.name} "
                      f"--timesteps {outcome.train.timesteps} --seed {outcome.seed}"
                      + (f" {wind.cli_flags()}" if wind else ""),

@@ -12,7 +12,6 @@ from __future__ import annotations
 import csv
 import io
 import os
-import platform
 import tempfile
 import time
 from collections.abc import Sequence
@@ -21,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from cfrl import __version__
 from cfrl.errors import ConfigError
+from cfrl.rl.common import provenance
 from cfrl.rl.common.policy import WEIGHTS_FILE
 from cfrl.rl.common.registry import write_version
 from cfrl.rl.hover.eval import EpisodeResult
@@ -215,7 +214,6 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
         files: dict[str, bytes | Path] = {
             WEIGHTS_FILE: outcome.net.to_bytes(), "learning_curve.csv": _curve_csv(rows),
             "learning_curve.png": t / "learning_curve.png", "trajectories.png": t / "trajectories.png"}
-        import torch
 
         manifest = {
             "approach": approach,
@@ -231,8 +229,7 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
             "policy": lowlevel_manifest(env, outcome.net, outcome.hover_pwm,
                                         hover_from_takeoff=named is not None),
             "created_utc": started,
-            "software": {"cfrl": __version__, "torch": torch.__version__, "numpy": np.__version__,
-                         "python": platform.python_version()},
+            "software": provenance.software(),
             "reproduce": f"cfrl train hover --approach {approach} --config fast --seed {seed}"
                          + (f" --timesteps {timesteps}" if timesteps is not None else "")
                          + (f" --max-wall-s {max_wall_s:g}" if max_wall_s is not None else ""),
@@ -249,6 +246,10 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
             manifest["population_evaluation"] = population
             manifest["reproduce"] += f" --model {named.name}" + (" --randomize" if randomize else "") \
                 + f" --members {members}"
+        extra = provenance.beyond_flags(overrides)
+        if extra:
+            # the reproduce line alone would not remake it (cfrl policies reproduce refuses)
+            manifest["reproduce_overrides"] = extra
         v = write_version("hover", files, manifest, root=root)
     return {"command": "train hover", "version": v.name, "path": str(v.path), "approach": approach,
             "config": "fast", "seed": seed, "timesteps": outcome.timesteps,

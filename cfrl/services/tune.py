@@ -21,7 +21,6 @@ import datetime as _dt
 import json
 import logging
 import math
-import platform
 import tempfile
 import time
 from collections.abc import Callable
@@ -31,7 +30,6 @@ from typing import Any
 
 import numpy as np
 
-from cfrl import __version__
 from cfrl.analysis.metrics import StepMetrics, step_response, tracking
 from cfrl.control.gains import NAMED_SETS, REPORT_GAIN_NAMES, MellingerGains
 from cfrl.control.trajectories import AXES, Helix, Step
@@ -201,14 +199,10 @@ def _trim_line(rep: dict[str, Any]) -> str:
             f"with its effects (numpy physics on 1 ms ticks, after a {SETTLE_S:g} s hover)")
 
 
-def _versions() -> dict[str, str]:
-    import gymnasium
-    import stable_baselines3
-    import torch
+def _versions() -> dict[str, Any]:
+    from cfrl.rl.common import provenance
 
-    return {"cfrl": __version__, "python": platform.python_version(), "numpy": np.__version__,
-            "torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
-            "gymnasium": gymnasium.__version__}
+    return provenance.software()
 
 
 def tune_sim(
