@@ -6,15 +6,21 @@ and Lighthouse decks compiled in: names, C types, flags and the firmware default
 them the simulation drives (the controller gains, the estimator, the battery, the supervisor…)
 is decided in :mod:`cfrl.firmware.firmware`; the others hold what is written to them, as a
 parameter of a subsystem the simulation does not model (LED ring, sound) would on a drone
-without that hardware.
+without that hardware.  A value a deck driver's init sets holds its C initialiser, as no such
+deck is attached: ``ring.neffect`` is 0 (ledring12.c:145, set at :1102 only when the LED-ring
+deck is found).  Entries behind a Kconfig option a default cf2 build leaves off are absent:
+``sensfusion6.beta`` (Madgwick only, sensfusion6.c:370-371; the default IMU algorithm is
+Mahony, Kconfig:152-154) and ``motor.m1_rpm``…``m4_rpm`` (bidirectional DSHOT only,
+motors.c:1079-1096; the default ESC protocol is OneShot125, src/modules/src/Kconfig:136-138).
 
 Parameter lines: ``group.name  type  flags  default`` with flags ``p`` persistent, ``r``
 read-only, ``c`` core, ``-`` none; default ``*``: the controller's own default, whose one
 source is the controller's module — :data:`cfrl.control.gains.FIRMWARE_DEFAULTS` for the
 Mellinger's ``ctrlMel.*``, :class:`cfrl.control.pid_params.PidParams` for the PID's
 ``pid_attitude.*``, ``pid_rate.*``, ``velCtlPid.*`` and ``posCtlPid.*`` (whose C types the
-lines must state as the PID module has them: a test checks).  Log lines: ``group.name  type``.
-Types: u8 u16 u32 i8 i16 i32 float (and fp16 as a fetch type only).
+lines must state as the PID module has them: a test checks) — or the build's own, for
+``firmware.revision0/1`` (the release's commit, :func:`cfrl.firmware.version.revision_words`).
+Log lines: ``group.name  type``.  Types: u8 u16 u32 i8 i16 i32 float (and fp16 as a fetch type only).
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from cfrl.firmware.cvalues import (
     CType,
 )
 from cfrl.firmware.toc import TocEntry
+from cfrl.firmware.version import revision_words
 
 PARAMS = """
 cpu.flash                 u16   rc  1024
@@ -48,8 +55,8 @@ system.taskDump           u8    c   0
 system.highlight          u8    c   0
 system.storageStats       u8    -   0
 system.storageReformat    u8    -   0
-firmware.revision0        u32   rc  0
-firmware.revision1        u16   rc  0
+firmware.revision0        u32   rc  *
+firmware.revision1        u16   rc  *
 firmware.modified         u8    rc  0
 pm.lowVoltage             float pc  3.2
 pm.criticalLowVoltage     float pc  3.0
@@ -87,7 +94,7 @@ motion.disable            u8    -   0
 motion.adaptive           u8    -   0
 motion.flowStdFixed       float pc  2.0
 ring.effect               u8    pc  6
-ring.neffect              u32   rc  20
+ring.neffect              u32   rc  0
 ring.solidRed             u8    c   20
 ring.solidGreen           u8    c   20
 ring.solidBlue            u8    c   20
@@ -248,7 +255,6 @@ lighthouse.fwdToEstimator u8    c   1
 lighthouse.lh2maxRate     u16   -   50
 lighthouse.enLhRawStream  u8    -   0
 powerDist.idleThrust      u32   pc  0
-sensfusion6.beta          float -   0.01
 sensfusion6.kp            float pc  0.8
 sensfusion6.ki            float pc  0.002
 sensfusion6.baseZacc      float -   1.0
@@ -379,10 +385,6 @@ motor.m1req i32
 motor.m2req i32
 motor.m3req i32
 motor.m4req i32
-motor.m1_rpm u16
-motor.m2_rpm u16
-motor.m3_rpm u16
-motor.m4_rpm u16
 pm.vbat float
 pm.vbatMV u16
 pm.extVbat float
@@ -515,8 +517,13 @@ def _split(name: str) -> tuple[str, str]:
     return group, short
 
 
-_CONTROLLER_DEFAULTS: dict[str, float] = {**FIRMWARE_DEFAULTS.to_params(),
-                                           **{n: get_param(PidParams(), n) for n in PID_PARAMS}}
+_REVISION0, _REVISION1 = revision_words()
+_STAR_DEFAULTS: dict[str, float | int] = {
+    **FIRMWARE_DEFAULTS.to_params(),
+    **{n: get_param(PidParams(), n) for n in PID_PARAMS},
+    "firmware.revision0": _REVISION0,
+    "firmware.revision1": _REVISION1,
+}
 
 
 def param_specs(overrides: dict[str, tuple[CType, float | int]] | None = None) -> list[ParamSpec]:
@@ -531,7 +538,7 @@ def param_specs(overrides: dict[str, tuple[CType, float | int]] | None = None) -
         name, short_type, flags, default = line.split()
         ctype = BY_SHORT_NAME[short_type]
         if default == "*":
-            value: float | int = _CONTROLLER_DEFAULTS[name]
+            value: float | int = _STAR_DEFAULTS[name]
         else:
             value = float(default) if ctype.is_float else int(default)
         if name in overrides:

@@ -17,9 +17,14 @@ with a positioning deck and 1 without, and is stored when written: the estimate 
 follows the deck model.  The others hold what is written (subsystems not simulated).
 
 Controllers: ``stabilizer.controller`` 2 selects the Mellinger, 1 the PID, 0 (auto, the
-default) the PID, as the firmware; when :mod:`cfrl.control.pid` cannot be imported the
-simulation is Mellinger-only (1 and 0 fly the Mellinger and the console says so).  Values 3–5
-(INDI, Brescianini, Lee) are stored but not simulated: the controller in use stays.  A
+power-on value) the PID, as the firmware; the parameter then reads back the controller that
+flies (1 from power-on, as the firmware's auto-select writes ``controllerGetType()`` back), so
+a write of 0 reads back 1.  When :mod:`cfrl.control.pid` cannot be imported the simulation is
+Mellinger-only (1 and 0 fly the Mellinger, read back 2, and the console says so).  Values 3–5
+(INDI, Brescianini, Lee) fly in the firmware but are not simulated: the controller in use
+stays, the console says so, and the parameter reads back the one that stays — what the
+firmware reads back for a type it cannot switch to (6 and above, silently, as it does).  The
+echo of the write carries the value sent, as ``paramWriteProcess`` echoes the packet.  A
 non-finite controller output (a NaN gain) gives zero motors, as the STM32's float-to-integer
 conversion does, and restarts the controller; a streamed setpoint with a NaN or infinite value
 is dropped at decode and counted (:attr:`Firmware.setpoints_refused`).
@@ -44,6 +49,10 @@ except ImportError:
     PID_AVAILABLE = False
 
 _PID_GROUPS = ("pid_attitude", "pid_rate", "velCtlPid", "posCtlPid")
+_CONTROLLER_NUMBERS = {"pid": 1, "mellinger": 2}
+"""controllerGetType() of each simulated controller (controller.h:31-42)."""
+_UNSIMULATED_CONTROLLERS = (3, 4, 5)
+"""INDI, Brescianini, Lee: in the firmware's table (controller.c:27-33), not in the twin."""
 
 
 class ParamBindings:
@@ -108,7 +117,16 @@ class ParamBindings:
             self.console(f"PID: {name} not applied ({exc})")
 
     def _select_controller(self, value: int) -> None:
-        self.controller_value = value
+        # stabilizer.c updateStateEstimatorAndControllerTypes (stabilizer.c:235-238): when the
+        # parameter differs from controllerGetType() it calls controllerInit(value) and writes
+        # controllerGetType() back into the parameter.  controllerInit (controller.c:40-43)
+        # ignores a type >= ControllerType_COUNT (6 on a build without an out-of-tree
+        # controller), so the old controller stays and its number is written back; 0 (auto)
+        # becomes the PID (CONFIG_CONTROLLER_PID is not set on a default cf2 build, so the
+        # #else, DEFAULT_CONTROLLER = ControllerTypePID, controller.c:48-66).  INDI, Brescianini
+        # and Lee (3-5) are not simulated: the twin takes them as a type it cannot switch to,
+        # keeps flying the controller it has and reads that one back, so the parameter always
+        # names the controller that flies.
         if value == 2:
             self.stabilizer.select("mellinger")
         elif value in (0, 1):
@@ -118,8 +136,11 @@ class ParamBindings:
                 self.stabilizer.select("mellinger")
                 if value == 1:
                     self.console("CTRL: PID not in this simulation, flying Mellinger")
-        else:
+        elif value in _UNSIMULATED_CONTROLLERS:
             self.console(f"CTRL: controller {value} not simulated, keeping {self.stabilizer.controller}")
+        # any other value: controllerInit returns at once, silently
+        self.controller_value = _CONTROLLER_NUMBERS[self.stabilizer.controller]
+        self.params.set_local("stabilizer.controller", self.controller_value)
 
     def _request_assert_dump(self, value: float | int) -> None:
         # printed by the idle hook (after the write's echo), which sets the parameter back to 0

@@ -26,7 +26,6 @@ from cfrl.firmware.crtp import Packet, reply
 from cfrl.firmware.planner import Planner, PlanState, TrajPoint
 from cfrl.firmware.pptraj import (
     LOCATION_MEM,
-    NUM_DEFINITIONS,
     TYPE_POLY4D,
     TYPE_POLY4D_COMPRESSED,
     Compressed,
@@ -66,6 +65,10 @@ _FORMATS = {
     CMD_START_TRAJECTORY_2: "<BBBBBf",
 }
 RATE_HZ = 100
+NUM_DEFINITIONS = 31
+"""Trajectory definitions the commander holds (crtp_commander_high_level.h:49
+NUM_TRAJECTORY_DEFINITIONS); defining an id at or past it is refused with ENOEXEC
+(crtp_commander_high_level.c:815-817)."""
 
 
 class HighLevelCommander:

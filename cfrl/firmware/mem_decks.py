@@ -10,20 +10,24 @@
 - deck memory (type 0x19, ``deck_memory.c``): size 0x10000000 × 5; at 0 the info section
   (version 3, then per deck two 0x20-byte records: bit field 1 valid/started/read/write/
   upgrade, bit field 2, required hash, required length, base address, name), at 0x1000 the
-  command section, then one 0x10000000 window per deck memory.  Only the Lighthouse deck has
+  command section (writes anywhere below 0x10000000 are accepted, the info section's
+  ignored), then one 0x10000000 window per deck memory.  Only the Lighthouse deck has
   one (its FPGA bitstream: hash 0x563a0d3e, 104092 bytes, read, write, upgrade); the bitstream
   itself is not simulated, so its window reads erased flash (0xFF) except where a client wrote.
-- deck-controller DFU memory (type 0x20, ``deckctrl_dfu_memory.c``, always registered): the
-  4-byte header (version 1, deck controllers 0, status "can enable DFU", command) and no
-  device behind it (reads past the header fail).
+- deck-controller DFU memory (type 0x20, ``deckctrl_dfu_memory.c``, always registered): below
+  0x10000 the header (version 1, deck controllers 0, status "can enable DFU") then zeros, all
+  writable but a command byte with both command bits; no device behind the flash window at
+  0x10000 (its reads and writes fail).
 - memory tester (type 0x15, ``mem.c``): reads give ``addr & 0xff``, writes are checked
   against that pattern.
 - lighthouse memory (type 0x14, ``lighthouse_position_est.c``, with the Lighthouse deck):
   per base station a 0x100 page at ``bs·0x100`` with the geometry (origin 3 floats, rotation
-  3×3 floats, valid bool: 49 bytes) and at ``0x1000 + bs·0x100`` the calibration (two sweeps
-  of 7 floats, uid u32, valid bool: 61 bytes); 16 base stations.  A read or write must stay
-  inside one record.  The simulated drone powers on knowing two base stations
-  (``lighthouse.bsAvailable`` 0x3); its position noise model does not use their geometry.
+  3×3 floats, valid bool: 49 bytes of data in a 52-byte record, the struct's padding) and at
+  ``0x1000 + bs·0x100`` the calibration (two sweeps of 7 floats, uid u32, valid bool: 61
+  bytes); 4 base stations (a default build), so the memory is 0x1000 + 4·61 = 4340 bytes.  A
+  read or write must stay inside one record (the padding included).  The simulated drone
+  powers on knowing two base stations (``lighthouse.bsAvailable`` 0x3); its position noise
+  model does not use their geometry.
 """
 
 from __future__ import annotations
@@ -160,7 +164,10 @@ class DeckMemory:
         if addr + len(data) > self.size:
             return False
         if addr < DECK_MEM_WINDOW:
-            return addr >= DECK_COMMAND_BASE  # commands (reset to firmware/bootloader) accepted
+            # deck_memory.c:263-283 handleCommandSectionWrite: every write into section 0 is
+            # accepted; bytes below the command base (the info section) are dropped, command
+            # bytes go to the deck (reset to firmware / bootloader, nothing to reset here)
+            return True
         section = addr // DECK_MEM_WINDOW - 1
         deck_nr, secondary = section // 2, section % 2
         if deck_nr >= len(self.decks) or secondary or self.decks[deck_nr].bitstream is None:
@@ -171,26 +178,48 @@ class DeckMemory:
 
 
 class DeckCtrlDfuMemory:
-    """The deck-controller DFU memory (type 0x20) with no deck controller attached."""
+    """The deck-controller DFU memory (type 0x20) with no deck controller attached.
+
+    As ``deckctrl_dfu_memory.c``: below ``DFU_WINDOW`` (0x10000) every address reads, bytes 0-2
+    the version (1), the number of deck controllers (0) and the status, every other byte 0
+    (:122-136); the status is "can enable DFU" alone, since no deck controller answers on
+    the DFU I2C address (:84-101).  Every write below 0x10000 is accepted (:155-181) but one
+    that sets both command bits in byte 3 (enter DFU and enter firmware), which is refused
+    (:160-164).  The window at 0x10000 is the deck controller's flash over I2C, and with no
+    device there every read and write fails (:137-145, :182-189); past it nothing answers.
+
+    A single command bit makes the firmware ask the nRF to cut VCC (a power cycle of the STM32
+    and the deck controller, :107-117); the twin accepts it and keeps running.
+    """
 
     type = TYPE_DECKCTRL_DFU
+    DFU_WINDOW = 0x10000
+    FLASH_SIZE = 0x8000  # the STM32C011's 32 KiB
+    VERSION = 1
     STATUS_CAN_ENABLE_DFU = 1 << 1
+    CMD_BYTE = 3
+    CMD_ENTER_DFU = 1 << 0
+    CMD_ENTER_FIRMWARE = 1 << 1
 
     @property
     def size(self) -> int:
-        return 0x10000 + 0x8000
+        return self.DFU_WINDOW + self.FLASH_SIZE
 
     def serial(self) -> bytes:
         return b""
 
     def read(self, addr: int, length: int) -> bytes | None:
-        header = bytes((1, 0, self.STATUS_CAN_ENABLE_DFU, 0))
-        if addr + length > len(header):
-            return None
-        return header[addr:addr + length]
+        if addr >= self.DFU_WINDOW:
+            return None  # dfu_i2c_read fails: no deck controller in DFU mode
+        header = (self.VERSION, 0, self.STATUS_CAN_ENABLE_DFU)
+        return bytes(header[a] if a < len(header) else 0 for a in range(addr, addr + length))
 
     def write(self, addr: int, data: bytes) -> bool:
-        return addr == 3 and len(data) == 1  # the command byte; nothing to put in DFU mode
+        if addr >= self.DFU_WINDOW:
+            return False  # dfu_i2c_write fails likewise
+        both = self.CMD_ENTER_DFU | self.CMD_ENTER_FIRMWARE
+        i = self.CMD_BYTE - addr
+        return not (0 <= i < len(data) and data[i] & both == both)
 
 
 class TesterMemory:
@@ -220,8 +249,15 @@ class TesterMemory:
 
 
 GEO_FORMAT = struct.Struct("<3f9f?")
+"""The fields of ``baseStationGeometry_t`` (lighthouse_geometry.h:7-11): origin, rotation, valid."""
+GEO_SIZE = 52
+"""``sizeof(baseStationGeometry_t)``: the struct is packed but its members are
+``aligned(4)``, so the struct is 4-aligned and its 49 bytes are padded to 52; the memory's
+bounds check uses the sizeof (lighthouse_position_est.c:97,126)."""
 CALIB_FORMAT = struct.Struct("<7f7fI?")
-LH_MAX_BS = 16
+"""``lighthouseCalibration_t`` (lighthouse_types.h:3-18): packed, 61 bytes, no padding."""
+LH_MAX_BS = 4
+"""``CONFIG_DECK_LIGHTHOUSE_MAX_N_BS``: Kconfig default 4 (src/deck/drivers/src/Kconfig:271-274)."""
 LH_PAGE = 0x100
 LH_CALIB_START = 0x1000
 
@@ -251,52 +287,58 @@ class LighthouseMemory:
     type = TYPE_LH
 
     def __init__(self) -> None:
-        self.geo = [bytearray(GEO_FORMAT.size) for _ in range(LH_MAX_BS)]
+        self.geo = [bytearray(GEO_SIZE) for _ in range(LH_MAX_BS)]
         self.calib = [bytearray(CALIB_FORMAT.size) for _ in range(LH_MAX_BS)]
         for bs, (origin, rot) in enumerate(default_geometry()):
-            self.geo[bs][:] = GEO_FORMAT.pack(*origin, *rot.reshape(-1), True)
+            GEO_FORMAT.pack_into(self.geo[bs], 0, *origin, *rot.reshape(-1), True)
             # an ideal LH2 base station: no sweep errors; uid made up per station
             self.calib[bs][:] = CALIB_FORMAT.pack(*([0.0] * 14), 0x1CF00000 + bs, True)
 
     @property
     def size(self) -> int:
+        # handleMemGetSize: calibStartAddr + sizeof(bsCalibration) (lighthouse_position_est.c:62)
         return LH_CALIB_START + LH_MAX_BS * CALIB_FORMAT.size
 
     def serial(self) -> bytes:
         return b""
 
-    def _record(self, addr: int, length: int) -> tuple[bytearray, int] | None:
-        table, base = (self.geo, 0) if addr < LH_CALIB_START else (self.calib, LH_CALIB_START)
+    def _record(self, addr: int, length: int) -> tuple[bytearray, int, int] | None:
+        """The record an access falls in, the offset in it and where its valid flag is."""
+        if addr < LH_CALIB_START:
+            table, base, valid_at = self.geo, 0, GEO_FORMAT.size - 1
+        else:
+            table, base, valid_at = self.calib, LH_CALIB_START, CALIB_FORMAT.size - 1
         index, offset = divmod(addr - base, LH_PAGE)
         if index >= LH_MAX_BS or offset + length > len(table[index]):
             return None
-        return table[index], offset
+        return table[index], offset, valid_at
 
     def read(self, addr: int, length: int) -> bytes | None:
         rec = self._record(addr, length)
         if rec is None:
             return None
-        buf, offset = rec
+        buf, offset, _ = rec
         return bytes(buf[offset:offset + length])
 
     def write(self, addr: int, data: bytes) -> bool:
         rec = self._record(addr, len(data))
         if rec is None:
             return False
-        buf, offset = rec
+        buf, offset, valid_at = rec
         # as the firmware: the record is invalid until a write that includes its valid flag
-        buf[-1] = 0
+        buf[valid_at] = 0
         buf[offset:offset + len(data)] = data
         return True
 
     def valid_mask(self, calibration: bool = False) -> int:
         """Bit per base station whose geometry (or calibration) is valid."""
-        table = self.calib if calibration else self.geo
-        return sum(1 << i for i, rec in enumerate(table) if rec[-1])
+        table, valid_at = (self.calib, CALIB_FORMAT.size - 1) if calibration \
+            else (self.geo, GEO_FORMAT.size - 1)
+        return sum(1 << i for i, rec in enumerate(table) if rec[valid_at])
 
     def geometry(self, bs: int) -> tuple[list[float], list[list[float]], bool]:
         """Origin (m), rotation matrix rows and valid flag of base station ``bs``."""
-        v = GEO_FORMAT.unpack(bytes(self.geo[bs]))
+        v = GEO_FORMAT.unpack_from(self.geo[bs])
         rot = [list(v[3 + 3 * r:6 + 3 * r]) for r in range(3)]
         return list(v[:3]), rot, bool(v[12])
 

@@ -71,7 +71,9 @@ def test_start_relative_with_relative_yaw_turns_and_shifts_it():
     assert hlc.handle(_hl(13, "<BBBBBf", 0, 0, 0, 0, 7, 1.0), 6.0).data[3] == 0
     hlc.handle(_hl(6, "<BBBIB", 3, 1, 1, 0, 0), 6.0)
     assert hlc.handle(_hl(13, "<BBBBBf", 0, 0, 0, 0, 3, 2.0), 6.0).data[3] == 8
-    assert hlc.handle(_hl(6, "<BBBIB", 10, 1, 0, 0, 1), 6.0).data[3] == 8  # ids 0–9
+    # ids 0-30: crtp_commander_high_level.h:49 NUM_TRAJECTORY_DEFINITIONS 31, .c:815-817
+    assert hlc.handle(_hl(6, "<BBBIB", 30, 1, 0, 0, 1), 6.0).data[3] == 0
+    assert hlc.handle(_hl(6, "<BBBIB", 31, 1, 0, 0, 1), 6.0).data[3] == 8
 
 
 @pytest.mark.parametrize("n", [0, 1, 3, 7])

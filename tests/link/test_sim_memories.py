@@ -74,8 +74,9 @@ def test_a_cf21_lists_its_memories_in_registration_order(lh: SyncCrazyflie, eepr
                                                 t.TYPE_DECKCTRL_DFU, t.TYPE_LH]
     sizes = {m.type: m.size for m in lh.cf.mem.mems}
     assert sizes[t.TYPE_I2C] == 0x1FFF and sizes[t.TYPE_TRAJ] == 4096
-    # lighthouse_position_est.c: calibration pages start at 0x1000, 16 stations of 61 bytes
-    assert sizes[t.TYPE_LH] == 0x1000 + 16 * 61
+    # lighthouse_position_est.c:62: calibration pages start at 0x1000, then
+    # CONFIG_DECK_LIGHTHOUSE_MAX_N_BS (4 by default, Kconfig:271-274) stations of 61 bytes
+    assert sizes[t.TYPE_LH] == 0x1000 + 4 * 61
     flow = _open("flow", eeprom)
     try:
         assert [m.type for m in flow.cf.mem.mems] == [t.TYPE_I2C, t.TYPE_TRAJ,
@@ -146,7 +147,11 @@ def test_lighthouse_memories_read_and_write(lh: SyncCrazyflie) -> None:
     helper = LighthouseMemHelper(lh.cf)
     (geos,) = _sync(lambda s: helper.read_all_geos(s.success_cb))
     (calibs,) = _sync(lambda s: helper.read_all_calibs(s.success_cb))
-    assert len(geos) == 16 and len(calibs) == 16
+    # CONFIG_DECK_LIGHTHOUSE_MAX_N_BS defaults to 4 (src/deck/drivers/src/Kconfig:271-274):
+    # cflib asks for 16 and takes the failed reads of 4..15 as absent base stations
+    assert sorted(geos) == [0, 1, 2, 3] and sorted(calibs) == [0, 1, 2, 3]
+    # lighthouse_position_est.c:62 getSize = 0x1000 + 4 * sizeof(lighthouseCalibration_t) (61)
+    assert lh.cf.mem.get_mems(MemoryElement.TYPE_LH)[0].size == 4340
     # two base stations known at power-on, as lighthouse.bsAvailable (0x3) says
     assert [bs for bs, g in geos.items() if g.valid] == [0, 1]
     assert [bs for bs, c in calibs.items() if c.valid] == [0, 1]
@@ -158,6 +163,9 @@ def test_lighthouse_memories_read_and_write(lh: SyncCrazyflie) -> None:
     assert ok
     (geos,) = _sync(lambda s: helper.read_all_geos(s.success_cb))
     assert geos[3].valid and geos[3].origin == [1.0, 2.0, 3.0]
+    # a fifth base station has no page (lighthouse_position_est.c:125 index < MAX_N_BS)
+    (failed,) = _sync(lambda s: helper.write_geos({4: g}, s.success_cb))
+    assert not failed
 
 
 @pytest.mark.timeout(40)
