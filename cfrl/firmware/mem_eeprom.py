@@ -17,7 +17,9 @@ The simulated EEPROM file (:class:`~cfrl.firmware.eeprom.Eeprom`) stays the one 
 are built from it, and a write is applied to that image and read back into it (a changed
 config block is stored as it is; a valid store region replaces the stored parameters; a
 write that leaves the store invalid changes no parameter).  As on the drone, a new config
-block takes effect at the next power-on.
+block takes effect at the next power-on, which checks it as ``configblockInit`` does: a v0
+block is upgraded to v1, an invalid one replaced by the default block
+(:meth:`EepromMemory.power_on`).
 """
 
 from __future__ import annotations
@@ -62,6 +64,33 @@ def config_block_valid(block: bytes) -> bool:
     magic, version = struct.unpack_from("<IB", block)
     return magic == CONFIG_MAGIC and version == CONFIG_VERSION and \
         sum(block[:CONFIG_SIZE - 1]) & 0xFF == block[CONFIG_SIZE - 1]
+
+
+CONFIG_V0_FORMAT = struct.Struct("<IBBBff")
+"""``configblock_v0_s`` (configblockeeprom.c:47-58) without its checksum: no radio address."""
+CONFIG_V0_SIZE = CONFIG_V0_FORMAT.size + 1
+CONFIG_HEADER_SIZE = 5  # magic and version (HEADER_SIZE_BYTES)
+
+
+def config_block_at_power_on(stored: bytes) -> bytes | None:
+    """The config block ``configblockInit`` leaves in the EEPROM (configblockeeprom.c:120-190),
+    or None when it keeps ``stored`` as it is.
+
+    A v1 block with the magic and a good checksum is kept (:132-141).  A v0 block whose own
+    checksum is good is upgraded: its content (channel, speed, trims) copied over the default
+    v1 block, whose radio address it lacks, and written with a new checksum (:148-162,
+    :219-271).  Anything else (no magic, a bad checksum, a version past 1, a v0 block with a
+    bad checksum) is replaced by the default block (:142-146, :164-168, :179-192).
+    """
+    if config_block_valid(stored):
+        return None
+    if len(stored) >= CONFIG_V0_SIZE:
+        magic, version = struct.unpack_from("<IB", stored)
+        v0_ok = sum(stored[:CONFIG_V0_SIZE - 1]) & 0xFF == stored[CONFIG_V0_SIZE - 1]
+        if magic == CONFIG_MAGIC and version == 0 and v0_ok:
+            _, _, channel, speed, pitch, roll = CONFIG_V0_FORMAT.unpack_from(stored)
+            return config_block(channel, speed, pitch, roll)
+    return config_block()
 
 
 def kve_image(items: dict[str, bytes]) -> bytes:
@@ -118,6 +147,17 @@ class EepromMemory:
 
     def serial(self) -> bytes:
         return b""
+
+    def power_on(self) -> bool:
+        """Check the stored config block as ``configblockInit`` does at start-up and write back
+        what it leaves (an upgraded or default block); False when that write fails.  No
+        stored block reads as erased flash, for which the firmware writes the default block:
+        :meth:`config` serves that default already, so nothing is written."""
+        stored = self.eeprom.load_blob(BLOB_CONFIG)
+        if stored is None:
+            return True
+        fixed = config_block_at_power_on(stored.ljust(CONFIG_SIZE, b"\xff")[:CONFIG_SIZE])
+        return fixed is None or self.eeprom.store_blob(BLOB_CONFIG, fixed)
 
     def config(self) -> bytes:
         """The stored config block, or the firmware's default one."""

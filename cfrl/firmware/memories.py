@@ -30,7 +30,11 @@ def build_memories(deck: str, eeprom: Eeprom, ctype_of: Callable[[str], CType | 
                    traj_memory: TrajectoryMemory) -> MemoryService:
     """The memory service of a drone with ``deck`` (flow, lighthouse or none) attached."""
     decks = [DECKS[deck]] if deck in DECKS else []
-    handlers: list[MemoryHandler] = [EepromMemory(eeprom, ctype_of), traj_memory, TesterMemory()]
+    config = EepromMemory(eeprom, ctype_of)
+    # configblockInit checks (and rewrites) the stored config block as it registers the memory;
+    # a failed write leaves the stored block served as it is, as the EEPROM would hold it
+    config.power_on()
+    handlers: list[MemoryHandler] = [config, traj_memory, TesterMemory()]
     handlers += [OwMemory(d, i) for i, d in enumerate(decks)]
     handlers += [DeckMemory(decks), DeckCtrlDfuMemory()]
     if deck == "lighthouse":

@@ -260,3 +260,55 @@ def test_default_build_lacks_madgwick_and_dshot_entries(tmp_path: Path) -> None:
     assert not {f"motor.m{m}_rpm" for m in range(1, 5)} & logs
     assert {f"motor.m{m}" for m in range(1, 5)} <= logs
 
+
+# -- 7. the EEPROM's config block at power-on -----------------------------------------------
+
+def _v1(channel: int, speed: int, pitch: float, roll: float, address: int) -> bytes:
+    body = struct.pack("<IBBBffBI", 0x43427830, 1, channel, speed, pitch, roll,
+                       address >> 32, address & 0xFFFFFFFF)
+    return body + bytes((sum(body) & 0xFF,))
+
+
+DEFAULT_BLOCK = _v1(80, 2, 0.0, 0.0, 0xE7E7E7E7E7)  # config.h:221-223, configblockeeprom.c:80-89
+
+
+def _config_after_power_on(tmp_path: Path, stored: bytes) -> bytes:
+    from cfrl.firmware.eeprom import Eeprom
+
+    Eeprom(tmp_path / "e.json").store_blob("configblock", stored)
+    r = Rig(tmp_path)
+    status, data = _mem_read(r, _mem_id(r, 0x00), 0, 21)  # MEM_TYPE_EEPROM
+    assert status == 0
+    return data
+
+
+def test_config_block_v1_is_kept(tmp_path: Path) -> None:
+    block = _v1(42, 1, 0.5, -0.25, 0xE7E7E7E701)
+    assert _config_after_power_on(tmp_path, block) == block  # configblockeeprom.c:132-141
+
+
+def test_config_block_v0_is_upgraded(tmp_path: Path) -> None:
+    # configblockeeprom.c:148-162: a v0 block (magic, version 0, channel, speed, two trims,
+    # checksum; :47-58) with a good checksum (:219-234) is copied over the default v1 block,
+    # which keeps the default address, and written with a new checksum (:236-271)
+    body = struct.pack("<IBBBff", 0x43427830, 0, 42, 1, 0.5, -0.25)
+    v0 = body + bytes((sum(body) & 0xFF,))
+    stored = v0 + b"\xff" * 5  # the rest of the 21 bytes configblockInit reads
+    assert _config_after_power_on(tmp_path, stored) == _v1(42, 1, 0.5, -0.25, 0xE7E7E7E7E7)
+
+
+@pytest.mark.parametrize("case", ["bad checksum", "no magic", "version 2", "bad v0 checksum"])
+def test_invalid_config_block_is_replaced_by_the_default(tmp_path: Path, case: str) -> None:
+    # configblockeeprom.c:142-146 (checksum), :164-168 (a version past 1, or v0 with bad
+    # data); a missing magic leaves cb_ok false too (:132): :179-192 the default is written
+    block = bytearray(_v1(42, 1, 0.5, -0.25, 0xE7E7E7E701))
+    if case == "bad checksum":
+        block[-1] ^= 0xFF
+    elif case == "no magic":
+        block[0] ^= 0xFF
+    elif case == "version 2":
+        block[4] = 2
+        block[-1] = (block[-1] + 1) & 0xFF
+    else:
+        block[4] = 0  # v0's checksum is at byte 15: this one does not hold
+    assert _config_after_power_on(tmp_path, bytes(block)) == DEFAULT_BLOCK
