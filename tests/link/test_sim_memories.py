@@ -13,6 +13,7 @@ import simlink_kit as kit
 from cflib.crazyflie.mem import (
     CompressedSegment,
     CompressedStart,
+    LighthouseBsCalibration,
     LighthouseBsGeometry,
     LighthouseMemHelper,
     MemoryElement,
@@ -166,6 +167,15 @@ def test_lighthouse_memories_read_and_write(lh: SyncCrazyflie) -> None:
     # a fifth base station has no page (lighthouse_position_est.c:125 index < MAX_N_BS)
     (failed,) = _sync(lambda s: helper.write_geos({4: g}, s.success_cb))
     assert not failed
+    # a calibration (61 bytes, packed) written with cflib's class reads back whole
+    c = LighthouseBsCalibration()
+    c.sweeps[0].phase, c.sweeps[1].tilt, c.uid, c.valid = 0.5, -0.25, 0x12345678, True
+    (ok,) = _sync(lambda s: helper.write_calibs({2: c}, s.success_cb))
+    assert ok
+    (calibs,) = _sync(lambda s: helper.read_all_calibs(s.success_cb))
+    got = calibs[2]
+    assert got.valid and got.uid == 0x12345678
+    assert (got.sweeps[0].phase, got.sweeps[1].tilt) == (0.5, -0.25)
 
 
 @pytest.mark.timeout(40)
