@@ -32,6 +32,8 @@ from typing import Any
 from cfrl.firmware.firmware import Firmware
 from cfrl.firmware.options import SimOptions
 from cfrl.firmware.realtime import NO_LATENESS, Lateness, RealtimeLoop
+from cfrl.sim.world import Member, World
+from cfrl.sim.world import world as shared_world
 
 NRF_HEADER = 0xFF
 CMD_ALL_OFF = 0x01
@@ -62,8 +64,16 @@ def _append_lateness(record: dict[str, int]) -> None:
 class SimCrazyflie:
     """A simulated drone that can be powered on, off and rebooted; thread-safe."""
 
-    def __init__(self, options: SimOptions, emit: Emit, emit_now: Emit | None = None) -> None:
+    def __init__(self, options: SimOptions, emit: Emit, emit_now: Emit | None = None,
+                 name: str = "", world: World | None = None) -> None:
         self.options = options
+        self.name = name
+        """What the drone is called in its shared world (a URI); set before :meth:`power_on`."""
+        self.world = world if world is not None else \
+            (shared_world(options.world) if options.world else None)
+        """The shared world (:mod:`cfrl.sim.world`) its firmware reports to: ``world`` when
+        given, else the one ``options.world`` names, else None."""
+        self._member: Member | None = None
         self._emit = emit
         self._emit_now = emit_now or emit
         self._lock = threading.Lock()
@@ -78,8 +88,10 @@ class SimCrazyflie:
         self._jobs: queue.Queue[Callable[[], object]] | None = None
         self._closed = False
 
-    def power_on(self) -> Firmware:
-        """Boot a fresh firmware and start its clock (no-op when already on)."""
+    def power_on(self, clock: bool = True) -> Firmware:
+        """Boot a fresh firmware and start its clock (no-op when already on).  ``clock``
+        False leaves the clock for :meth:`start_clock` (a fleet boots every drone first, so
+        that no drone's clock runs while the others boot, and then starts them together)."""
         with self._lock:
             self._booting = True
         fw: Firmware | None = None
@@ -87,9 +99,13 @@ class SimCrazyflie:
             with self._lock:
                 fw = self.firmware
             if fw is None:
-                fw = Firmware(self.options, self._emit)
+                if self.world is not None and self._member is None:
+                    # one member for the board's whole life: its lateness spans every boot
+                    self._member = self.world.join(self.name or "sim", lateness=self.lateness)
+                fw = Firmware(self.options, self._emit, world_member=self._member)
                 loop = RealtimeLoop(fw)
-                loop.start()
+                if clock:
+                    loop.start()
                 with self._lock:
                     self.firmware, self._loop = fw, loop
                     self.boots += 1
@@ -101,6 +117,13 @@ class SimCrazyflie:
                     fw.post(raw, client)
                 self._held.clear()
                 self._booting = False
+
+    def start_clock(self) -> None:
+        """Start the clock of a firmware powered on with ``clock=False`` (no-op otherwise)."""
+        with self._lock:
+            loop = self._loop
+        if loop is not None and not loop.is_alive() and loop.ident is None:
+            loop.start()
 
     def power_off(self) -> None:
         """Stop the clock and drop the firmware (its RAM state is lost, the EEPROM kept).

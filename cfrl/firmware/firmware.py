@@ -89,6 +89,7 @@ from cfrl.sim.backend import make_physics
 from cfrl.sim.effects import Actuator
 from cfrl.sim.models import load_named
 from cfrl.sim.state import DroneState
+from cfrl.sim.world import Member
 
 LINK_TIMEOUT_MS = 1000
 """No packet for this long and the link counts as down (the radio link's activity timeout)."""
@@ -105,8 +106,11 @@ log = logging.getLogger("cfrl.sim")
 class Firmware(ParamBindings, CrtpPorts):
     """One powered-on simulated Crazyflie (see the module docstring)."""
 
-    def __init__(self, options: SimOptions, emit: Emit) -> None:
+    def __init__(self, options: SimOptions, emit: Emit, world_member: Member | None = None) -> None:
         self.options = options
+        self.world_member = world_member
+        """This drone's place in a shared world (:mod:`cfrl.sim.world`): told the truth
+        position at every physics step; None when the drone flies alone."""
         self.emit = emit
         self.lock = threading.RLock()
         self.now_ms = 0
@@ -114,7 +118,11 @@ class Firmware(ParamBindings, CrtpPorts):
         self.model = named.model
         self.physics = make_physics(self.options.backend, n=1, dt=self.options.physics_step,
                                     model=self.model, aero=named.aero)
-        self.physics.reset(DroneState.at_rest(1, np.array([0.0, 0.0, self.model.collision_half_height])))
+        # on the floor at the start position: the truth is world-frame; what the estimator
+        # makes of it is the deck's business (cfrl.firmware.estimator: lighthouse absolute,
+        # flow relative to where it stands)
+        sx, sy = self.options.start
+        self.physics.reset(DroneState.at_rest(1, np.array([sx, sy, self.model.collision_half_height])))
         self.physics.external_force[:] = np.array(self.options.wind, dtype=float)
         # the model's identified effects (battery, firmware compensation, trim, drag) between
         # the power distribution and the rotors, as the fast path flies them (cfrl.sim.effects)
@@ -136,6 +144,8 @@ class Firmware(ParamBindings, CrtpPorts):
         self.truth_quat = s.quat[0].tolist()
         self.truth_omega = s.omega[0].tolist()
         self.truth_rpm = s.rpm[0].tolist()
+        if self.world_member is not None:
+            self.world_member.place(self.truth_pos, 0)
         self.truth_acc = [0.0, 0.0, 0.0]
 
         self.battery = Battery(self.options.vbat)
@@ -278,6 +288,8 @@ class Firmware(ParamBindings, CrtpPorts):
         self.truth_quat = quat
         self.truth_omega = omega
         self.truth_rpm = rpm
+        if self.world_member is not None:
+            self.world_member.update(self.now_ms, pos)
 
     def tick(self) -> None:
         """Advance the firmware by one millisecond (queued packets first)."""
@@ -456,6 +468,8 @@ class Firmware(ParamBindings, CrtpPorts):
     def close(self, timeout: float = 1.0) -> bool:
         """Release the physics (pybullet client); False when a tick still held the lock after
         ``timeout`` s (the physics is then left to the process's exit)."""
+        if self.world_member is not None:
+            self.world_member.leave()  # the body is gone with the power
         if not self.lock.acquire(timeout=timeout):
             self.record_error("close: a tick still running; physics left open")
             return False

@@ -16,7 +16,13 @@
   ``.cfrl/sim_eeprom.json`` in the working directory);
 - ``wind`` constant world-frame force ``fx,fy,fz`` on the drone, N;
 - ``model`` the airframe: ``cf2x`` (default) or a calibrated model under ``policies/models``
-  (``cfrl sim calibrate``), flown with the aero effects it was fitted with.
+  (``cfrl sim calibrate``), flown with the aero effects it was fitted with;
+- ``start`` ``x,y`` where the drone stands on the floor at power-on, m in the world frame
+  (default ``0,0``).  What it believes follows its deck, as on a real drone: the Lighthouse
+  deck measures world positions, so the estimate starts at ``x,y``; the Flow deck (and no
+  deck) is relative, so the estimate starts at 0,0 wherever the drone stands;
+- ``world`` the name of a shared world the drone joins (:mod:`cfrl.sim.world`): the drones of
+  one process with the same name are one fleet, watched for their closest approach.
 
 cflib's radio options that tools append (``safelink``, ``autoping``, ``ackfilter``) are
 accepted and ignored; any other name, or an option given twice, is an error.  ``seed`` is 0 to
@@ -27,6 +33,7 @@ so a file the drone could not use is bad input before any link driver loads.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 from urllib.parse import parse_qsl, urlsplit
@@ -37,6 +44,10 @@ SCHEME = "sim"
 DECKS = ("flow", "lighthouse", "none")
 BACKENDS = ("numpy", "pybullet")
 _IGNORED = {"safelink", "autoping", "ackfilter"}
+START_MAX_M = 1000.0
+"""The farthest start from the world origin, m (a lab, not a map: far out, float32 logs
+lose millimetres)."""
+_WORLD_NAME = re.compile(r"[A-Za-z0-9_.:-]{1,64}")
 
 
 @dataclass(frozen=True)
@@ -55,6 +66,10 @@ class SimOptions:
     model: str = "cf2x"
     estimate_error: Path | None = None
     """A recorded estimate error the controller sees (:mod:`cfrl.firmware.estimate_track`)."""
+    start: tuple[float, float] = (0.0, 0.0)
+    """Where the body stands on the floor at power-on, x, y m (world frame)."""
+    world: str | None = None
+    """The shared world the drone joins by name (:mod:`cfrl.sim.world`); None: alone."""
     physics_dt: float | None = None
     """Physics step, s: 0.001 (one per 1 kHz firmware tick) or 0.002 (two ticks per step);
     None picks by cost: 1 ms for pybullet, 2 ms for numpy (whose 1 ms step costs a quarter of
@@ -90,6 +105,12 @@ class SimOptions:
         check_name(self.model)
         if self.estimate_error is not None and not Path(self.estimate_error).is_file():
             raise ConfigError(f"estimate_error={self.estimate_error}: no such file")
+        if not (len(self.start) == 2 and all(math.isfinite(v) and abs(v) <= START_MAX_M
+                                                 for v in self.start)):
+            raise ConfigError(f"start={self.start}: give x,y within ±{START_MAX_M:g} m")
+        if self.world is not None and not _WORLD_NAME.fullmatch(self.world):
+            raise ConfigError(f"world={self.world!r}: a name of letters, digits, '-', '_', '.' "
+                              "or ':' (at most 64)")
         if self.physics_dt not in (None, 0.001, 0.002):
             raise ConfigError(f"physics_dt={self.physics_dt:g}: 0.001 or 0.002 s")
 
@@ -158,6 +179,13 @@ def parse_uri(uri: str, check_files: bool = True) -> SimOptions:
             if not text:
                 raise ConfigError("sim:// option eeprom= needs a file path")
             fields["eeprom"] = Path(text)
+        elif key == "start":
+            comps = text.split(",")
+            if len(comps) != 2:
+                raise ConfigError(f"sim:// option start={text!r}: give x,y in metres")
+            fields["start"] = tuple(_number("start", c) for c in comps)
+        elif key == "world":
+            fields["world"] = text
         elif key == "wind":
             comps = text.split(",")
             if len(comps) != 3:
@@ -166,7 +194,7 @@ def parse_uri(uri: str, check_files: bool = True) -> SimOptions:
         else:
             raise ConfigError(
                 f"unknown sim:// option {key!r}; known: deck, loss, latency_ms, drop_after_s, "
-                "vbat, seed, backend, eeprom, wind, model, estimate_error")
+                "vbat, seed, backend, eeprom, wind, model, estimate_error, start, world")
     opts = SimOptions(**fields)  # type: ignore[arg-type]
     if check_files:
         opts.check_files()

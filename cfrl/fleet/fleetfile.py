@@ -108,6 +108,27 @@ def parse_fleet(doc: Any, where: str) -> Fleet:
     return Fleet(drones, where, form)
 
 
+SIM_TYPE = "cfrl_sim"
+"""The ``robot_types`` key :func:`crazyswarm2_yaml` gives simulated drones."""
+
+
+def crazyswarm2_yaml(drones: list[FleetDrone] | tuple[FleetDrone, ...]) -> str:
+    """crazyswarm2's ``crazyflies.yaml`` listing ``drones`` (``robots:`` by name with ``uri``,
+    ``enabled``, ``initial_position`` m and ``type``; each type named under ``robot_types``
+    with motion capture off and ``big_quad: false``): what :func:`load_fleet` reads back."""
+    import yaml
+
+    types = {d.type or SIM_TYPE for d in drones}
+    doc = {"robots": {d.name: {"enabled": d.enabled, "uri": d.uri,
+                               "initial_position": [float(v) for v in d.initial_position],
+                               "type": d.type or SIM_TYPE} for d in drones},
+           "robot_types": {t: {"motion_capture": {"enabled": False}, "big_quad": False}
+                           for t in sorted(types)}}
+    text = yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
+    parse_fleet(yaml.safe_load(text), "the fleet written")  # what is written reads back
+    return text
+
+
 def load_fleet(path: str | Path) -> Fleet:
     """The fleet in the YAML file ``path`` (one ConfigError line for any problem)."""
     p = Path(path)

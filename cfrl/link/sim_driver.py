@@ -51,7 +51,7 @@ class SimDriver(CRTPDriver):
         self._faults = LinkFaults(opts.loss, opts.latency_ms, opts.drop_after_s, opts.seed)
         self._delay = DelayLine() if opts.latency_ms > 0 else None
         down = FaultyPipe(self._faults, DOWN, self._in.put, self._delay)
-        self.board = SimCrazyflie(opts, emit=lambda raw, client: down.send(raw))
+        self.board = SimCrazyflie(opts, emit=lambda raw, client: down.send(raw), name=uri)
         self.board.power_on()
         board = self.board
         self._up = FaultyPipe(self._faults, UP, lambda raw: board.receive(raw, self), self._delay)
@@ -130,4 +130,4 @@ class SimDriver(CRTPDriver):
 
     def get_help(self) -> str:
         return "sim://[?deck=flow|lighthouse|none&loss=&latency_ms=&drop_after_s=&vbat=&seed=" \
-               "&backend=numpy|pybullet&eeprom=PATH&wind=fx,fy,fz]"
+               "&backend=numpy|pybullet&eeprom=PATH&wind=fx,fy,fz&start=x,y&world=NAME]"

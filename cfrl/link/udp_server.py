@@ -50,6 +50,7 @@ from cfrl.errors import LinkError
 from cfrl.firmware.board import SimCrazyflie
 from cfrl.firmware.options import SimOptions
 from cfrl.link.faults import DOWN, UP, DelayLine, FaultyPipe, LinkFaults, is_streamed
+from cfrl.sim.world import World
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 19850
@@ -94,13 +95,15 @@ class SimServer:
     """A simulated Crazyflie behind a UDP socket: ``start()``, then ``stop()``."""
 
     def __init__(self, options: SimOptions | None = None, host: str = DEFAULT_HOST,
-                 port: int = DEFAULT_PORT) -> None:
+                 port: int = DEFAULT_PORT, world: World | None = None) -> None:
+        """``world``: the shared world the drone joins (else the one its options name, if any)."""
         self.options = options or SimOptions()
         self.host, self.port = host, port
         self._tx: dict[Any, collections.deque[bytes]] = {}
         self._tx_cv = threading.Condition()
         self.delay = DelayLine() if self.options.latency_ms > 0 else None
-        self.board = SimCrazyflie(self.options, emit=self._emit, emit_now=self._emit_now)
+        self.board = SimCrazyflie(self.options, emit=self._emit, emit_now=self._emit_now,
+                                  world=world)
         self._clients: dict[Any, _Client] = {}
         self._clients_lock = threading.Lock()
         self._next_index = 0
@@ -123,8 +126,9 @@ class SimServer:
     def uri(self) -> str:
         return f"udp://{self.host}:{self.port}"
 
-    def start(self) -> SimServer:
-        """Bind, power the drone on and start serving (LinkError if the port is taken)."""
+    def start(self, clock: bool = True) -> SimServer:
+        """Bind, power the drone on and start serving (LinkError if the port is taken);
+        ``clock`` False: its clock waits for ``board.start_clock()``."""
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             sock.bind((self.host, self.port))
@@ -143,7 +147,8 @@ class SimServer:
                 f"{self.port} can fly, reboot and rewrite the persisted parameters of this "
                 "simulated Crazyflie")
             log.warning(self.warnings[-1])
-        self.board.power_on()
+        self.board.name = self.uri  # its name in a shared world, now that the port is known
+        self.board.power_on(clock)
         for target, name in ((self._rx_loop, "cfrl-serve-rx"), (self._tx_loop, "cfrl-serve-tx")):
             t = threading.Thread(target=target, name=name, daemon=True)
             t.start()
@@ -307,8 +312,16 @@ def serve(options: SimOptions, host: str = DEFAULT_HOST, port: int = DEFAULT_POR
 
     ``on_ready(server)`` is called once the port is bound and the drone powered on.
     """
+    return serve_until(SimServer(options, host, port), duration_s, stop, on_ready)
+
+
+def serve_until(server: Any, duration_s: float | None = None, stop: threading.Event | None = None,
+                on_ready: Any = None) -> dict[str, Any]:
+    """Start ``server`` (a :class:`SimServer` or anything with its ``start``/``stop``/
+    ``summary``), serve until ``stop`` is set, ``duration_s`` passes or Ctrl-C, stop it; its
+    summary.  ``on_ready(server)`` is called once it has started."""
     stop = stop or threading.Event()
-    server = SimServer(options, host, port).start()
+    server.start()
     started = time.monotonic()
     try:
         if on_ready is not None:
@@ -322,4 +335,5 @@ def serve(options: SimOptions, host: str = DEFAULT_HOST, port: int = DEFAULT_POR
         pass
     finally:
         server.stop()
-    return server.summary(time.monotonic() - started)
+    summary: dict[str, Any] = server.summary(time.monotonic() - started)
+    return summary
