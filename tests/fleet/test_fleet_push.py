@@ -1,6 +1,7 @@
 """``cfrl fleet params push`` and ``cfrl fleet status`` through cflib on three simulated
-Crazyflies served over UDP (drones that outlive a link, so what they hold after a push can be
-read again): all or none."""
+Crazyflies served over UDP from one fleet server (``cfrl sim serve --drones 3``'s, with the fleet
+file it writes; drones that outlive a link, so what they hold after a push can be read again):
+all or none."""
 
 from __future__ import annotations
 
@@ -16,9 +17,10 @@ from cfrl.errors import FlightError, LinkError
 from cfrl.firmware.options import SimOptions
 from cfrl.flight import params as fparams
 from cfrl.flight.connection import connected
-from cfrl.link.udp_server import SimServer
+from cfrl.link.fleet_server import FleetServer
 from cfrl.rl.common.registry import load_version_gains, resolve
 from cfrl.services.fleet import fleet_push, fleet_status
+from cfrl.services.sim_serve import write_fleet_file
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -26,19 +28,12 @@ REPO = Path(__file__).resolve().parents[2]
 @pytest.fixture
 def fleet(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple[Path, list[str]]]:
     monkeypatch.setenv("CFRL_POLICIES", str(REPO / "policies"))
-    servers = [SimServer(SimOptions(backend="numpy", eeprom=tmp_path / f"e{i}.json"), port=0).start()
-               for i in range(3)]
+    server = FleetServer(SimOptions(backend="numpy", eeprom=tmp_path / "e.json"), 3, port=0).start()
     try:
-        uris = [s.uri for s in servers]
-        robots = "".join(f"  cf{i + 1}:\n    enabled: true\n    uri: {u}\n"
-                         f"    initial_position: [{0.5 * i}, 0.0, 0.0]\n    type: cf21\n"
-                         for i, u in enumerate(uris))
-        path = tmp_path / "crazyflies.yaml"
-        path.write_text(f"robots:\n{robots}robot_types:\n  cf21:\n    big_quad: false\n")
-        yield path, uris
+        path = write_fleet_file(server, tmp_path / "crazyflies.yaml")
+        yield path, [d.uri for d in server.drones]
     finally:
-        for s in servers:
-            s.stop()
+        server.stop()
 
 
 def _holds(uri: str) -> dict[str, float]:
