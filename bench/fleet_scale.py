@@ -140,7 +140,8 @@ def one_fleet(n: int, hover_s: float, spacing: float, work: Path, cache: str) ->
         deadline = time.monotonic() + 120
         while not fleet_file.exists():
             if proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"sim serve --drones {n} did not come up: {proc.communicate()[1][-500:]!r}")
+                why = proc.communicate()[1][-500:]
+                raise RuntimeError(f"sim serve --drones {n} did not come up: {why!r}")
             time.sleep(0.1)
         uris = [d.uri for d in load_fleet(fleet_file).drones]
         flyers = [Flyer(u, cache) for u in uris]
@@ -195,8 +196,9 @@ def main() -> None:
             worst = max(r["rows"], key=lambda x: x["late_fraction"])
             rts = [x["round_trip_ms_median"] for x in r["rows"] if "round_trip_ms_median" in x]
             skew = "n/a" if r["start_skew_ms"] is None else f"{r['start_skew_ms']:.1f} ms"
-            print(f"N={n}: worst drone {worst['name']} {worst['late_ms']} ms late, {worst['skipped_ms']} ms "
-                  f"skipped of {r['served_s']:.1f} s ({100 * worst['late_fraction']:.1f} %); start skew {skew}; "
+            print(f"N={n}: worst drone {worst['name']} {worst['late_ms']} ms late, "
+                  f"{worst['skipped_ms']} ms skipped of {r['served_s']:.1f} s "
+                  f"({100 * worst['late_fraction']:.1f} %); start skew {skew}; "
                   f"round trip median {max(rts) if rts else float('nan'):.1f} ms (worst drone); "
                   f"closest {r['closest_m']} m; server CPU {r['server_cpu_per_s'] or float('nan'):.2f} s/s",
                   flush=True)
