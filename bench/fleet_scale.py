@@ -128,10 +128,12 @@ class Flyer:
                 "round_trip_ms_median": 1000 * statistics.median(rt), "round_trip_ms_max": 1000 * rt[-1]}
 
 
-def one_fleet(n: int, hover_s: float, spacing: float, work: Path, cache: str) -> dict[str, Any]:
-    fleet_file = work / f"crazyflies_{n}.yaml"
+def one_fleet(n: int, clock: str, hover_s: float, spacing: float, work: Path,
+              cache: str) -> dict[str, Any]:
+    fleet_file = work / f"crazyflies_{n}_{clock}.yaml"
     cmd = [sys.executable, "-m", "cfrl.cli.main", "sim", "serve", "--drones", str(n), "--port", "0",
-           "--spacing", str(spacing), "--deck", "lighthouse", "--eeprom", str(work / f"e{n}.json"),
+           "--clock", clock,
+           "--spacing", str(spacing), "--deck", "lighthouse", "--eeprom", str(work / f"e{n}{clock}.json"),
            "--fleet-file", str(fleet_file), "--json"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     flyers: list[Flyer] = []
@@ -170,16 +172,31 @@ def one_fleet(n: int, hover_s: float, spacing: float, work: Path, cache: str) ->
         rows.append(row)
     rises = [r["rise_host_s"] for r in rows if r.get("rise_host_s") is not None]
     skew = 1000 * (max(rises) - min(rises)) if len(rises) == n else None
-    return {"drones": n, "served_s": summary["served_s"], "rows": rows,
+    return {"drones": n, "clock": clock if n > 1 else "one drone", "served_s": summary["served_s"],
+            "rows": rows,
             "start_skew_ms": skew, "closest_m": closest["distance_m"],
             "closest_pair": closest["pair"],
             "server_cpu_per_s": cpu / summary["served_s"] if cpu is not None else None,
             "all_within_1pct_late": all(r["late_fraction"] <= LATE_LIMIT and "error" not in r for r in rows)}
 
 
+def _print(r: dict[str, Any]) -> None:
+    worst = max(r["rows"], key=lambda x: x["late_fraction"])
+    rts = [x["round_trip_ms_median"] for x in r["rows"] if "round_trip_ms_median" in x]
+    skew = "n/a" if r["start_skew_ms"] is None else f"{r['start_skew_ms']:.1f} ms"
+    print(f"N={r['drones']} ({r['clock']}): worst drone {worst['name']} {worst['late_ms']} ms late, "
+          f"{worst['skipped_ms']} ms skipped of {r['served_s']:.1f} s "
+          f"({100 * worst['late_fraction']:.1f} %); start skew {skew}; "
+          f"round trip median {max(rts) if rts else float('nan'):.1f} ms (worst drone); "
+          f"closest {r['closest_m']} m; server CPU {r['server_cpu_per_s'] or float('nan'):.2f} s/s",
+          flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--drones", type=int, nargs="+", default=[1, 2, 4, 8])
+    ap.add_argument("--clock", nargs="+", default=["threads", "shared"],
+                    help="fleet clocks to measure side by side (sim serve --clock)")
     ap.add_argument("--hover", type=float, default=5.0, help="hover time, s")
     ap.add_argument("--spacing", type=float, default=0.5, help="m between the drones' starts")
     args = ap.parse_args()
@@ -191,21 +208,17 @@ def main() -> None:
         cache = str(work / "toc_cache")
         os.makedirs(cache)
         for n in args.drones:
-            r = one_fleet(n, args.hover, args.spacing, work, cache)
-            fleets.append(r)
-            worst = max(r["rows"], key=lambda x: x["late_fraction"])
-            rts = [x["round_trip_ms_median"] for x in r["rows"] if "round_trip_ms_median" in x]
-            skew = "n/a" if r["start_skew_ms"] is None else f"{r['start_skew_ms']:.1f} ms"
-            print(f"N={n}: worst drone {worst['name']} {worst['late_ms']} ms late, "
-                  f"{worst['skipped_ms']} ms skipped of {r['served_s']:.1f} s "
-                  f"({100 * worst['late_fraction']:.1f} %); start skew {skew}; "
-                  f"round trip median {max(rts) if rts else float('nan'):.1f} ms (worst drone); "
-                  f"closest {r['closest_m']} m; server CPU {r['server_cpu_per_s'] or float('nan'):.2f} s/s",
-                  flush=True)
-    ok = [r["drones"] for r in fleets if r["all_within_1pct_late"]]
-    largest = max(ok) if ok else 0
-    print(f"largest N with every drone within 1 % late: {largest} (on {os.cpu_count()} cores, "
-          f"load {load_before[0]:.1f} before)")
+            for clock in args.clock if n > 1 else args.clock[:1]:
+                r = one_fleet(n, clock, args.hover, args.spacing, work, cache)
+                fleets.append(r)
+                _print(r)
+    largest = {}
+    for clock in args.clock:
+        ok = [r["drones"] for r in fleets
+              if r["all_within_1pct_late"] and (r["drones"] == 1 or r["clock"] == clock)]
+        largest[clock] = max(ok) if ok else 0
+        print(f"largest N with every drone within 1 % late, clock {clock}: {largest[clock]} "
+              f"(on {os.cpu_count()} cores, load {load_before[0]:.1f} before)")
     path = write_result("fleet_scale", {"hover_s": args.hover, "spacing_m": args.spacing,
                                         "late_limit": LATE_LIMIT, "fleets": fleets,
                                         "largest_realtime_n": largest}, load_before)

@@ -85,6 +85,8 @@ def serve(
     fleet_file: Path | None = typer.Option(None, "--fleet-file",
                                            help="Write crazyswarm2's crazyflies.yaml listing the "
                                                 "served drones here."),
+    clock: str = typer.Option("threads", "--clock", help="With --drones: threads (a clock thread "
+                                                         "each, as one drone) or shared (one ticks all)."),
     duration: float | None = typer.Option(None, "--duration",
                                           help="Stop after this many seconds (default: Ctrl-C)."),
     live_port: int | None = live_option(),
@@ -132,7 +134,8 @@ def serve(
             summary = serve_sim(host=host, port=port, duration_s=duration, stop=stop, on_ready=ready,
                                 deck=deck, loss=loss, latency_ms=latency_ms, drop_after_s=drop_after_s,
                                 vbat=vbat, seed=seed, backend=backend, eeprom=eeprom, wind=wind_n,
-                                model=model, drones=drones, spacing=spacing, fleet_file=fleet_file)
+                                model=model, drones=drones, spacing=spacing, fleet_file=fleet_file,
+                                clock=clock)
     finally:
         if in_main:
             signal.signal(signal.SIGTERM, previous)

@@ -32,6 +32,7 @@ from typing import Any
 from cfrl.firmware.firmware import Firmware
 from cfrl.firmware.options import SimOptions
 from cfrl.firmware.realtime import NO_LATENESS, Lateness, RealtimeLoop
+from cfrl.firmware.shared_clock import ClockedFirmware, SharedClock
 from cfrl.sim.world import Member, World
 from cfrl.sim.world import world as shared_world
 
@@ -65,8 +66,11 @@ class SimCrazyflie:
     """A simulated drone that can be powered on, off and rebooted; thread-safe."""
 
     def __init__(self, options: SimOptions, emit: Emit, emit_now: Emit | None = None,
-                 name: str = "", world: World | None = None) -> None:
+                 name: str = "", world: World | None = None, clock: SharedClock | None = None) -> None:
         self.options = options
+        self.clock = clock
+        """The clock thread this drone's firmware ticks on, shared with other drones
+        (:mod:`cfrl.firmware.shared_clock`); None: a thread of its own (``RealtimeLoop``)."""
         self.name = name
         """What the drone is called in its shared world (a URI); set before :meth:`power_on`."""
         self.world = world if world is not None else \
@@ -78,7 +82,8 @@ class SimCrazyflie:
         self._emit_now = emit_now or emit
         self._lock = threading.Lock()
         self.firmware: Firmware | None = None
-        self._loop: RealtimeLoop | None = None
+        self._loop: RealtimeLoop | ClockedFirmware | None = None
+        self._loop_started = False
         self.boots = 0
         self._past = NO_LATENESS
         """Lateness of the firmwares powered off since the board was made."""
@@ -103,7 +108,8 @@ class SimCrazyflie:
                     # one member for the board's whole life: its lateness spans every boot
                     self._member = self.world.join(self.name or "sim", lateness=self.lateness)
                 fw = Firmware(self.options, self._emit, world_member=self._member)
-                loop = RealtimeLoop(fw)
+                loop = self.clock.member(fw) if self.clock is not None else RealtimeLoop(fw)
+                self._loop_started = clock
                 if clock:
                     loop.start()
                 with self._lock:
@@ -121,8 +127,9 @@ class SimCrazyflie:
     def start_clock(self) -> None:
         """Start the clock of a firmware powered on with ``clock=False`` (no-op otherwise)."""
         with self._lock:
-            loop = self._loop
-        if loop is not None and not loop.is_alive() and loop.ident is None:
+            loop, started = self._loop, self._loop_started
+            self._loop_started = True
+        if loop is not None and not started:
             loop.start()
 
     def power_off(self) -> None:
@@ -153,7 +160,7 @@ class SimCrazyflie:
         return self.power_on()
 
     @property
-    def loop(self) -> RealtimeLoop | None:
+    def loop(self) -> RealtimeLoop | ClockedFirmware | None:
         return self._loop
 
     def lateness(self) -> Lateness:

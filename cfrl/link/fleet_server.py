@@ -14,7 +14,10 @@ seed), and with more than one drone its own EEPROM file beside the given one
 
 All the drones' clocks run in this one interpreter: each tick takes the interpreter lock, so how
 many drones one process keeps in real time depends on the host (``bench/fleet_scale.py``
-measures it; every drone's lateness is in :meth:`FleetServer.summary`).
+measures it; every drone's lateness is in :meth:`FleetServer.summary`).  ``clock``: ``shared``
+runs every drone's ticks from one thread (:mod:`cfrl.firmware.shared_clock`: one timed wake-up
+per 2 ms for the fleet, no contention between drone threads); ``threads`` gives each drone the
+clock thread a lone drone has (``RealtimeLoop``).
 """
 
 from __future__ import annotations
@@ -27,9 +30,11 @@ from typing import Any
 from cfrl.errors import ConfigError
 from cfrl.firmware.eeprom import default_path
 from cfrl.firmware.options import START_MAX_M, SimOptions
+from cfrl.firmware.shared_clock import SharedClock
 from cfrl.link.udp_server import DEFAULT_HOST, DEFAULT_PORT, SimServer
 from cfrl.sim.world import World
 
+CLOCKS = ("threads", "shared")
 MAX_DRONES = 64
 """Drones one server serves at most (a lab's fleet; each is a clock thread and a socket)."""
 
@@ -60,10 +65,12 @@ def eeprom_path(base: Path | None, index: int, n: int) -> Path:
     return p.with_name(f"{p.stem}-cf{index + 1}{p.suffix}")
 
 
-def check_fleet(n: int, port: int, spacing: float) -> None:
+def check_fleet(n: int, port: int, spacing: float, clock: str = "threads") -> None:
     """ConfigError unless ``n`` drones fit: 1 to :data:`MAX_DRONES`, ports ``port`` to
     ``port + n - 1`` within 1–65535 (``port`` 0: any free ports), a finite positive spacing
-    whose grid stays within the start limits."""
+    whose grid stays within the start limits, a clock of :data:`CLOCKS`."""
+    if clock not in CLOCKS:
+        raise ConfigError(f"--clock {clock!r}: choose one of {', '.join(CLOCKS)}")
     if isinstance(n, bool) or not 1 <= n <= MAX_DRONES:
         raise ConfigError(f"--drones {n}: serve 1 to {MAX_DRONES} drones")
     if port != 0 and port + n - 1 > 65535:
@@ -88,15 +95,19 @@ class FleetServer:
     """N :class:`SimServer` in one shared world: ``start()``, then ``stop()``."""
 
     def __init__(self, options: SimOptions, n: int, host: str = DEFAULT_HOST,
-                 port: int = DEFAULT_PORT, spacing: float = 0.5) -> None:
-        check_fleet(n, port, spacing)
+                 port: int = DEFAULT_PORT, spacing: float = 0.5, clock: str = "threads") -> None:
+        check_fleet(n, port, spacing, clock)
+        self.clock = SharedClock() if clock == "shared" else None
         self.options, self.n, self.host, self.port, self.spacing = options, n, host, port, spacing
         self.world = World(f"serve:{host}:{port}")
         """This fleet's world: its own object, not the process's registry (two fleets served
         in one process, as tests do, do not meet)."""
         self.servers = [SimServer(drone_options(options, i, n, spacing), host,
-                                  port + i if port else 0, world=self.world) for i in range(n)]
+                                  port + i if port else 0, world=self.world, clock=self.clock)
+                        for i in range(n)]
         self.warnings: list[str] = []
+        self._onboard_ms = [0] * n
+        """Each drone's onboard ms simulated, read at :meth:`stop`."""
 
     def start(self) -> FleetServer:
         """Bind every port and power every drone on (LinkError naming the first port taken;
@@ -108,6 +119,8 @@ class FleetServer:
         except BaseException:
             for s in started:
                 s.stop()
+            if self.clock is not None:
+                self.clock.close()
             raise
         # every drone booted: their clocks start together (none ran while another booted)
         for s in self.servers:
@@ -116,9 +129,15 @@ class FleetServer:
         return self
 
     def stop(self) -> None:
-        """Stop serving and power every drone off."""
+        """Stop serving and power every drone off (each one's onboard ms kept for the summary)."""
+        for i, s in enumerate(self.servers):
+            fw = s.board.firmware
+            if fw is not None:
+                self._onboard_ms[i] = fw.now_ms
         for s in self.servers:
             s.stop()
+        if self.clock is not None:
+            self.clock.close()
 
     @property
     def drones(self) -> list[ServedDrone]:
@@ -141,15 +160,17 @@ class FleetServer:
         world's closest approach."""
         world = self.world.report()
         rows = []
-        for d, s in zip(self.drones, self.servers, strict=True):
+        for i, (d, s) in enumerate(zip(self.drones, self.servers, strict=True)):
             row = s.summary(served_s)
-            row.update(name=d.name, start_m=list(d.start), eeprom=str(d.eeprom))
+            row.update(name=d.name, start_m=list(d.start), eeprom=str(d.eeprom),
+                       onboard_ms=self._onboard_ms[i])
             rows.append(row)
         closest = dict(world["closest"])
         if closest["pair"] is not None:  # the world knows them by URI, a fleet file by name
             names = {d.uri: d.name for d in self.drones}
             closest["pair"] = [names.get(u, u) for u in closest["pair"]]
         return {"served_s": round(served_s, 3), "drones": rows, "closest": closest,
+                "clock": "shared" if self.clock is not None else "threads",
                 "spacing_m": self.spacing, "warnings": list(self.warnings)}
 
     def __enter__(self) -> FleetServer:
@@ -159,5 +180,5 @@ class FleetServer:
         self.stop()
 
 
-__all__ = ["MAX_DRONES", "FleetServer", "ServedDrone", "check_fleet", "drone_options",
+__all__ = ["CLOCKS", "MAX_DRONES", "FleetServer", "ServedDrone", "check_fleet", "drone_options",
            "eeprom_path", "grid_positions"]

@@ -49,6 +49,7 @@ from typing import Any
 from cfrl.errors import LinkError
 from cfrl.firmware.board import SimCrazyflie
 from cfrl.firmware.options import SimOptions
+from cfrl.firmware.shared_clock import SharedClock
 from cfrl.link.faults import DOWN, UP, DelayLine, FaultyPipe, LinkFaults, is_streamed
 from cfrl.sim.world import World
 
@@ -95,15 +96,17 @@ class SimServer:
     """A simulated Crazyflie behind a UDP socket: ``start()``, then ``stop()``."""
 
     def __init__(self, options: SimOptions | None = None, host: str = DEFAULT_HOST,
-                 port: int = DEFAULT_PORT, world: World | None = None) -> None:
-        """``world``: the shared world the drone joins (else the one its options name, if any)."""
+                 port: int = DEFAULT_PORT, world: World | None = None,
+                 clock: SharedClock | None = None) -> None:
+        """``world``: the shared world the drone joins (else the one its options name, if any);
+        ``clock``: a clock thread shared with other drones (else one of its own)."""
         self.options = options or SimOptions()
         self.host, self.port = host, port
         self._tx: dict[Any, collections.deque[bytes]] = {}
         self._tx_cv = threading.Condition()
         self.delay = DelayLine() if self.options.latency_ms > 0 else None
         self.board = SimCrazyflie(self.options, emit=self._emit, emit_now=self._emit_now,
-                                  world=world)
+                                  world=world, clock=clock)
         self._clients: dict[Any, _Client] = {}
         self._clients_lock = threading.Lock()
         self._next_index = 0

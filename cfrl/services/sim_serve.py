@@ -15,14 +15,15 @@ from cfrl.errors import ConfigError
 
 def serve_sim(*, host: str, port: int, duration_s: float | None, stop: threading.Event,
               on_ready: Callable[[Any], None] | None = None, drones: int = 1,
-              spacing: float = 0.5, fleet_file: Path | None = None,
+              spacing: float = 0.5, fleet_file: Path | None = None, clock: str = "threads",
               **options: Any) -> dict[str, Any]:
     """Validate the simulated drone's ``options`` (the fields of
     :class:`cfrl.firmware.options.SimOptions`), serve it at ``udp://host:port`` until
     ``stop`` is set or ``duration_s`` has passed; the server's summary.
 
     ``drones`` > 1 serves a fleet (:class:`cfrl.link.fleet_server.FleetServer`: ports ``port``
-    to ``port + drones - 1``, on a grid ``spacing`` m apart, each its own EEPROM file) and the
+    to ``port + drones - 1``, on a grid ``spacing`` m apart, each its own EEPROM file, their
+    ticks on one shared thread or, ``clock="threads"``, a thread each) and the
     summary has a row per drone and the world's closest approach.  ``fleet_file``: where to
     write crazyswarm2's ``crazyflies.yaml`` listing the served drones (checked before anything
     is served, written once every port is bound, before ``on_ready``)."""
@@ -35,13 +36,13 @@ def serve_sim(*, host: str, port: int, duration_s: float | None, stop: threading
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
         raise ConfigError(f"--duration {duration_s:g}: give a positive number of seconds "
                           "(or leave it out to serve until Ctrl-C)")
-    check_fleet(drones, port, spacing)
+    check_fleet(drones, port, spacing, clock)
     opts = SimOptions(**options)
     for i in range(drones):
         drone_options(opts, i, drones, spacing).check_files()
     check_output(fleet_file, "--fleet-file")
     server: Any = SimServer(opts, host, port) if drones == 1 else \
-        FleetServer(opts, drones, host, port, spacing)
+        FleetServer(opts, drones, host, port, spacing, clock)
 
     def ready(served: Any) -> None:
         if fleet_file is not None:

@@ -42,7 +42,8 @@ def _held(uri: str) -> tuple[float, float, float]:
 
 
 @pytest.mark.timeout(180)
-def test_two_drones_answer_on_two_ports_with_their_own_eeproms(tmp_path: Path) -> None:
+@pytest.mark.parametrize("clock", ["threads", "shared"])
+def test_two_drones_answer_on_two_ports_with_their_own_eeproms(tmp_path: Path, clock: str) -> None:
     base = tmp_path / "eeprom.json"
     # each drone's EEPROM file is its own: a different gain stored in each
     for i, kp in enumerate((0.61, 0.72)):
@@ -51,7 +52,7 @@ def test_two_drones_answer_on_two_ports_with_their_own_eeproms(tmp_path: Path) -
     proc = subprocess.Popen(
         [sys.executable, "-m", "cfrl.cli.main", "sim", "serve", "--drones", "2", "--spacing", "0.8",
          "--port", "0", "--deck", "lighthouse", "--eeprom", str(base), "--fleet-file", str(fleet_file),
-         "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+         "--clock", clock, "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 60.0  # generous: imports on a loaded machine
         while not fleet_file.exists():
@@ -80,6 +81,7 @@ def test_two_drones_answer_on_two_ports_with_their_own_eeproms(tmp_path: Path) -
     # both on the floor all along, 0.8 m apart
     assert summary["closest"]["distance_m"] == pytest.approx(0.8, abs=2e-3)
     assert sorted(summary["closest"]["pair"]) == ["cf1", "cf2"]
+    assert summary["clock"] == clock and all(d["onboard_ms"] > 1000 for d in summary["drones"])
 
 
 @pytest.mark.parametrize("argv,words", [
@@ -89,7 +91,8 @@ def test_two_drones_answer_on_two_ports_with_their_own_eeproms(tmp_path: Path) -
     (["--drones", "2", "--spacing", "0"], "--spacing"),
     (["--drones", "2", "--spacing", "nan"], "--spacing"),
     (["--drones", "4", "--spacing", "2000"], "beyond"),
-], ids=["none", "too-many", "ports", "spacing-0", "spacing-nan", "too-far"])
+    (["--drones", "2", "--clock", "fast"], "--clock"),
+], ids=["none", "too-many", "ports", "spacing-0", "spacing-nan", "too-far", "clock"])
 def test_a_bad_fleet_is_one_line_and_exit_2(argv: list[str], words: str, tmp_path: Path,
                                             capsys: pytest.CaptureFixture) -> None:
     capsys.readouterr()
