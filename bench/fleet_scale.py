@@ -16,7 +16,8 @@ together: each thread waits at one barrier and sends the high-level commander's 
 - the link round trip: the median and worst of 20 parameter reads (request → value), before the
   take-off;
 - the hover height (mean ``stateEstimate.z`` over the last 2 s of the hover);
-- the server's CPU seconds (``/proc``, read just before it is stopped) per second served.
+- the server's CPU seconds (``/proc``, read just before it is stopped) per second served, and
+  (N > 1, whose summary gives each drone's onboard ms) per simulated drone-millisecond.
 
 and per N the world's closest approach (from the summary; the drones stand ``--spacing`` apart
 on the floor, so it is at most that) and whether every drone stayed within 1 % late.  It prints
@@ -170,6 +171,7 @@ def one_fleet(n: int, clock: str, hover_s: float, spacing: float, work: Path,
                    skipped_ms=rt["skipped_ms"], firmware_errors=rt["errors"],
                    late_fraction=(rt["late_ms"] + rt["skipped_ms"]) / served_ms)
         rows.append(row)
+    onboard = sum(d.get("onboard_ms", 0) for d in served)
     rises = [r["rise_host_s"] for r in rows if r.get("rise_host_s") is not None]
     skew = 1000 * (max(rises) - min(rises)) if len(rises) == n else None
     return {"drones": n, "clock": clock if n > 1 else "one drone", "served_s": summary["served_s"],
@@ -177,6 +179,8 @@ def one_fleet(n: int, clock: str, hover_s: float, spacing: float, work: Path,
             "start_skew_ms": skew, "closest_m": closest["distance_m"],
             "closest_pair": closest["pair"],
             "server_cpu_per_s": cpu / summary["served_s"] if cpu is not None else None,
+            # CPU per simulated drone-millisecond: the cost, whether or not the host kept up
+            "server_cpu_ms_per_drone_ms": (1000 * cpu / onboard) if cpu is not None and onboard else None,
             "all_within_1pct_late": all(r["late_fraction"] <= LATE_LIMIT and "error" not in r for r in rows)}
 
 
@@ -188,7 +192,8 @@ def _print(r: dict[str, Any]) -> None:
           f"{worst['skipped_ms']} ms skipped of {r['served_s']:.1f} s "
           f"({100 * worst['late_fraction']:.1f} %); start skew {skew}; "
           f"round trip median {max(rts) if rts else float('nan'):.1f} ms (worst drone); "
-          f"closest {r['closest_m']} m; server CPU {r['server_cpu_per_s'] or float('nan'):.2f} s/s",
+          f"closest {r['closest_m']} m; server CPU {r['server_cpu_per_s'] or float('nan'):.2f} s/s, "
+          f"{r['server_cpu_ms_per_drone_ms'] or float('nan'):.2f} ms per drone-ms",
           flush=True)
 
 

@@ -162,3 +162,29 @@ def test_sim_links_of_one_world_are_an_in_process_fleet(world_name: str, tmp_pat
     rows = report["drones"]
     assert [r["name"] for r in rows] == uris and all(r["active"] for r in rows)
     assert all(r["realtime"] is not None and "late_ms" in r["realtime"] for r in rows)
+
+
+@pytest.mark.timeout(180)
+@pytest.mark.usefixtures("cflib_drivers")
+def test_a_fleet_file_of_sim_uris_is_a_fleet_without_a_server(world_name: str, tmp_path,  # noqa: ANN001
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    from pathlib import Path
+
+    from cfrl.services.fleet import fleet_status
+
+    monkeypatch.setenv("CFRL_POLICIES", str(Path(__file__).resolve().parents[2] / "policies"))
+    places = [(0.0, 0.0), (0.0, 0.7)]
+    robots = "".join(
+        f"  cf{i + 1}:\n    uri: \"sim://?deck=lighthouse&backend=numpy&seed={i}&start={x},{y}"
+        f"&world={world_name}&eeprom={tmp_path / f'e{i}.json'}\"\n    initial_position: [{x}, {y}, 0.0]\n"
+        for i, (x, y) in enumerate(places))
+    path = tmp_path / "crazyflies.yaml"
+    path.write_text(f"robots:\n{robots}")
+    out = fleet_status(path)
+    assert [(r["name"], r["ok"], r["gains"]) for r in out["drones"]] == [("cf1", True, "firmware"),
+                                                                          ("cf2", True, "firmware")]
+    report = worlds.world(world_name).report()
+    # both drones were powered on at once, in one world, standing 0.7 m apart
+    assert len(report["drones"]) == 2 and all(d["steps"] > 0 for d in report["drones"])
+    assert report["closest"]["distance_m"] == pytest.approx(0.7, abs=1e-3)
+    assert not any(d["active"] for d in report["drones"])  # the links closed: powered off
