@@ -19,7 +19,9 @@ together: each thread waits at one barrier and sends the high-level commander's 
 - the server's CPU seconds (``/proc``, read just before it is stopped) per second served, and
   (N > 1, whose summary gives each drone's onboard ms) per simulated drone-millisecond.
 
-and per N the world's closest approach (from the summary; the drones stand ``--spacing`` apart
+and, in this process, what a drone's report to the shared world costs per physics step
+(:meth:`cfrl.sim.world.Member.update` among N members, µs: the price the world adds to each
+~0.25 ms firmware tick).  Per N the world's closest approach (from the summary; the drones stand ``--spacing`` apart
 on the floor, so it is at most that) and whether every drone stayed within 1 % late.  It prints
 the figures and the largest N whose every drone did, and writes
 ``bench/results/fleet_scale.json`` (``bench/results_io.py``).
@@ -184,6 +186,21 @@ def one_fleet(n: int, clock: str, hover_s: float, spacing: float, work: Path,
             "all_within_1pct_late": all(r["late_fraction"] <= LATE_LIMIT and "error" not in r for r in rows)}
 
 
+def world_update_us(n: int, repeats: int = 20000) -> float:
+    """µs of CPU per :meth:`Member.update` of one drone among ``n`` standing 0.5 m apart."""
+    from cfrl.sim.world import World
+
+    w = World("cost")
+    members = [w.join(f"cf{i + 1}") for i in range(n)]
+    for i, m in enumerate(members):
+        m.place((0.5 * i, 0.0, 0.01))
+    me, pos = members[0], [0.001, 0.0, 0.01]
+    c = time.process_time()
+    for k in range(repeats):
+        me.update(k, pos)
+    return (time.process_time() - c) * 1e6 / repeats
+
+
 def _print(r: dict[str, Any]) -> None:
     worst = max(r["rows"], key=lambda x: x["late_fraction"])
     rts = [x["round_trip_ms_median"] for x in r["rows"] if "round_trip_ms_median" in x]
@@ -224,7 +241,11 @@ def main() -> None:
         largest[clock] = max(ok) if ok else 0
         print(f"largest N with every drone within 1 % late, clock {clock}: {largest[clock]} "
               f"(on {os.cpu_count()} cores, load {load_before[0]:.1f} before)")
+    world_cost = {str(n): world_update_us(n) for n in args.drones}
+    print("world update per physics step, us: "
+          + ", ".join(f"N={n} {v:.1f}" for n, v in world_cost.items()))
     path = write_result("fleet_scale", {"hover_s": args.hover, "spacing_m": args.spacing,
+                                        "world_update_us": world_cost,
                                         "late_limit": LATE_LIMIT, "fleets": fleets,
                                         "largest_realtime_n": largest}, load_before)
     print(path)
