@@ -21,8 +21,9 @@ together: each thread waits at one barrier and sends the high-level commander's 
 
 and, in this process, what a drone's report to the shared world costs per physics step
 (:meth:`cfrl.sim.world.Member.update` among N members, µs: the price the world adds to each
-~0.25 ms firmware tick).  Per N the world's closest approach (from the summary; the drones stand ``--spacing`` apart
-on the floor, so it is at most that) and whether every drone stayed within 1 % late.  It prints
+~0.25 ms firmware tick).  Per N the world's closest approach (from the summary; the drones
+stand ``--spacing`` apart on the floor, so it is at most that) and whether every drone stayed
+within 1 % late.  It prints
 the figures and the largest N whose every drone did, and writes
 ``bench/results/fleet_scale.json`` (``bench/results_io.py``).
 
