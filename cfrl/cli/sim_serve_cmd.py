@@ -87,6 +87,8 @@ def serve(
                                                 "served drones here."),
     clock: str = typer.Option("threads", "--clock", help="With --drones: threads (a clock thread "
                                                          "each, as one drone) or shared (one ticks all)."),
+    processes: int = typer.Option(1, "--processes", help="With --drones: serve them from this "
+                                                         "many worker processes (one core each)."),
     duration: float | None = typer.Option(None, "--duration",
                                           help="Stop after this many seconds (default: Ctrl-C)."),
     live_port: int | None = live_option(),
@@ -106,6 +108,8 @@ def serve(
     from cfrl.services.sim_serve import serve_sim
 
     wind_n = _wind(wind)
+    if processes > 1 and live_port is not None:
+        raise ConfigError("--live streams a drone of this process: serve with --processes 1")
     stop = threading.Event()
     # a terminated server stops cleanly, as on Ctrl-C (signals reach the main thread only)
     in_main = threading.current_thread() is threading.main_thread()
@@ -135,7 +139,7 @@ def serve(
                                 deck=deck, loss=loss, latency_ms=latency_ms, drop_after_s=drop_after_s,
                                 vbat=vbat, seed=seed, backend=backend, eeprom=eeprom, wind=wind_n,
                                 model=model, drones=drones, spacing=spacing, fleet_file=fleet_file,
-                                clock=clock)
+                                clock=clock, processes=processes)
     finally:
         if in_main:
             signal.signal(signal.SIGTERM, previous)

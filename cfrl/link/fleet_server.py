@@ -32,7 +32,7 @@ from cfrl.firmware.eeprom import default_path
 from cfrl.firmware.options import START_MAX_M, SimOptions
 from cfrl.firmware.shared_clock import SharedClock
 from cfrl.link.udp_server import DEFAULT_HOST, DEFAULT_PORT, SimServer
-from cfrl.sim.world import World
+from cfrl.sim.world import SharedPositions, World
 
 CLOCKS = ("threads", "shared")
 MAX_DRONES = 64
@@ -65,12 +65,14 @@ def eeprom_path(base: Path | None, index: int, n: int) -> Path:
     return p.with_name(f"{p.stem}-cf{index + 1}{p.suffix}")
 
 
-def check_fleet(n: int, port: int, spacing: float, clock: str = "threads") -> None:
+def check_fleet(n: int, port: int, spacing: float, clock: str = "threads", processes: int = 1) -> None:
     """ConfigError unless ``n`` drones fit: 1 to :data:`MAX_DRONES`, ports ``port`` to
     ``port + n - 1`` within 1–65535 (``port`` 0: any free ports), a finite positive spacing
-    whose grid stays within the start limits, a clock of :data:`CLOCKS`."""
+    whose grid stays within the start limits, a clock of :data:`CLOCKS`, 1 to ``n`` processes."""
     if clock not in CLOCKS:
         raise ConfigError(f"--clock {clock!r}: choose one of {', '.join(CLOCKS)}")
+    if isinstance(processes, bool) or not 1 <= processes <= max(n, 1):
+        raise ConfigError(f"--processes {processes}: give 1 to --drones ({n}) worker processes")
     if isinstance(n, bool) or not 1 <= n <= MAX_DRONES:
         raise ConfigError(f"--drones {n}: serve 1 to {MAX_DRONES} drones")
     if port != 0 and port + n - 1 > 65535:
@@ -95,18 +97,26 @@ class FleetServer:
     """N :class:`SimServer` in one shared world: ``start()``, then ``stop()``."""
 
     def __init__(self, options: SimOptions, n: int, host: str = DEFAULT_HOST,
-                 port: int = DEFAULT_PORT, spacing: float = 0.5, clock: str = "threads") -> None:
+                 port: int = DEFAULT_PORT, spacing: float = 0.5, clock: str = "threads",
+                 indices: list[int] | None = None, slots: SharedPositions | None = None) -> None:
+        """``indices``: serve only these drones of the ``n`` (a worker of :class:`ProcessFleet`),
+        in a world spanning processes through ``slots``."""
         check_fleet(n, port, spacing, clock)
         self.clock = SharedClock() if clock == "shared" else None
         self.options, self.n, self.host, self.port, self.spacing = options, n, host, port, spacing
+        self.indices = list(range(n)) if indices is None else list(indices)
         self.world = World(f"serve:{host}:{port}")
         """This fleet's world: its own object, not the process's registry (two fleets served
         in one process, as tests do, do not meet)."""
+        if slots is not None:
+            self.world.add_slots([f"cf{i + 1}" for i in range(n)], slots, set(self.indices))
         self.servers = [SimServer(drone_options(options, i, n, spacing), host,
                                   port + i if port else 0, world=self.world, clock=self.clock)
-                        for i in range(n)]
+                        for i in self.indices]
+        for i, s in zip(self.indices, self.servers, strict=True):
+            s.board.name = f"cf{i + 1}"  # its name in the world and in the fleet file
         self.warnings: list[str] = []
-        self._onboard_ms = [0] * n
+        self._onboard_ms = [0] * len(self.indices)
         """Each drone's onboard ms simulated, read at :meth:`stop`."""
 
     def start(self) -> FleetServer:
@@ -143,7 +153,7 @@ class FleetServer:
     def drones(self) -> list[ServedDrone]:
         """The served drones, ``cf1``… in port order (their URIs once started)."""
         return [ServedDrone(f"cf{i + 1}", s.uri, s.options.start, s.options.eeprom or default_path())
-                for i, s in enumerate(self.servers)]
+                for i, s in zip(self.indices, self.servers, strict=True)]
 
     @property
     def uri(self) -> str:
@@ -165,10 +175,7 @@ class FleetServer:
             row.update(name=d.name, start_m=list(d.start), eeprom=str(d.eeprom),
                        onboard_ms=self._onboard_ms[i])
             rows.append(row)
-        closest = dict(world["closest"])
-        if closest["pair"] is not None:  # the world knows them by URI, a fleet file by name
-            names = {d.uri: d.name for d in self.drones}
-            closest["pair"] = [names.get(u, u) for u in closest["pair"]]
+        closest = world["closest"]
         return {"served_s": round(served_s, 3), "drones": rows, "closest": closest,
                 "clock": "shared" if self.clock is not None else "threads",
                 "spacing_m": self.spacing, "warnings": list(self.warnings)}

@@ -150,7 +150,8 @@ class SimServer:
                 f"{self.port} can fly, reboot and rewrite the persisted parameters of this "
                 "simulated Crazyflie")
             log.warning(self.warnings[-1])
-        self.board.name = self.uri  # its name in a shared world, now that the port is known
+        # its name in a shared world: the URI, now that the port is known, unless named
+        self.board.name = self.board.name or self.uri
         self.board.power_on(clock)
         for target, name in ((self._rx_loop, "cfrl-serve-rx"), (self._tx_loop, "cfrl-serve-tx")):
             t = threading.Thread(target=target, name=name, daemon=True)

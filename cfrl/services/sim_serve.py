@@ -16,18 +16,20 @@ from cfrl.errors import ConfigError
 def serve_sim(*, host: str, port: int, duration_s: float | None, stop: threading.Event,
               on_ready: Callable[[Any], None] | None = None, drones: int = 1,
               spacing: float = 0.5, fleet_file: Path | None = None, clock: str = "threads",
-              **options: Any) -> dict[str, Any]:
+              processes: int = 1, **options: Any) -> dict[str, Any]:
     """Validate the simulated drone's ``options`` (the fields of
     :class:`cfrl.firmware.options.SimOptions`), serve it at ``udp://host:port`` until
     ``stop`` is set or ``duration_s`` has passed; the server's summary.
 
     ``drones`` > 1 serves a fleet (:class:`cfrl.link.fleet_server.FleetServer`: ports ``port``
     to ``port + drones - 1``, on a grid ``spacing`` m apart, each its own EEPROM file, their
-    ticks on one shared thread or, ``clock="threads"``, a thread each) and the
+    ticks on one shared thread or, ``clock="threads"``, a thread each; ``processes`` > 1:
+    split over that many worker processes, :class:`cfrl.link.fleet_processes.ProcessFleet`) and the
     summary has a row per drone and the world's closest approach.  ``fleet_file``: where to
     write crazyswarm2's ``crazyflies.yaml`` listing the served drones (checked before anything
     is served, written once every port is bound, before ``on_ready``)."""
     from cfrl.firmware.options import SimOptions
+    from cfrl.link.fleet_processes import ProcessFleet
     from cfrl.link.fleet_server import FleetServer, check_fleet, drone_options
     from cfrl.link.udp_server import SimServer, serve_until
     from cfrl.services.outputs import check_output
@@ -36,13 +38,18 @@ def serve_sim(*, host: str, port: int, duration_s: float | None, stop: threading
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
         raise ConfigError(f"--duration {duration_s:g}: give a positive number of seconds "
                           "(or leave it out to serve until Ctrl-C)")
-    check_fleet(drones, port, spacing, clock)
+    check_fleet(drones, port, spacing, clock, processes)
     opts = SimOptions(**options)
     for i in range(drones):
         drone_options(opts, i, drones, spacing).check_files()
     check_output(fleet_file, "--fleet-file")
-    server: Any = SimServer(opts, host, port) if drones == 1 else \
-        FleetServer(opts, drones, host, port, spacing, clock)
+    server: Any
+    if drones == 1:
+        server = SimServer(opts, host, port)
+    elif processes == 1:
+        server = FleetServer(opts, drones, host, port, spacing, clock)
+    else:
+        server = ProcessFleet(opts, drones, processes, host, port, spacing, clock)
 
     def ready(served: Any) -> None:
         if fleet_file is not None:
@@ -57,10 +64,11 @@ def write_fleet_file(served: Any, path: Path) -> Path:
     """crazyswarm2's ``crazyflies.yaml`` for a started :class:`SimServer` (one drone, ``cf1``)
     or :class:`FleetServer` (``cf1``…), each at its start on the floor."""
     from cfrl.fleet.fleetfile import FleetDrone, crazyswarm2_yaml
+    from cfrl.link.fleet_processes import ProcessFleet
     from cfrl.link.fleet_server import FleetServer
     from cfrl.services.outputs import write_atomic
 
-    if isinstance(served, FleetServer):
+    if isinstance(served, FleetServer | ProcessFleet):
         fleet = [FleetDrone(d.name, d.uri, (d.start[0], d.start[1], 0.0)) for d in served.drones]
     else:
         sx, sy = served.options.start

@@ -16,6 +16,12 @@ others' positions are their latest, up to a few ms old on a host that keeps real
 millimetres at 1 m/s).  The lock is taken only for a new closest approach (rare after the first
 steps) and for joining and leaving.
 
+One world can span processes (``cfrl sim serve --drones N --processes K``): the positions then
+live in shared memory (:class:`SharedPositions`, one slot of x, y, z, powered per drone), each
+process's world holds its own drones as :class:`SlotMember` (publishing to its slot) and the
+others' as :class:`RemoteMember` (read from theirs), and each process keeps the closest approach
+its own drones found; the least over the processes is the fleet's.
+
 Worlds are found by name in this process (:func:`world`), so drones made independently, such as
 the ``sim://?world=lab`` links of a fleet file, each opened by its own cflib driver, meet in the
 same one.  Lateness is per member: a member may carry a callable that returns its drone's
@@ -97,6 +103,72 @@ class Member:
                 best_sq = best * best
 
 
+class SharedPositions:
+    """``n`` slots of (x, y, z m, powered 0/1) doubles in shared memory, made (``name`` None)
+    or attached by name in another process; ``close()`` detaches, ``unlink()`` frees."""
+
+    def __init__(self, n: int, name: str | None = None) -> None:
+        from multiprocessing import shared_memory
+
+        self.n = n
+        self.shm = shared_memory.SharedMemory(name=name, create=name is None, size=n * 4 * 8)
+        self.view = self.shm.buf.cast("d")
+        if name is None:
+            for i in range(n * 4):
+                self.view[i] = 0.0
+
+    @property
+    def name(self) -> str:
+        return self.shm.name
+
+    def close(self) -> None:
+        self.view.release()
+        self.shm.close()
+
+    def unlink(self) -> None:
+        self.shm.unlink()
+
+
+class SlotMember(Member):
+    """A drone of this process whose position is also published to its shared slot."""
+
+    def __init__(self, world: World, name: str, slots: SharedPositions, index: int) -> None:
+        super().__init__(world, name)
+        self.slots, self.index = slots, index
+
+    def place(self, pos: tuple[float, float, float] | list[float], onboard_ms: int = 0) -> None:
+        self.slots.view[4 * self.index + 3] = 1.0
+        super().place(pos, onboard_ms)
+
+    def leave(self) -> None:
+        self.slots.view[4 * self.index + 3] = 0.0
+        super().leave()
+
+    def update(self, onboard_ms: int, pos: tuple[float, float, float] | list[float]) -> None:
+        v, k = self.slots.view, 4 * self.index
+        v[k], v[k + 1], v[k + 2] = pos[0], pos[1], pos[2]
+        super().update(onboard_ms, pos)
+
+
+class RemoteMember:
+    """A drone of another process, as its shared slot says (compared, never updated here)."""
+
+    lateness = None
+    steps = 0
+
+    def __init__(self, name: str, slots: SharedPositions, index: int) -> None:
+        self.name, self.slots, self.index = name, slots, index
+
+    @property
+    def pos(self) -> tuple[float, float, float]:
+        v, k = self.slots.view, 4 * self.index
+        return (v[k], v[k + 1], v[k + 2])
+
+    @property
+    def active(self) -> bool:
+        return self.slots.view[4 * self.index + 3] != 0.0
+
+
 class World:
     """Drones that share one space (see the module)."""
 
@@ -105,7 +177,7 @@ class World:
         self.t0 = time.monotonic()
         self.closest = Closest()
         self.members: dict[str, Member] = {}
-        self.members_now: tuple[Member, ...] = ()
+        self.members_now: tuple[Member | RemoteMember, ...] = ()
         """The members as a tuple, replaced (not changed) on a join: a step iterates it
         without a lock."""
         self._lock = threading.Lock()
@@ -128,7 +200,17 @@ class World:
                 m.lateness = lateness
             return m
 
-    def _closer(self, a: Member, b: Member, distance: float, onboard_ms: int) -> None:
+    def add_slots(self, names: list[str], slots: SharedPositions, local: set[int]) -> None:
+        """Span processes: drone ``i`` called ``names[i]`` is a :class:`SlotMember` of this
+        world when ``i`` is in ``local`` (joined under its name later), else a
+        :class:`RemoteMember` read from ``slots``."""
+        with self._lock:
+            for i, name in enumerate(names):
+                self.members[name] = SlotMember(self, name, slots, i) if i in local else \
+                    RemoteMember(name, slots, i)  # type: ignore[assignment]
+            self.members_now = tuple(self.members.values())
+
+    def _closer(self, a: Member, b: Member | RemoteMember, distance: float, onboard_ms: int) -> None:
         with self._lock:
             if distance < self.closest.distance_m:  # checked again under the lock
                 self.closest = Closest(distance, (a.name, b.name), onboard_ms,
@@ -138,6 +220,8 @@ class World:
         """The closest approach so far and each member's position, steps and lateness."""
         rows = []
         for m in self.members_now:
+            if isinstance(m, RemoteMember):
+                continue  # its own process reports it
             late: Any = m.lateness() if m.lateness is not None else None
             if late is not None and hasattr(late, "as_dict"):
                 late = late.as_dict()
@@ -172,4 +256,5 @@ def forget(name: str) -> World | None:
         return _REGISTRY.worlds.pop(name, None)
 
 
-__all__ = ["Closest", "Member", "World", "forget", "world"]
+__all__ = ["Closest", "Member", "RemoteMember", "SharedPositions", "SlotMember", "World", "forget",
+           "world"]

@@ -42,8 +42,9 @@ def _held(uri: str) -> tuple[float, float, float]:
 
 
 @pytest.mark.timeout(180)
-@pytest.mark.parametrize("clock", ["threads", "shared"])
-def test_two_drones_answer_on_two_ports_with_their_own_eeproms(tmp_path: Path, clock: str) -> None:
+@pytest.mark.parametrize("clock,processes", [("threads", 1), ("shared", 1), ("threads", 2)])
+def test_two_drones_answer_on_two_ports_with_their_own_eeproms(tmp_path: Path, clock: str,
+                                                               processes: int) -> None:
     base = tmp_path / "eeprom.json"
     # each drone's EEPROM file is its own: a different gain stored in each
     for i, kp in enumerate((0.61, 0.72)):
@@ -52,7 +53,8 @@ def test_two_drones_answer_on_two_ports_with_their_own_eeproms(tmp_path: Path, c
     proc = subprocess.Popen(
         [sys.executable, "-m", "cfrl.cli.main", "sim", "serve", "--drones", "2", "--spacing", "0.8",
          "--port", "0", "--deck", "lighthouse", "--eeprom", str(base), "--fleet-file", str(fleet_file),
-         "--clock", clock, "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+         "--clock", clock, "--processes", str(processes), "--json"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 60.0  # generous: imports on a loaded machine
         while not fleet_file.exists():
@@ -78,10 +80,12 @@ def test_two_drones_answer_on_two_ports_with_their_own_eeproms(tmp_path: Path, c
     assert [d["uri"] for d in summary["drones"]] == [d.uri for d in fleet.drones]
     assert [d["eeprom"] for d in summary["drones"]] == [str(eeprom_path(base, i, 2)) for i in range(2)]
     assert all({"late_ms", "skipped_ms"} <= set(d["realtime"]) for d in summary["drones"])
-    # both on the floor all along, 0.8 m apart
+    # both on the floor all along, 0.8 m apart (with two processes: one drone in each, their
+    # positions shared through shared memory)
     assert summary["closest"]["distance_m"] == pytest.approx(0.8, abs=2e-3)
     assert sorted(summary["closest"]["pair"]) == ["cf1", "cf2"]
     assert summary["clock"] == clock and all(d["onboard_ms"] > 1000 for d in summary["drones"])
+    assert summary.get("processes", 1) == processes
 
 
 @pytest.mark.parametrize("argv,words", [
@@ -92,7 +96,11 @@ def test_two_drones_answer_on_two_ports_with_their_own_eeproms(tmp_path: Path, c
     (["--drones", "2", "--spacing", "nan"], "--spacing"),
     (["--drones", "4", "--spacing", "2000"], "beyond"),
     (["--drones", "2", "--clock", "fast"], "--clock"),
-], ids=["none", "too-many", "ports", "spacing-0", "spacing-nan", "too-far", "clock"])
+    (["--drones", "2", "--processes", "3"], "--processes 3"),
+    (["--drones", "2", "--processes", "0"], "--processes 0"),
+    (["--drones", "2", "--processes", "2", "--live", "8799"], "--live"),
+], ids=["none", "too-many", "ports", "spacing-0", "spacing-nan", "too-far", "clock", "processes-3",
+        "processes-0", "processes-live"])
 def test_a_bad_fleet_is_one_line_and_exit_2(argv: list[str], words: str, tmp_path: Path,
                                             capsys: pytest.CaptureFixture) -> None:
     capsys.readouterr()
