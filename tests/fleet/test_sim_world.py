@@ -188,3 +188,35 @@ def test_a_fleet_file_of_sim_uris_is_a_fleet_without_a_server(world_name: str, t
     assert len(report["drones"]) == 2 and all(d["steps"] > 0 for d in report["drones"])
     assert report["closest"]["distance_m"] == pytest.approx(0.7, abs=1e-3)
     assert not any(d["active"] for d in report["drones"])  # the links closed: powered off
+
+
+def test_a_world_spans_processes_through_shared_slots() -> None:
+    from cfrl.sim.world import SharedPositions
+
+    slots = SharedPositions(3)
+    other = SharedPositions(3, slots.name)  # as a worker process attaches it
+    try:
+        names = ["cf1", "cf2", "cf3"]
+        here, there = World("here"), World("there")
+        here.add_slots(names, slots, {0, 2})
+        there.add_slots(names, other, {1})
+        a, c = here.join("cf1"), here.join("cf3")
+        b = there.join("cf2")
+        a.place((0.0, 0.0, 0.0))
+        b.place((0.3, 0.4, 0.0), onboard_ms=2)  # sees cf1 through the shared slot: 0.5 m
+        assert there.closest.distance_m == pytest.approx(0.5, abs=1e-12)
+        assert there.closest.pair == ("cf2", "cf1")
+        c.place((3.0, 0.0, 0.0))
+        a.update(7, (0.3, 0.0, 0.0))  # 0.4 m from cf2, in the other world
+        assert here.closest.distance_m == pytest.approx(0.4, abs=1e-12)
+        assert here.closest.pair == ("cf1", "cf2") and here.closest.onboard_ms == 7
+        b.leave()
+        a.update(8, (0.3, 0.4, 0.0))  # onto cf2's last place: powered off, not compared
+        assert here.closest.distance_m == pytest.approx(0.4, abs=1e-12)
+        # each process reports its own drones
+        assert [d["name"] for d in here.report()["drones"]] == ["cf1", "cf3"]
+        assert [d["name"] for d in there.report()["drones"]] == ["cf2"]
+    finally:
+        other.close()
+        slots.close()
+        slots.unlink()
