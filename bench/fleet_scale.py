@@ -16,8 +16,13 @@ together: each thread waits at one barrier and sends the high-level commander's 
 - the link round trip: the median and worst of 20 parameter reads (request → value), before the
   take-off;
 - the hover height (mean ``stateEstimate.z`` over the last 2 s of the hover);
-- the server's CPU seconds (``/proc``, read just before it is stopped) per second served, and
-  (N > 1, whose summary gives each drone's onboard ms) per simulated drone-millisecond.
+- the server's CPU seconds (``/proc``, its workers included, read just before it is stopped)
+  per second served, and (N > 1, whose summary gives
+  each drone's onboard ms) per simulated drone-millisecond.
+
+Each fleet is served three ways side by side: every drone on its own clock thread
+(``--clock threads``), all on one (``--clock shared``), and split over 2 worker processes
+(``--processes 2``, the threads clock in each).
 
 and, in this process, what a drone's report to the shared world costs per physics step
 (:meth:`cfrl.sim.world.Member.update` among N members, µs: the price the world adds to each
@@ -60,13 +65,27 @@ RISE_M = 0.02
 ROUND_TRIPS = 20
 
 
-def _cpu_s(pid: int) -> float | None:
-    """User + system CPU seconds of process ``pid`` so far (Linux ``/proc``)."""
+def _stat(pid: int) -> list[str] | None:
     try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     except OSError:
         return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds so far of process ``pid`` and its children (its serving
+    workers, spawned ones among them) (Linux ``/proc``)."""
+    own = _stat(pid)
+    if own is None:
+        return None
+    pids = [pid] + [int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit()
+                    and (st := _stat(int(p.name))) is not None and int(st[1]) == pid]
+    ticks = 0
+    for p in pids:
+        st = _stat(p)
+        if st is not None:
+            ticks += int(st[11]) + int(st[12])
+    return ticks / os.sysconf("SC_CLK_TCK")
 
 
 class Flyer:
@@ -132,12 +151,12 @@ class Flyer:
                 "round_trip_ms_median": 1000 * statistics.median(rt), "round_trip_ms_max": 1000 * rt[-1]}
 
 
-def one_fleet(n: int, clock: str, hover_s: float, spacing: float, work: Path,
+def one_fleet(n: int, clock: str, processes: int, hover_s: float, spacing: float, work: Path,
               cache: str) -> dict[str, Any]:
-    fleet_file = work / f"crazyflies_{n}_{clock}.yaml"
+    fleet_file = work / f"crazyflies_{n}_{clock}_{processes}.yaml"
     cmd = [sys.executable, "-m", "cfrl.cli.main", "sim", "serve", "--drones", str(n), "--port", "0",
-           "--clock", clock,
-           "--spacing", str(spacing), "--deck", "lighthouse", "--eeprom", str(work / f"e{n}{clock}.json"),
+           "--clock", clock, "--processes", str(processes), "--spacing", str(spacing),
+           "--deck", "lighthouse", "--eeprom", str(work / f"e{n}{clock}{processes}.json"),
            "--fleet-file", str(fleet_file), "--json"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     flyers: list[Flyer] = []
@@ -177,7 +196,8 @@ def one_fleet(n: int, clock: str, hover_s: float, spacing: float, work: Path,
     onboard = sum(d.get("onboard_ms", 0) for d in served)
     rises = [r["rise_host_s"] for r in rows if r.get("rise_host_s") is not None]
     skew = 1000 * (max(rises) - min(rises)) if len(rises) == n else None
-    return {"drones": n, "clock": clock if n > 1 else "one drone", "served_s": summary["served_s"],
+    return {"drones": n, "clock": clock if n > 1 else "one drone", "processes": processes,
+            "served_s": summary["served_s"],
             "rows": rows,
             "start_skew_ms": skew, "closest_m": closest["distance_m"],
             "closest_pair": closest["pair"],
@@ -206,7 +226,8 @@ def _print(r: dict[str, Any]) -> None:
     worst = max(r["rows"], key=lambda x: x["late_fraction"])
     rts = [x["round_trip_ms_median"] for x in r["rows"] if "round_trip_ms_median" in x]
     skew = "n/a" if r["start_skew_ms"] is None else f"{r['start_skew_ms']:.1f} ms"
-    print(f"N={r['drones']} ({r['clock']}): worst drone {worst['name']} {worst['late_ms']} ms late, "
+    print(f"N={r['drones']} ({r['clock']}, {r['processes']} process(es)): worst drone {worst['name']} "
+          f"{worst['late_ms']} ms late, "
           f"{worst['skipped_ms']} ms skipped of {r['served_s']:.1f} s "
           f"({100 * worst['late_fraction']:.1f} %); start skew {skew}; "
           f"round trip median {max(rts) if rts else float('nan'):.1f} ms (worst drone); "
@@ -220,6 +241,8 @@ def main() -> None:
     ap.add_argument("--drones", type=int, nargs="+", default=[1, 2, 4, 8])
     ap.add_argument("--clock", nargs="+", default=["threads", "shared"],
                     help="fleet clocks to measure side by side (sim serve --clock)")
+    ap.add_argument("--processes", type=int, nargs="+", default=[1, 2],
+                    help="worker processes to measure (sim serve --processes; the threads clock)")
     ap.add_argument("--hover", type=float, default=5.0, help="hover time, s")
     ap.add_argument("--spacing", type=float, default=0.5, help="m between the drones' starts")
     args = ap.parse_args()
@@ -231,16 +254,21 @@ def main() -> None:
         cache = str(work / "toc_cache")
         os.makedirs(cache)
         for n in args.drones:
-            for clock in args.clock if n > 1 else args.clock[:1]:
-                r = one_fleet(n, clock, args.hover, args.spacing, work, cache)
+            # one drone: the one-drone server; a fleet: each clock in one process, then the
+            # threads clock split over each number of worker processes
+            configs = [(args.clock[0], 1)] if n == 1 else \
+                [(c, 1) for c in args.clock] + [("threads", k) for k in args.processes if 1 < k <= n]
+            for clock, k in configs:
+                r = one_fleet(n, clock, k, args.hover, args.spacing, work, cache)
                 fleets.append(r)
                 _print(r)
     largest = {}
-    for clock in args.clock:
-        ok = [r["drones"] for r in fleets
-              if r["all_within_1pct_late"] and (r["drones"] == 1 or r["clock"] == clock)]
-        largest[clock] = max(ok) if ok else 0
-        print(f"largest N with every drone within 1 % late, clock {clock}: {largest[clock]} "
+    for clock, k in [(c, 1) for c in args.clock] + [("threads", k) for k in args.processes if k > 1]:
+        name = clock if k == 1 else f"{clock}_{k}_processes"
+        ok = [r["drones"] for r in fleets if r["all_within_1pct_late"]
+              and (r["drones"] == 1 or (r["clock"] == clock and r["processes"] == k))]
+        largest[name] = max(ok) if ok else 0
+        print(f"largest N with every drone within 1 % late, {name}: {largest[name]} "
               f"(on {os.cpu_count()} cores, load {load_before[0]:.1f} before)")
     world_cost = {str(n): world_update_us(n) for n in args.drones}
     print("world update per physics step, us: "
