@@ -32,6 +32,9 @@ from typing import Any
 from cfrl.firmware.firmware import Firmware
 from cfrl.firmware.options import SimOptions
 from cfrl.firmware.realtime import NO_LATENESS, Lateness, RealtimeLoop
+from cfrl.firmware.shared_clock import ClockedFirmware, SharedClock
+from cfrl.sim.world import Member, World
+from cfrl.sim.world import world as shared_world
 
 NRF_HEADER = 0xFF
 CMD_ALL_OFF = 0x01
@@ -62,13 +65,25 @@ def _append_lateness(record: dict[str, int]) -> None:
 class SimCrazyflie:
     """A simulated drone that can be powered on, off and rebooted; thread-safe."""
 
-    def __init__(self, options: SimOptions, emit: Emit, emit_now: Emit | None = None) -> None:
+    def __init__(self, options: SimOptions, emit: Emit, emit_now: Emit | None = None,
+                 name: str = "", world: World | None = None, clock: SharedClock | None = None) -> None:
         self.options = options
+        self.clock = clock
+        """The clock thread this drone's firmware ticks on, shared with other drones
+        (:mod:`cfrl.firmware.shared_clock`); None: a thread of its own (``RealtimeLoop``)."""
+        self.name = name
+        """What the drone is called in its shared world (a URI); set before :meth:`power_on`."""
+        self.world = world if world is not None else \
+            (shared_world(options.world) if options.world else None)
+        """The shared world (:mod:`cfrl.sim.world`) its firmware reports to: ``world`` when
+        given, else the one ``options.world`` names, else None."""
+        self._member: Member | None = None
         self._emit = emit
         self._emit_now = emit_now or emit
         self._lock = threading.Lock()
         self.firmware: Firmware | None = None
-        self._loop: RealtimeLoop | None = None
+        self._loop: RealtimeLoop | ClockedFirmware | None = None
+        self._loop_started = False
         self.boots = 0
         self._past = NO_LATENESS
         """Lateness of the firmwares powered off since the board was made."""
@@ -78,8 +93,10 @@ class SimCrazyflie:
         self._jobs: queue.Queue[Callable[[], object]] | None = None
         self._closed = False
 
-    def power_on(self) -> Firmware:
-        """Boot a fresh firmware and start its clock (no-op when already on)."""
+    def power_on(self, clock: bool = True) -> Firmware:
+        """Boot a fresh firmware and start its clock (no-op when already on).  ``clock``
+        False leaves the clock for :meth:`start_clock` (a fleet boots every drone first, so
+        that no drone's clock runs while the others boot, and then starts them together)."""
         with self._lock:
             self._booting = True
         fw: Firmware | None = None
@@ -87,9 +104,14 @@ class SimCrazyflie:
             with self._lock:
                 fw = self.firmware
             if fw is None:
-                fw = Firmware(self.options, self._emit)
-                loop = RealtimeLoop(fw)
-                loop.start()
+                if self.world is not None and self._member is None:
+                    # one member for the board's whole life: its lateness spans every boot
+                    self._member = self.world.join(self.name or "sim", lateness=self.lateness)
+                fw = Firmware(self.options, self._emit, world_member=self._member)
+                loop = self.clock.member(fw) if self.clock is not None else RealtimeLoop(fw)
+                self._loop_started = clock
+                if clock:
+                    loop.start()
                 with self._lock:
                     self.firmware, self._loop = fw, loop
                     self.boots += 1
@@ -101,6 +123,14 @@ class SimCrazyflie:
                     fw.post(raw, client)
                 self._held.clear()
                 self._booting = False
+
+    def start_clock(self) -> None:
+        """Start the clock of a firmware powered on with ``clock=False`` (no-op otherwise)."""
+        with self._lock:
+            loop, started = self._loop, self._loop_started
+            self._loop_started = True
+        if loop is not None and not started:
+            loop.start()
 
     def power_off(self) -> None:
         """Stop the clock and drop the firmware (its RAM state is lost, the EEPROM kept).
@@ -130,7 +160,7 @@ class SimCrazyflie:
         return self.power_on()
 
     @property
-    def loop(self) -> RealtimeLoop | None:
+    def loop(self) -> RealtimeLoop | ClockedFirmware | None:
         return self._loop
 
     def lateness(self) -> Lateness:
