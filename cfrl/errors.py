@@ -76,6 +76,14 @@ class FlightError(CfrlError):
     exit_code = 7
 
 
+class NotReproduced(CfrlError):
+    """A version remade from its recipe whose evaluation is outside the tolerance of the stored
+    one (``cfrl policies reproduce``); ``summary`` holds the comparison when set."""
+
+    exit_code = 8
+    summary: dict | None = None
+
+
 class OutputError(ConfigError):
     """An output path (``--out``, ``--plot``, ``--log``) that cannot be written: a folder, a
     device, a read-only place, a full disk.  Checked before any flight or training starts."""

@@ -108,7 +108,7 @@ def reproduce(
 
     Example: cfrl policies reproduce v1 --kind gains
     """
-    from cfrl.services.reproduce import NotReproduced
+    from cfrl.errors import NotReproduced
     from cfrl.services.reproduce import reproduce as reproduce_job
 
     def announce(r: object) -> None:
@@ -118,7 +118,8 @@ def reproduce(
     try:
         s = reproduce_job(version, kind=kind, tolerance_m=tolerance_m, keep=keep, on_recipe=announce)
     except NotReproduced as exc:
-        _render_reproduce(exc.summary, json_out)  # type: ignore[attr-defined]
+        if exc.summary is not None:
+            _render_reproduce(exc.summary, json_out)
         raise
     _render_reproduce(s, json_out)
 

@@ -35,18 +35,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cfrl.errors import ArtifactError, CfrlError, ConfigError
+from cfrl.errors import ArtifactError, CfrlError, ConfigError, NotReproduced
 from cfrl.rl.common import provenance, registry
 
 PRIMARY = {"gains": registry.GAINS_FILE, "hover": "actor.safetensors"}
 FRACTION_TOLERANCE = 0.02
 """How far an unstable fraction may move (absolute) and still count as the same quality."""
-
-
-class NotReproduced(CfrlError):
-    """The remade version's evaluation is outside the tolerance of the stored one."""
-
-    exit_code = 8
 
 
 @dataclass(frozen=True)
@@ -243,6 +237,6 @@ def reproduce(version: str, kind: str = "hover", tolerance_m: float = 0.005, kee
         err = NotReproduced(f"{kind} {stored.name} does not reproduce: {diff}; "
                             + "; ".join(f"{x['figure']} {x['stored']} stored, {x['remade']} remade"
                                         for x in rows if not x["within"]))
-        err.summary = summary  # type: ignore[attr-defined]
+        err.summary = summary
         raise err
     return summary
