@@ -32,7 +32,6 @@ import numpy as np
 from cfrl.firmware.memory import TYPE_TRAJ
 
 MEMORY_SIZE = 4096
-NUM_DEFINITIONS = 10
 LOCATION_MEM = 1
 TYPE_POLY4D = 0
 TYPE_POLY4D_COMPRESSED = 1
