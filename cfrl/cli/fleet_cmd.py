@@ -13,11 +13,13 @@ from cfrl.cli.params_cmd import GAINSET_HELP
 from cfrl.cli.render import console, err_console, print_json
 from cfrl.errors import LinkError
 
-app = typer.Typer(help="Many Crazyflies at once, from a fleet file: status and gain pushes.",
-                  no_args_is_help=True)
+app = typer.Typer(help="Many Crazyflies at once, from a fleet file: status, gain pushes, flights, "
+                  "landing.", no_args_is_help=True)
 params_app = typer.Typer(help="Push one gain set to every drone of the fleet, all or none.",
                          no_args_is_help=True)
 app.add_typer(params_app, name="params")
+fly_app = typer.Typer(help="Fly every drone of the fleet at once, started together.", no_args_is_help=True)
+app.add_typer(fly_app, name="fly")
 
 FLEET_HELP = ("Fleet file: crazyswarm2's crazyflies.yaml as it is (robots: with uri, enabled, "
               "initial_position, type) or cfrl's form (drones: a list of name, uri, initial_position).")
@@ -91,3 +93,132 @@ def push(
     for d in s["drones"]:
         t.add_row(escape(d["name"]), escape(d["uri"]), str(d["changed"]), "yes" if d["verified"] else "no")
     console.print(t)
+
+
+@fly_app.command("helix")
+def fly_helix(
+    fleet: Path = typer.Option(..., "--fleet", help=FLEET_HELP),
+    deck: str = typer.Option("lighthouse", "--deck", help=(
+        "Positioning deck every drone needs: lighthouse (world-frame estimate: each helix is "
+        "centred on the drone's initial_position) or flow (relative estimate from 0,0 at take-off: "
+        "each helix is flown unshifted, about the drone's own take-off point).")),
+    height: float = typer.Option(0.5, help="Rise of the helix, m."),
+    radius: float = typer.Option(0.3, help="Radius, m."),
+    turns: float = typer.Option(1.0, help="Number of turns."),
+    speed: float | None = typer.Option(None, help="Constant speed along the path, m/s "
+                                       "(default: the path in 10 s)."),
+    duration: float | None = typer.Option(None, help="Time along the helix, s (instead of --speed)."),
+    z0: float = typer.Option(0.5, "--z0", help="Altitude of the start of the helix, m."),
+    gains: str | None = typer.Option(None, "--gains", help="Push and verify this gain set on every "
+                                     "drone first (v1, latest, firmware, a file); default: each "
+                                     "drone flies its current gains."),
+    min_separation: float | None = typer.Option(
+        None, "--min-separation", help="Separation guard, m, centre to centre: when two drones' "
+        "estimates (in the world frame, one of them airborne) come closer, every drone lands and "
+        "the command exits 6 naming the pair. Default 0.251: twice the CF2X's rotor-tip-to-tip "
+        "span, 2·(arm 0.0397 + prop radius 0.0231) m (cfrl.model). 0 turns the guard off."),
+    on_abort: str = typer.Option("land", "--on-abort", help="When one drone fails (safety abort, "
+                                 "link lost, preflight, flight error): land every drone (land), or "
+                                 "let the others fly on (continue). Ctrl-C and the separation "
+                                 "guard always land all."),
+    log: bool = typer.Option(False, "--log", help="One MCAP per drone, flight_logs/UTCTIME-fleet-fly-"
+                             "helix/NAME.mcap (or LOG_FOLDER/NAME.mcap), the fleet file copied "
+                             "beside them; each reads with cfrl logs info."),
+    log_folder: Path | None = typer.Argument(None, help="Where --log writes (a folder; after --log).",
+                                             show_default=False),
+    setpoints: str = typer.Option("shaped", "--setpoints", help="How references are streamed: "
+                                  "shaped, position or full_state (as cfrl fly helix)."),
+    max_rmse: float | None = typer.Option(None, "--max-rmse", help="Verdict per drone: it fails when "
+                                          "its tracking RMSE on any axis is above this, m (exit 7)."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Every enabled drone flies the helix where it stands, all started together.
+
+    Each drone has its own link, preflight, take-off and landing (cfrl fly helix's flight, one
+    thread per drone). After its take-off climb each drone holds the helix's start until every
+    drone is there; then all start at one host instant: a shared start time, not a broadcast
+    command (each drone takes its own streamed setpoints; the start skew is reported). Each
+    drone is judged on its own clock as cfrl fly helix judges one. If a drone fails, or on
+    Ctrl-C, every other drone lands (--on-abort). Exit 0 when every drone passed; otherwise,
+    after the table, one line naming the drones that failed and the worst drone's exit code
+    (6 for the separation guard and Ctrl-C).
+
+    Example: cfrl fleet fly helix --fleet crazyflies.yaml --duration 5 --log
+    """
+    from cfrl.cli.fly_cmd import live
+    from cfrl.errors import ConfigError
+    from cfrl.services.fleet_flight import fleet_fly_helix, raise_if_fleet_failed
+
+    if log_folder is not None and not log:
+        raise ConfigError(f"{log_folder}: a log folder needs --log before it")
+    with live(not json_out) as progress:
+        s = fleet_fly_helix(fleet, deck=deck, height=height, radius=radius, turns=turns, speed=speed,
+                            duration=duration, z0=z0, gains=gains,
+                            log=log_folder if log_folder is not None else log,
+                            min_separation=min_separation, on_abort=on_abort, setpoints=setpoints,
+                            max_rmse=max_rmse, progress=progress)
+    if json_out:
+        print_json(s)
+    else:
+        _render_fleet_helix(s)
+    raise_if_fleet_failed(s)
+
+
+def _render_fleet_helix(s: dict) -> None:
+    t = Table(title=escape(f"fleet helix, {s['deck']} deck ({s['fleet']})"))
+    for col in ("drone", "RMSE x [m]", "RMSE y [m]", "RMSE z [m]", "start [ms]", "verdict"):
+        t.add_column(col, justify="right" if "[" in col else "left")
+    for r in s["drones"]:
+        if "rmse_m" in r:
+            rm = r["rmse_m"]
+            v = r.get("verdict")
+            verdict = ("passed" if r["ok"] else f"[red]FAILED[/] {escape(r.get('error', ''))}") if v \
+                else ("flown" if r["ok"] else f"[red]FAILED[/] {escape(r.get('error', ''))}")
+            off = r.get("start_offset_s")
+            t.add_row(escape(r["name"]), f"{rm['x']:.4f}", f"{rm['y']:.4f}", f"{rm['z']:.4f}",
+                      _num(None if off is None else 1000 * off, "+.1f"), verdict)
+        else:
+            what = "stopped with the fleet" if r.get("aborted_by_fleet") else "[red]FAILED[/]"
+            t.add_row(escape(r["name"]), "—", "—", "—", "—", f"{what}: {escape(r.get('error', ''))}")
+    console.print(t)
+    skew = s.get("start_skew_s")
+    closest = s.get("closest_m")
+    console.print("start skew: " + ("—" if skew is None else f"{1000 * skew:.1f} ms")
+                  + "   closest approach (estimates): "
+                  + ("—" if closest is None
+                     else f"{closest:.3f} m ({escape(' and '.join(s['closest_pair']))})")
+                  + f"   min separation: {s['min_separation_m']:g} m")
+    if s.get("log_folder"):
+        console.print(f"logs: {escape(s['log_folder'])}")
+
+
+@app.command("land")
+def land(
+    fleet: Path = typer.Option(..., "--fleet", help=FLEET_HELP),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Land every enabled drone that is flying, all at once: the high-level commander's land,
+    wait until down, then motors off. A drone that cannot be reached is named (exit 4 after
+    the table); the others still land.
+
+    Example: cfrl fleet land --fleet crazyflies.yaml
+    """
+    from cfrl.services.fleet_flight import fleet_land, raise_if_land_failed
+
+    with err_console.status("landing the fleet…", spinner="dots") if not json_out else nullcontext():
+        s = fleet_land(fleet)
+    if json_out:
+        print_json(s)
+    else:
+        t = Table(title=escape(f"fleet land ({s['fleet']})"))
+        for col in ("drone", "uri", "before", "outcome"):
+            t.add_column(col)
+        for r in s["drones"]:
+            if not r["ok"]:
+                t.add_row(escape(r["name"]), escape(r["uri"]), "—",
+                          f"[red]not landed[/]: {escape(r['error'])}")
+                continue
+            before = f"{r['z_before_m']:.2f} m" + (" flying" if r["was_flying"] else "")
+            t.add_row(escape(r["name"]), escape(r["uri"]), before, escape(r["outcome"]))
+        console.print(t)
+    raise_if_land_failed(s)

@@ -59,6 +59,11 @@ class InterruptGuard:
                 self._old[sig] = signal.signal(sig, self._handler)
         return self
 
+    def exception(self) -> BaseException:
+        """What a flight loop raises once :attr:`requested` is set: an :class:`OperatorInterrupt`
+        (a subclass that shares one request between several flights says its own reason)."""
+        return OperatorInterrupt(f"interrupted by the operator ({self.signal_name or 'SIGINT'})")
+
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         for sig, old in self._old.items():
@@ -109,7 +114,7 @@ class SafetyMonitor:
     def check(self, airborne: bool = True) -> None:
         """All rules (tilt and geofence only while airborne); raise the first that is broken."""
         if self.interrupt is not None and self.interrupt.requested.is_set():
-            raise OperatorInterrupt(f"interrupted by the operator ({self.interrupt.signal_name or 'SIGINT'})")
+            raise self.interrupt.exception()
         self.check_link()
         if airborne:
             self.check_tilt()

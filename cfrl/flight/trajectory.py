@@ -22,6 +22,7 @@ the onboard clock is mapped onto the host's, once over the whole series.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -168,10 +169,17 @@ def _climb(session: FlightSession, start: np.ndarray) -> None:
                    record_reference=False)
 
 
-def fly(session: FlightSession, traj: Helix | Step, duration_s: float, label: str) -> TrajectoryFlight:
-    """Take off, fly ``traj`` for ``duration_s`` and hold its end; the session lands."""
+def fly(session: FlightSession, traj: Helix | Step, duration_s: float, label: str,
+        ready: Callable[[FlightSession, np.ndarray], None] | None = None) -> TrajectoryFlight:
+    """Take off, fly ``traj`` for ``duration_s`` and hold its end; the session lands.
+
+    ``ready(session, start)``: called at the trajectory's start (m) after the climb, before
+    the trajectory; it returns when the trajectory may begin and must keep streaming setpoints
+    while it waits (the fleet's shared start, :mod:`cfrl.services.fleet_flight`)."""
     start = np.asarray(traj.sample(0.0)[0], dtype=float)
     _climb(session, start)
+    if ready is not None:
+        ready(session, start)
     if session.recorder is not None:
         path = np.asarray(traj.sample(np.linspace(0.0, duration_s, 200))[0])
         session.record("reference_path", path)

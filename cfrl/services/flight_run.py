@@ -208,7 +208,8 @@ def run_flight(*, command: str, command_line: str, uri: str | None, deck: str,
                policy: tuple[str, str, str] | None = None,
                extra_attachments: dict[str, bytes] | None = None,
                outputs: Sequence[tuple[Path | None, str]] = (), live: int | None = None,
-               log_configs: list[Path] | None = None) -> dict[str, Any]:
+               log_configs: list[Path] | None = None,
+               interrupt: InterruptGuard | None = None) -> dict[str, Any]:
     """Connect, record, preflight, fly ``body`` in a session, land; the summary dict.
 
     Everything that can be refused is refused before the link opens: the deck and setpoint
@@ -217,7 +218,9 @@ def run_flight(*, command: str, command_line: str, uri: str | None, deck: str,
     once the flight has flown (a full disk) does not lose the flight: the summary comes
     back with ``log_error`` saying what happened, for the caller to print and report.
     ``live``: a port for the Foxglove live view (:mod:`cfrl.services.live_view`);
-    ``log_configs``: cfclient log-configuration files whose blocks are logged too."""
+    ``log_configs``: cfclient log-configuration files whose blocks are logged too.
+    ``interrupt``: a request shared with other flights (a fleet's abort) that the session
+    checks at every setpoint instead of its own Ctrl-C guard (used as is, not entered)."""
     if deck not in DECKS:
         raise ConfigError(f"deck must be one of {', '.join(DECKS)}, got {deck!r}")
     if setpoints not in SETPOINT_MODES:
@@ -241,7 +244,8 @@ def run_flight(*, command: str, command_line: str, uri: str | None, deck: str,
     view = open_live(live)  # before connecting: a taken port is refused before anything flies
     summary["live"] = view.url if view is not None else None
     flown = False
-    with closing_live(view), InterruptGuard() as guard:
+    guard_cm: Any = nullcontext(interrupt) if interrupt is not None else InterruptGuard()
+    with closing_live(view), guard_cm as guard:
         say(f"connecting to {target}", None)
         with open_link(target, lim) as drone:
             values, summary["gains"], summary["gains_sha256"] = flown_gains(drone, gset, gid, gsha)

@@ -51,7 +51,7 @@ def step_metrics(flight: TrajectoryFlight, step: Step) -> tuple[StepMetrics, Ste
     return one(flight.estimate), tru
 
 
-def _tracking_summary(flight: TrajectoryFlight) -> dict[str, Any]:
+def tracking_summary(flight: TrajectoryFlight) -> dict[str, Any]:
     est, tru = helix_metrics(flight)
     out: dict[str, Any] = {**est.to_dict(), "samples": len(flight.estimate), "clock": flight.clock}
     if tru is not None:
@@ -69,6 +69,25 @@ def _tracking_summary(flight: TrajectoryFlight) -> dict[str, Any]:
     return out
 
 
+def plan_helix(*, height: float, radius: float, turns: float, speed: float | None,
+               duration: float | None, z0: float) -> Helix:
+    """The helix ``cfrl fly helix`` flies (centred on the origin), its options checked:
+    ``speed`` m/s sets the duration from the path length, else ``duration`` s (default 10)."""
+    require_finite(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0)
+    if radius < 0 or turns <= 0 or height < 0 or z0 <= 0.1:
+        raise ConfigError("helix needs radius >= 0, turns > 0, height >= 0 and a start above 0.1 m")
+    if speed is not None and duration is not None:
+        raise ConfigError("give --speed or --duration, not both")
+    if speed is not None:
+        if not 0.01 <= speed <= 2.0:
+            raise ConfigError(f"speed must be in [0.01, 2] m/s, got {speed:g}")
+        return Helix.at_speed(speed, radius=radius, height=height, turns=turns, z0=z0)
+    d = 10.0 if duration is None else duration
+    if d <= 0:
+        raise ConfigError("duration must be positive")
+    return Helix(radius=radius, height=height, turns=turns, duration=d, z0=z0)
+
+
 def fly_helix(*, deck: str = "flow", height: float = 0.5, radius: float = 0.3, turns: float = 1.0,
               speed: float | None = None, duration: float | None = None, z0: float = 0.5,
               gains: str | MellingerGains | None = None, log: LogSpec = None, uri: str | None = None,
@@ -82,21 +101,8 @@ def fly_helix(*, deck: str = "flow", height: float = 0.5, radius: float = 0.3, t
     ``speed`` m/s sets the duration from the path length; otherwise ``duration`` s (default 10,
     as ``cfrl sim fly helix``).  ``max_rmse`` m: the summary's ``verdict`` fails when the
     estimate's RMSE on any axis is above it."""
-    require_finite(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0)
     check_threshold(max_rmse, "--max-rmse")
-    if radius < 0 or turns <= 0 or height < 0 or z0 <= 0.1:
-        raise ConfigError("helix needs radius >= 0, turns > 0, height >= 0 and a start above 0.1 m")
-    if speed is not None and duration is not None:
-        raise ConfigError("give --speed or --duration, not both")
-    if speed is not None:
-        if not 0.01 <= speed <= 2.0:
-            raise ConfigError(f"speed must be in [0.01, 2] m/s, got {speed:g}")
-        helix = Helix.at_speed(speed, radius=radius, height=height, turns=turns, z0=z0)
-    else:
-        d = 10.0 if duration is None else duration
-        if d <= 0:
-            raise ConfigError("duration must be positive")
-        helix = Helix(radius=radius, height=height, turns=turns, duration=d, z0=z0)
+    helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0)
     lim = flight_limits(limits)
     check_inside(np.asarray(helix.sample(np.linspace(0, helix.duration, 100))[0]), lim, "helix")
     line = command_line(["fly", "helix"], {"deck": deck, "height": height, "radius": radius,
@@ -108,7 +114,7 @@ def fly_helix(*, deck: str = "flow", height: float = 0.5, radius: float = 0.3, t
     def body(ctx: FlightContext) -> dict[str, Any]:
         flight = fly(ctx.session, helix, helix.duration, "helix")
         holder["flight"] = flight
-        return {**_tracking_summary(flight), "duration_s": helix.duration, "speed_m_s": helix.speed}
+        return {**tracking_summary(flight), "duration_s": helix.duration, "speed_m_s": helix.speed}
 
     summary = run_flight(command="fly helix", command_line=line, uri=uri, deck=deck, gains=gains,
                          log=log, limits=lim, progress=progress, setpoints=setpoints, rate_hz=rate_hz,

@@ -1,0 +1,562 @@
+"""``cfrl fleet fly helix`` and ``cfrl fleet land``: every enabled drone of a fleet file flies.
+
+Each drone flies on its own thread through the one-drone flight engine
+(:func:`~cfrl.services.flight_run.run_flight`: its own link, MCAP, preflight, session and
+guaranteed landing) with :func:`cfrl.flight.trajectory.fly`, the helix moved to where the drone
+stands.  Three things join the flights:
+
+- a **start line** (:class:`StartLine`): after its take-off climb each drone holds the helix's
+  start, streaming hold setpoints, until every drone is there; then all start their helix at
+  one host instant (a shared start time, not a broadcast command: each drone still takes its
+  own streamed setpoints, so the skew between them is measured and reported);
+- a **shared abort** (:class:`FleetSignal`): the request every session checks before each
+  setpoint and on every wait.  One drone failing (a safety abort, a lost link, a preflight
+  refusal, a flight error), Ctrl-C, or the separation guard trips it, and every other drone's
+  session raises :class:`FleetAbort` at its next check and lands (``on_abort="continue"``:
+  one drone's own failure leaves the others flying; Ctrl-C and the guard still land all);
+- a **separation guard** (:class:`SeparationGuard`): a thread reads every drone's latest
+  estimate, in the world frame, and trips the abort (:class:`SeparationAbort`, exit 6) when
+  two drones, one of them airborne, come closer than ``min_separation`` m.
+
+Frames: the Lighthouse deck measures world positions, so a drone's estimate there is in the
+world frame and its helix is centred on its ``initial_position``; the Flow deck is a relative
+sensor whose estimate starts at 0, 0 where the drone took off, so its helix is flown
+unshifted (centred on its take-off point in the world), and the guard adds the drone's
+``initial_position`` to its estimate to compare it with the others.
+
+Logs: one MCAP per drone, ``<folder>/<name>.mcap`` (the recorder's topics are one drone's,
+``/cf/...``), and the fleet file copied beside them; ``folder`` defaults to
+``flight_logs/<UTC stamp>-fleet-fly-helix/``.  SI units: m, s.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import shutil
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field, replace
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cfrl.config import FlightLimits
+from cfrl.control.trajectories import Helix
+from cfrl.errors import (
+    CfrlError,
+    ConfigError,
+    FlightError,
+    LinkError,
+    PreflightError,
+    SafetyAbort,
+)
+from cfrl.fleet.fleetfile import Fleet, FleetDrone, load_fleet
+from cfrl.flight.connection import connect
+from cfrl.flight.safety import InterruptGuard, OperatorInterrupt
+from cfrl.flight.session import LANDED_Z_M, FlightSession
+from cfrl.flight.streams import DroneStreams
+from cfrl.flight.trajectory import TrajectoryFlight, fly
+from cfrl.model import CF2X, DEFAULT_MODEL
+from cfrl.services.fleet import _each
+from cfrl.services.flight_run import (
+    FLIGHT_LOG_DIR,
+    FlightContext,
+    check_inside,
+    check_log,
+    command_line,
+    flight_limits,
+    gains_ref,
+    run_flight,
+    target_uri,
+)
+from cfrl.services.fly import plan_helix, tracking_summary
+from cfrl.services.outputs import write_with
+from cfrl.services.verdict import check_threshold, rmse_verdict
+
+FLEET_DECKS = ("flow", "lighthouse")
+ON_ABORT = ("land", "continue")
+START_LEAD_S = 0.1
+"""How far ahead of the last drone's arrival the shared start is set, s: every drone's hold
+loop (one setpoint period, 20 ms at 50 Hz) sees it before it comes."""
+START_WAIT_S = 30.0
+"""The longest a drone holds at the start line for the others, s (a take-off itself times
+out sooner, and a drone that fails trips the abort, so this only catches the unforeseen)."""
+GUARD_PERIOD_S = 0.01
+"""The separation guard reads the estimates at 100 Hz, the state blocks' rate."""
+
+
+def arm_span_m(model: CF2X = DEFAULT_MODEL) -> float:
+    """The airframe's size, m: rotor tip to rotor tip across a diagonal (2·(arm + prop radius);
+    0.126 m for the CF2X)."""
+    return 2.0 * (model.arm + model.prop_radius)
+
+
+DEFAULT_MIN_SEPARATION_M = 2.0 * arm_span_m()
+"""Twice the CF2X's tip-to-tip span (0.251 m), centre to centre."""
+
+
+class FleetAbort(SafetyAbort):
+    """Another drone of the fleet failed, or the operator interrupted: this one lands."""
+
+
+class SeparationAbort(FleetAbort):
+    """Two drones came closer than the minimum separation: every drone lands."""
+
+
+class FleetSignal(InterruptGuard):
+    """The fleet's one abort request, shared by every drone's session (see the module).
+
+    The first :meth:`trip` wins: its reason is what every session raises and what the
+    command reports."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._lock = threading.Lock()
+        self.reason = ""
+        self.by: str | None = None
+        """The drone whose own failure tripped it (None: Ctrl-C or the guard)."""
+        self.kind: type[FleetAbort] = FleetAbort
+        self.hard = False
+        """A second Ctrl-C: motors off rather than land."""
+
+    def trip(self, reason: str, by: str | None = None, kind: type[FleetAbort] = FleetAbort) -> bool:
+        """Ask every drone to land, for ``reason``; False when it was already tripped."""
+        with self._lock:
+            if self.requested.is_set():
+                return False
+            self.reason, self.by, self.kind = reason, by, kind
+            self.requested.set()
+            return True
+
+    def exception(self) -> BaseException:
+        if self.hard:
+            return KeyboardInterrupt()  # the session's response to a second Ctrl-C: motors off
+        return self.kind(self.reason)
+
+
+class StartLine:
+    """Every drone holds the trajectory's start until all are there; then one start time."""
+
+    def __init__(self, names: list[str], lead_s: float = START_LEAD_S) -> None:
+        self._names = set(names)
+        self._here: set[str] = set()
+        self._lock = threading.Lock()
+        self.lead_s = lead_s
+        self.go_mono: float | None = None
+        """The shared start, on the host's monotonic clock, once every drone has arrived."""
+
+    def arrive(self, name: str) -> None:
+        with self._lock:
+            self._here.add(name)
+            if self.go_mono is None and self._here >= self._names:
+                self.go_mono = time.monotonic() + self.lead_s
+
+    def missing(self) -> list[str]:
+        with self._lock:
+            return sorted(self._names - self._here)
+
+    def hold(self, name: str, session: FlightSession, start: np.ndarray, timeout_s: float) -> None:
+        """Stream ``start`` (m) as the setpoint until the shared start time (the safety monitor,
+        the fleet's abort among it, checked before each one); FlightError after ``timeout_s``."""
+        self.arrive(name)
+        session.event("start_line", f"{name} at the start, waiting for {', '.join(self.missing()) or 'none'}")
+        period = 1.0 / session.rate_hz
+        deadline = time.monotonic() + timeout_s
+        zero = np.zeros(3)
+        while True:
+            session.check(True)
+            now = time.monotonic()
+            go = self.go_mono
+            if go is not None and now >= go:
+                session.event("start_line", "all drones at the start: go")
+                return
+            if now > deadline:
+                raise FlightError(f"waited {timeout_s:g} s at the start for {', '.join(self.missing())}")
+            session.send(start, zero, zero)
+            time.sleep(max(0.0, min(period, (go - now) if go is not None else period)))
+
+
+@dataclass
+class DronePlan:
+    """What one drone flies: its fleet entry, URI, helix (m, its estimate's frame), the offset
+    (m) from its estimate to the world frame and its log path."""
+
+    drone: FleetDrone
+    uri: str
+    helix: Helix
+    to_world: np.ndarray
+    log: Path | None
+
+
+@dataclass
+class SeparationGuard:
+    """A thread that trips ``signal`` when two drones come closer than ``min_m`` (m)."""
+
+    plans: dict[str, DronePlan]
+    signal: FleetSignal
+    min_m: float
+    contexts: dict[str, FlightContext] = field(default_factory=dict)
+    closest_m: float = math.inf
+    """The least distance between two drones' estimates seen while one was airborne, m."""
+    closest_pair: tuple[str, str] = ("", "")
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+    _stop: threading.Event = field(default_factory=threading.Event)
+    _thread: threading.Thread | None = None
+
+    def register(self, name: str, ctx: FlightContext) -> None:
+        with self._lock:
+            self.contexts[name] = ctx
+
+    def positions(self) -> dict[str, tuple[np.ndarray, bool]]:
+        """Each flying drone's latest estimate in the world frame (m) and whether airborne."""
+        with self._lock:
+            # in the fleet file's order, so a pair is named as the file lists it
+            items = [(n, self.contexts[n]) for n in self.plans if n in self.contexts]
+        out = {}
+        for name, ctx in items:
+            s = ctx.streams.latest()
+            if s is not None and np.all(np.isfinite(s.pos)):
+                out[name] = (s.pos + self.plans[name].to_world, ctx.session.airborne)
+        return out
+
+    def check_once(self) -> None:
+        pos = self.positions()
+        for (a, (pa, fa)), (b, (pb, fb)) in itertools.combinations(pos.items(), 2):
+            if not (fa or fb):
+                continue  # two drones standing on the floor are where the operator put them
+            d = float(np.linalg.norm(pa - pb))
+            if d < self.closest_m:
+                self.closest_m, self.closest_pair = d, (a, b)
+            if self.min_m > 0 and d < self.min_m:
+                self.signal.trip(f"{a} and {b} came {d:.3f} m apart, closer than the minimum "
+                                 f"separation of {self.min_m:.3g} m", kind=SeparationAbort)
+
+    def _run(self) -> None:
+        while not self._stop.wait(GUARD_PERIOD_S):
+            self.check_once()
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="cfrl-fleet-guard", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+
+
+def default_log_folder(command: str, now: datetime | None = None) -> Path:
+    """``flight_logs/<UTC time>-<command>/`` (command with spaces as dashes)."""
+    stamp = (now or datetime.now(UTC)).strftime("%Y%m%dT%H%M%SZ")
+    return FLIGHT_LOG_DIR / f"{stamp}-{command.replace(' ', '-')}"
+
+
+def log_folder(log: bool | str | Path | None, command: str) -> Path | None:
+    """``None``/``False``: no logs; ``True``: :func:`default_log_folder`; a path: that folder."""
+    if log is None or log is False:
+        return None
+    return default_log_folder(command) if log is True else Path(log)
+
+
+def _plans(fleet: Fleet, helix: Helix, deck: str, folder: Path | None, lim: FlightLimits
+           ) -> list[DronePlan]:
+    plans = []
+    for d in fleet.enabled:
+        at = np.array([d.initial_position[0], d.initial_position[1], 0.0])
+        if deck == "lighthouse":
+            # world-frame estimate: the helix is moved to stand on the drone's start
+            traj, to_world = replace(helix, center=(float(at[0]), float(at[1]))), np.zeros(3)
+        else:
+            # relative estimate from 0, 0 at take-off: the helix as it is, the drone's start
+            # only needed to compare it with the others
+            traj, to_world = helix, at
+        # the geofence is enforced on the estimate (SafetyMonitor), so checked in its frame
+        path = np.asarray(traj.sample(np.linspace(0, traj.duration, 100))[0])
+        try:
+            check_inside(path, lim, f"helix of {d.name}")
+        except ConfigError as exc:
+            raise ConfigError(f"{exc} (its initial_position {list(d.initial_position)})") from None
+        log = None
+        if folder is not None:
+            log = check_log(folder / f"{d.name}.mcap", "fleet fly helix")
+        plans.append(DronePlan(d, target_uri(d.uri, deck), traj, to_world, log))
+    return plans
+
+
+def _code(exc: BaseException) -> int:
+    if isinstance(exc, CfrlError):
+        return exc.exit_code
+    if isinstance(exc, KeyboardInterrupt):
+        return SafetyAbort.exit_code
+    return 1
+
+
+def _line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+ERRORS: dict[int, type[CfrlError]] = {2: ConfigError, 4: LinkError, 5: PreflightError, 6: SafetyAbort,
+                                      7: FlightError}
+
+
+def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height: float = 0.5,
+                    radius: float = 0.3, turns: float = 1.0, speed: float | None = None,
+                    duration: float | None = None, z0: float = 0.5, gains: str | None = None,
+                    log: bool | str | Path | None = None, min_separation: float | None = None,
+                    on_abort: str = "land", setpoints: str = "shaped", rate_hz: float = 50.0,
+                    max_rmse: float | None = None, limits: FlightLimits | None = None,
+                    progress: Callable[[str, float | None], None] | None = None) -> dict[str, Any]:
+    """Every enabled drone flies the helix (see the module), all started together.
+
+    Refused before any link (ConfigError): a bad fleet file, deck, helix, threshold,
+    ``min_separation`` (m, >= 0; 0 turns the guard off; default :data:`DEFAULT_MIN_SEPARATION_M`),
+    ``on_abort``, gain set, URI option or log path.  The summary has a row per drone (RMSE,
+    verdict, its start's offset from the first drone's, its outcome) and, when any drone
+    failed, ``failure`` (``exit_code`` and one ``message``), which :func:`raise_if_fleet_failed`
+    raises."""
+    if deck not in FLEET_DECKS:
+        raise ConfigError(f"deck must be one of {', '.join(FLEET_DECKS)} (a fleet flies on a "
+                          f"positioning deck), got {deck!r}")
+    if on_abort not in ON_ABORT:
+        raise ConfigError(f"--on-abort must be one of {', '.join(ON_ABORT)}, got {on_abort!r}")
+    sep = DEFAULT_MIN_SEPARATION_M if min_separation is None else min_separation
+    if isinstance(sep, bool) or not isinstance(sep, int | float) or not math.isfinite(sep) or sep < 0:
+        raise ConfigError(f"--min-separation must be a finite distance >= 0 m, got {min_separation!r}")
+    check_threshold(max_rmse, "--max-rmse")
+    helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0)
+    fleet = load_fleet(fleet_file)
+    lim = flight_limits(limits)
+    if gains is not None:
+        gains_ref(gains)  # a bad set is refused once, before any link
+    folder = log_folder(log, "fleet fly helix")
+    plans = _plans(fleet, helix, deck, folder, lim)
+    if folder is not None:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError(f"flight log folder {folder}: cannot be made ({exc.strerror})") from None
+        src = Path(fleet.source)
+        write_with(folder / src.name, lambda tmp: shutil.copyfile(src, tmp), "fleet file copy")
+    line = command_line(["fleet", "fly", "helix"], {
+        "fleet": str(fleet_file), "deck": deck, "height": height, "radius": radius, "turns": turns,
+        "speed": speed, "duration": duration, "gains": gains, "min_separation": sep,
+        "on_abort": on_abort, "setpoints": setpoints, "log": bool(log)})
+    signal = FleetSignal()
+    by_name = {p.drone.name: p for p in plans}
+    guard = SeparationGuard(by_name, signal, float(sep))
+    line_up = StartLine(list(by_name))
+    flights: dict[str, TrajectoryFlight] = {}
+    say = progress or (lambda text, frac: None)
+
+    def one(plan: DronePlan) -> dict[str, Any]:
+        name = plan.drone.name
+
+        def body(ctx: FlightContext) -> dict[str, Any]:
+            guard.register(name, ctx)
+            try:
+                # the fleet may have aborted while this drone was in preflight: no take-off
+                ctx.session.check(True)
+                flight = fly(ctx.session, plan.helix, plan.helix.duration, "helix",
+                             ready=lambda s, start: line_up.hold(name, s, start, START_WAIT_S))
+            except BaseException as exc:
+                own_failure(name, exc)  # the others land now, while this one lands itself
+                raise
+            flights[name] = flight
+            return {**tracking_summary(flight), "duration_s": plan.helix.duration,
+                    "speed_m_s": plan.helix.speed, "t0_host": flight.t0_host}
+
+        try:
+            return run_flight(command="fleet fly helix", command_line=line, uri=plan.uri, deck=deck,
+                              gains=gains, log=plan.log, limits=lim, progress=None, setpoints=setpoints,
+                              rate_hz=rate_hz, body=body, trajectory="helix", interrupt=signal)
+        except BaseException as exc:
+            own_failure(name, exc)  # before the take-off (link, preflight): nothing to land
+            raise
+
+    def own_failure(name: str, exc: BaseException) -> None:
+        if isinstance(exc, FleetAbort | KeyboardInterrupt) and signal.requested.is_set():
+            return  # this drone is landing because of the fleet's abort, not failing of its own
+        if on_abort == "land":
+            signal.trip(f"{name} failed: {_line(exc)}", by=name)
+
+    say(f"flying {len(plans)} drones", None)
+    results: list[Any] = []
+    guard.start()
+    try:
+        with InterruptGuard() as ctrl_c, ThreadPoolExecutor(max_workers=len(plans),
+                                                            thread_name_prefix="cfrl-fleet") as pool:
+            futures = [pool.submit(one, p) for p in plans]
+            try:
+                while not all(f.done() for f in futures):
+                    if ctrl_c.requested.is_set():
+                        signal.trip(f"interrupted by the operator ({ctrl_c.signal_name or 'SIGINT'})")
+                    time.sleep(0.05)
+            except KeyboardInterrupt:
+                # a second Ctrl-C: every session stops its motors at its next check; those
+                # already landing are told to stop at once, from here
+                signal.trip("interrupted by the operator (a second interrupt)")
+                signal.hard = True
+                for ctx in list(guard.contexts.values()):
+                    try:
+                        ctx.session.cf.high_level_commander.stop()
+                        ctx.session.cf.commander.send_stop_setpoint()
+                    except Exception:  # noqa: BLE001, S110 - a dead link: its watchdog stops it
+                        pass
+                for f in futures:
+                    f.exception()
+            for f in futures:
+                exc = f.exception()
+                results.append(exc if exc is not None else f.result())
+    finally:
+        guard.stop()
+    return _summary(fleet, plans, results, guard, signal, line_up, flights, sep, on_abort, max_rmse,
+                    folder, deck)
+
+
+def _summary(fleet: Fleet, plans: list[DronePlan], results: list[Any], guard: SeparationGuard,
+             signal: FleetSignal, line_up: StartLine, flights: dict[str, TrajectoryFlight], sep: float,
+             on_abort: str, max_rmse: float | None, folder: Path | None, deck: str) -> dict[str, Any]:
+    rows: list[dict[str, Any]] = []
+    t0s = {n: f.t0_host for n, f in flights.items()}
+    first = min(t0s.values()) if t0s else None
+    own: list[tuple[str, int, str]] = []  # (drone, exit code, why) of failures of their own
+    for plan, r in zip(plans, results, strict=True):
+        name = plan.drone.name
+        ctx = guard.contexts.get(name)
+        last = ctx.streams.latest() if ctx is not None else None
+        row: dict[str, Any] = {"name": name, "uri": plan.uri,
+                               "initial_position": list(plan.drone.initial_position),
+                               "helix_center": list(plan.helix.center),
+                               "log": str(plan.log) if plan.log else None,
+                               "final_z_m": float(last.pos[2]) if last is not None else None,
+                               "on_floor": None if last is None else bool(last.pos[2] < LANDED_Z_M)}
+        if isinstance(r, BaseException):
+            landed_by_fleet = isinstance(r, FleetAbort | KeyboardInterrupt) and signal.requested.is_set() \
+                and signal.by != name
+            row.update(ok=False, exit_code=_code(r), error=_line(r), aborted_by_fleet=landed_by_fleet)
+            if not landed_by_fleet:
+                own.append((name, _code(r), _line(r)))
+        else:
+            verdict = rmse_verdict(r["rmse_m"], max_rmse)
+            row.update(ok=verdict is None or verdict["passed"], exit_code=0, verdict=verdict,
+                       rmse_m=r["rmse_m"], max_error_m=r["max_error_m"], clock=r["clock"],
+                       samples=r["samples"], truth_rmse_m=r.get("truth_rmse_m"),
+                       speed_m_s=r["speed_m_s"], duration_s=r["duration_s"],
+                       gains=r["gains"], battery_v=r["battery_v"], sim_realtime=r.get("sim_realtime"),
+                       log_error=r.get("log_error"), aborted_by_fleet=False)
+            if name in t0s and first is not None:
+                row["start_offset_s"] = t0s[name] - first
+            if not row["ok"]:
+                row["exit_code"] = FlightError.exit_code
+                row["error"] = verdict["reason"] if verdict else ""
+                own.append((name, FlightError.exit_code, row["error"]))
+        rows.append(row)
+    skew = (max(t0s.values()) - min(t0s.values())) if len(t0s) > 1 else (0.0 if t0s else None)
+    summary: dict[str, Any] = {
+        "command": "fleet fly helix", "fleet": fleet.source, "form": fleet.form, "deck": deck,
+        "drones": rows, "start_skew_s": skew, "min_separation_m": sep, "on_abort": on_abort,
+        "closest_m": guard.closest_m if math.isfinite(guard.closest_m) else None,
+        "closest_pair": list(guard.closest_pair) if math.isfinite(guard.closest_m) else None,
+        "log_folder": str(folder) if folder else None,
+        "disabled": [d.name for d in fleet.drones if not d.enabled],
+        "abort": signal.reason or None, "failure": None}
+    failed = [r["name"] for r in rows if not r["ok"]]
+    if failed:
+        landed = [r["name"] for r in rows if r.get("aborted_by_fleet")]
+        if signal.requested.is_set() and signal.by is None:
+            code = SafetyAbort.exit_code  # the guard or Ctrl-C stopped the fleet
+            message = (f"fleet fly helix aborted: {signal.reason}; stopped with the fleet: "
+                       f"{', '.join(landed) or 'none'}")
+            mine = [(n, why) for n, _, why in own]
+            if mine:
+                message += "; failed on their own: " + "; ".join(f"{n}: {why}" for n, why in mine)
+        else:
+            code = max(c for _, c, _ in own) if own else SafetyAbort.exit_code
+            names = [n for n, _, _ in own]
+            message = (f"fleet fly helix failed on {', '.join(names) or ', '.join(failed)}: "
+                       + ("; ".join(f"{n}: {why}" for n, _, why in own) or signal.reason))
+            if landed:
+                message += f"; stopped with the fleet: {', '.join(landed)}"
+        summary["failure"] = {"exit_code": code, "message": message,
+                              "separation": signal.kind is SeparationAbort and signal.requested.is_set()}
+    return summary
+
+
+def raise_if_fleet_failed(summary: dict[str, Any]) -> None:
+    """The fleet flight's failure as its exception (one line; exit code the worst drone's)."""
+    f = summary.get("failure")
+    if not f:
+        return
+    if f.get("separation"):
+        raise SeparationAbort(f["message"])
+    if summary.get("abort", "") and str(summary["abort"]).startswith("interrupted by the operator"):
+        raise OperatorInterrupt(f["message"])
+    raise ERRORS.get(f["exit_code"], CfrlError)(f["message"])
+
+
+def fleet_land(fleet_file: str | Path, limits: FlightLimits | None = None) -> dict[str, Any]:
+    """Land every enabled drone that is flying, all at once: connect, read its state, then the
+    high-level commander's land, wait until down, motors off (:meth:`FlightSession.land`).  A
+    drone that cannot be reached is a row with its error; the others still land."""
+    fleet = load_fleet(fleet_file)
+    lim = flight_limits(limits)
+
+    def land(d: FleetDrone) -> dict[str, Any]:
+        drone = connect(d.uri, lim.connect_timeout_s)
+        try:
+            streams = DroneStreams(drone)
+            streams.start()
+            try:
+                deadline = time.monotonic() + 2.0
+                while streams.latest() is None and time.monotonic() < deadline:
+                    time.sleep(0.02)
+                s = streams.latest()
+                flying = bool(drone.cf.supervisor.is_flying) if drone.protocol_version >= 12 else False
+                z = float(s.pos[2]) if s is not None else float("nan")
+                if not flying and not (math.isfinite(z) and z >= LANDED_Z_M):
+                    return {"was_flying": False, "z_before_m": z, "outcome": "on the ground"}
+                session = FlightSession(drone, streams, lim)
+                # another client may have been streaming setpoints, which outrank the
+                # high-level commander's land until released: land() hands over first
+                session.airborne = session.streaming = True
+                session.land()
+                last = streams.latest()
+                return {"was_flying": True, "z_before_m": z, "outcome": session.ground_state,
+                        "z_after_m": float(last.pos[2]) if last is not None else None}
+            finally:
+                streams.stop()
+        finally:
+            drone.close()
+
+    rows = []
+    for d, r in zip(fleet.enabled, _each(fleet.enabled, land), strict=True):
+        row: dict[str, Any] = {"name": d.name, "uri": d.uri}
+        if isinstance(r, BaseException):
+            row.update(ok=False, error=_line(r), exit_code=_code(r))
+        else:
+            row.update(ok=True, **r)
+        rows.append(row)
+    return {"command": "fleet land", "fleet": fleet.source, "drones": rows,
+            "landed": [r["name"] for r in rows if r.get("was_flying")],
+            "unreachable": [r["name"] for r in rows if not r["ok"]]}
+
+
+def raise_if_land_failed(summary: dict[str, Any]) -> None:
+    """After the table: the drones that could not be landed, one line (the worst code)."""
+    bad = [r for r in summary["drones"] if not r["ok"]]
+    if bad:
+        code = max(r["exit_code"] for r in bad)
+        raise ERRORS.get(code, CfrlError)(
+            f"{len(bad)} of {len(summary['drones'])} drones not landed: "
+            + "; ".join(f"{r['name']} ({r['error']})" for r in bad))
+
+
+__all__ = ["DEFAULT_MIN_SEPARATION_M", "FleetAbort", "FleetSignal", "SeparationAbort", "SeparationGuard",
+           "StartLine", "arm_span_m", "fleet_fly_helix", "fleet_land", "raise_if_fleet_failed",
+           "raise_if_land_failed"]

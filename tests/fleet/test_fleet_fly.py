@@ -1,0 +1,315 @@
+"""``cfrl fleet fly helix`` and ``cfrl fleet land`` through cflib on in-process fleets of simulated
+Crazyflies (fleet files of ``sim://?start=x,y&world=W`` URIs, :mod:`cfrl.sim.world` keeping each
+drone's true position), and the start line and separation guard on their own.
+
+What the drones did is read off their own records: the tracking is judged on each drone's clock,
+where they flew and where they ended is the simulator's truth in the shared world; nothing here
+depends on how fast the host is."""
+
+from __future__ import annotations
+
+import math
+import time
+import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+import pytest
+
+from cfrl.cli.main import run
+from cfrl.control.trajectories import Helix
+from cfrl.fleet.fleetfile import FleetDrone
+from cfrl.model import DEFAULT_MODEL
+from cfrl.services.fleet_flight import (
+    DEFAULT_MIN_SEPARATION_M,
+    DronePlan,
+    FleetSignal,
+    SeparationAbort,
+    SeparationGuard,
+    StartLine,
+    fleet_fly_helix,
+    fleet_land,
+)
+from cfrl.sim import world as worlds
+from cfrl.telemetry import read_flight
+
+HELIX_S = 3.0
+"""Short helices keep the file's flights quick; the tracking bar is the one-drone test's."""
+RMSE_BAR_M = 0.03
+"""tests/services/test_flight.py's per-axis bar for one drone's helix."""
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    import cflib.crtp
+    from cflib.crtp.udpdriver import UdpDriver
+
+    from cfrl.link import register
+
+    if UdpDriver not in cflib.crtp.CLASSES:
+        cflib.crtp.init_drivers()
+    register()
+    root = tmp_path_factory.mktemp("fleetfly")
+    (root / "no-config.toml").write_text("")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CFRL_CONFIG", str(root / "no-config.toml"))
+        mp.delenv("CFRL_URI", raising=False)
+        mp.setenv("CFRL_POLICIES", str(Path(__file__).resolve().parents[2] / "policies"))
+        yield root
+
+
+@dataclass
+class Place:
+    name: str
+    start: tuple[float, float]
+    """Where the simulated drone stands, m (its URI's ``start=``)."""
+    initial: tuple[float, float] | None = None
+    """What the fleet file says (default: where it stands)."""
+    extra: str = ""
+
+
+def fleet_file(root: Path, places: list[Place]) -> tuple[Path, str]:
+    """A crazyswarm2 fleet file of ``sim://`` drones in one new world; (path, world name)."""
+    world = f"fly-{uuid.uuid4().hex[:8]}"
+    lines = ["robots:"]
+    for i, p in enumerate(places):
+        at = p.initial if p.initial is not None else p.start
+        uri = (f"sim://?deck=lighthouse&backend=numpy&seed={i + 1}&start={p.start[0]},{p.start[1]}"
+               f"&world={world}&eeprom={root / f'{world}-{p.name}.json'}{p.extra}")
+        lines += [f"  {p.name}:", f"    uri: \"{uri}\"", f"    initial_position: [{at[0]}, {at[1]}, 0.0]"]
+    path = root / f"{world}.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return path, world
+
+
+def truth(world: str) -> dict[str, list[float]]:
+    """Each drone's last true position in the world (m), by its URI's name there."""
+    return {d["name"]: d["position_m"] for d in worlds.world(world).report()["drones"]}
+
+
+# -- a fleet that flies its helices --------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def two_apart(env: Path) -> tuple[dict[str, Any], str, Path]:
+    path, world = fleet_file(env, [Place("cf1", (0.0, 0.0)), Place("cf2", (1.0, 0.0))])
+    out = fleet_fly_helix(path, deck="lighthouse", duration=HELIX_S, log=env / "logs", max_rmse=RMSE_BAR_M)
+    yield out, world, path
+    worlds.forget(world)
+
+
+@pytest.mark.timeout(120)
+def test_two_drones_a_metre_apart_fly_their_helices_and_both_pass(two_apart) -> None:  # noqa: ANN001
+    out, world, _ = two_apart
+    assert out["failure"] is None, out["failure"]
+    rows = {r["name"]: r for r in out["drones"]}
+    assert set(rows) == {"cf1", "cf2"}
+    for name, r in rows.items():
+        assert r["ok"] and r["verdict"]["passed"], r
+        assert r["clock"] == "drone"  # judged on the drone's own clock, as fly helix judges one
+        assert all(v < RMSE_BAR_M for v in r["rmse_m"].values()), (name, r["rmse_m"])
+        assert r["on_floor"], r
+    # the Lighthouse estimate is world-frame: each helix is centred on its drone's start
+    assert rows["cf1"]["helix_center"] == [0.0, 0.0] and rows["cf2"]["helix_center"] == [1.0, 0.0]
+    assert out["start_skew_s"] is not None and out["start_skew_s"] >= 0.0
+    # the truth: both flew (helix start at radius 0.3 from the centre, 0.5 m up) and stayed
+    # a metre apart, as two helices started together do, then ended on the floor
+    report = worlds.world(world).report()
+    assert report["closest"]["distance_m"] == pytest.approx(1.0, abs=0.05), report["closest"]
+    for pos in truth(world).values():
+        assert pos[2] < 0.05, pos
+    assert out["closest_m"] == pytest.approx(1.0, abs=0.05)
+
+
+@pytest.mark.timeout(120)
+def test_the_fleet_logs_one_mcap_per_drone_and_the_fleet_file(two_apart, env: Path) -> None:  # noqa: ANN001
+    out, _, path = two_apart
+    folder = env / "logs"
+    assert out["log_folder"] == str(folder)
+    assert sorted(p.name for p in folder.iterdir()) == ["cf1.mcap", "cf2.mcap", path.name]
+    assert (folder / path.name).read_text() == path.read_text()
+    for name in ("cf1", "cf2"):
+        log = read_flight(folder / f"{name}.mcap")
+        assert log.complete
+        assert log.info["trajectory"] == "helix" and log.info["deck"] == "lighthouse"
+        assert {e.phase for e in log.events} >= {"start_line", "trajectory_start", "landed"}
+        assert run(["logs", "info", str(folder / f"{name}.mcap")]) == 0
+
+
+# -- aborts: the separation guard, a lost link -------------------------------------------------
+
+@pytest.mark.timeout(120)
+def test_drones_whose_helices_meet_are_landed_by_the_guard(env: Path, capsys: pytest.CaptureFixture) -> None:
+    # the file gives both the same start, so both helices are the same path; the drones really
+    # stand 0.3 m apart: cf1 flies towards cf2's place at the helix start
+    path, world = fleet_file(env, [Place("cf1", (0.0, 0.0), (0.0, 0.0)),
+                                   Place("cf2", (0.3, 0.0), (0.0, 0.0))])
+    try:
+        code = run(["fleet", "fly", "helix", "--fleet", str(path), "--duration", str(HELIX_S)])
+        cap = capsys.readouterr()
+        lines = cap.err.strip().splitlines()
+        assert code == 6, cap.err
+        last = lines[-1]
+        assert last.startswith("error: fleet fly helix aborted: cf1 and cf2 came"), last
+        sep = f"{DEFAULT_MIN_SEPARATION_M:.3g}"
+        assert f"minimum separation of {sep} m; stopped with the fleet: cf1, cf2" in last, last
+        # both ended on the floor (the simulator's truth), and they did come that close
+        closest = worlds.world(world).report()["closest"]["distance_m"]
+        assert closest < DEFAULT_MIN_SEPARATION_M + 0.02, closest
+        for pos in truth(world).values():
+            assert pos[2] < 0.05, pos
+    finally:
+        worlds.forget(world)
+
+
+@pytest.mark.timeout(120)
+def test_a_drone_that_loses_its_link_lands_the_other(env: Path) -> None:
+    path, world = fleet_file(env, [Place("cf1", (0.0, 0.0)),
+                                   Place("cf2", (1.0, 0.0), extra="&drop_after_s=9")])
+    try:
+        out = fleet_fly_helix(path, deck="lighthouse", duration=8.0)
+        rows = {r["name"]: r for r in out["drones"]}
+        assert not rows["cf2"]["ok"] and rows["cf2"]["exit_code"] == 4, rows["cf2"]
+        assert not rows["cf2"]["aborted_by_fleet"]
+        assert not rows["cf1"]["ok"] and rows["cf1"]["aborted_by_fleet"], rows["cf1"]
+        f = out["failure"]
+        assert f["exit_code"] == 4 and f["message"].startswith("fleet fly helix failed on cf2: cf2: "), f
+        assert "stopped with the fleet: cf1" in f["message"] and "\n" not in f["message"]
+        assert rows["cf1"]["on_floor"], rows["cf1"]
+        assert truth(world)[next(n for n in truth(world) if "seed=1" in n)][2] < 0.05
+    finally:
+        worlds.forget(world)
+
+
+# -- fleet land --------------------------------------------------------------------------------
+
+@pytest.mark.timeout(120)
+def test_fleet_land_lands_the_flying_drones_and_names_the_unreachable(env: Path) -> None:
+    from cfrl.firmware.options import SimOptions
+    from cfrl.flight.connection import connect
+    from cfrl.link.fleet_server import FleetServer
+    from cfrl.services.sim_serve import write_fleet_file
+
+    server = FleetServer(SimOptions(backend="numpy", deck="lighthouse", eeprom=env / "land.json"), 2,
+                         port=0).start()
+    links = []
+    try:
+        path = write_fleet_file(server, env / "land.yaml")
+        path.write_text(path.read_text().replace("robot_types:", "  cf3:\n    uri: udp://127.0.0.1:9\n"
+                                                                 "robot_types:"))
+        # another program's links take off and keep the drones hovering at 0.5 m
+        for d in server.drones:
+            drone = connect(d.uri)
+            links.append(drone)
+            drone.cf.high_level_commander.takeoff(0.5, 1.5)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not all(
+                s.board.firmware.truth_pos[2] > 0.4 for s in server.servers):
+            time.sleep(0.1)
+        assert all(s.board.firmware.truth_pos[2] > 0.4 for s in server.servers)
+        out = fleet_land(path)
+        rows = {r["name"]: r for r in out["drones"]}
+        assert out["landed"] == ["cf1", "cf2"] and out["unreachable"] == ["cf3"], out
+        assert rows["cf1"]["outcome"] == rows["cf2"]["outcome"] == "landed"
+        for s in server.servers:
+            assert s.board.firmware.truth_pos[2] < 0.05
+        # landed drones are on the ground: a second land finds nothing to do
+        again = fleet_land(path)
+        assert [r.get("outcome") for r in again["drones"]] == ["on the ground", "on the ground", None]
+        assert run(["fleet", "land", "--fleet", str(path)]) == 4
+    finally:
+        for drone in links:
+            drone.close()
+        server.stop()
+
+
+# -- refused before any link -------------------------------------------------------------------
+
+def _unreachable_fleet(root: Path) -> Path:
+    p = root / "far.yaml"
+    p.write_text("drones:\n  - {name: a, uri: 'udp://127.0.0.1:9', initial_position: [0, 0, 0]}\n"
+                 "  - {name: b, uri: 'udp://127.0.0.1:8', initial_position: [1, 0, 0]}\n")
+    return p
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--fleet", "{root}/missing.yaml"], "missing.yaml"),
+    (["--fleet", "{far}", "--min-separation", "-0.1"], "--min-separation"),
+    (["--fleet", "{far}", "--deck", "banana"], "deck must be one of"),
+    (["--fleet", "{far}", "--deck", "none"], "deck must be one of"),
+    (["--fleet", "{far}", "--on-abort", "maybe"], "--on-abort"),
+    (["--fleet", "{far}", "--radius", "5"], "geofence"),
+])
+def test_bad_inputs_exit_2_with_one_line_before_any_link(args: list[str], says: str, tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture) -> None:
+    far = _unreachable_fleet(tmp_path)  # a link attempt would be exit 4, not 2
+    argv = ["fleet", "fly", "helix", *[a.format(root=tmp_path, far=far) for a in args]]
+    assert run(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and says in err[0], err
+
+
+def test_fleet_land_refuses_a_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert run(["fleet", "land", "--fleet", str(tmp_path / "none.yaml")]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+# -- the parts on their own --------------------------------------------------------------------
+
+def test_the_default_separation_is_twice_the_airframes_span() -> None:
+    span = 2 * (DEFAULT_MODEL.arm + DEFAULT_MODEL.prop_radius)
+    assert DEFAULT_MIN_SEPARATION_M == pytest.approx(2 * span) and 0.25 < DEFAULT_MIN_SEPARATION_M < 0.26
+
+
+def test_the_start_line_sets_one_start_once_every_drone_is_there() -> None:
+    line = StartLine(["a", "b", "c"], lead_s=0.1)
+    line.arrive("a")
+    line.arrive("c")
+    assert line.go_mono is None and line.missing() == ["b"]
+    t = time.monotonic()
+    line.arrive("b")
+    assert line.go_mono is not None and line.go_mono - t == pytest.approx(0.1, abs=0.05)
+    first = line.go_mono
+    line.arrive("a")  # arriving again does not move it
+    assert line.go_mono == first
+
+
+def _ctx(pos: tuple[float, float, float], airborne: bool) -> Any:
+    sample = SimpleNamespace(pos=np.array(pos, dtype=float))
+    return SimpleNamespace(streams=SimpleNamespace(latest=lambda: sample),
+                           session=SimpleNamespace(airborne=airborne))
+
+
+def _plan(name: str, to_world: tuple[float, float, float]) -> DronePlan:
+    return DronePlan(FleetDrone(name, f"sim://?n={name}"), "sim://", Helix(), np.array(to_world), None)
+
+
+def test_the_guard_compares_world_positions_and_trips_once_naming_the_pair() -> None:
+    signal = FleetSignal()
+    # a Flow-deck drone's estimate is relative to its take-off: its start is added
+    plans = {"a": _plan("a", (0.0, 0.0, 0.0)), "b": _plan("b", (1.0, 0.0, 0.0))}
+    guard = SeparationGuard(plans, signal, 0.25)
+    guard.register("a", _ctx((0.8, 0.0, 0.5), True))
+    guard.register("b", _ctx((0.0, 0.0, 0.0), False))  # at its start, 1 m along x in the world
+    guard.check_once()
+    assert guard.closest_m == pytest.approx(math.hypot(0.2, 0.5))
+    assert signal.requested.is_set() is False  # 0.54 m apart in the world
+    guard.register("a", _ctx((0.9, 0.0, 0.1), True))
+    guard.check_once()
+    assert signal.requested.is_set()
+    exc = signal.exception()
+    assert isinstance(exc, SeparationAbort) and "a and b came 0.141 m apart" in str(exc)
+    assert not signal.trip("something else")  # the first reason stands
+    assert "a and b" in str(signal.exception())
+
+
+def test_two_drones_on_the_floor_do_not_trip_the_guard() -> None:
+    signal = FleetSignal()
+    guard = SeparationGuard({"a": _plan("a", (0, 0, 0)), "b": _plan("b", (0, 0, 0))}, signal, 0.25)
+    guard.register("a", _ctx((0.0, 0.0, 0.0), False))
+    guard.register("b", _ctx((0.1, 0.0, 0.0), False))
+    guard.check_once()
+    assert not signal.requested.is_set()
