@@ -58,7 +58,7 @@ from cfrl.errors import (
 from cfrl.fleet.fleetfile import Fleet, FleetDrone, load_fleet
 from cfrl.flight.connection import connect
 from cfrl.flight.safety import InterruptGuard, OperatorInterrupt
-from cfrl.flight.session import LANDED_Z_M, FlightSession
+from cfrl.flight.session import LANDED_Z_M, SETPOINT_MODES, FlightSession
 from cfrl.flight.streams import DroneStreams
 from cfrl.flight.trajectory import TrajectoryFlight, fly
 from cfrl.model import CF2X, DEFAULT_MODEL
@@ -154,6 +154,13 @@ class StartLine:
         with self._lock:
             self._here.add(name)
             if self.go_mono is None and self._here >= self._names:
+                self.go_mono = time.monotonic() + self.lead_s
+
+    def withdraw(self, name: str) -> None:
+        """``name`` will not come (it failed): the others start without it."""
+        with self._lock:
+            self._names.discard(name)
+            if self.go_mono is None and self._here and self._here >= self._names:
                 self.go_mono = time.monotonic() + self.lead_s
 
     def missing(self) -> list[str]:
@@ -328,6 +335,8 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
     sep = DEFAULT_MIN_SEPARATION_M if min_separation is None else min_separation
     if isinstance(sep, bool) or not isinstance(sep, int | float) or not math.isfinite(sep) or sep < 0:
         raise ConfigError(f"--min-separation must be a finite distance >= 0 m, got {min_separation!r}")
+    if setpoints not in SETPOINT_MODES:
+        raise ConfigError(f"setpoints must be one of {', '.join(SETPOINT_MODES)}, got {setpoints!r}")
     check_threshold(max_rmse, "--max-rmse")
     helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0)
     fleet = load_fleet(fleet_file)
@@ -380,6 +389,7 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
             raise
 
     def own_failure(name: str, exc: BaseException) -> None:
+        line_up.withdraw(name)  # (--on-abort continue) the others do not wait for it
         if isinstance(exc, FleetAbort | KeyboardInterrupt) and signal.requested.is_set():
             return  # this drone is landing because of the fleet's abort, not failing of its own
         if on_abort == "land":

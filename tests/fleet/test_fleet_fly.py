@@ -241,6 +241,7 @@ def _unreachable_fleet(root: Path) -> Path:
     (["--fleet", "{far}", "--deck", "banana"], "deck must be one of"),
     (["--fleet", "{far}", "--deck", "none"], "deck must be one of"),
     (["--fleet", "{far}", "--on-abort", "maybe"], "--on-abort"),
+    (["--fleet", "{far}", "--setpoints", "fast"], "setpoints must be one of"),
     (["--fleet", "{far}", "--radius", "5"], "geofence"),
 ])
 def test_bad_inputs_exit_2_with_one_line_before_any_link(args: list[str], says: str, tmp_path: Path,
@@ -275,6 +276,14 @@ def test_the_start_line_sets_one_start_once_every_drone_is_there() -> None:
     first = line.go_mono
     line.arrive("a")  # arriving again does not move it
     assert line.go_mono == first
+
+
+def test_a_drone_that_withdraws_does_not_hold_the_others_at_the_start() -> None:
+    line = StartLine(["a", "b"], lead_s=0.0)
+    line.arrive("a")
+    assert line.go_mono is None
+    line.withdraw("b")  # b failed before its take-off (--on-abort continue)
+    assert line.go_mono is not None and line.missing() == []
 
 
 def _ctx(pos: tuple[float, float, float], airborne: bool) -> Any:
