@@ -8,6 +8,7 @@ depends on how fast the host is."""
 
 from __future__ import annotations
 
+import json
 import math
 import time
 import uuid
@@ -38,9 +39,13 @@ from cfrl.sim import world as worlds
 from cfrl.telemetry import read_flight
 
 HELIX_S = 3.0
-"""Short helices keep the file's flights quick; the tracking bar is the one-drone test's."""
+"""Short helices keep the file's flights quick."""
 RMSE_BAR_M = 0.03
-"""tests/services/test_flight.py's per-axis bar for one drone's helix."""
+"""tests/services/test_flight.py's per-axis bar for one drone's helix: the default helix (radius
+0.3 m, 10 s, 0.195 m/s), so the fleet flies a part of it at that radius and speed (a whole turn
+in 3 s would be three times as fast, and tracked worse for it)."""
+SHORT = {"radius": 0.3, "turns": 0.3, "height": 0.15, "speed": Helix().speed}
+"""0.3 of a turn rising 0.15 m at the default helix's speed: 0.585 m, 3.0 s."""
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +101,7 @@ def truth(world: str) -> dict[str, list[float]]:
 @pytest.fixture(scope="module")
 def two_apart(env: Path) -> tuple[dict[str, Any], str, Path]:
     path, world = fleet_file(env, [Place("cf1", (0.0, 0.0)), Place("cf2", (1.0, 0.0))])
-    out = fleet_fly_helix(path, deck="lighthouse", duration=HELIX_S, log=env / "logs", max_rmse=RMSE_BAR_M)
+    out = fleet_fly_helix(path, deck="lighthouse", **SHORT, log=env / "logs", max_rmse=RMSE_BAR_M)
     yield out, world, path
     worlds.forget(world)
 
@@ -112,16 +117,19 @@ def test_two_drones_a_metre_apart_fly_their_helices_and_both_pass(two_apart) -> 
         assert r["clock"] == "drone"  # judged on the drone's own clock, as fly helix judges one
         assert all(v < RMSE_BAR_M for v in r["rmse_m"].values()), (name, r["rmse_m"])
         assert r["on_floor"], r
+        assert r["duration_s"] == pytest.approx(HELIX_S, abs=0.05)
     # the Lighthouse estimate is world-frame: each helix is centred on its drone's start
     assert rows["cf1"]["helix_center"] == [0.0, 0.0] and rows["cf2"]["helix_center"] == [1.0, 0.0]
     assert out["start_skew_s"] is not None and out["start_skew_s"] >= 0.0
-    # the truth: both flew (helix start at radius 0.3 from the centre, 0.5 m up) and stayed
-    # a metre apart, as two helices started together do, then ended on the floor
-    report = worlds.world(world).report()
-    assert report["closest"]["distance_m"] == pytest.approx(1.0, abs=0.05), report["closest"]
+    # the truth: the helices keep the drones a metre apart; before them, the climbs are not
+    # started together, so cf1 may reach its helix start (0.3, 0) while cf2 still stands at
+    # (1, 0): 0.7 m is the closest the plan allows.  They never came near the guard's bar,
+    # and the guard's estimates saw what the simulator's truth saw (Lighthouse: mm noise).
+    closest = worlds.world(world).report()["closest"]["distance_m"]
+    assert 0.7 - 0.05 < closest < 1.0 + 0.05, closest
+    assert out["closest_m"] == pytest.approx(closest, abs=0.03)
     for pos in truth(world).values():
-        assert pos[2] < 0.05, pos
-    assert out["closest_m"] == pytest.approx(1.0, abs=0.05)
+        assert pos[2] < 0.05, pos  # both ended on the floor
 
 
 @pytest.mark.timeout(120)
@@ -187,7 +195,8 @@ def test_a_drone_that_loses_its_link_lands_the_other(env: Path) -> None:
 # -- fleet land --------------------------------------------------------------------------------
 
 @pytest.mark.timeout(120)
-def test_fleet_land_lands_the_flying_drones_and_names_the_unreachable(env: Path) -> None:
+def test_fleet_land_lands_the_flying_drones_and_names_the_unreachable(env: Path,
+                                                                     capsys: pytest.CaptureFixture) -> None:
     from cfrl.firmware.options import SimOptions
     from cfrl.flight.connection import connect
     from cfrl.link.fleet_server import FleetServer
@@ -216,10 +225,14 @@ def test_fleet_land_lands_the_flying_drones_and_names_the_unreachable(env: Path)
         assert rows["cf1"]["outcome"] == rows["cf2"]["outcome"] == "landed"
         for s in server.servers:
             assert s.board.firmware.truth_pos[2] < 0.05
-        # landed drones are on the ground: a second land finds nothing to do
-        again = fleet_land(path)
+        # landed drones are on the ground: a second land finds nothing to do, and the CLI
+        # names the unreachable one after its table (exit 4)
+        capsys.readouterr()
+        assert run(["fleet", "land", "--fleet", str(path), "--json"]) == 4
+        cap = capsys.readouterr()
+        again = json.loads(cap.out)
         assert [r.get("outcome") for r in again["drones"]] == ["on the ground", "on the ground", None]
-        assert run(["fleet", "land", "--fleet", str(path)]) == 4
+        assert cap.err.strip().splitlines()[-1].startswith("error: 1 of 3 drones not landed: cf3 (")
     finally:
         for drone in links:
             drone.close()
