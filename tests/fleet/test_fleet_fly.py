@@ -192,6 +192,27 @@ def test_a_drone_that_loses_its_link_lands_the_other(env: Path) -> None:
         worlds.forget(world)
 
 
+@pytest.mark.timeout(120)
+def test_on_abort_continue_lets_the_others_fly_on(env: Path, capsys: pytest.CaptureFixture) -> None:
+    path, world = fleet_file(env, [Place("cf1", (0.0, 0.0)),
+                                   Place("cf2", (1.0, 0.0), extra="&drop_after_s=6")])
+    try:
+        capsys.readouterr()
+        code = run(["fleet", "fly", "helix", "--fleet", str(path), "--on-abort", "continue",
+                    "--radius", "0.3", "--turns", "0.3", "--height", "0.15",
+                    "--speed", f"{Helix().speed:.6f}"])
+        cap = capsys.readouterr()
+        assert code == 4, cap.err
+        last = cap.err.strip().splitlines()[-1]
+        assert last.startswith("error: fleet fly helix failed on cf2: cf2: "), last
+        assert "stopped with the fleet" not in last  # cf1 flew on, whenever cf2 failed
+        row = next(ln for ln in cap.out.splitlines() if "cf1" in ln)
+        assert "flown" in row and "FAILED" not in row, cap.out
+        assert "FAILED" in next(ln for ln in cap.out.splitlines() if "cf2" in ln)
+    finally:
+        worlds.forget(world)
+
+
 # -- fleet land --------------------------------------------------------------------------------
 
 @pytest.mark.timeout(120)
