@@ -203,7 +203,7 @@ def land(
 
     Example: cfrl fleet land --fleet crazyflies.yaml
     """
-    from cfrl.services.fleet_flight import fleet_land, raise_if_land_failed
+    from cfrl.services.fleet_land import fleet_land, raise_if_land_failed
 
     with err_console.status("landing the fleet…", spinner="dots") if not json_out else nullcontext():
         s = fleet_land(fleet)

@@ -56,13 +56,11 @@ from cfrl.errors import (
     SafetyAbort,
 )
 from cfrl.fleet.fleetfile import Fleet, FleetDrone, load_fleet
-from cfrl.flight.connection import connect
+from cfrl.flight.fleet_sync import START_WAIT_S, FleetAbort, FleetSignal, SeparationAbort, StartLine
 from cfrl.flight.safety import InterruptGuard, OperatorInterrupt
-from cfrl.flight.session import LANDED_Z_M, SETPOINT_MODES, FlightSession
-from cfrl.flight.streams import DroneStreams
+from cfrl.flight.session import LANDED_Z_M, SETPOINT_MODES
 from cfrl.flight.trajectory import TrajectoryFlight, fly
 from cfrl.model import CF2X, DEFAULT_MODEL
-from cfrl.services.fleet import _each
 from cfrl.services.flight_run import (
     FLIGHT_LOG_DIR,
     FlightContext,
@@ -80,12 +78,6 @@ from cfrl.services.verdict import check_threshold, rmse_verdict
 
 FLEET_DECKS = ("flow", "lighthouse")
 ON_ABORT = ("land", "continue")
-START_LEAD_S = 0.1
-"""How far ahead of the last drone's arrival the shared start is set, s: every drone's hold
-loop (one setpoint period, 20 ms at 50 Hz) sees it before it comes."""
-START_WAIT_S = 30.0
-"""The longest a drone holds at the start line for the others, s (a take-off itself times
-out sooner, and a drone that fails trips the abort, so this only catches the unforeseen)."""
 GUARD_PERIOD_S = 0.01
 """The separation guard reads the estimates at 100 Hz, the state blocks' rate."""
 
@@ -98,94 +90,6 @@ def arm_span_m(model: CF2X = DEFAULT_MODEL) -> float:
 
 DEFAULT_MIN_SEPARATION_M = 2.0 * arm_span_m()
 """Twice the CF2X's tip-to-tip span (0.251 m), centre to centre."""
-
-
-class FleetAbort(SafetyAbort):
-    """Another drone of the fleet failed, or the operator interrupted: this one lands."""
-
-
-class SeparationAbort(FleetAbort):
-    """Two drones came closer than the minimum separation: every drone lands."""
-
-
-class FleetSignal(InterruptGuard):
-    """The fleet's one abort request, shared by every drone's session (see the module).
-
-    The first :meth:`trip` wins: its reason is what every session raises and what the
-    command reports."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self._lock = threading.Lock()
-        self.reason = ""
-        self.by: str | None = None
-        """The drone whose own failure tripped it (None: Ctrl-C or the guard)."""
-        self.kind: type[FleetAbort] = FleetAbort
-        self.hard = False
-        """A second Ctrl-C: motors off rather than land."""
-
-    def trip(self, reason: str, by: str | None = None, kind: type[FleetAbort] = FleetAbort) -> bool:
-        """Ask every drone to land, for ``reason``; False when it was already tripped."""
-        with self._lock:
-            if self.requested.is_set():
-                return False
-            self.reason, self.by, self.kind = reason, by, kind
-            self.requested.set()
-            return True
-
-    def exception(self) -> BaseException:
-        if self.hard:
-            return KeyboardInterrupt()  # the session's response to a second Ctrl-C: motors off
-        return self.kind(self.reason)
-
-
-class StartLine:
-    """Every drone holds the trajectory's start until all are there; then one start time."""
-
-    def __init__(self, names: list[str], lead_s: float = START_LEAD_S) -> None:
-        self._names = set(names)
-        self._here: set[str] = set()
-        self._lock = threading.Lock()
-        self.lead_s = lead_s
-        self.go_mono: float | None = None
-        """The shared start, on the host's monotonic clock, once every drone has arrived."""
-
-    def arrive(self, name: str) -> None:
-        with self._lock:
-            self._here.add(name)
-            if self.go_mono is None and self._here >= self._names:
-                self.go_mono = time.monotonic() + self.lead_s
-
-    def withdraw(self, name: str) -> None:
-        """``name`` will not come (it failed): the others start without it."""
-        with self._lock:
-            self._names.discard(name)
-            if self.go_mono is None and self._here and self._here >= self._names:
-                self.go_mono = time.monotonic() + self.lead_s
-
-    def missing(self) -> list[str]:
-        with self._lock:
-            return sorted(self._names - self._here)
-
-    def hold(self, name: str, session: FlightSession, start: np.ndarray, timeout_s: float) -> None:
-        """Stream ``start`` (m) as the setpoint until the shared start time (the safety monitor,
-        the fleet's abort among it, checked before each one); FlightError after ``timeout_s``."""
-        self.arrive(name)
-        session.event("start_line", f"{name} at the start, waiting for {', '.join(self.missing()) or 'none'}")
-        period = 1.0 / session.rate_hz
-        deadline = time.monotonic() + timeout_s
-        zero = np.zeros(3)
-        while True:
-            session.check(True)
-            now = time.monotonic()
-            go = self.go_mono
-            if go is not None and now >= go:
-                session.event("start_line", "all drones at the start: go")
-                return
-            if now > deadline:
-                raise FlightError(f"waited {timeout_s:g} s at the start for {', '.join(self.missing())}")
-            session.send(start, zero, zero)
-            time.sleep(max(0.0, min(period, (go - now) if go is not None else period)))
 
 
 @dataclass
@@ -510,63 +414,5 @@ def raise_if_fleet_failed(summary: dict[str, Any]) -> None:
     raise ERRORS.get(f["exit_code"], CfrlError)(f["message"])
 
 
-def fleet_land(fleet_file: str | Path, limits: FlightLimits | None = None) -> dict[str, Any]:
-    """Land every enabled drone that is flying, all at once: connect, read its state, then the
-    high-level commander's land, wait until down, motors off (:meth:`FlightSession.land`).  A
-    drone that cannot be reached is a row with its error; the others still land."""
-    fleet = load_fleet(fleet_file)
-    lim = flight_limits(limits)
-
-    def land(d: FleetDrone) -> dict[str, Any]:
-        drone = connect(d.uri, lim.connect_timeout_s)
-        try:
-            streams = DroneStreams(drone)
-            streams.start()
-            try:
-                deadline = time.monotonic() + 2.0
-                while streams.latest() is None and time.monotonic() < deadline:
-                    time.sleep(0.02)
-                s = streams.latest()
-                flying = bool(drone.cf.supervisor.is_flying) if drone.protocol_version >= 12 else False
-                z = float(s.pos[2]) if s is not None else float("nan")
-                if not flying and not (math.isfinite(z) and z >= LANDED_Z_M):
-                    return {"was_flying": False, "z_before_m": z, "outcome": "on the ground"}
-                session = FlightSession(drone, streams, lim)
-                # another client may have been streaming setpoints, which outrank the
-                # high-level commander's land until released: land() hands over first
-                session.airborne = session.streaming = True
-                session.land()
-                last = streams.latest()
-                return {"was_flying": True, "z_before_m": z, "outcome": session.ground_state,
-                        "z_after_m": float(last.pos[2]) if last is not None else None}
-            finally:
-                streams.stop()
-        finally:
-            drone.close()
-
-    rows = []
-    for d, r in zip(fleet.enabled, _each(fleet.enabled, land), strict=True):
-        row: dict[str, Any] = {"name": d.name, "uri": d.uri}
-        if isinstance(r, BaseException):
-            row.update(ok=False, error=_line(r), exit_code=_code(r))
-        else:
-            row.update(ok=True, **r)
-        rows.append(row)
-    return {"command": "fleet land", "fleet": fleet.source, "drones": rows,
-            "landed": [r["name"] for r in rows if r.get("was_flying")],
-            "unreachable": [r["name"] for r in rows if not r["ok"]]}
-
-
-def raise_if_land_failed(summary: dict[str, Any]) -> None:
-    """After the table: the drones that could not be landed, one line (the worst code)."""
-    bad = [r for r in summary["drones"] if not r["ok"]]
-    if bad:
-        code = max(r["exit_code"] for r in bad)
-        raise ERRORS.get(code, CfrlError)(
-            f"{len(bad)} of {len(summary['drones'])} drones not landed: "
-            + "; ".join(f"{r['name']} ({r['error']})" for r in bad))
-
-
-__all__ = ["DEFAULT_MIN_SEPARATION_M", "FleetAbort", "FleetSignal", "SeparationAbort", "SeparationGuard",
-           "StartLine", "arm_span_m", "fleet_fly_helix", "fleet_land", "raise_if_fleet_failed",
-           "raise_if_land_failed"]
+__all__ = ["DEFAULT_MIN_SEPARATION_M", "SeparationGuard", "arm_span_m", "fleet_fly_helix",
+           "raise_if_fleet_failed"]

@@ -24,17 +24,15 @@ import pytest
 from cfrl.cli.main import run
 from cfrl.control.trajectories import Helix
 from cfrl.fleet.fleetfile import FleetDrone
+from cfrl.flight.fleet_sync import FleetSignal, SeparationAbort, StartLine
 from cfrl.model import DEFAULT_MODEL
 from cfrl.services.fleet_flight import (
     DEFAULT_MIN_SEPARATION_M,
     DronePlan,
-    FleetSignal,
-    SeparationAbort,
     SeparationGuard,
-    StartLine,
     fleet_fly_helix,
-    fleet_land,
 )
+from cfrl.services.fleet_land import fleet_land
 from cfrl.sim import world as worlds
 from cfrl.telemetry import read_flight
 
