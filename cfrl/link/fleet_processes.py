@@ -20,6 +20,7 @@ from __future__ import annotations
 import multiprocessing
 import queue
 import signal
+import time
 from typing import Any
 
 from cfrl.errors import LinkError
@@ -31,6 +32,8 @@ from cfrl.sim.world import SharedPositions
 START_TIMEOUT_S = 120.0
 """How long a worker may take to import, bind and power its drones on (a loaded host)."""
 STOP_TIMEOUT_S = 20.0
+STOP_POLL_S = 0.1
+"""How often a worker looks at the stop flag, and the parent at the workers, s."""
 
 
 def _worker(options: SimOptions, n: int, indices: list[int], host: str, port: int, spacing: float,
@@ -46,7 +49,8 @@ def _worker(options: SimOptions, n: int, indices: list[int], host: str, port: in
             return
         try:
             out.put(("ready", indices, [(d.name, d.uri, d.start, str(d.eeprom)) for d in server.drones]))
-            stop.wait()
+            while not stop.value:
+                time.sleep(STOP_POLL_S)
         finally:
             server.stop()
         out.put(("summary", indices, server.summary(0.0)))
@@ -65,7 +69,9 @@ class ProcessFleet:
         self.groups = [list(range(w, n, processes)) for w in range(processes)]
         self._ctx = multiprocessing.get_context("spawn")
         self._out: Any = self._ctx.Queue()
-        self._stop = self._ctx.Event()
+        # a shared flag, not a multiprocessing Event: Event.set() waits for every waiter to
+        # wake, and hangs for ever when a worker died waiting (a SIGTERM to the process group)
+        self._stop: Any = self._ctx.RawValue("b", 0)
         self._procs: list[Any] = []
         self._slots: SharedPositions | None = None
         self._drones: dict[int, ServedDrone] = {}
@@ -100,24 +106,39 @@ class ProcessFleet:
         return self
 
     def stop(self) -> None:
-        """Stop every worker (each hands back its summary) and free the shared memory."""
-        self._stop.set()
-        alive = [p for p in self._procs if p.exitcode is None]
-        try:
-            while len(self._summaries) < len(self._drones_by_worker()) and alive:
-                kind, indices, body = self._out.get(timeout=STOP_TIMEOUT_S)
-                if kind == "summary":
-                    self._summaries[indices[0]] = body
-        except queue.Empty:
-            pass
+        """Stop every worker (each hands back its summary) and free the shared memory; a worker
+        that died (killed with its process group) owes no summary and holds nothing up."""
+        self._stop.value = 1
+        owed = len(self._drones_by_worker())
+        deadline = time.monotonic() + STOP_TIMEOUT_S
+        while len(self._summaries) < owed and time.monotonic() < deadline:
+            try:
+                kind, indices, body = self._out.get(timeout=STOP_POLL_S)
+            except queue.Empty:
+                if all(p.exitcode is not None for p in self._procs):
+                    self._drain()  # nobody left to report: take what they put before exiting
+                    break
+                continue
+            if kind == "summary":
+                self._summaries[indices[0]] = body
         for p in self._procs:
-            p.join(STOP_TIMEOUT_S)
+            p.join(max(0.0, deadline - time.monotonic()))
             if p.exitcode is None:
                 p.terminate()
         if self._slots is not None:
             self._slots.close()
             self._slots.unlink()
             self._slots = None
+
+    def _drain(self) -> None:
+        """The summaries still in the queue's pipe after their workers exited."""
+        while True:
+            try:
+                kind, indices, body = self._out.get(timeout=1.0)
+            except queue.Empty:
+                return
+            if kind == "summary":
+                self._summaries[indices[0]] = body
 
     def _drones_by_worker(self) -> list[list[int]]:
         """The groups whose drones all started (those that owe a summary)."""

@@ -111,3 +111,26 @@ def test_a_bad_fleet_is_one_line_and_exit_2(argv: list[str], words: str, tmp_pat
     assert rc == 2, (rc, err)
     assert len(lines) == 1 and lines[0].startswith("error:") and words in lines[0], err
     assert not out.strip() and not fleet_file.exists()
+
+
+@pytest.mark.timeout(180)
+def test_a_worker_killed_with_its_process_group_does_not_hang_the_stop(tmp_path: Path) -> None:
+    # `timeout` or a service manager sends SIGTERM to the whole group: a worker dies while it
+    # waits to be stopped; the parent must still stop (and say what the living worker served)
+    import os
+    import signal
+    import threading
+
+    from cfrl.firmware.options import SimOptions
+    from cfrl.link.fleet_processes import ProcessFleet
+
+    fleet = ProcessFleet(SimOptions(eeprom=tmp_path / "e.json", deck="lighthouse"), 2, 2, port=0).start()
+    victim = fleet._procs[1]
+    os.kill(victim.pid, signal.SIGTERM)
+    victim.join(30)
+    assert victim.exitcode is not None  # it died, as a worker of a killed group does
+    done = threading.Event()
+    threading.Thread(target=lambda: (fleet.stop(), done.set()), daemon=True).start()
+    assert done.wait(120), "stop() hung on the dead worker"
+    # the dead worker's drone is not reported as if it had been stopped
+    assert "cf2" not in [r["name"] for r in fleet.summary(1.0)["drones"]]
