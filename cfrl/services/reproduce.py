@@ -24,6 +24,7 @@ this one (:mod:`cfrl.rl.common.provenance`): the likeliest cause of a byte diffe
 from __future__ import annotations
 
 import json
+import math
 import os
 import shlex
 import shutil
@@ -198,8 +199,9 @@ def reproduce(version: str, kind: str = "hover", tolerance_m: float = 0.005, kee
     (after the comparison, carrying the summary) when it is different."""
     if kind not in PRIMARY:
         raise ConfigError(f"unknown kind {kind!r}; choose one of {', '.join(PRIMARY)}")
-    if not tolerance_m >= 0.0:
-        raise ConfigError(f"--tolerance-m must be >= 0, got {tolerance_m!r}")
+    if not (math.isfinite(tolerance_m) and tolerance_m >= 0.0):
+        # inf would pass any remake as within tolerance
+        raise ConfigError(f"--tolerance-m must be a finite distance >= 0, got {tolerance_m!r}")
     if keep is not None and keep.exists():
         raise ConfigError(f"--keep {keep} exists; name a new folder")
     source = root or registry.policies_root()
