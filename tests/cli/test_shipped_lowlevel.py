@@ -136,3 +136,33 @@ def test_shipped_model_trained_pure_rl_policy_flies_its_model_on_sim(shipped: Pa
                 "--tolerance", "0.1", "--duration", "8", "--json"]) == 0
     out = printed_json()
     assert out["truth_final_distance_m"] < 0.10 and out["warnings"] == []
+
+
+@pytest.mark.timeout(180)  # ~30 s of flight (take-off, 4 s measuring, 15 s policy, landing)
+def test_fwcal_rates_version_centres_on_the_measured_hover_and_ends_within_5cm(shipped: Path,
+                                                                               printed_json) -> None:
+    """Issue 24's bar: the shipped rates version for ``nanobench-cf21-fwcal`` ends within 5 cm
+    of its target through ``sim://`` on that model.  Its actions are centred on the hover command
+    the drone logs at take-off; this airframe's command that holds it in the air is the model's
+    thrust curve solved for its weight (:func:`cfrl.sim.trim.hover_command`, solved by hand in
+    tests/sim/test_trim.py).  The policy climbs about 4 mm per 10 counts of offset, so the
+    measurement has to land within 0.2 % (~110 counts) of it for the 5 cm bar; a 0.6 s median
+    right after the climb missed by up to 180."""
+    from cfrl.rl.common.registry import list_versions, resolve
+    from cfrl.rl.hover.lowlevel_population import hover_command
+    from cfrl.sim.models import load_named
+
+    model = "nanobench-cf21-fwcal"
+    manifests = {n: resolve("hover", n, shipped).manifest for n in list_versions("hover", shipped)}
+    found = [n for n, m in manifests.items()
+             if m.get("approach") == "rates" and (m.get("sim_model") or {}).get("name") == model]
+    assert found, "no rates version shipped for the fwcal model"
+    named = load_named(model)
+    truth = hover_command("rates", named.model, named.effects)
+    uri = f"sim://?deck=lighthouse&model={model}"
+    assert run(["hover", "--policy", found[-1], "--uri", uri, "--json"]) == 0
+    out = printed_json()
+    assert out["verdict"]["passed"] and out["final_distance_m"] <= 0.05
+    assert out["truth_final_distance_m"] <= 0.05
+    measured = out["hover_command_pwm"]["measured"]
+    assert abs(measured - truth) <= 0.002 * truth, (measured, truth)
