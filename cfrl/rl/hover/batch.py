@@ -108,6 +108,8 @@ class HoverBatch:
         """A constant world-frame force (n, 3), N, on each drone on top of the schedule: a
         robustness sweep flies many step-disturbance magnitudes in one batch this way."""
         self._zeros3 = np.zeros((n, 3))
+        self._sched_of: object = None
+        self._sched: tuple = ()
         self.reset(np.ones(n, dtype=bool))
 
     @property
@@ -158,10 +160,24 @@ class HoverBatch:
                 return np.zeros((self.n, 3))
             return None
         f = np.zeros((self.n, 3)) if self.wind_n is None else np.array(self.wind_n, dtype=float)
-        for s in self.disturbance:
-            on = (t >= s.start_s) & (t < s.start_s + s.duration_s)
-            f[on] += s.force_n
+        starts, ends, forces = self._schedule()
+        on = (t[:, None] >= starts) & (t[:, None] < ends)
+        # only the steps some drone is inside, in the schedule's order: the same sums, bit for
+        # bit, as adding every step (a long schedule, v2's 61 steps, cost 1.2 ms per physics
+        # step that way: most of an evaluation's time)
+        for k in np.flatnonzero(on.any(axis=0)):
+            f[on[:, k]] += forces[k]
         return f
+
+    def _schedule(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The disturbance schedule as arrays: start s (S,), end s (S,), force N (S, 3)."""
+        if self._sched_of is not self.disturbance:
+            d = self.disturbance
+            self._sched = (np.array([s.start_s for s in d], dtype=float),
+                           np.array([s.start_s + s.duration_s for s in d], dtype=float),
+                           [s.force_n for s in d])
+            self._sched_of = d
+        return self._sched
 
     def _fly_period(self, goal: np.ndarray, zoh: bool = False) -> None:
         """One control period with position setpoint ``goal`` (n, 3) for every drone."""

@@ -60,6 +60,16 @@ class EffectsSnapshot:
                                np.where(r, other.flight_t, self.flight_t))
 
 
+def _finite(x: np.ndarray) -> np.ndarray:
+    """A float copy of ``x`` with NaN as 0 and ±inf as the largest floats: ``np.nan_to_num``,
+    which costs three passes and a type lookup even on finite arrays (a fifth of a population
+    evaluation's time at n = 2, three calls per physics step); finite ones take one check."""
+    a = np.array(x, dtype=float)
+    if not np.isfinite(a).all():
+        np.nan_to_num(a, copy=False)
+    return a
+
+
 class EffectsLoop(ClosedLoop):
     """The Mellinger kernel with each drone's effects between its command and its rotors.
 
@@ -121,7 +131,7 @@ class EffectsLoop(ClosedLoop):
             if sp is None:
                 raise ConfigError("a closed-loop step needs a setpoint or a PWM command")
             pwm = self.command(sp)
-        u = np.nan_to_num(np.asarray(pwm, dtype=float))
+        u = _finite(pwm)
         _, seen = self.act.step(u, self.battery_volts())
         self.u_last = u
         if force is not None:
@@ -129,7 +139,7 @@ class EffectsLoop(ClosedLoop):
         total = self.base_force
         if self.drag_k.any():
             total = total + drag_force(self.physics.state().vel, 1.0, self.drag_k) * self.mass[:, None]
-        super().step(None, np.nan_to_num(total), pwm=np.nan_to_num(seen))
+        super().step(None, _finite(total), pwm=_finite(seen))
         self.flight_t = self.flight_t + self.dt
         return u
 
