@@ -178,6 +178,12 @@ def compensate(u: np.ndarray, v_filtered: np.ndarray, curve: str | np.ndarray = 
     return np.minimum(np.maximum(p - excess, 0.0), PWM_MAX)
 
 
+ROW_PATH_MAX = 8
+"""Up to this many drones an :class:`Actuator` steps each on plain floats (the same doubles as
+the batched arrays; at n = 2 a batched step cost about 0.3 ms of small numpy calls, a third of
+a population evaluation's physics step); more go through the arrays."""
+
+
 @dataclass
 class Actuator:
     """The command-to-rotor chain of N drones, one :class:`Effects` each; keeps the firmware's
@@ -221,33 +227,49 @@ class Actuator:
         """(ratios the firmware writes (N, 4), the PWM the model's rotor map sees (N, 4)) for
         controller commands ``u`` (N, 4) at loaded battery voltage ``vbat`` (N,) V."""
         u = np.asarray(u, dtype=float)
-        if len(self.effects) == 1:
-            ratio1, seen1 = self.step_one(u[0].tolist(), float(np.asarray(vbat, dtype=float).reshape(-1)[0]))
-            return np.array([ratio1]), np.array([seen1])
-        return self._step_batch(u, vbat)
+        n = len(self.effects)
+        if n > ROW_PATH_MAX:
+            return self._step_batch(u, vbat)
+        vb = np.broadcast_to(np.asarray(vbat, dtype=float).reshape(-1), (n,)).tolist()
+        vf = self.v_filtered.tolist()
+        ratios, seens = [], []
+        for i in range(n):
+            vf[i], r, s = self._step_row(i, u[i].tolist(), vb[i], vf[i])
+            ratios.append(r)
+            seens.append(s)
+        self.v_filtered = np.array(vf)
+        return np.array(ratios), np.array(seens)
 
     def step_one(self, u: Sequence[float], vbat: float) -> tuple[list[float], list[float]]:
         """:meth:`step` for a single drone on plain floats: (the four ratios, the four PWM the
-        rotor map sees) for commands ``u`` at ``vbat`` V.
+        rotor map sees) for commands ``u`` at ``vbat`` V (the simulated firmware runs this
+        every 1 ms tick of wall time)."""
+        v, ratio, seen = self._step_row(0, u, vbat, float(self.v_filtered[0]))
+        self.v_filtered = np.array([v])
+        return ratio, seen
+
+    def _step_row(self, i: int, u: Sequence[float], vbat: float, v_filtered: float
+                  ) -> tuple[float, list[float], list[float]]:
+        """Drone ``i`` on plain floats: (its new filtered voltage V, the four ratios, the four
+        PWM the rotor map sees) for commands ``u`` at ``vbat`` V from filtered ``v_filtered``.
 
         The same operations in the same order as the batched path, so the same IEEE doubles
-        (a test holds the two equal); a numpy call on a (1, 4) array costs about a
-        microsecond, and the simulated firmware runs this every 1 ms tick of wall time."""
-        e = self.effects[0]
-        v = float(self.v_filtered[0]) + float(self._alpha) * (vbat - float(self.v_filtered[0]))
-        self.v_filtered = np.array([v])
+        (a test holds the two equal); a numpy call on a small array costs about a microsecond,
+        a batched step of a few drones some twenty of them."""
+        e = self.effects[i]
+        v = v_filtered + float(self._alpha) * (vbat - v_filtered)
         ratio = compensate_one(u, v, e.compensation_curve) if e.compensation else [float(x) for x in u]
         scale = vbat / e.v_ref
         seen = [_clip_pwm(r * scale * t) if e.battery else _clip_pwm(r * t)
                 for r, t in zip(ratio, e.motor_trim, strict=True)]
         if e.thrust_curve_k > 0.0:
-            seen = self._through_curve_one(seen)
-        return ratio, seen
+            seen = self._through_curve_row(i, seen)
+        return v, ratio, seen
 
-    def _through_curve_one(self, seen: list[float]) -> list[float]:
-        e = self.effects[0]
-        kf = float(self._kf[0, 0])
-        scale, const = float(self._map[0][0, 0]), float(self._map[1][0, 0])
+    def _through_curve_row(self, i: int, seen: list[float]) -> list[float]:
+        e = self.effects[i]
+        kf = float(self._kf[i, 0])
+        scale, const = float(self._map[0][i, 0]), float(self._map[1][i, 0])
         out: list[float] = []
         for s in seen:
             thrust = e.thrust_curve_k * _nanmax(_thrust_curve_one(s * e.v_ref / PWM_MAX), 0.0)

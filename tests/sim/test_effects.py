@@ -200,7 +200,7 @@ def test_one_drone_path_gives_the_batched_doubles(name):
     rng = np.random.default_rng(7)
     for e in effs:
         one = Actuator([e], 0.001, [named.model])
-        two = Actuator([e, e], 0.001, [named.model, named.model])  # N = 2: the batched path
+        two = Actuator([e, e], 0.001, [named.model, named.model])
         for i in range(3000):
             u = rng.uniform(-5000.0, 90000.0, 4)
             u[i % 4] = 0.0 if i % 3 == 0 else u[i % 4]
@@ -208,7 +208,33 @@ def test_one_drone_path_gives_the_batched_doubles(name):
                 u[1] = np.nan
             v = float(rng.uniform(1.5, 4.3)) if i % 5 else 4.0
             r1, s1 = one.step_one(u.tolist(), v)
-            r2, s2 = two.step(np.array([u, u]), np.array([v, v]))
+            r2, s2 = two._step_batch(np.array([u, u]), np.array([v, v]))
             assert np.array_equal(np.array(r1), r2[0], equal_nan=True), (e, u, v)
             assert np.array_equal(np.array(s1), s2[0], equal_nan=True), (e, u, v)
             assert one.v_filtered[0] == two.v_filtered[0]
+
+
+def test_a_few_drones_stepped_row_by_row_give_the_batched_doubles():
+    """Up to ``ROW_PATH_MAX`` drones step one by one on plain floats; each row must get its own
+    drone's constants (effects, airframe) and the batched arrays' doubles, bit for bit, with
+    every drone different and the edges of the test above."""
+    from cfrl.sim.effects import ROW_PATH_MAX
+
+    fw, ident = load_named("nanobench-cf21-fwcal"), load_named("nanobench-cf21-id")
+    effs = [fw.effects, Effects(compensation=True), Effects(battery=True, motor_trim=(1.0, 0.9, 1.05, 1.0)),
+            ident.effects]
+    models = [fw.model, fw.model, ident.model, ident.model]
+    assert len(effs) <= ROW_PATH_MAX
+    rows = Actuator(effs, 0.001, models)
+    batch = Actuator(effs, 0.001, models)
+    rng = np.random.default_rng(11)
+    for i in range(2000):
+        u = rng.uniform(-5000.0, 90000.0, (4, 4))
+        u[i % 4, (i // 4) % 4] = 0.0
+        if i % 89 == 0:
+            u[2, 1] = np.nan
+        v = rng.uniform(1.5, 4.3, 4)
+        r1, s1 = rows.step(u, v)
+        r2, s2 = batch._step_batch(u, v)
+        assert np.array_equal(r1, r2, equal_nan=True) and np.array_equal(s1, s2, equal_nan=True), (u, v)
+        assert np.array_equal(rows.v_filtered, batch.v_filtered)
