@@ -37,7 +37,7 @@ class LogFileError(CfrlError):
 class LogWriteError(LogFileError):
     """Writing a flight log failed part-way (disk full, device gone).
 
-    ``failure`` is a :class:`cfrl.telemetry.recorder.LogWriteFailure`: what the OS said and how
+    ``failure`` is a :class:`cfrl.telemetry.log_writer.LogWriteFailure`: what the OS said and how
     much of the log is on disk and readable.  The flight itself was not stopped by it.
     """
 
