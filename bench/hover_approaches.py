@@ -23,7 +23,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from cfrl.rl.common.registry import MANIFEST, write_version
+from cfrl.rl.common.artifact import MANIFEST
+from cfrl.rl.common.registry import write_version
 from cfrl.rl.hover.config import APPROACHES
 from cfrl.rl.hover.train_config import preset
 from cfrl.services.hover import train_hover_job

@@ -34,7 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from results_io import write_result  # noqa: E402
 
-from cfrl.rl.common.registry import MANIFEST, resolve, write_version  # noqa: E402
+from cfrl.rl.common.artifact import MANIFEST  # noqa: E402
+from cfrl.rl.common.registry import resolve, write_version  # noqa: E402
 from cfrl.services.hover import train_hover_job  # noqa: E402
 
 WALL_LIMIT_S = 300.0

@@ -33,7 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from cfrl.rl.common.registry import MANIFEST, list_versions, policies_root, resolve, write_version
+from cfrl.rl.common.artifact import MANIFEST
+from cfrl.rl.common.registry import list_versions, policies_root, resolve, write_version
 from cfrl.rl.hover.wind import TrainingWind
 from cfrl.services.robustness import robustness_job
 

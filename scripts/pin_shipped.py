@@ -32,7 +32,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cfrl.errors import ArtifactError  # noqa: E402
-from cfrl.rl.common import registry  # noqa: E402
+from cfrl.rl.common import artifact, pinning, registry  # noqa: E402
 
 PACKAGE_ABOUT = ("The shipped versions (the repository's policies/), pinned: a version in "
                  "policies/ with a pinned name, or one anywhere with a pinned version's kind and "
@@ -43,16 +43,16 @@ def shipped_pins(root: Path) -> dict[str, dict[str, Any]]:
     """The pins of every version under ``root`` (verified); ArtifactError on the first bad one."""
     pins: dict[str, dict[str, Any]] = {}
     made: dict[tuple[str, str], str] = {}
-    for kind in registry.KINDS:
+    for kind in artifact.KINDS:
         for name in registry.list_versions(kind, root):
             path = root / kind / name
-            manifest, vid = registry.verify_version(path)
+            manifest, vid = artifact.verify_version(path)
             if kind == "gains":
                 registry.load_version_gains(registry.Version(kind, name, path, manifest, vid))
             if manifest.get("version") != name:
                 raise ArtifactError(f"{path}: the manifest says version {manifest.get('version')!r}")
-            raw, _ = registry.read_manifest(path)
-            entry = registry.pin_entry(manifest, raw, vid)
+            raw, _ = artifact.read_manifest(path)
+            entry = pinning.pin_entry(manifest, raw, vid)
             when = entry["created_utc"]
             if not isinstance(when, str):
                 raise ArtifactError(f"{path}: a shipped version needs its created_utc")
@@ -66,7 +66,7 @@ def shipped_pins(root: Path) -> dict[str, dict[str, Any]]:
 
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--root", type=Path, default=registry.REPO_POLICIES,
+    ap.add_argument("--root", type=Path, default=pinning.REPO_POLICIES,
                     help="the shipped policies folder (default: the repository's)")
     ap.add_argument("--check", action="store_true", help="only check that both files are up to date")
     args = ap.parse_args(argv)
@@ -75,19 +75,19 @@ def main(argv: list[str]) -> int:
     except ArtifactError as exc:
         print(f"not pinned: {exc}", file=sys.stderr)
         return 1
-    targets = [(registry.PACKAGE_PINS, PACKAGE_ABOUT),
-               (args.root / registry.PINS_FILE, registry.LAB_PINS_ABOUT)]
+    targets = [(pinning.PACKAGE_PINS, PACKAGE_ABOUT),
+               (args.root / pinning.PINS_FILE, pinning.LAB_PINS_ABOUT)]
     if args.check:
         stale = [str(p) for p, about in targets
-                 if not p.is_file() or p.read_bytes() != registry.pins_document(pins, about)]
+                 if not p.is_file() or p.read_bytes() != pinning.pins_document(pins, about)]
         for p in stale:
             print(f"{p} is out of date: run scripts/pin_shipped.py", file=sys.stderr)
         return 1 if stale else 0
     for path, about in targets:
-        registry.write_pins(path, pins, about)
+        pinning.write_pins(path, pins, about)
     for key, e in sorted(pins.items()):
         print(f"{key}: {e['id']}")
-    print(f"pinned {len(pins)} versions in {registry.PACKAGE_PINS} and {args.root / registry.PINS_FILE}")
+    print(f"pinned {len(pins)} versions in {pinning.PACKAGE_PINS} and {args.root / pinning.PINS_FILE}")
     return 0
 
 

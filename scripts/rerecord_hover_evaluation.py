@@ -7,7 +7,7 @@ out of ``cfrl eval hover``. This script flies the evaluation again through the p
 code path (``cfrl.services.hover.rerun_recorded_evaluation``: the shipped weights loaded as
 ``cfrl hover`` loads them), replaces ``evaluation``'s episodes and verdict, keeps the old ones
 under ``evaluation.superseded`` with the reason, and re-seals the version (its files are
-unchanged; only the manifest and, where the registry has one, its id change).
+unchanged; only the manifest and its id change).
 
 Usage: .venv/bin/python scripts/rerecord_hover_evaluation.py v1 [v2 ...] --why "..."
 
@@ -23,7 +23,7 @@ import json
 import sys
 from pathlib import Path
 
-from cfrl.rl.common import registry
+from cfrl.rl.common import artifact, registry
 from cfrl.services.hover import rerun_recorded_evaluation
 
 
@@ -36,13 +36,11 @@ def rerecord(name: str, why: str, root: Path) -> Path:
     keep = {k: v for k, v in old.items() if k != "training_evaluation"}
     manifest["evaluation"] = {**old, **new, "superseded": [*superseded, {
         "replaced_utc": dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"), "why": why, **keep}]}
-    path = version.path / registry.MANIFEST
+    path = version.path / artifact.MANIFEST
     data = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode()
     path.write_bytes(data)
-    content_id = getattr(registry, "content_id", None)  # content-addressed registries seal the id
-    if content_id is not None:
-        (version.path / registry.ID_FILE).write_text(content_id(data, manifest["files"]) + "\n")
-    registry.verify(version.path)
+    (version.path / artifact.ID_FILE).write_text(artifact.content_id(data, manifest["files"]) + "\n")
+    artifact.verify(version.path)
     return path
 
 

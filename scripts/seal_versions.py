@@ -17,34 +17,34 @@ import sys
 from pathlib import Path
 
 from cfrl.errors import ArtifactError
-from cfrl.rl.common import registry
+from cfrl.rl.common import artifact, pinning, registry
 
 
 def seal(path: Path, kind: str) -> str:
     """Seal one version folder; return its id."""
-    if (path / registry.ID_FILE).exists():
+    if (path / artifact.ID_FILE).exists():
         return registry.resolve(kind, str(path)).id
-    raw, manifest = registry.read_manifest(path)
+    raw, manifest = artifact.read_manifest(path)
     files = manifest.get("files") or {}
-    (path / registry.ID_FILE).write_text(registry.content_id(raw, files) + "\n")
+    (path / artifact.ID_FILE).write_text(artifact.content_id(raw, files) + "\n")
     try:
         v = registry.resolve(kind, str(path))  # every check, now with the id in place
         if kind == "gains":
             registry.load_version_gains(v)
     except ArtifactError:
-        (path / registry.ID_FILE).unlink()
+        (path / artifact.ID_FILE).unlink()
         raise
-    os.chmod(path, registry.DIR_MODE)
+    os.chmod(path, artifact.DIR_MODE)
     for f in path.rglob("*"):
-        os.chmod(f, registry.DIR_MODE if f.is_dir() else registry.FILE_MODE)
-    registry.pin_version(path.parent.parent, kind, path.name, registry.pin_entry(manifest, raw, v.id))
+        os.chmod(f, artifact.DIR_MODE if f.is_dir() else artifact.FILE_MODE)
+    pinning.pin_version(path.parent.parent, kind, path.name, pinning.pin_entry(manifest, raw, v.id))
     return v.id
 
 
 def main(argv: list[str]) -> int:
     root = Path(argv[0]) if argv else registry.policies_root()
     bad = 0
-    for kind in registry.KINDS:
+    for kind in artifact.KINDS:
         for name in registry.list_versions(kind, root):
             try:
                 print(f"{kind}/{name}: {seal(root / kind / name, kind)}")

@@ -6,7 +6,8 @@ from pathlib import Path
 from typing import Any
 
 from cfrl.errors import ArtifactError, ConfigError
-from cfrl.rl.common.registry import KINDS, list_versions, policies_root, resolve
+from cfrl.rl.common.artifact import KINDS
+from cfrl.rl.common.registry import list_versions, policies_root, resolve
 
 
 def _brief(kind: str, name: str, manifest: dict[str, Any], vid: str) -> dict[str, Any]:

@@ -101,7 +101,8 @@ def _write_lowlevel(root: Path, env, net: Mlp) -> None:
 def test_one_loader_reads_both_formats_and_keeps_them_apart(tmp_path: Path) -> None:
     # read_stored_policy serves both loaders: each gets its own format's weights, env config
     # and the manifest's hash of the weights file, and refuses the other format's version
-    from cfrl.rl.common.registry import resolve, sha256_file
+    from cfrl.rl.common.artifact import sha256_file
+    from cfrl.rl.common.registry import resolve
     from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig
     from cfrl.rl.hover.lowlevel_policy import load_lowlevel_policy
 

@@ -10,7 +10,7 @@ import pytest
 from cfrl.cli.main import run
 from cfrl.control.gains import FIRMWARE_DEFAULTS
 from cfrl.model import DEFAULT_MODEL
-from cfrl.rl.common import registry
+from cfrl.rl.common import artifact
 from cfrl.rl.common.td3 import TD3Config
 from cfrl.rl.tune.config import EvalConfig, TuneConfig, TuneEnvConfig
 from cfrl.services.population import evaluate, fly_helix
@@ -61,7 +61,7 @@ def test_gains_check_cli(weak, capsys):
 @pytest.mark.slow
 def test_tune_with_model_and_randomize_records_the_population(weak, tmp_policies):
     out = tune_sim(TINY, seed=2, model=weak, randomize=True, population=4)
-    man = json.loads((out.path / registry.MANIFEST).read_text())
+    man = json.loads((out.path / artifact.MANIFEST).read_text())
     assert man["model"] == weak and man["randomize"] is True
     p = man["population"]
     assert p["members"] == 4 and p["model"] == weak and p["gains_sha256"] == man["gains_sha256"]
@@ -77,7 +77,7 @@ def test_the_shipped_randomized_set_beats_the_defaults_as_its_manifest_says(vers
     from cfrl.services.population import BEATS_TARGET, check_gains
 
     folder = Path(__file__).resolve().parents[2] / "policies" / "gains" / version
-    man = json.loads((folder / registry.MANIFEST).read_text())
+    man = json.loads((folder / artifact.MANIFEST).read_text())
     assert man["model"] == model and man["randomize"] is True
     rec = man["population"]
     now = check_gains(str(folder), rec["model"], rec["members"], rec["seed"])

@@ -19,7 +19,7 @@ import pytest
 from cfrl.cli.main import run
 from cfrl.control.gains import REPORT_TUNED
 from cfrl.errors import ArtifactError
-from cfrl.rl.common import registry
+from cfrl.rl.common import artifact, registry
 from cfrl.rl.common.policy import WEIGHTS_FILE
 from cfrl.rl.hover.policy import load_policy
 from tests.robustness_kit import write_proportional_policy
@@ -41,14 +41,14 @@ def root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
 
 def _manifest(v: Path) -> dict:
-    return json.loads((v / registry.MANIFEST).read_text())
+    return json.loads((v / artifact.MANIFEST).read_text())
 
 
 def _write_manifest(v: Path, m: dict, reseal: bool) -> None:
     raw = (json.dumps(m, indent=2, sort_keys=True) + "\n").encode()
-    (v / registry.MANIFEST).write_bytes(raw)
+    (v / artifact.MANIFEST).write_bytes(raw)
     if reseal:  # an attacker who recomputes the id as the registry does
-        (v / registry.ID_FILE).write_text(registry.content_id(raw, m["files"]) + "\n")
+        (v / artifact.ID_FILE).write_text(artifact.content_id(raw, m["files"]) + "\n")
 
 
 def _refused(argv: list[str], capsys: pytest.CaptureFixture, *names: str) -> str:
@@ -64,7 +64,7 @@ def test_fresh_versions_verify_with_normal_modes_and_an_id(root: Path) -> None:
     for kind in ("hover", "gains"):
         v = registry.resolve(kind, "v1", root)
         assert v.id.startswith("sha256:") and len(v.id) == 7 + 64
-        assert (v.path / registry.ID_FILE).read_text().strip() == v.id
+        assert (v.path / artifact.ID_FILE).read_text().strip() == v.id
         assert stat.S_IMODE(v.path.stat().st_mode) == 0o755  # not mkdtemp's 0700
         for f in v.path.iterdir():
             assert stat.S_IMODE(f.stat().st_mode) == 0o644, f
@@ -73,10 +73,10 @@ def test_fresh_versions_verify_with_normal_modes_and_an_id(root: Path) -> None:
 
 def test_the_id_covers_the_manifest_and_every_file() -> None:
     files = {"a.bin": "0" * 64, "b.bin": "1" * 64}
-    base = registry.content_id(b"{}", files)
-    assert registry.content_id(b"{ }", files) != base
-    assert registry.content_id(b"{}", {**files, "b.bin": "2" * 64}) != base
-    assert registry.content_id(b"{}", {"a.bin": "0" * 64}) != base
+    base = artifact.content_id(b"{}", files)
+    assert artifact.content_id(b"{ }", files) != base
+    assert artifact.content_id(b"{}", {**files, "b.bin": "2" * 64}) != base
+    assert artifact.content_id(b"{}", {"a.bin": "0" * 64}) != base
 
 
 def test_edited_gains_dropped_from_the_manifest_are_refused(root: Path,
@@ -103,7 +103,7 @@ def test_gain_values_must_match_the_recorded_hash(root: Path, capsys: pytest.Cap
     g["ctrlMel.kp_xy"] = 4.9
     (v / registry.GAINS_FILE).write_text(json.dumps(g))
     m = _manifest(v)
-    m["files"][registry.GAINS_FILE] = registry.sha256_file(v / registry.GAINS_FILE)
+    m["files"][registry.GAINS_FILE] = artifact.sha256_file(v / registry.GAINS_FILE)
     _write_manifest(v, m, reseal=True)
     _refused(["params", "push", "v1", "--dry-run"], capsys, "gains.json", "gains_sha256")
     _refused(["gains", "show", "v1"], capsys, "gains.json")
@@ -138,7 +138,7 @@ def test_paths_leaving_the_version_are_refused(root: Path, tmp_path: Path, kind:
     outside = (v / bad) if not bad.startswith("/") else tmp_path / "outside.bin"
     outside.parent.mkdir(parents=True, exist_ok=True)
     shutil.copy(v / rel, outside)
-    m["files"][bad] = registry.sha256_file(outside)
+    m["files"][bad] = artifact.sha256_file(outside)
     if kind == "hover":
         m["policy"]["file"] = bad
     _write_manifest(v, m, reseal)
@@ -164,7 +164,7 @@ def test_an_edited_manifest_is_refused(root: Path, kind: str, capsys: pytest.Cap
         registry.resolve(kind, "v1", root)
     argv = ["hover", "--policy", "v1"] if kind == "hover" else ["params", "push", "v1", "--dry-run"]
     _refused(argv, capsys, "manifest.json", "changed")
-    (v / registry.ID_FILE).unlink()
+    (v / artifact.ID_FILE).unlink()
     _refused(argv, capsys, "version.sha256")
 
 

@@ -20,7 +20,7 @@ from cfrl.cli.main import run
 from cfrl.control import gains as g
 from cfrl.control.gains import REPORT_TUNED
 from cfrl.errors import ArtifactError
-from cfrl.rl.common import registry
+from cfrl.rl.common import artifact, pinning, registry
 from cfrl.rl.common.policy import WEIGHTS_FILE
 from cfrl.rl.hover.policy import load_policy
 from tests.robustness_kit import write_proportional_policy
@@ -58,17 +58,17 @@ def copy(env: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
 def _reseal(v: Path, edit_manifest=None) -> None:
     """Recompute every hash of ``v`` as the registry does: files, gains_sha256, the id."""
-    m = json.loads((v / registry.MANIFEST).read_text())
+    m = json.loads((v / artifact.MANIFEST).read_text())
     for rel in m["files"]:
-        m["files"][rel] = registry.sha256_file(v / rel)
+        m["files"][rel] = artifact.sha256_file(v / rel)
     if "gains_sha256" in m:
         m["gains_sha256"] = g.load_file(v / registry.GAINS_FILE).sha256()
     if edit_manifest is not None:
         edit_manifest(m)
     raw = (json.dumps(m, indent=2, sort_keys=True) + "\n").encode()
-    (v / registry.MANIFEST).write_bytes(raw)
-    (v / registry.ID_FILE).write_text(registry.content_id(raw, m["files"]) + "\n")
-    registry.verify_version(v)  # every check behind the id passes: only a pin can refuse it
+    (v / artifact.MANIFEST).write_bytes(raw)
+    (v / artifact.ID_FILE).write_text(artifact.content_id(raw, m["files"]) + "\n")
+    artifact.verify_version(v)  # every check behind the id passes: only a pin can refuse it
 
 
 def _edit_gains(v: Path, kp_xy: float = 4.9) -> None:
@@ -100,8 +100,8 @@ def test_the_package_pins_are_those_of_the_shipped_folder_and_all_verify() -> No
     """scripts/pin_shipped.py --check: the package's pins are what policies/ holds today, and
     every shipped version resolves (pins included) from the repository's folder."""
     assert _pin_script().main(["--check"]) == 0
-    pins = registry.package_pins()
-    assert set(pins) == {f"{k}/{n}" for k in registry.KINDS for n in registry.list_versions(k, REPO_POLICIES)}
+    pins = pinning.package_pins()
+    assert set(pins) == {f"{k}/{n}" for k in artifact.KINDS for n in registry.list_versions(k, REPO_POLICIES)}
     for key, pin in pins.items():
         kind, name = key.split("/")
         assert registry.resolve(kind, name, REPO_POLICIES).id == pin["id"]
@@ -112,7 +112,7 @@ def test_the_package_pins_are_those_of_the_shipped_folder_and_all_verify() -> No
 def test_a_resealed_shipped_gain_set_is_refused_by_name(copy: Path, own_pins: bool,
                                                         capsys: pytest.CaptureFixture) -> None:
     if not own_pins:
-        (copy / registry.PINS_FILE).unlink()
+        (copy / pinning.PINS_FILE).unlink()
     v = copy / "gains" / "v1"
     _edit_gains(v)
     _reseal(v)
@@ -121,7 +121,7 @@ def test_a_resealed_shipped_gain_set_is_refused_by_name(copy: Path, own_pins: bo
     for argv in (["gains", "show", "v1"], ["params", "push", "v1", "--dry-run"],
                  ["fly", "helix", "--gains", "v1"]):
         _refused(argv, capsys, "gains v1", "gains.json", "pins.json")
-    assert registry.resolve("gains", "v2", copy).id == registry.package_pins()["gains/v2"]["id"]
+    assert registry.resolve("gains", "v2", copy).id == pinning.package_pins()["gains/v2"]["id"]
 
 
 def test_a_resealed_shipped_version_renamed_still_claims_to_be_it(copy: Path,
@@ -146,8 +146,8 @@ def test_a_resealed_shipped_hover_policy_is_refused_by_name(copy: Path,
     _refused(["hover", "--policy", "v1"], capsys, "hover v1", "actor.safetensors")
     _refused(["policies", "show", "v1"], capsys, "hover v1")
     # Found by its new id: a refused version has no id to be found by.
-    new_id = registry.content_id((v / registry.MANIFEST).read_bytes(),
-                                 json.loads((v / registry.MANIFEST).read_text())["files"])
+    new_id = artifact.content_id((v / artifact.MANIFEST).read_bytes(),
+                                 json.loads((v / artifact.MANIFEST).read_text())["files"])
     _refused(["hover", "--policy", new_id[:20]], capsys, "no hover versions")
 
 
@@ -155,21 +155,21 @@ def test_in_the_repository_s_folder_a_pinned_name_is_checked_whatever_it_claims(
         copy: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
     """The rule for policies/ itself (here a copy standing for it): a version named as a shipped
     one must be it, even with its created_utc changed and the folder's own pins gone."""
-    monkeypatch.setattr(registry, "REPO_POLICIES", copy)
-    (copy / registry.PINS_FILE).unlink()
+    monkeypatch.setattr(pinning, "REPO_POLICIES", copy)
+    (copy / pinning.PINS_FILE).unlink()
     v = copy / "hover" / "v2"
     _edit_weights(v, 0.0)
     _reseal(v, lambda m: m.update(created_utc="2031-01-01T00:00:00Z"))
     _refused(["hover", "--policy", "v2"], capsys, "shipped hover v2", "actor.safetensors")
     # Elsewhere the same folder is only a lab's version that claims nothing: it verifies.
-    monkeypatch.setattr(registry, "REPO_POLICIES", REPO_POLICIES)
+    monkeypatch.setattr(pinning, "REPO_POLICIES", REPO_POLICIES)
     assert registry.resolve("hover", "v2", copy).manifest["created_utc"] == "2031-01-01T00:00:00Z"
 
 
 def test_an_unedited_copy_of_a_shipped_version_is_accepted_anywhere(env: Path) -> None:
     lab = env / "lab"
     shutil.copytree(REPO_POLICIES / "gains" / "v1", lab / "gains" / "v4")
-    assert registry.resolve_gains_ref("v4", lab).version_id == registry.package_pins()["gains/v1"]["id"]
+    assert registry.resolve_gains_ref("v4", lab).version_id == pinning.package_pins()["gains/v1"]["id"]
 
 
 # -- a lab's own versions ----------------------------------------------------------------------
@@ -185,12 +185,12 @@ def test_write_version_pins_each_version_in_the_lab_s_pins_file(env: Path) -> No
     g1 = _lab_gains(root)
     h1 = write_proportional_policy(root)
     g2 = _lab_gains(root)
-    pins = registry.read_pins(root / registry.PINS_FILE)
+    pins = pinning.read_pins(root / pinning.PINS_FILE)
     assert {k: p["id"] for k, p in pins.items()} == {"gains/v1": g1.id, "hover/v1": h1.id, "gains/v2": g2.id}
     assert pins["gains/v1"]["files"] == g1.manifest["files"]
     assert pins["gains/v1"]["created_utc"] == "2030-05-01T10:00:00Z"
     # A lab's own v1 (cfrl tune's numbering) is not the shipped v1: no claim, it resolves.
-    assert registry.resolve("gains", "v1", root).id == g1.id != registry.package_pins()["gains/v1"]["id"]
+    assert registry.resolve("gains", "v1", root).id == g1.id != pinning.package_pins()["gains/v1"]["id"]
 
 
 @pytest.mark.parametrize("kind", ["gains", "hover"])
@@ -209,7 +209,7 @@ def test_a_resealed_lab_version_is_refused_by_its_pin(env: Path, kind: str, monk
         argv = ["hover", "--policy", "v1"]
         edited = WEIGHTS_FILE
     _reseal(root / kind / "v1")
-    line = _refused(argv, capsys, f"{kind} v1", edited, str(root / registry.PINS_FILE))
+    line = _refused(argv, capsys, f"{kind} v1", edited, str(root / pinning.PINS_FILE))
     assert "shipped" not in line
     rows = json.loads(_listing(["policies", "list", "--json"], capsys))["versions"]
     assert [r["valid"] for r in rows if r["kind"] == kind] == [False]
@@ -220,7 +220,7 @@ def test_a_malformed_lab_pins_file_is_named(env: Path, monkeypatch: pytest.Monke
     root = env / "policies"
     monkeypatch.setenv("CFRL_POLICIES", str(root))
     _lab_gains(root)
-    pins = root / registry.PINS_FILE
+    pins = root / pinning.PINS_FILE
     wrong_shape = json.dumps({"pins": {"gains/v1": {"id": "x"}}}).encode()
     for bad in (b"\xff\xfe\x00binary", b"[" * 100_000, wrong_shape):
         pins.write_bytes(bad)
@@ -243,11 +243,11 @@ def test_a_damaged_id_file_is_blamed_and_its_bytes_not_printed(env: Path, monkey
     monkeypatch.setenv("CFRL_POLICIES", str(root))
     v = _lab_gains(root)
     for junk in (b"\x00\xffGARBAGE\x1b[31m" * 50, b"sha256:" + b"z" * 64 + b"\n", b""):
-        (v.path / registry.ID_FILE).write_bytes(junk)
+        (v.path / artifact.ID_FILE).write_bytes(junk)
         line = _refused(["gains", "show", "v1"], capsys, "version.sha256", "damaged")
         assert "manifest.json" not in line and "GARBAGE" not in line and "zzzz" not in line
     # A well-formed id that is not this version's: either file may have changed, both named.
-    (v.path / registry.ID_FILE).write_text("sha256:" + "0" * 64 + "\n")
+    (v.path / artifact.ID_FILE).write_text("sha256:" + "0" * 64 + "\n")
     _refused(["gains", "show", "v1"], capsys, "manifest.json", "version.sha256", "sha256:000000000000")
 
 

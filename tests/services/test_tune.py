@@ -9,7 +9,7 @@ import yaml
 
 from cfrl.control.gains import NAMED_SETS, from_mapping, load_file
 from cfrl.errors import ArtifactError
-from cfrl.rl.common import registry
+from cfrl.rl.common import artifact, registry
 from cfrl.rl.common.td3 import TD3Config
 from cfrl.rl.tune.config import EvalConfig, TuneConfig, TuneEnvConfig
 from cfrl.services.tune import PAPER_STEP, list_gain_versions, show_gain_version, tune_sim
@@ -41,7 +41,7 @@ def test_short_run_writes_a_complete_verified_version(runs):
     root, first, _, _ = runs
     s = first.summary
     assert s["version"] == "v1" and first.path == root / "gains" / "v1"
-    manifest = registry.verify(first.path)
+    manifest = artifact.verify(first.path)
     assert set(manifest["files"]) == FILES
     for key in ("config", "seed", "timesteps", "wall_s", "defaults", "software", "gains_sha256"):
         assert key in manifest
