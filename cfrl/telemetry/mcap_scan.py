@@ -89,22 +89,42 @@ class ScanResult:
     trailing_bytes: int = 0
 
 
+@dataclass
+class _Walk:
+    """What the walk keeps beside the result, for the summary and index checks after it."""
+
+    # pos -> (record length incl. prefix, record)
+    positions: dict[int, tuple[int, McapRecord]] = field(default_factory=dict)
+    chunks: dict[int, ChunkInfo] = field(default_factory=dict)
+    summary: list[tuple[int, int, McapRecord]] = field(default_factory=list)
+    # every non-chunk record, for the summary
+    after_chunks: list[tuple[int, int, McapRecord]] = field(default_factory=list)
+    in_summary: bool = False
+    last_chunk: ChunkInfo | None = None
+    data_end_pos: int | None = None
+    footer: tuple[int, Footer] | None = None
+    data_messages: Counter[int] = field(default_factory=Counter)
+    data_schemas: dict[int, Schema] = field(default_factory=dict)
+    data_channels: dict[int, Channel] = field(default_factory=dict)
+    mi_problems: Problems = field(default_factory=Problems)
+
+
 def scan(data: bytes) -> ScanResult:
     """Walk ``data`` (a whole MCAP file) and check it; see the module docstring."""
     res = ScanResult()
-    size = len(data)
     tail = tail_footer(data)
+    walk = _walk(data, tail, res)
+    if walk is not None:
+        _check_after_walk(data, tail, walk, res)
+    return res
+
+
+def _walk(data: bytes, tail: tuple[int, Footer] | None, res: ScanResult) -> _Walk | None:
+    """Read ``data`` record by record from the start, into ``res``, resynchronising past damage;
+    None when nothing after a damaged opening magic is readable."""
+    w = _Walk()
+    size = len(data)
     extra = [] if tail is None else [tail[0]] + ([tail[1].summary_start] if tail[1].summary_start else [])
-    positions: dict[int, tuple[int, McapRecord]] = {}  # pos -> (record length incl. prefix, record)
-    chunks: dict[int, ChunkInfo] = {}
-    summary: list[tuple[int, int, McapRecord]] = []
-    after_chunks: list[tuple[int, int, McapRecord]] = []  # every non-chunk record, for the summary
-    in_summary, last_chunk, data_end_pos = False, None, None
-    footer: tuple[int, Footer] | None = None
-    data_messages: Counter[int] = Counter()
-    data_schemas: dict[int, Schema] = {}
-    data_channels: dict[int, Channel] = {}
-    mi_problems = Problems()
 
     # A file that still ends with the closing magic was not cut short: damage inside it is damage.
     sealed = size >= 2 * len(MAGIC) and data[-len(MAGIC):] == MAGIC
@@ -113,7 +133,7 @@ def scan(data: bytes) -> ScanResult:
         res.magic_ok = False
         found = (8, None) if header_at(data) else resync(data, 0, extra)
         if found is None:
-            return res
+            return None
         res.damage.append(f"the opening magic bytes are damaged; reading resumed at byte {found[0]:,}")
         res.skipped_bytes += found[0]
         pos, forced = found
@@ -121,7 +141,7 @@ def scan(data: bytes) -> ScanResult:
         forced = None
     first = True
     while True:
-        if footer is not None:
+        if w.footer is not None:
             if data[pos:pos + 8] == MAGIC and pos + 8 == size:
                 res.closed, res.bytes_read = True, size
             elif data[pos:pos + 8] == MAGIC:
@@ -171,7 +191,7 @@ def scan(data: bytes) -> ScanResult:
                     res.damage.append(f"byte {pos:,} starts {problem}; nothing readable after it")
                 break
             nxt, forced = found
-            in_summary = in_summary or nxt in extra
+            w.in_summary = w.in_summary or nxt in extra
             if nxt == pos:
                 res.damage.append(f"the length field of the chunk at byte {pos:,} is damaged; "
                                   "the chunk itself is intact and was read")
@@ -184,74 +204,84 @@ def scan(data: bytes) -> ScanResult:
         if rec is None:  # a private record (opcode >= 0x80): skipped by its length, as the spec says
             pos = end
             continue
-        positions[pos] = (end - pos, rec)
-        if not isinstance(rec, Chunk | Footer):
-            after_chunks.append((pos, end, rec))
-        if isinstance(rec, DataEnd):
-            in_summary, data_end_pos = True, pos
-        elif isinstance(rec, Footer):
-            footer = (pos, rec)
-        elif in_summary:
-            summary.append((pos, end, rec))
-            if isinstance(rec, Schema | Channel):
-                res.records.append(rec)  # the summary repeats them: recovers lost chunks' channels
-        elif isinstance(rec, Chunk):
-            info = ChunkInfo(pos, end - pos, rec, ok=True)
-            try:
-                inner = chunk_records(rec)
-            except PARSE_ERRORS:
-                info.ok, inner = False, []
-                res.corrupt_chunks += 1
-                res.damage.append(f"the chunk at byte {pos:,} fails its CRC or does not decompress; "
-                                  "its messages are lost, the records around it are intact")
-            for off, r in inner:
-                if isinstance(r, Message):
-                    info.messages[off] = (r.channel_id, r.log_time)
-                    data_messages[r.channel_id] += 1
-                elif isinstance(r, Schema):
-                    data_schemas[r.id] = r
-                elif isinstance(r, Channel):
-                    data_channels[r.id] = r
-                if r is not None:
-                    res.records.append(r)
-            chunks[pos], last_chunk = info, info
-        elif isinstance(rec, MessageIndex):
-            if last_chunk is not None:
-                last_chunk.index_pos.append(pos)
-            check_message_index(pos, rec, last_chunk, mi_problems)
-        else:
-            if isinstance(rec, Message):
-                data_messages[rec.channel_id] += 1
-            elif isinstance(rec, Schema):
-                data_schemas[rec.id] = rec
-            elif isinstance(rec, Channel):
-                data_channels[rec.id] = rec
-            elif isinstance(rec, Attachment):
-                stored, computed = attachment_crc(data[pos + PREFIX:end])
-                if stored and stored != computed:
-                    res.damage.append(f"the attachment {rec.name!r} at byte {pos:,} fails its CRC")
-            res.records.append(rec)
+        _keep(data, pos, end, rec, w, res)
         res.bytes_read = end
         pos = end
+    return w
 
-    res.index_problems += mi_problems.texts()
-    if data_end_pos is not None and not (res.damage or res.corrupt_chunks or mi_problems.by_kind):
-        de = positions[data_end_pos][1]
+
+def _keep(data: bytes, pos: int, end: int, rec: McapRecord, w: _Walk, res: ScanResult) -> None:
+    """File the record read whole at bytes ``pos``-``end``: its records into ``res``, what the
+    summary checks need into ``w``."""
+    w.positions[pos] = (end - pos, rec)
+    if not isinstance(rec, Chunk | Footer):
+        w.after_chunks.append((pos, end, rec))
+    if isinstance(rec, DataEnd):
+        w.in_summary, w.data_end_pos = True, pos
+    elif isinstance(rec, Footer):
+        w.footer = (pos, rec)
+    elif w.in_summary:
+        w.summary.append((pos, end, rec))
+        if isinstance(rec, Schema | Channel):
+            res.records.append(rec)  # the summary repeats them: recovers lost chunks' channels
+    elif isinstance(rec, Chunk):
+        info = ChunkInfo(pos, end - pos, rec, ok=True)
+        try:
+            inner = chunk_records(rec)
+        except PARSE_ERRORS:
+            info.ok, inner = False, []
+            res.corrupt_chunks += 1
+            res.damage.append(f"the chunk at byte {pos:,} fails its CRC or does not decompress; "
+                              "its messages are lost, the records around it are intact")
+        for off, r in inner:
+            if isinstance(r, Message):
+                info.messages[off] = (r.channel_id, r.log_time)
+                w.data_messages[r.channel_id] += 1
+            elif isinstance(r, Schema):
+                w.data_schemas[r.id] = r
+            elif isinstance(r, Channel):
+                w.data_channels[r.id] = r
+            if r is not None:
+                res.records.append(r)
+        w.chunks[pos], w.last_chunk = info, info
+    elif isinstance(rec, MessageIndex):
+        if w.last_chunk is not None:
+            w.last_chunk.index_pos.append(pos)
+        check_message_index(pos, rec, w.last_chunk, w.mi_problems)
+    else:
+        if isinstance(rec, Message):
+            w.data_messages[rec.channel_id] += 1
+        elif isinstance(rec, Schema):
+            w.data_schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            w.data_channels[rec.id] = rec
+        elif isinstance(rec, Attachment):
+            stored, computed = attachment_crc(data[pos + PREFIX:end])
+            if stored and stored != computed:
+                res.damage.append(f"the attachment {rec.name!r} at byte {pos:,} fails its CRC")
+        res.records.append(rec)
+
+
+def _check_after_walk(data: bytes, tail: tuple[int, Footer] | None, w: _Walk, res: ScanResult) -> None:
+    """Once the file is walked: the data section CRC, and the summary and indexes against the data."""
+    summary = w.summary
+    res.index_problems += w.mi_problems.texts()
+    if w.data_end_pos is not None and not (res.damage or res.corrupt_chunks or w.mi_problems.by_kind):
+        de = w.positions[w.data_end_pos][1]
         if (isinstance(de, DataEnd) and de.data_section_crc
-                and zlib.crc32(data[:data_end_pos]) != de.data_section_crc):
-            res.damage.append(f"the data section (bytes 0-{data_end_pos:,}) fails its CRC: a byte "
+                and zlib.crc32(data[:w.data_end_pos]) != de.data_section_crc):
+            res.damage.append(f"the data section (bytes 0-{w.data_end_pos:,}) fails its CRC: a byte "
                               "was altered that no record's own check covers")
-    if footer is not None:
-        start = footer[1].summary_start
-        if start in positions and (not summary or summary[0][0] != start):
+    if w.footer is not None:
+        start = w.footer[1].summary_start
+        if start in w.positions and (not summary or summary[0][0] != start):
             # The DataEnd record was lost: the footer still says where the summary begins.
-            summary = [r for r in after_chunks if r[0] >= start]
-        if data_end_pos is None:
+            summary = [r for r in w.after_chunks if r[0] >= start]
+        if w.data_end_pos is None:
             res.damage.append("the DataEnd record that closes the data section is missing or damaged")
         probs = Problems()
-        check_summary(data, footer, data_end_pos, summary, positions, chunks, data_messages,
-                      data_schemas, data_channels, probs)
+        check_summary(data, w.footer, w.data_end_pos, summary, w.positions, w.chunks, w.data_messages,
+                      w.data_schemas, w.data_channels, probs)
         res.index_problems += probs.texts()
     elif tail is not None and not res.closed:
         res.damage.append("the footer could not be reached by reading forward")
-    return res
