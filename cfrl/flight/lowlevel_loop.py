@@ -35,17 +35,28 @@ from cfrl.flight.session import FlightSession
 
 MEASURE_HEIGHT_M = 0.3
 """Take-off height at which a policy centred on the drone's own hover command measures it, m."""
-MEASURE_SETTLE_S = 1.0
-"""How long the drone holds that height before its thrust counts, s: the climb's end and the
-controller's integral still settle (fwcal model, gains v5: the first 0.25 s there average
-about 280 counts, 0.5 %, above the next four seconds), and a low-level policy carries any
-offset of its centre into its hover (v10: about 4 mm of height per 10 counts)."""
-MEASURE_S = 3.0
-"""How long the drone's thrust is logged then, s (300 samples at 100 Hz).  The command swings
-by ±300 counts from one quarter second to the next as the controller holds the height, in step
-with the accelerometer; over a window the drone ends at the speed it began with its mean is the
-weight, and 3 s windows of one 8 s hover agreed within 70 counts (0.6 s windows, median:
-flights 180 counts apart)."""
+
+
+@dataclass(frozen=True)
+class HoverMeasure:
+    """How :func:`measure_hover_command` reads the drone's hover command at take-off.
+
+    ``settle_s``: how long the drone holds the height before its thrust counts, s: the climb's
+    end and the controller's integral still settle there.  ``window_s``: how long the thrust is
+    logged then, s (100 samples a second).  ``statistic``: ``mean`` or ``median`` of the samples.
+    The command swings by some ±300 counts from one quarter second to the next as the controller
+    holds the height, in step with the accelerometer; over a window the drone ends at the speed
+    it began with, its mean is the weight.  A low-level policy carries any offset of its centre
+    into its hover (v10 on fwcal: about 4 mm of height per 10 counts);
+    ``bench/hover_measure.py`` flies this recipe beside the first one (0.6 s median, no settle)."""
+
+    settle_s: float = 1.0
+    window_s: float = 3.0
+    statistic: str = "mean"
+
+
+MEASURE = HoverMeasure()
+"""The recipe flights use."""
 MEASURE_MIN_SAMPLES = 10
 MANUAL_PWM_MIN = 10001.0
 MANUAL_PWM_MAX = 60000.0
@@ -135,10 +146,9 @@ class MotorWrites:
 
 
 def measure_hover_command(session: FlightSession, approach: str) -> float:
-    """Take off to :data:`MEASURE_HEIGHT_M` with the high-level commander, let it settle for
-    :data:`MEASURE_SETTLE_S` and log what the drone commands to hold itself there for
-    :data:`MEASURE_S`: the command a low-level
-    policy's actions are centred on, PWM counts (mean of the samples).  ``rates`` streams a
+    """Take off to :data:`MEASURE_HEIGHT_M` with the high-level commander, let it settle and
+    log what the drone commands to hold itself there (:data:`MEASURE`): the command a low-level
+    policy's actions are centred on, PWM counts.  ``rates`` streams a
     collective thrust into the controller's path, so the controller's own ``stabilizer.thrust``
     (before the firmware's battery compensation); ``pure-rl`` overrides the motor ratios, so the
     mean of ``motor.m1..m4`` (after it).  At a steady hover either is the drone's own, whatever
@@ -147,8 +157,10 @@ def measure_hover_command(session: FlightSession, approach: str) -> float:
 
     names = ["motor.m1", "motor.m2", "motor.m3", "motor.m4"] if approach == "pure-rl" \
         else ["stabilizer.thrust"]
+    how = MEASURE
     session.takeoff(MEASURE_HEIGHT_M, 1.5)
-    session.sleep(MEASURE_SETTLE_S)
+    if how.settle_s > 0.0:
+        session.sleep(how.settle_s)
     conf = LogConfig(name="cfrlHoverCmd", period_in_ms=10)
     for n in names:
         conf.add_variable(n, "uint16_t" if n.startswith("motor.") else "float")
@@ -158,19 +170,20 @@ def measure_hover_command(session: FlightSession, approach: str) -> float:
     session.cf.log.add_config(conf)
     conf.start()
     try:
-        session.sleep(MEASURE_S)
+        session.sleep(how.window_s)
     finally:
         conf.stop()
         conf.delete()
     if len(samples) < MEASURE_MIN_SAMPLES:
         raise FlightError(f"measuring the hover command: {len(samples)} samples of {', '.join(names)} in "
-                          f"{MEASURE_S:g} s (at least {MEASURE_MIN_SAMPLES} needed)")
-    value = float(np.mean(samples))
+                          f"{how.window_s:g} s (at least {MEASURE_MIN_SAMPLES} needed)")
+    value = float(np.median(samples) if how.statistic == "median" else np.mean(samples))
     ceiling = MANUAL_PWM_MAX if approach == "rates" else 65535.0
     if not 0.0 < value <= ceiling:
         raise FlightError(f"the drone hovers at a command of {value:.0f}, which a {approach} policy "
                           "cannot stream")
-    session.event("hover_command", f"{value:.0f} PWM counts ({', '.join(names)}, mean of {len(samples)})")
+    session.event("hover_command",
+                  f"{value:.0f} PWM counts ({', '.join(names)}, {how.statistic} of {len(samples)})")
     return value
 
 
