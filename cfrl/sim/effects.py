@@ -203,6 +203,9 @@ class Actuator:
         self._comp = np.array([x.compensation for x in e])
         self._curve = np.array([x.compensation_curve for x in e])
         self._v_ref = np.array([x.v_ref for x in e], dtype=float)
+        self._v_rest = np.array([x.v_rest for x in e], dtype=float)
+        self._r_load = np.array([x.r_load for x in e], dtype=float)
+        self._drop = np.array([x.drop_per_s for x in e], dtype=float)
         self._k = np.array([x.thrust_curve_k for x in e], dtype=float)
         self._curved = self._k > 0.0
         if self._curved.any():
@@ -216,12 +219,14 @@ class Actuator:
         # the firmware's filter runs at 1 kHz; over one step of dt it moves this fraction
         self._alpha = 1.0 - (1.0 - FW_FILTER_B) ** max(1.0, round(self.dt / 0.001))
 
-    def battery_model(self, u: np.ndarray, t: float) -> np.ndarray:
+    def battery_model(self, u: np.ndarray, t: float | np.ndarray) -> np.ndarray:
         """Loaded battery voltage (N,) V of the battery model for commands ``u`` (N, 4) at
-        ``t`` s into the flight."""
-        e = self.effects
+        ``t`` s into the flight (one time for all, or (N,) each drone's own): the rest voltage,
+        less the load of the command and the drop over the flight time.  The one battery model
+        of the fast paths (replay, populations, the tuning and hover envs, ``sim://`` with a
+        named model's effects)."""
         load = np.clip(u, 0.0, None).mean(axis=1) / 65536.0
-        return np.array([x.v_rest - x.r_load * load[i] - x.drop_per_s * t for i, x in enumerate(e)])
+        return self._v_rest - self._r_load * load - self._drop * t
 
     def step(self, u: np.ndarray, vbat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(ratios the firmware writes (N, 4), the PWM the model's rotor map sees (N, 4)) for

@@ -98,9 +98,6 @@ class EffectsLoop(ClosedLoop):
         self.any_effects = any(e.any for e in effects)
         self.drag_k = np.array([e.drag_k for e in effects], dtype=float)
         self.mass = np.array([m.mass for m in models], dtype=float)
-        self._v_rest = np.array([e.v_rest for e in effects], dtype=float)
-        self._r_load = np.array([e.r_load for e in effects], dtype=float)
-        self._drop = np.array([e.drop_per_s for e in effects], dtype=float)
 
     def set_members(self, rows: np.ndarray, models: Sequence[CF2X], effects: Sequence[Effects]) -> None:
         """Drones ``rows`` (bool (n,)) become the given members (one per selected row); the
@@ -119,9 +116,8 @@ class EffectsLoop(ClosedLoop):
 
     def battery_volts(self) -> np.ndarray:
         """Each drone's loaded battery voltage (n,) V: rest voltage, less the load of its last
-        command and the drop over its flight time (:meth:`Actuator.battery_model` per drone)."""
-        load = np.clip(self.u_last, 0.0, None).mean(axis=1) / 65536.0
-        return self._v_rest - self._r_load * load - self._drop * self.flight_t
+        command and the drop over its own flight time (:meth:`Actuator.battery_model`)."""
+        return self.act.battery_model(self.u_last, self.flight_t)
 
     def step(self, sp: Setpoint | None, force: np.ndarray | None = None,
              pwm: np.ndarray | None = None) -> np.ndarray:
