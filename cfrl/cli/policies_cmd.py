@@ -86,6 +86,34 @@ def show(
     console.print(t)
 
 
+@app.command("export")
+def export(
+    version: str = typer.Argument(..., help="vN, latest or a version id of a low-level hover policy."),
+    onboard: Path = typer.Option(..., "--onboard", help="Write the firmware app into this folder."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Write over a non-empty folder."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Write an out-of-tree firmware controller app for a low-level hover policy (rates,
+    pure-rl): the network, observation and action mapping in float32 C, the app around it
+    and its Makefile, Kbuild and app-config.  The app is not built or flown here.
+
+    Example: cfrl policies export v6 --onboard build/cfrl-v6
+    """
+    from cfrl.services.policies import export_onboard_job
+
+    s = export_onboard_job(version, onboard, overwrite=overwrite)
+    if json_out:
+        print_json(s)
+        return
+    t = Table(title=escape(f"hover {s['version']} ({s['approach']}, {s['control_hz']:g} Hz) "
+                           f"exported to {s['dir']}"))
+    for col in ("file", "bytes", "sha256"):
+        t.add_column(col)
+    for f in s["files"]:
+        t.add_row(escape(f["path"]), str(f["bytes"]), digest(f["sha256"], 16))
+    console.print(t)
+
+
 @app.command("reproduce")
 def reproduce(
     version: str = typer.Argument(..., help="vN, latest or a version id."),

@@ -62,3 +62,11 @@ def show_policy_job(version: str, kind: str = "hover", root: Path | None = None)
     v = resolve(kind, version, root)
     return {"command": "policies show", "kind": kind, "version": v.name, "path": str(v.path),
             "id": v.id, "verified": True, "manifest": v.manifest}
+
+
+def export_onboard_job(version: str, onboard: Path, overwrite: bool = False,
+                       root: Path | None = None) -> dict[str, Any]:
+    """``cfrl policies export``: a low-level hover version as an out-of-tree firmware app."""
+    from cfrl.onboard.export import export_onboard
+
+    return {"command": "policies export", **export_onboard(version, onboard, overwrite, root)}
