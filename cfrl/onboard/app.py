@@ -8,7 +8,9 @@ firmware struct is in ``src/cfrl_policy_app.c``; ``src/policy.c`` stays plain C.
 Units at the boundary: ``state_t`` position m, velocity m/s, ``attitudeQuaternion`` x y z w
 (body to world); ``sensorData_t.gyro`` deg/s, converted to rad/s here.  rates: the body rates
 go to the firmware's PID rate loop (500 Hz, the loop the twin trained against) in its legacy
-pitch sign (gyro y negated, the desired pitch rate negated, as cflib's manual setpoint arrives);
+pitch sign (gyro y negated, the desired pitch rate negated, as cflib's manual setpoint arrives),
+the yaw rate integrated into the yaw target of the PID's attitude loop as the firmware's PID
+controller flies a manual rate setpoint;
 pure-rl: the four PWMs go to the firmware's ``motorPowerSet`` override, as a flight from the
 host sends them.
 """
@@ -48,6 +50,7 @@ static float pwm[4];
         tick = """    if (policyTick) {
         cfrl_policy_motor_pwm(action, hoverPwm, pwm);
         for (int i = 0; i < 4; i++) {
+            /* truncated to counts, as a host flight's motorPowerSet writes are */
             paramSetInt(motorSet[i], (int)pwm[i]);
         }
         if (!overriding) {
@@ -65,6 +68,18 @@ static float pwm[4];
         return state, init, tick
     state = """static float thrustPwm;
 static float ratesDps[3];
+static float yawDesired;
+
+static float capAngle(float angle)
+{
+    while (angle > 180.0f) {
+        angle -= 360.0f;
+    }
+    while (angle < -180.0f) {
+        angle += 360.0f;
+    }
+    return angle;
+}
 """
     init = """    attitudeControllerInit(ATTITUDE_UPDATE_DT);
 """
@@ -72,10 +87,30 @@ static float ratesDps[3];
         cfrl_policy_rate_command(action, hoverPwm, &thrustPwm, ratesDps);
     }
     if (RATE_DO_EXECUTE(ATTITUDE_RATE, stabilizerStep)) {
+        /* as the firmware's PID controller flies a manual rate setpoint: roll and pitch rates
+         * straight to the rate loop, the yaw rate integrated into the yaw target of the
+         * attitude loop (the twin's BatchRateController does the same) */
+        yawDesired = capAngle(yawDesired + ratesDps[2] * ATTITUDE_UPDATE_DT);
+        const float yawMaxDelta = attitudeControllerGetYawMaxDelta();
+        if (yawMaxDelta != 0.0f) {
+            const float delta = capAngle(yawDesired - state->attitude.yaw);
+            if (delta > yawMaxDelta) {
+                yawDesired = capAngle(state->attitude.yaw + yawMaxDelta);
+            } else if (delta < -yawMaxDelta) {
+                yawDesired = capAngle(state->attitude.yaw - yawMaxDelta);
+            }
+        }
+        /* roll and pitch targets = their actual angles: those outputs are replaced by the
+         * policy's rates, and a zero error keeps their integrators from winding up */
+        float rollRate, pitchRate, yawRate;
+        attitudeControllerCorrectAttitudePID(state->attitude.roll, state->attitude.pitch,
+                                             state->attitude.yaw, state->attitude.roll,
+                                             state->attitude.pitch, yawDesired,
+                                             &rollRate, &pitchRate, &yawRate);
         /* the PID rate loop works in the legacy pitch sign: gyro y and the desired pitch
          * rate negated (the policy's pitch rate has the standard sign) */
         attitudeControllerCorrectRatePID(sensors->gyro.x, -sensors->gyro.y, sensors->gyro.z,
-                                         ratesDps[0], -ratesDps[1], ratesDps[2]);
+                                         ratesDps[0], -ratesDps[1], yawRate);
         attitudeControllerGetActuatorOutput(&control->roll, &control->pitch, &control->yaw);
         control->yaw = -control->yaw;
     }
@@ -89,6 +124,7 @@ def app_source(policy: LowLevelPolicy) -> str:
     """``src/cfrl_policy_app.c``: the OOT controller running the policy."""
     div = _divider(policy)
     state, init, tick = _output(policy)
+    arm = ("\n        yawDesired = state->attitude.yaw;" if policy.approach == "rates" else "")
     tx, ty, tz = (c_float(t) for t in policy.env.target)
     release = ("""        if (overriding) {
             paramSetInt(motorSetEnable, 0);
@@ -172,9 +208,10 @@ void controllerOutOfTree(control_t *control, const setpoint_t *setpoint, const s
         }}
         action[0] = action[1] = action[2] = action[3] = 0.0f;
         steps = 0;
-        running = 1;
+        running = 1;{arm}
     }}
-    const bool policyTick = RATE_DO_EXECUTE(CFRL_POLICY_CONTROL_HZ, stabilizerStep);
+    /* the first armed tick acts at once, then every divider's tick */
+    const bool policyTick = steps == 0 || RATE_DO_EXECUTE(CFRL_POLICY_CONTROL_HZ, stabilizerStep);
     if (policyTick) {{
         const float pos[3] = {{state->position.x, state->position.y, state->position.z}};
         const float quat[4] = {{state->attitudeQuaternion.x, state->attitudeQuaternion.y,
@@ -226,6 +263,9 @@ CONFIG_CONTROLLER_OOT=y
 
 
 def _readme(policy: LowLevelPolicy) -> str:
+    hover = ("This policy is centred on the drone's own hover command measured after a take-off\n"
+             "(hover_pwm_from = takeoff): set cfrlpol.hover to that measurement before arming.\n\n"
+             if policy.hover_from_takeoff else "")
     return f"""cfrl onboard policy app
 =======================
 
@@ -248,7 +288,7 @@ parameter cfrlpol.enable = 1 (0 stops it and idles the motors). cfrlpol.hover is
 actions are centred on, cfrlpol.tx/ty/tz the target (m). The log group cfrlpol holds the
 actions a0..a3 and the number of policy steps.
 
-Not yet verified: this app has not been built against the firmware nor flown; only
+{hover}Not yet verified: this app has not been built against the firmware nor flown; only
 src/policy.c is compiled and compared with the Python policy by cfrl's tests.
 """
 

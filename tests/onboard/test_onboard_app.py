@@ -59,6 +59,10 @@ void attitudeControllerInit(const float updateDt);
 void attitudeControllerCorrectRatePID(float rollRateActual, float pitchRateActual, float yawRateActual,
                                       float rollRateDesired, float pitchRateDesired, float yawRateDesired);
 void attitudeControllerGetActuatorOutput(int16_t *roll, int16_t *pitch, int16_t *yaw);
+void attitudeControllerCorrectAttitudePID(float rollActual, float pitchActual, float yawActual,
+                                          float rollDesired, float pitchDesired, float yawDesired,
+                                          float *rollRate, float *pitchRate, float *yawRate);
+float attitudeControllerGetYawMaxDelta(void);
 """,
     "param.h": """#include <stdint.h>
 typedef struct { uint16_t id; uint16_t ptr; } paramVarId_t;
