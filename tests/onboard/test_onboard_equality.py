@@ -137,4 +137,5 @@ def test_closed_loop_c_follows_python(exported) -> None:
         lib.cfrl_policy_push_history(ptr(hist), ptr(act))
         c_b.step(act.astype(float)[None])
     gap = float(np.linalg.norm(py_b.phys.state().pos[0] - c_b.phys.state().pos[0]))
+    print(f"{version}: C and Python flights 2 s apart by {gap:.3g} m")
     assert gap < 1e-3, f"{version}: C and Python flights 2 s apart by {gap:.3g} m"
