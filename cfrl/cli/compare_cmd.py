@@ -50,17 +50,23 @@ def compare_logs(
     reference: str = typer.Option("auto", "--reference",
                                   help="How to judge: helix, step, hover, or auto (from each log)."),
     plot: Path | None = typer.Option(None, "--plot", help="Write X/Y/Z-vs-time and 3D overlay (PNG)."),
+    drone: list[str] | None = typer.Option(
+        None, "--drone", help="Which drone of a fleet log (cfrl fleet fly helix --log) to compare: "
+        "given once, that drone of every fleet log (single-drone logs are read as they are); "
+        "given once per log, in order, the drone of each ('-' for a single drone's log), e.g. "
+        "fleet.mcap fleet.mcap --drone cf1 --drone cf2. An unknown name exits 2."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Compare flights: per-axis RMSE and max error against each log's own reference, step
     metrics for step tests, hold error for hovers; best value per row marked.  Exit 3 if a
-    log was truncated (it is still compared, as far as it goes).
+    log was truncated (it is still compared, as far as it goes).  A fleet log is one drone's
+    flight at a time (--drone).
 
     Example: cfrl compare-logs default.mcap tuned.mcap --plot compare.png
     """
     from cfrl.services.logs import compare_logs as run_compare
 
-    rep = run_compare(logs, reference=reference, plot=plot)
+    rep = run_compare(logs, reference=reference, plot=plot, drones=drone)
     if json_out:
         print_json(rep.summary)
     else:

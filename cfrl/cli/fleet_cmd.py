@@ -121,11 +121,16 @@ def fly_helix(
                                  "link lost, preflight, flight error): land every drone (land), or "
                                  "let the others fly on (continue). Ctrl-C and the separation "
                                  "guard always land all."),
-    log: bool = typer.Option(False, "--log", help="One MCAP per drone, flight_logs/UTCTIME-fleet-fly-"
-                             "helix/NAME.mcap (or LOG_FOLDER/NAME.mcap), the fleet file copied "
-                             "beside them; each reads with cfrl logs info."),
-    log_folder: Path | None = typer.Argument(None, help="Where --log writes (a folder; after --log).",
-                                             show_default=False),
+    log: bool = typer.Option(False, "--log", help="One MCAP for the whole fleet flight, flight_logs/"
+                             "UTCTIME-fleet-fly-helix.mcap (or LOG_PATH): each drone's channels "
+                             "under its own prefix (/cf1/pose, …; the fleet file's name made "
+                             "topic-safe), its metadata as cfrl.flight/NAME and cfrl.result/NAME, "
+                             "the fleet file attached. Read one drone with cfrl logs info LOG "
+                             "--drone NAME or cfrl compare-logs A B --drone NAME."),
+    log_path: Path | None = typer.Argument(None, help="Where --log writes (a .mcap file; after --log).",
+                                           show_default=False),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace the --log file if it exists "
+                                   "(default: an existing log is refused)."),
     setpoints: str = typer.Option("shaped", "--setpoints", help="How references are streamed: "
                                   "shaped, position or full_state (as cfrl fly helix)."),
     max_rmse: float | None = typer.Option(None, "--max-rmse", help="Verdict per drone: it fails when "
@@ -145,16 +150,14 @@ def fly_helix(
 
     Example: cfrl fleet fly helix --fleet crazyflies.yaml --duration 5 --log
     """
-    from cfrl.cli.fly_cmd import live
-    from cfrl.errors import ConfigError
+    from cfrl.cli.fly_cmd import live, log_spec
     from cfrl.services.fleet_flight import fleet_fly_helix, raise_if_fleet_failed
 
-    if log_folder is not None and not log:
-        raise ConfigError(f"{log_folder}: a log folder needs --log before it")
+    spec = log_spec(log, log_path, overwrite)
     with live(not json_out) as progress:
         s = fleet_fly_helix(fleet, deck=deck, height=height, radius=radius, turns=turns, speed=speed,
                             duration=duration, z0=z0, gains=gains,
-                            log=log_folder if log_folder is not None else log,
+                            log=spec,
                             min_separation=min_separation, on_abort=on_abort, setpoints=setpoints,
                             max_rmse=max_rmse, progress=progress)
     if json_out:
@@ -188,8 +191,11 @@ def _render_fleet_helix(s: dict) -> None:
                   + ("—" if closest is None
                      else f"{closest:.3f} m ({escape(' and '.join(s['closest_pair']))})")
                   + f"   min separation: {s['min_separation_m']:g} m")
-    if s.get("log_folder"):
-        console.print(f"logs: {escape(s['log_folder'])}")
+    if s.get("log"):
+        console.print(f"log: {escape(s['log'])}" + (" (drones: "
+                      + escape(", ".join(r["log_drone"] for r in s["drones"])) + ")"))
+    if s.get("log_error"):
+        err_console.print(f"[yellow]warning:[/] {escape(s['log_error'])}", highlight=False)
 
 
 @app.command("land")

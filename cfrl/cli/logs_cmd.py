@@ -34,21 +34,30 @@ def _finish(report: Any) -> None:
 @app.command("info")
 def info(
     file: Path = typer.Argument(..., help=FILE_HELP),
+    drone: str | None = typer.Option(None, "--drone", help="In a fleet log (cfrl fleet fly helix "
+                                     "--log): this drone's flight, as if it had its own log (its "
+                                     "name in the fleet file or its topic prefix). An unknown "
+                                     "name exits 2."),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
-    """Summary of a flight log: duration, channels and message counts, metadata, events.
+    """Summary of a flight log: duration, channels and message counts, metadata, events. A fleet
+    log (one file, every drone under its own topic prefix) shows its drones (also "drones" in
+    --json) and every channel; --drone NAME shows one drone's flight.
 
     Example: cfrl logs info flight_logs/20250101T120000Z-fly-helix.mcap
     """
     from cfrl.services.logs import log_info
 
-    rep = log_info(file)
+    rep = log_info(file, drone)
     s = rep.summary
     if json_out:
         print_json(s)
     else:
+        rows = {"drones": ", ".join(s["drones"])} if s["drones"] else {}
+        if s["drone"]:
+            rows["drone"] = s["drone"]
         console.print(kv_table(f"flight log {file.name}", {
-            "complete": "yes" if s["complete"] else "no (truncated or corrupt)",
+            **rows, "complete": "yes" if s["complete"] else "no (truncated or corrupt)",
             "duration [s]": s["duration_s"], "messages": s["messages"],
             "size [bytes]": f"{s['file_size']:,}"}))
         ch = Table(title="channels")

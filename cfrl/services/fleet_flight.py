@@ -24,22 +24,24 @@ sensor whose estimate starts at 0, 0 where the drone took off, so its helix is f
 unshifted (centred on its take-off point in the world), and the guard adds the drone's
 ``initial_position`` to its estimate to compare it with the others.
 
-Logs: one MCAP per drone, ``<folder>/<name>.mcap`` (the recorder's topics are one drone's,
-``/cf/...``), and the fleet file copied beside them; ``folder`` defaults to
-``flight_logs/<UTC stamp>-fleet-fly-helix/``.  SI units: m, s.
+Logs: one MCAP for the whole fleet flight (:class:`~cfrl.telemetry.fleet_log.FleetLogWriter`,
+default ``flight_logs/<UTC stamp>-fleet-fly-helix.mcap``; an existing file is refused unless
+overwritten on purpose): each drone records through its own recorder into the one file, its
+channels under its own prefix (``/cf1/pose`` …, the name from the fleet file made topic-safe),
+its provenance and result as ``cfrl.flight/<drone>`` and ``cfrl.result/<drone>``, and the fleet
+file is attached.  No per-drone files: ``read_flight(path, drone=NAME)``, ``cfrl logs info
+--drone`` and ``cfrl compare-logs --drone`` read one drone out of it.  SI units: m, s.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-import shutil
 import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +54,7 @@ from cfrl.errors import (
     ConfigError,
     FlightError,
     LinkError,
+    LogWriteError,
     PreflightError,
     SafetyAbort,
 )
@@ -62,8 +65,8 @@ from cfrl.flight.session import LANDED_Z_M, SETPOINT_MODES
 from cfrl.flight.trajectory import TrajectoryFlight, fly
 from cfrl.model import CF2X, DEFAULT_MODEL
 from cfrl.services.flight_run import (
-    FLIGHT_LOG_DIR,
     FlightContext,
+    LogSpec,
     check_inside,
     check_log,
     command_line,
@@ -73,8 +76,8 @@ from cfrl.services.flight_run import (
     target_uri,
 )
 from cfrl.services.fly import plan_helix, tracking_summary
-from cfrl.services.outputs import write_with
 from cfrl.services.verdict import check_threshold, rmse_verdict
+from cfrl.telemetry.fleet_log import drone_token
 
 FLEET_DECKS = ("flow", "lighthouse")
 ON_ABORT = ("land", "continue")
@@ -161,20 +164,7 @@ class SeparationGuard:
             self._thread.join()
 
 
-def default_log_folder(command: str, now: datetime | None = None) -> Path:
-    """``flight_logs/<UTC time>-<command>/`` (command with spaces as dashes)."""
-    stamp = (now or datetime.now(UTC)).strftime("%Y%m%dT%H%M%SZ")
-    return FLIGHT_LOG_DIR / f"{stamp}-{command.replace(' ', '-')}"
-
-
-def log_folder(log: bool | str | Path | None, command: str) -> Path | None:
-    """``None``/``False``: no logs; ``True``: :func:`default_log_folder`; a path: that folder."""
-    if log is None or log is False:
-        return None
-    return default_log_folder(command) if log is True else Path(log)
-
-
-def _plans(fleet: Fleet, helix: Helix, deck: str, folder: Path | None, lim: FlightLimits
+def _plans(fleet: Fleet, helix: Helix, deck: str, log: Path | None, lim: FlightLimits
            ) -> list[DronePlan]:
     plans = []
     for d in fleet.enabled:
@@ -192,9 +182,6 @@ def _plans(fleet: Fleet, helix: Helix, deck: str, folder: Path | None, lim: Flig
             check_inside(path, lim, f"helix of {d.name}")
         except ConfigError as exc:
             raise ConfigError(f"{exc} (its initial_position {list(d.initial_position)})") from None
-        log = None
-        if folder is not None:
-            log = check_log(folder / f"{d.name}.mcap", "fleet fly helix")
         plans.append(DronePlan(d, target_uri(d.uri, deck), traj, to_world, log))
     return plans
 
@@ -219,7 +206,7 @@ ERRORS: dict[int, type[CfrlError]] = {2: ConfigError, 4: LinkError, 5: Preflight
 def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height: float = 0.5,
                     radius: float = 0.3, turns: float = 1.0, speed: float | None = None,
                     duration: float | None = None, z0: float = 0.5, gains: str | None = None,
-                    log: bool | str | Path | None = None, min_separation: float | None = None,
+                    log: LogSpec = None, min_separation: float | None = None,
                     on_abort: str = "land", setpoints: str = "shaped", rate_hz: float = 50.0,
                     max_rmse: float | None = None, limits: FlightLimits | None = None,
                     progress: Callable[[str, float | None], None] | None = None) -> dict[str, Any]:
@@ -227,10 +214,11 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
 
     Refused before any link (ConfigError): a bad fleet file, deck, helix, threshold,
     ``min_separation`` (m, >= 0; 0 turns the guard off; default :data:`DEFAULT_MIN_SEPARATION_M`),
-    ``on_abort``, gain set, URI option or log path.  The summary has a row per drone (RMSE,
-    verdict, its start's offset from the first drone's, its outcome) and, when any drone
-    failed, ``failure`` (``exit_code`` and one ``message``), which :func:`raise_if_fleet_failed`
-    raises."""
+    ``on_abort``, gain set, URI option or log path (a :data:`~cfrl.services.flight_run.LogSpec`:
+    the one fleet log's file; its drone names must make distinct topic prefixes).  The summary
+    has a row per drone (RMSE, verdict, its start's offset from the first drone's, its outcome)
+    and, when any drone failed, ``failure`` (``exit_code`` and one ``message``), which
+    :func:`raise_if_fleet_failed` raises; ``log_error``: the fleet log's write failure, if any."""
     if deck not in FLEET_DECKS:
         raise ConfigError(f"deck must be one of {', '.join(FLEET_DECKS)} (a fleet flies on a "
                           f"positioning deck), got {deck!r}")
@@ -247,15 +235,16 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
     lim = flight_limits(limits)
     if gains is not None:
         gains_ref(gains)  # a bad set is refused once, before any link
-    folder = log_folder(log, "fleet fly helix")
-    plans = _plans(fleet, helix, deck, folder, lim)
-    if folder is not None:
+    path = check_log(log, "fleet fly helix")
+    plans = _plans(fleet, helix, deck, path, lim)
+    if path is not None:
+        from cfrl.telemetry.fleet_log import drone_tokens
+
+        drone_tokens(p.drone.name for p in plans)  # two names, one prefix: refused before any link
         try:
-            folder.mkdir(parents=True, exist_ok=True)
+            fleet_bytes = Path(fleet.source).read_bytes()
         except OSError as exc:
-            raise ConfigError(f"flight log folder {folder}: cannot be made ({exc.strerror})") from None
-        src = Path(fleet.source)
-        write_with(folder / src.name, lambda tmp: shutil.copyfile(src, tmp), "fleet file copy")
+            raise ConfigError(f"fleet file {fleet.source}: cannot be read ({exc.strerror})") from None
     line = command_line(["fleet", "fly", "helix"], {
         "fleet": str(fleet_file), "deck": deck, "height": height, "radius": radius, "turns": turns,
         "speed": speed, "duration": duration, "gains": gains, "min_separation": sep,
@@ -266,6 +255,16 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
     line_up = StartLine(list(by_name))
     flights: dict[str, TrajectoryFlight] = {}
     say = progress or (lambda text, frac: None)
+    writer: Any = None
+    if path is not None:
+        from cfrl.telemetry.fleet_log import FleetLogWriter
+
+        src = "sim" if all(p.uri.startswith("sim://") for p in plans) else "mixed" if any(
+            p.uri.startswith("sim://") for p in plans) else plans[0].uri.split(":", 1)[0]
+        writer = FleetLogWriter(path, {"command": line, "fleet": fleet.source, "deck": deck,
+                                       "trajectory": "helix", "source": src, "setpoints": setpoints},
+                                {Path(fleet.source).name: fleet_bytes},
+                                drones=[p.drone.name for p in plans])
 
     def one(plan: DronePlan) -> dict[str, Any]:
         name = plan.drone.name
@@ -284,10 +283,12 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
             return {**tracking_summary(flight), "duration_s": plan.helix.duration,
                     "speed_m_s": plan.helix.speed, "t0_host": flight.t0_host}
 
+        rec = None if writer is None else (lambda meta, att: writer.drone(name, meta, att))
         try:
             return run_flight(command="fleet fly helix", command_line=line, uri=plan.uri, deck=deck,
-                              gains=gains, log=plan.log, limits=lim, progress=None, setpoints=setpoints,
-                              rate_hz=rate_hz, body=body, trajectory="helix", interrupt=signal)
+                              gains=gains, log=None, limits=lim, progress=None, setpoints=setpoints,
+                              rate_hz=rate_hz, body=body, trajectory="helix", interrupt=signal,
+                              recorder=rec)
         except BaseException as exc:
             own_failure(name, exc)  # before the take-off (link, preflight): nothing to land
             raise
@@ -329,13 +330,28 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
                 results.append(exc if exc is not None else f.result())
     finally:
         guard.stop()
-    return _summary(fleet, plans, results, guard, signal, line_up, flights, sep, on_abort, max_rmse,
-                    folder, deck)
+        log_error = _close_log(writer)
+    out = _summary(fleet, plans, results, guard, signal, line_up, flights, sep, on_abort, max_rmse,
+                   path, deck)
+    out["log_error"] = log_error
+    return out
+
+
+def _close_log(writer: Any) -> str | None:
+    """Close the fleet log once every drone has landed; a write failure is kept, not raised
+    (the drones have flown and their results are measured)."""
+    if writer is None:
+        return None
+    try:
+        writer.close()
+    except LogWriteError as exc:
+        return str(exc)
+    return None
 
 
 def _summary(fleet: Fleet, plans: list[DronePlan], results: list[Any], guard: SeparationGuard,
              signal: FleetSignal, line_up: StartLine, flights: dict[str, TrajectoryFlight], sep: float,
-             on_abort: str, max_rmse: float | None, folder: Path | None, deck: str) -> dict[str, Any]:
+             on_abort: str, max_rmse: float | None, log: Path | None, deck: str) -> dict[str, Any]:
     rows: list[dict[str, Any]] = []
     t0s = {n: f.t0_host for n, f in flights.items()}
     first = min(t0s.values()) if t0s else None
@@ -348,6 +364,7 @@ def _summary(fleet: Fleet, plans: list[DronePlan], results: list[Any], guard: Se
                                "initial_position": list(plan.drone.initial_position),
                                "helix_center": list(plan.helix.center),
                                "log": str(plan.log) if plan.log else None,
+                               "log_drone": drone_token(name) if plan.log else None,
                                "final_z_m": float(last.pos[2]) if last is not None else None,
                                "on_floor": None if last is None else bool(last.pos[2] < LANDED_Z_M)}
         if isinstance(r, BaseException):
@@ -377,7 +394,7 @@ def _summary(fleet: Fleet, plans: list[DronePlan], results: list[Any], guard: Se
         "drones": rows, "start_skew_s": skew, "min_separation_m": sep, "on_abort": on_abort,
         "closest_m": guard.closest_m if math.isfinite(guard.closest_m) else None,
         "closest_pair": list(guard.closest_pair) if math.isfinite(guard.closest_m) else None,
-        "log_folder": str(folder) if folder else None,
+        "log": str(log) if log else None,
         "disabled": [d.name for d in fleet.drones if not d.enabled],
         "abort": signal.reason or None, "failure": None}
     failed = [r["name"] for r in rows if not r["ok"]]

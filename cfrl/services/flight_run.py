@@ -209,7 +209,9 @@ def run_flight(*, command: str, command_line: str, uri: str | None, deck: str,
                extra_attachments: dict[str, bytes] | None = None,
                outputs: Sequence[tuple[Path | None, str]] = (), live: int | None = None,
                log_configs: list[Path] | None = None,
-               interrupt: InterruptGuard | None = None) -> dict[str, Any]:
+               interrupt: InterruptGuard | None = None,
+               recorder: Callable[[dict[str, str], dict[str, bytes]], Any] | None = None
+               ) -> dict[str, Any]:
     """Connect, record, preflight, fly ``body`` in a session, land; the summary dict.
 
     Everything that can be refused is refused before the link opens: the deck and setpoint
@@ -220,7 +222,10 @@ def run_flight(*, command: str, command_line: str, uri: str | None, deck: str,
     ``live``: a port for the Foxglove live view (:mod:`cfrl.services.live_view`);
     ``log_configs``: cfclient log-configuration files whose blocks are logged too.
     ``interrupt``: a request shared with other flights (a fleet's abort) that the session
-    checks at every setpoint instead of its own Ctrl-C guard (used as is, not entered)."""
+    checks at every setpoint instead of its own Ctrl-C guard (used as is, not entered).
+    ``recorder``: makes the flight's recorder from its metadata and attachments instead of a
+    file at ``log`` (a fleet flight's drone in the shared log,
+    :meth:`cfrl.telemetry.fleet_log.FleetLogWriter.drone`)."""
     if deck not in DECKS:
         raise ConfigError(f"deck must be one of {', '.join(DECKS)}, got {deck!r}")
     if setpoints not in SETPOINT_MODES:
@@ -257,7 +262,9 @@ def run_flight(*, command: str, command_line: str, uri: str | None, deck: str,
                     "source": "sim" if target.startswith("sim://") else target.split(":", 1)[0],
                     "setpoints": setpoints}
             attachments = {"gains.json": json.dumps(values, indent=2).encode(), **(extra_attachments or {})}
-            if path is not None or view is not None:
+            if recorder is not None:
+                rec_cm = recorder(meta, attachments)
+            elif path is not None or view is not None:
                 from cfrl.telemetry import FlightRecorder
 
                 rec_cm: Any = FlightRecorder(path, meta, attachments, live=view)

@@ -53,17 +53,20 @@ def _series(log: FlightLog, label: str) -> FlightSeries:
                         kind_hint=log.info.get("trajectory") or None)
 
 
-def _labels(paths: list[Path]) -> list[str]:
-    stems = [p.stem for p in paths]
-    return stems if len(set(stems)) == len(stems) else [str(p) for p in paths]
+def _labels(paths: list[Path], drones: list[str | None]) -> list[str]:
+    stems = [p.stem + (f":{d}" if d else "") for p, d in zip(paths, drones, strict=True)]
+    return stems if len(set(stems)) == len(stems) else [
+        str(p) + (f":{d}" if d else "") for p, d in zip(paths, drones, strict=True)]
 
 
-def log_info(path: str | Path) -> LogsReport:
-    """Summary of one log: duration, channels and counts, metadata, attachments, events."""
-    log = read_flight(path)
+def log_info(path: str | Path, drone: str | None = None) -> LogsReport:
+    """Summary of one log: duration, channels and counts, metadata, attachments, events; of a
+    fleet log, the whole file with its ``drones`` (or, with ``drone``, that drone's flight)."""
+    log = read_flight(path, drone, fleet_overview=True)
     t0 = log.time_range[0]
     summary = {
-        "path": log.path, "complete": log.complete, "file_size": log.file_size,
+        "path": log.path, "drones": log.drones, "drone": log.drone, "complete": log.complete,
+        "file_size": log.file_size,
         "bytes_read": log.bytes_read, "duration_s": log.duration_s, "messages": log.message_count,
         "channels": [{"topic": c.topic, "schema": c.schema, "count": c.count} for c in log.channels],
         "metadata": log.metadata,
@@ -75,12 +78,15 @@ def log_info(path: str | Path) -> LogsReport:
 
 
 def log_check(path: str | Path) -> LogsReport:
-    """Integrity of one log: complete, or how much of it was recovered."""
-    log = read_flight(path)
+    """Integrity of one log: complete, or how much of it was recovered (a fleet log: the whole
+    file, every drone's channels)."""
+    log = read_flight(path, fleet_overview=True)
     summary = {"path": log.path, "ok": log.complete, "complete": log.complete,
                "file_size": log.file_size, "bytes_read": log.bytes_read,
                "corrupt_chunks": log.corrupt_chunks, "messages": log.message_count,
-               "state_samples": len(log.state), "duration_s": log.duration_s,
+               "state_samples": len(log.state) or sum(
+                   c.count for c in log.channels if c.schema == "cfrl.State"),
+               "duration_s": log.duration_s, "drones": log.drones,
                "warnings": log.warnings}
     return LogsReport(summary=summary, logs=[log], warnings=log.warnings)
 
@@ -101,18 +107,19 @@ def log_export_csv(path: str | Path, out_dir: str | Path | None = None) -> LogsR
     return LogsReport(summary=summary, logs=[log], warnings=log.warnings)
 
 
-def _same_files(paths: list[Path]) -> list[str]:
+def _same_files(paths: list[Path], drones: list[str | None]) -> list[str]:
     """A warning for each log given more than once (same file by inode, or same bytes): a
     flight ranked against itself says nothing."""
     import hashlib
 
     warnings: list[str] = []
-    seen: dict[tuple[int, int] | str, Path] = {}
-    for p in paths:
+    seen: dict[tuple[int, int, str] | str, Path] = {}
+    for p, d in zip(paths, drones, strict=True):
         try:
             st = p.stat()
-            key: tuple[int, int] | str = (st.st_dev, st.st_ino)
-            digest = hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else None
+            # two drones of one fleet log are two flights
+            key: tuple[int, int, str] | str = (st.st_dev, st.st_ino, d or "")
+            digest = (hashlib.sha256(p.read_bytes()).hexdigest() + ":" + (d or "")) if p.is_file() else None
         except OSError:
             continue  # read_flight says what is wrong with it
         for k in (key, digest):
@@ -126,22 +133,48 @@ def _same_files(paths: list[Path]) -> list[str]:
     return warnings
 
 
+def drone_per_log(paths: list[Path], drones: list[str] | None) -> list[str | None]:
+    """The drone to read out of each log: none given, none; one, for every fleet log (a single
+    drone's log is read as it is); one per log, in order, ``-`` for a single drone's log."""
+    if not drones:
+        return [None] * len(paths)
+    if len(drones) == 1:
+        return [drones[0] if fleet_drones(p) else None for p in paths]
+    if len(drones) != len(paths):
+        raise ConfigError(f"--drone: give one name for every fleet log, or one per log ({len(paths)}, "
+                          f"'-' for a single drone's log), not {len(drones)}")
+    return [None if d == "-" else d for d in drones]
+
+
+def fleet_drones(path: Path) -> list[str]:
+    """A fleet log's drones, [] for one drone's log (or a file read_flight will refuse)."""
+    from cfrl.errors import LogFileError
+
+    try:
+        return read_flight(path, fleet_overview=True).drones
+    except LogFileError:
+        return []
+
+
 def compare_logs(paths: list[str | Path], reference: str = "auto",
-                 plot: str | Path | None = None) -> LogsReport:
-    """Judge each flight against its own recorded reference, side by side, best first."""
+                 plot: str | Path | None = None, drones: list[str] | None = None) -> LogsReport:
+    """Judge each flight against its own recorded reference, side by side, best first.
+    ``drones``: which drone of a fleet log (:func:`drone_per_log`)."""
     if len(paths) < 2:
         raise ConfigError("compare-logs needs at least two log files")
     ps = [Path(p) for p in paths]
     check_output(plot, "--plot")
-    logs = [read_flight(p) for p in ps]
-    labels = _labels(ps)
+    which = drone_per_log(ps, drones)
+    logs = [read_flight(p, d) for p, d in zip(ps, which, strict=True)]
+    labels = _labels(ps, [lg.drone for lg in logs])
     comp = compare([_series(lg, lb) for lg, lb in zip(logs, labels, strict=True)], reference)
-    warnings = _same_files(ps)
+    warnings = _same_files(ps, [lg.drone for lg in logs])
     warnings += [w for lg in logs for w in lg.warnings] + [w for r in comp.results for w in r.warnings]
     rank = {i: n + 1 for n, i in enumerate(comp.ranking)}
     entries = []
     for i, (lg, r) in enumerate(zip(logs, comp.results, strict=True)):
-        e: dict[str, Any] = {"path": lg.path, "label": r.label, "rank": rank[i], "kind": r.kind,
+        e: dict[str, Any] = {"path": lg.path, "drone": lg.drone, "label": r.label, "rank": rank[i],
+                             "kind": r.kind,
                              "complete": lg.complete, **r.tracking.to_dict(),
                              "judged_s": r.duration_s, "samples": len(r.t), **_identity(lg)}
         if r.step is not None or r.step_axis is not None:

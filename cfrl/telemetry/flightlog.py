@@ -131,6 +131,12 @@ class FlightLog:
     messages: list[Stamped]
     damage: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    drones: list[str] = field(default_factory=list)
+    """A fleet log's drones (their topic tokens, fleet-file order); empty for one drone's log."""
+    drone: str | None = None
+    """The drone of a fleet log this reading is of; None for one drone's log or the whole file."""
+    message_span: tuple[float, float] | None = None
+    """First and last log time of any message read, s (the span of a fleet log read whole)."""
 
     @property
     def info(self) -> dict[str, str]:
@@ -149,7 +155,7 @@ class FlightLog:
         ts += [b.t for b in self.log_blocks.values() if len(b)]
         ts += [np.array([e.t for e in self.events])] if self.events else []
         if not ts:
-            return float("nan"), float("nan")
+            return self.message_span or (float("nan"), float("nan"))
         return float(min(a.min() for a in ts)), float(max(a.max() for a in ts))
 
     @property

@@ -21,6 +21,7 @@ from mcap.records import Attachment, Channel, Message, Metadata, Schema
 
 from cfrl.errors import LogFileError
 from cfrl.telemetry import schemas as S
+from cfrl.telemetry.fleet_log import FLEET_METADATA, unmap_topic
 from cfrl.telemetry.flightlog import (
     ChannelInfo,
     Event,
@@ -49,9 +50,17 @@ def _ms(v: Any) -> float:
 
 
 class _Collector:
-    """Sorts decoded messages into per-topic lists while the file is read."""
+    """Sorts decoded messages into per-topic lists while the file is read.
 
-    def __init__(self) -> None:
+    ``token``: read one drone of a fleet log (:mod:`cfrl.telemetry.fleet_log`): its channels
+    under their single-drone topics, its metadata and attachments under their plain names; the
+    other drones' are left out."""
+
+    def __init__(self, token: str | None = None) -> None:
+        self.token = token
+        self.foreign: set[int] = set()  # other drones' channels
+        self.own_metadata: dict[str, dict[str, str]] = {}
+        self.span: tuple[float, float] | None = None
         self.schemas: dict[int, str] = {}
         self.channels: dict[int, tuple[str, str]] = {}
         self.counts: dict[int, int] = defaultdict(int)
@@ -77,28 +86,57 @@ class _Collector:
         if isinstance(rec, Schema):
             self.schemas[rec.id] = rec.name
         elif isinstance(rec, Channel):
-            self.channels[rec.id] = (rec.topic, self.schemas.get(rec.schema_id, ""))
+            topic = rec.topic if self.token is None else unmap_topic(rec.topic, self.token)
+            if topic is None:
+                self.foreign.add(rec.id)
+            else:
+                self.channels[rec.id] = (topic, self.schemas.get(rec.schema_id, ""))
         elif isinstance(rec, Message):
             self._message(rec)
         elif isinstance(rec, Metadata):
-            self.metadata[rec.name] = dict(rec.metadata)
+            name, own = self._own(rec.name)
+            if name is not None:
+                (self.own_metadata if own else self.metadata)[name] = dict(rec.metadata)
         elif isinstance(rec, Attachment):
-            self.attachments[rec.name] = bytes(rec.data)
+            name, _ = self._own(rec.name)
+            if name is not None:
+                self.attachments[name] = bytes(rec.data)
+
+    def _own(self, name: str) -> tuple[str | None, bool]:
+        """A metadata or attachment name as this reading sees it: (plain name, the drone's own),
+        or (None, False) for another drone's."""
+        if self.token is None or "/" not in name:
+            return name, False
+        head, tail = name.split("/", 1)
+        if head == self.token:
+            return tail, True  # an attachment: <token>/<file>
+        base, who = name.rsplit("/", 1)
+        if who == self.token:
+            return base, True  # a metadata record: <record>/<token>
+        return None, False
 
     def finish(self) -> None:
         """Decode the messages whose channel record came later (from the summary's copy)."""
         pending, self.pending = self.pending, []
+        # the drone's own records override the fleet's (its cfrl.flight over the fleet's)
+        self.metadata.update(self.own_metadata)
         for msg in pending:
+            if msg.channel_id in self.foreign:
+                continue
             if msg.channel_id in self.channels:
                 self._message(msg)
             else:
                 self.undecodable += 1
 
     def _message(self, msg: Message) -> None:
+        if msg.channel_id in self.foreign:
+            return
         if msg.channel_id not in self.channels:
             self.pending.append(msg)
             return
         self.counts[msg.channel_id] += 1
+        t_s = msg.log_time / 1e9
+        self.span = (t_s, t_s) if self.span is None else (min(self.span[0], t_s), max(self.span[1], t_s))
         topic, _ = self.channels[msg.channel_id]
         handler = self._handlers.get(topic)
         is_block = topic.startswith(S.TOPIC_LOG_BLOCK_PREFIX)
@@ -175,13 +213,38 @@ def _vector(rows: list[tuple[float, ...]], width: int) -> VectorSeries | None:
     return VectorSeries(t=a[:, 0], onboard_ms=a[:, 1], values=a[:, 2:])
 
 
-def read_flight(path: str | Path) -> FlightLog:
-    """Read the flight log at ``path``.
+def _fleet(records: list[Any]) -> dict[str, str]:
+    """The tokens of a fleet log's drones mapped to their fleet-file names; {} for a single
+    drone's log."""
+    for rec in records:
+        if isinstance(rec, Metadata) and rec.name == FLEET_METADATA:
+            tokens = [t for t in rec.metadata.get("drones", "").split(",") if t]
+            return {t: rec.metadata.get(f"name.{t}", t) for t in tokens}
+    return {}
+
+
+def _token(p: Path, drones: dict[str, str], drone: str) -> str:
+    if not drones:
+        raise LogFileError(f"{p} is a single drone's log, not a fleet log: it has no drone {drone!r}")
+    if drone in drones:
+        return drone
+    by_name = [t for t, n in drones.items() if n == drone]
+    if by_name:
+        return by_name[0]
+    raise LogFileError(f"{p} has no drone {drone!r}; its drones: {', '.join(drones)}")
+
+
+def read_flight(path: str | Path, drone: str | None = None, *, fleet_overview: bool = False) -> FlightLog:
+    """Read the flight log at ``path``; in a fleet log (:mod:`cfrl.telemetry.fleet_log`), the
+    flight of ``drone`` (its name in the fleet file or its topic token), as if it had its own log.
 
     Raises :class:`~cfrl.errors.LogFileError` for a missing file, a file that is not MCAP, or
-    one with no flight in it (no ``cfrl.State`` samples).  A truncated or partly corrupt file
-    is read as far as it goes; the result has ``complete=False`` and a warning saying how much
-    was recovered.
+    one with no flight in it (no ``cfrl.State`` samples); for a fleet log without ``drone``
+    (naming its drones) unless ``fleet_overview``, which reads the whole file as it is (every
+    channel, no flight series required: ``logs info`` and ``logs check``); and for a ``drone``
+    the log does not have.  ``FlightLog.drones`` lists a fleet log's drones.  A truncated or
+    partly corrupt file is read as far as it goes; the result has ``complete=False`` and a
+    warning saying how much was recovered.
     """
     p = Path(path)
     if not p.is_file():
@@ -197,14 +260,20 @@ def read_flight(path: str | Path) -> FlightLog:
     res = scan(data)
     if not res.magic_ok and not res.records:
         raise LogFileError(f"{p} is not an MCAP file (it does not start with the MCAP magic)")
-    col = _Collector()
+    drones = _fleet(res.records)
+    token = _token(p, drones, drone) if drone is not None else None
+    if drones and token is None and not fleet_overview:
+        raise LogFileError(f"{p} is a fleet log of {len(drones)} drones ({', '.join(drones)}): "
+                           "choose one (--drone NAME)")
+    overview = bool(drones) and token is None
+    col = _Collector(token)
     for rec in res.records:
         col.add(rec)
     col.finish()
     good = res.bytes_read - res.skipped_bytes
     complete = (res.closed and not res.damage and not res.index_problems and res.corrupt_chunks == 0
                 and not res.trailing_bytes)
-    if not col.rows["state"]:
+    if not col.rows["state"] and not overview:
         if not res.closed or res.damage or res.corrupt_chunks:
             where = (f"was cut off at byte {res.bytes_read:,} of {size:,}" if res.ends_early else
                      f"is damaged ({res.damage[0]})" if res.damage else
@@ -222,7 +291,8 @@ def read_flight(path: str | Path) -> FlightLog:
         log_blocks={n: _block_series(n, r) for n, r in col.blocks.items()},
         events=sorted(col.rows["events"], key=lambda e: e.t),
         setpoints=col.rows["setpoint"], hl_commands=col.rows["hl"], params=col.rows["params"],
-        messages=col.rows["log"], damage=[*res.damage, *res.index_problems])
+        messages=col.rows["log"], damage=[*res.damage, *res.index_problems],
+        drones=list(drones), drone=token, message_span=col.span)
     if not complete:
         log.warnings.append(f"{p.name}: {_what(res, size)}; recovered {log.duration_s:.1f} s of flight "
                             f"({len(log.state)} state samples, {log.message_count} messages)")

@@ -121,7 +121,7 @@ class FlightRecorder(CrashSafeWriter):
                 "timestamp": ts, "frame_id": S.WORLD_FRAME,
                 "pose": {"position": pos, "orientation": qq}})
             self._write(S.TOPIC_TF, S.SCHEMA_TF, t, {
-                "timestamp": ts, "parent_frame_id": S.WORLD_FRAME, "child_frame_id": S.BODY_FRAME,
+                "timestamp": ts, "parent_frame_id": S.WORLD_FRAME, "child_frame_id": self._body_frame(),
                 "translation": pos, "rotation": qq})
 
     def gyro(self, rates: Sequence[float] | np.ndarray, *, host_t: float | None = None,
@@ -251,6 +251,10 @@ class FlightRecorder(CrashSafeWriter):
             "name": "cfrl", "file": "", "line": 0})
 
     # -- internals ---------------------------------------------------------------------------
+
+    def _body_frame(self) -> str:
+        # A fleet log's drone recorder names its own frame (cfrl.telemetry.fleet_log).
+        return S.BODY_FRAME
 
     def _now(self, host_t: float | None) -> float:
         t = self._clock() if host_t is None else float(host_t)

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 
 from cfrl.cli.main import run
 from cfrl.control.trajectories import Helix
@@ -33,6 +34,7 @@ from cfrl.services.fleet_flight import (
     fleet_fly_helix,
 )
 from cfrl.services.fleet_land import fleet_land
+from cfrl.services.logs import compare_logs
 from cfrl.sim import world as worlds
 from cfrl.telemetry import read_flight
 
@@ -99,7 +101,7 @@ def truth(world: str) -> dict[str, list[float]]:
 @pytest.fixture(scope="module")
 def two_apart(env: Path) -> tuple[dict[str, Any], str, Path]:
     path, world = fleet_file(env, [Place("cf1", (0.0, 0.0)), Place("cf2", (1.0, 0.0))])
-    out = fleet_fly_helix(path, deck="lighthouse", **SHORT, log=env / "logs", max_rmse=RMSE_BAR_M)
+    out = fleet_fly_helix(path, deck="lighthouse", **SHORT, log=env / "fleet.mcap", max_rmse=RMSE_BAR_M)
     yield out, world, path
     worlds.forget(world)
 
@@ -131,18 +133,85 @@ def test_two_drones_a_metre_apart_fly_their_helices_and_both_pass(two_apart) -> 
 
 
 @pytest.mark.timeout(120)
-def test_the_fleet_logs_one_mcap_per_drone_and_the_fleet_file(two_apart, env: Path) -> None:  # noqa: ANN001
+def test_the_fleet_logs_one_mcap_with_each_drone_under_its_prefix(two_apart, env: Path) -> None:  # noqa: ANN001
     out, _, path = two_apart
-    folder = env / "logs"
-    assert out["log_folder"] == str(folder)
-    assert sorted(p.name for p in folder.iterdir()) == ["cf1.mcap", "cf2.mcap", path.name]
-    assert (folder / path.name).read_text() == path.read_text()
+    log_path = env / "fleet.mcap"
+    assert out["log"] == str(log_path) and out["log_error"] is None
+    assert [r["log"] for r in out["drones"]] == [str(log_path)] * 2
+    assert [r["log_drone"] for r in out["drones"]] == ["cf1", "cf2"]
+    assert not (env / "cf1.mcap").exists() and not (env / "cf2.mcap").exists()  # one file, not one each
+    # the official reader, through the file's summary and indexes
+    with log_path.open("rb") as f:
+        reader = make_reader(f)
+        topics = {c.topic for c in reader.get_summary().channels.values()}
+        attachments = {a.name: a.data for a in reader.iter_attachments()}
     for name in ("cf1", "cf2"):
-        log = read_flight(folder / f"{name}.mcap")
-        assert log.complete
+        assert {f"/{name}/state", f"/{name}/pose", f"/{name}/tf", f"/{name}/reference",
+                f"/{name}/events"} <= topics, topics
+    assert all(t.split("/")[1] in ("cf1", "cf2") for t in topics), topics
+    assert attachments[path.name] == path.read_bytes()  # the fleet file, as flown
+    assert {"cf1/gains.json", "cf2/gains.json"} <= set(attachments)
+    rows = {r["name"]: r for r in out["drones"]}
+    for name in ("cf1", "cf2"):
+        log = read_flight(log_path, drone=name)
+        assert log.complete and log.drone == name
         assert log.info["trajectory"] == "helix" and log.info["deck"] == "lighthouse"
+        assert log.info["uri"] == rows[name]["uri"]
         assert {e.phase for e in log.events} >= {"start_line", "trajectory_start", "landed"}
-        assert run(["logs", "info", str(folder / f"{name}.mcap")]) == 0
+        # the drone's own result record holds the RMSE the command reported for it
+        result = log.metadata["cfrl.result"]
+        for axis, v in rows[name]["rmse_m"].items():
+            assert float(result[f"rmse_m.{axis}"]) == pytest.approx(v, rel=1e-5), (name, axis)
+        # and its channels are its flight: the helix about its own start, judged again from the
+        # file (host clock, compare-logs) to within a few mm of the drone-clock judgement
+        centre = np.array(rows[name]["helix_center"])
+        assert np.abs(np.median(log.reference.pos[:, :2], axis=0) - centre).max() < 0.35
+        rep = compare_logs([log_path, log_path], drones=[name, name])
+        for axis, v in rep.summary["logs"][0]["rmse_m"].items():
+            assert v == pytest.approx(rows[name]["rmse_m"][axis], abs=0.01), (name, axis)
+
+
+@pytest.mark.timeout(120)
+def test_logs_info_check_and_compare_logs_read_the_fleet_log_per_drone(
+        two_apart, env: Path, capsys: pytest.CaptureFixture) -> None:  # noqa: ANN001
+    log_path = str(env / "fleet.mcap")
+    capsys.readouterr()
+    assert run(["logs", "info", log_path, "--json"]) == 0
+    whole = json.loads(capsys.readouterr().out)
+    assert whole["drones"] == ["cf1", "cf2"] and whole["drone"] is None and whole["complete"]
+    assert run(["logs", "info", log_path, "--drone", "cf2", "--json"]) == 0
+    one = json.loads(capsys.readouterr().out)
+    assert one["drone"] == "cf2" and one["metadata"]["cfrl.flight"]["drone"] == "cf2"
+    assert all(not c["topic"].startswith("/cf1/") for c in one["channels"])
+    assert run(["logs", "info", log_path]) == 0
+    assert "cf1, cf2" in capsys.readouterr().out
+    assert run(["logs", "check", log_path]) == 0
+    assert "is complete" in capsys.readouterr().out
+    assert run(["compare-logs", log_path, log_path, "--drone", "cf1", "--drone", "cf2", "--json"]) == 0
+    cmp = json.loads(capsys.readouterr().out)
+    assert [e["drone"] for e in cmp["logs"]] == ["cf1", "cf2"]
+    assert not any("compared with itself" in w for w in cmp["warnings"])
+    for argv in (["logs", "info", log_path, "--drone", "cf9"],
+                 ["compare-logs", log_path, log_path, "--drone", "cf9"]):
+        assert run(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "no drone 'cf9'" in err[0] and "cf1, cf2" in err[0], err
+    assert run(["compare-logs", log_path, log_path]) == 2  # a fleet log needs its drone named
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--drone" in err[0], err
+
+
+def test_an_existing_fleet_log_is_refused_before_any_link(tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture) -> None:
+    far = _unreachable_fleet(tmp_path)  # a link attempt would be exit 4, not 2
+    old = tmp_path / "old.mcap"
+    old.write_bytes(b"earlier flight")
+    assert run(["fleet", "fly", "helix", "--fleet", str(far), "--log", str(old)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "old.mcap" in err[0], err
+    assert old.read_bytes() == b"earlier flight"
+    # --overwrite lets it through to the links (exit 4: nothing answers there)
+    assert run(["fleet", "fly", "helix", "--fleet", str(far), "--log", str(old), "--overwrite"]) == 4
 
 
 # -- aborts: the separation guard, a lost link -------------------------------------------------
