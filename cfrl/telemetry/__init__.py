@@ -58,7 +58,9 @@ Channels (JSON with a ``jsonschema`` schema each; see :mod:`cfrl.telemetry.schem
 ``/cf/params``, ``/log`` foxglove.Log (messages, and a copy of every phase event),
 ``/cf/target`` foxglove.SceneUpdate (a hover target) and ``/cf/log/<block>`` cfrl.LogBlock per
 raw block.  The foxglove.* schemas are the official ones (:mod:`cfrl.telemetry.official_schemas`).
-Provenance: the ``cfrl.flight`` metadata record and the attachments.
+Provenance: the ``cfrl.flight`` metadata record and the attachments.  A fleet flight's one
+file (:class:`~cfrl.telemetry.fleet_log.FleetLogWriter`) holds every drone's channels under its
+own prefix (``/cf1/state``, ``/cf1/tf`` …) and ``read_flight(path, drone="cf1")`` reads one back.
 
 Reading: :func:`read_flight` returns a :class:`FlightLog` of numpy arrays (and raises
 ``LogFileError`` for a non-MCAP file or one with no flight); a truncated file is read as far
@@ -76,6 +78,7 @@ from typing import Any
 # mcap, so the mcap-backed modules load only when one of their names is used.
 _EXPORTS = {
     "FlightRecorder": "cfrl.telemetry.recorder",
+    "FleetLogWriter": "cfrl.telemetry.fleet_log",
     "read_flight": "cfrl.telemetry.reader",
     "record_trace": "cfrl.telemetry.trace",
     "export_csv": "cfrl.telemetry.export",
