@@ -115,6 +115,8 @@ def export(
     file: Path = typer.Argument(..., help=FILE_HELP),
     csv: bool = typer.Option(False, "--csv", help="Write one CSV per raw log block (cfclient style)."),
     out: Path | None = typer.Option(None, "--out", help="Folder for the files (default: beside FILE)."),
+    drone: str | None = typer.Option(None, "--drone", help="In a fleet log: this drone's blocks "
+                                     "(needed there; an unknown name exits 2)."),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """Export the raw cflib log blocks: Timestamp (onboard ms), group.var columns, host_time_s.
@@ -126,7 +128,7 @@ def export(
 
     if not csv:
         raise ConfigError("choose an export format: --csv")
-    rep = log_export_csv(file, out)
+    rep = log_export_csv(file, out, drone)
     s = rep.summary
     if json_out:
         print_json(s)

@@ -91,11 +91,13 @@ def log_check(path: str | Path) -> LogsReport:
     return LogsReport(summary=summary, logs=[log], warnings=log.warnings)
 
 
-def log_export_csv(path: str | Path, out_dir: str | Path | None = None) -> LogsReport:
-    """One cfclient-style CSV per raw log block, into ``out_dir`` (default: beside the log)."""
+def log_export_csv(path: str | Path, out_dir: str | Path | None = None,
+                   drone: str | None = None) -> LogsReport:
+    """One cfclient-style CSV per raw log block, into ``out_dir`` (default: beside the log);
+    of a fleet log, ``drone``'s blocks."""
     if out_dir is not None:
         check_folder(out_dir, "--out")
-    log = read_flight(path)
+    log = read_flight(path, drone)
     out = Path(out_dir) if out_dir is not None else Path(log.path).parent
     files = export_csv(log, out)
     blocks = export_blocks(log)

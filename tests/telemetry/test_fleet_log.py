@@ -128,3 +128,17 @@ def test_a_fleet_log_needs_a_drone_and_an_unknown_one_is_named(tmp_path: Path) -
     assert read_flight(single).drones == [] and len(read_flight(single).state) == N
     with pytest.raises(LogFileError, match="single drone's log"):
         read_flight(single, drone="cf1")
+
+
+def test_logs_export_takes_one_drone_of_a_fleet_log(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from cfrl.cli.main import run
+
+    path = tmp_path / "fleet.mcap"
+    _fleet_log(path, ["cf1", "cf2"])
+    assert run(["logs", "export", str(path), "--csv", "--out", str(tmp_path / "csv")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--drone" in err[0], err
+    assert run(["logs", "export", str(path), "--csv", "--drone", "cf2", "--out", str(tmp_path / "csv"),
+                "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [(f["block"], f["rows"]) for f in out["files"]] == [("stab", N)]
