@@ -9,7 +9,9 @@ import typer
 from typer.core import TyperCommand
 
 DEFAULT_LIVE_PORT = 8765
-_NUMBER = re.compile(r"-\d+(\.\d*)?")
+# a negative number as Python reads one (-1, -1.5, -.5, -1e300, -inf, -nan): the value of
+# --live, refused as a port, not a bare --live followed by an unknown option "-i"
+_NUMBER = re.compile(r"-(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?|-(inf|infinity|nan)", re.IGNORECASE)
 LIVE_HELP = (f"Stream the flight to Foxglove while it flies: a WebSocket server on PORT "
              f"(default {DEFAULT_LIVE_PORT}); in Foxglove, open connection ws://127.0.0.1:PORT.")
 
