@@ -86,9 +86,28 @@ def loads_json(text: str, where: object, error: type[ConfigError] = ConfigError)
         raise error(f"{where}: not valid JSON ({reason})") from exc
 
 
+MAX_FLOW_DEPTH = 1000
+"""The deepest ``[``/``{`` nesting :func:`loads_yaml` hands to PyYAML.  PyYAML fails deeper
+than about 490 levels anyway (a RecursionError), but only after seconds: its scanner rechecks
+every open level at each token.  Counted over the whole text (brackets in quoted scalars too),
+so the bound sits well above what it can parse."""
+
+
+def _flow_depth(text: str) -> int:
+    """The deepest nesting of ``[``/``{`` in ``text``, counting every bracket."""
+    import numpy as np
+
+    raw = np.frombuffer(text.encode("utf-8", errors="replace"), dtype=np.uint8)
+    steps = np.isin(raw, (ord("["), ord("{"))).astype(np.int32) - np.isin(raw, (ord("]"), ord("}")))
+    return int(np.cumsum(steps).max(initial=0))
+
+
 def loads_yaml(text: str, where: object, error: type[ConfigError] = ConfigError) -> Any:
     """``yaml.safe_load`` with repeated mapping keys refused; every failure ``error``."""
     import yaml
+
+    if _flow_depth(text) > MAX_FLOW_DEPTH:  # refused in milliseconds, not after seconds of parsing
+        raise error(f"{where}: not valid YAML (nested too deep)")
 
     class _Loader(yaml.SafeLoader):
         def construct_mapping(self, node: Any, deep: bool = False) -> Any:

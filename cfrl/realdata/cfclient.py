@@ -92,8 +92,11 @@ def _read_csv(path: Path) -> tuple[np.ndarray, np.ndarray | None, dict[str, np.n
     except OSError as exc:
         raise LogFileError(f"cannot read {path}: {exc.strerror or exc}") from exc
     # The csv module, not str.split: quoted fields and CRLF/LF line ends read as any CSV reader does.
-    table_rows = [r for r in csv.reader(io.StringIO(data.decode("utf-8", errors="replace"), newline=""))
-                  if any(c.strip() for c in r)]
+    try:
+        table_rows = [r for r in csv.reader(io.StringIO(data.decode("utf-8", errors="replace"), newline=""))
+                      if any(c.strip() for c in r)]
+    except csv.Error as exc:  # a field longer than the csv module's limit, a stray NUL
+        raise LogFileError(f"{path}: not a cfclient log file ({exc})") from None
     if not table_rows or not table_rows[0] or table_rows[0][0].strip() != "Timestamp":
         raise LogFileError(f"{path}: not a cfclient log file (no 'Timestamp,' header)")
     names = [h.strip() for h in table_rows[0]]

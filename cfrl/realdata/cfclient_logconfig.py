@@ -14,7 +14,6 @@ block id and 3-byte timestamp); cfrl checks that with each variable's ``fetch_as
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,10 +41,10 @@ class LogBlockSpec:
 
 def parse_log_config(text: str, source: str = "log config") -> LogBlockSpec:
     """A cfclient log configuration from its JSON text; ConfigError naming the problem."""
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{source}: not JSON ({exc.msg} at line {exc.lineno})") from None
+    from cfrl.safeload import loads_json
+
+    # the hardened reader: a file nested thousands deep is one line, not a RecursionError
+    doc = loads_json(text, source)
     block = doc.get("logconfig", {}).get("logblock") if isinstance(doc, dict) else None
     if not isinstance(block, dict):
         raise ConfigError(f"{source}: not a cfclient log configuration (no logconfig.logblock)")
@@ -81,17 +80,11 @@ def parse_log_config(text: str, source: str = "log config") -> LogBlockSpec:
 
 def read_log_config(path: str | Path) -> LogBlockSpec:
     """Read a cfclient log-configuration file."""
+    from cfrl.safeload import read_text
+
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: no such log configuration") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{p} is a folder, not a log configuration") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{p}: not a text file (a cfclient log configuration is JSON)") from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read {p}: {exc.strerror or exc}") from exc
+    # bounded and checked before opening: a folder, a device or binary bytes are one line
+    text = read_text(p, "a cfclient log configuration (JSON)")
     return parse_log_config(text, str(p))
 
 

@@ -55,7 +55,7 @@ def looks_like(path: Path) -> bool:
     try:
         with path.open(newline="") as fh:
             header = [h.strip() for h in next(csv.reader(fh), [])]
-    except (OSError, UnicodeDecodeError):
+    except (OSError, UnicodeDecodeError, csv.Error):  # csv.Error: e.g. a field over its 128 KiB limit
         return False
     return all(c in header for c in REQUIRED)
 
@@ -96,7 +96,10 @@ def read_nanobench(path: str | Path) -> RealFlight:
     except OSError as exc:
         raise LogFileError(f"cannot read {path}: {exc.strerror or exc}") from exc
     # The csv module, not str.split: quoted fields and CRLF/LF line ends read as any CSV reader does.
-    rows = [r for r in csv.reader(io.StringIO(data.decode("utf-8", errors="replace"), newline="")) if r]
+    try:
+        rows = [r for r in csv.reader(io.StringIO(data.decode("utf-8", errors="replace"), newline="")) if r]
+    except csv.Error as exc:  # a field longer than the csv module's limit, a stray NUL
+        raise LogFileError(f"{path}: not a NanoBench flight CSV ({exc})") from None
     if not rows:
         raise LogFileError(f"{path}: empty file")
     header = [h.strip() for h in rows[0]]
