@@ -72,7 +72,8 @@ from cfrl.services.flight_run import (
     run_flight,
     target_uri,
 )
-from cfrl.services.fly import plan_helix, tracking_summary
+from cfrl.services.fly import tracking_summary
+from cfrl.services.inputs import plan_helix
 from cfrl.services.outputs import write_with
 from cfrl.services.verdict import check_threshold, rmse_verdict
 
@@ -189,7 +190,8 @@ def _plans(fleet: Fleet, helix: Helix, deck: str, folder: Path | None, lim: Flig
         # the geofence is enforced on the estimate (SafetyMonitor), so checked in its frame
         path = np.asarray(traj.sample(np.linspace(0, traj.duration, 100))[0])
         try:
-            check_inside(path, lim, f"helix of {d.name}")
+            check_inside(path, lim, f"helix of {d.name}",
+                         f"--radius {helix.radius:g} m, --height {helix.height:g} m, --z0 {helix.z0:g} m")
         except ConfigError as exc:
             raise ConfigError(f"{exc} (its initial_position {list(d.initial_position)})") from None
         log = None
@@ -245,6 +247,10 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
     helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0)
     fleet = load_fleet(fleet_file)
     lim = flight_limits(limits)
+    widest = float(np.linalg.norm(np.subtract(lim.geofence_max, lim.geofence_min)))
+    if sep > widest:  # two drones in the box are always closer: the guard would land all at once
+        raise ConfigError(f"--min-separation {sep:g} m: wider than the geofence box ({widest:.3g} m "
+                          "corner to corner), so every drone would land at once")
     if gains is not None:
         gains_ref(gains)  # a bad set is refused once, before any link
     folder = log_folder(log, "fleet fly helix")

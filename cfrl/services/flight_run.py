@@ -343,10 +343,16 @@ def flat_summary(summary: dict[str, Any]) -> dict[str, str]:
 
 
 
-def check_inside(points: np.ndarray, lim: FlightLimits, what: str) -> None:
+def check_inside(points: np.ndarray, lim: FlightLimits, what: str, given: str = "") -> None:
+    """ConfigError unless every point of the ``what`` is finite and inside the geofence box;
+    ``given`` (the options that shaped it, "--radius 2 m, …") is named in the error."""
     lo, hi = np.asarray(lim.geofence_min), np.asarray(lim.geofence_max)
+    said = f" ({given})" if given else ""
+    # NaN compares false with every bound: a path of NaN would pass the box test below
+    if not np.all(np.isfinite(points)):
+        raise ConfigError(f"the {what} is not finite everywhere{said}")
     if np.any(points < lo) or np.any(points > hi):
         box = " .. ".join("(" + ", ".join(f"{v:g}" for v in c) + ")" for c in (lo, hi))
-        raise ConfigError(f"the {what} leaves the geofence box {box} m")
+        raise ConfigError(f"the {what} leaves the geofence box {box} m{said}")
 
 

@@ -10,7 +10,7 @@ import numpy as np
 from cfrl.analysis.metrics import StepMetrics, TrackingMetrics, step_response, tracking
 from cfrl.config import FlightLimits
 from cfrl.control.gains import MellingerGains
-from cfrl.control.trajectories import AXES, Helix, Step
+from cfrl.control.trajectories import AXES, Step
 from cfrl.errors import ConfigError, FlightError
 from cfrl.flight.session import Progress
 from cfrl.flight.trajectory import Judged, TrajectoryFlight, fly
@@ -23,7 +23,7 @@ from cfrl.services.flight_run import (
     flight_limits,
     run_flight,
 )
-from cfrl.services.inputs import require_finite
+from cfrl.services.inputs import MAX_FLIGHT_S, plan_helix, require_finite
 from cfrl.services.outputs import write_with
 from cfrl.services.verdict import check_threshold, rmse_verdict
 
@@ -69,25 +69,6 @@ def tracking_summary(flight: TrajectoryFlight) -> dict[str, Any]:
     return out
 
 
-def plan_helix(*, height: float, radius: float, turns: float, speed: float | None,
-               duration: float | None, z0: float) -> Helix:
-    """The helix ``cfrl fly helix`` flies (centred on the origin), its options checked:
-    ``speed`` m/s sets the duration from the path length, else ``duration`` s (default 10)."""
-    require_finite(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0)
-    if radius < 0 or turns <= 0 or height < 0 or z0 <= 0.1:
-        raise ConfigError("helix needs radius >= 0, turns > 0, height >= 0 and a start above 0.1 m")
-    if speed is not None and duration is not None:
-        raise ConfigError("give --speed or --duration, not both")
-    if speed is not None:
-        if not 0.01 <= speed <= 2.0:
-            raise ConfigError(f"speed must be in [0.01, 2] m/s, got {speed:g}")
-        return Helix.at_speed(speed, radius=radius, height=height, turns=turns, z0=z0)
-    d = 10.0 if duration is None else duration
-    if d <= 0:
-        raise ConfigError("duration must be positive")
-    return Helix(radius=radius, height=height, turns=turns, duration=d, z0=z0)
-
-
 def fly_helix(*, deck: str = "flow", height: float = 0.5, radius: float = 0.3, turns: float = 1.0,
               speed: float | None = None, duration: float | None = None, z0: float = 0.5,
               gains: str | MellingerGains | None = None, log: LogSpec = None, uri: str | None = None,
@@ -104,7 +85,8 @@ def fly_helix(*, deck: str = "flow", height: float = 0.5, radius: float = 0.3, t
     check_threshold(max_rmse, "--max-rmse")
     helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0)
     lim = flight_limits(limits)
-    check_inside(np.asarray(helix.sample(np.linspace(0, helix.duration, 100))[0]), lim, "helix")
+    check_inside(np.asarray(helix.sample(np.linspace(0, helix.duration, 100))[0]), lim, "helix",
+                 f"--radius {radius:g} m, --height {height:g} m, --z0 {z0:g} m")
     line = command_line(["fly", "helix"], {"deck": deck, "height": height, "radius": radius,
                                             "turns": turns, "speed": speed, "duration": duration,
                                             "gains": gains if isinstance(gains, str) else None,
@@ -143,16 +125,22 @@ def fly_step(*, axis: str = "z", size: float = 0.5, deck: str = "flow", z0: floa
         raise ConfigError(f"axis must be x, y or z, got {axis!r}")
     if size == 0 or abs(size) > 1.0:
         raise ConfigError("step size must be non-zero and at most 1 m")
-    if settle_s < 0.5 or duration < 1.0:
-        raise ConfigError("the step needs at least 0.5 s to settle and 1 s after the step")
+    if settle_s < 0.5:
+        raise ConfigError(f"--settle {settle_s:g}: the step needs at least 0.5 s to settle")
+    if duration < 1.0:
+        raise ConfigError(f"--duration {duration:g}: the step needs at least 1 s after the step")
+    if settle_s + duration > MAX_FLIGHT_S:
+        raise ConfigError(f"--settle {settle_s:g} s and --duration {duration:g} s: the step test would fly "
+                          f"{settle_s + duration:.3g} s; at most {MAX_FLIGHT_S:g} s (a battery's worth)")
     step = Step(start=(0.0, 0.0, z0), axis=AXES[axis], size=size, t_step=settle_s,
                 duration=settle_s + duration)
     lim = flight_limits(limits)
     end = np.array(step.start)
     end[step.axis] += size
-    check_inside(np.stack([np.array(step.start), end]), lim, "step")
+    shape = f"--axis {axis}, --size {size:g} m, --z0 {z0:g} m"
+    check_inside(np.stack([np.array(step.start), end]), lim, "step", shape)
     if end[2] < 0.2:
-        raise ConfigError("the step would take the drone below 0.2 m")
+        raise ConfigError(f"the step would take the drone below 0.2 m ({shape})")
     line = command_line(["fly", "step"], {"axis": axis, "size": size, "deck": deck,
                                            "gains": gains if isinstance(gains, str) else None,
                                            "uri": uri, "setpoints": setpoints, "log": bool(log)})

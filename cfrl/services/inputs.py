@@ -3,9 +3,24 @@
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 from cfrl.errors import ConfigError
+
+if TYPE_CHECKING:
+    from cfrl.control.trajectories import Helix
+
+MAX_FLIGHT_S = 600.0
+"""The longest flight an option may ask for, s: a battery's worth (a Crazyflie 2.x flies about
+seven minutes on a charge)."""
+MAX_SPEED_M_S = 2.0
+"""The fastest helix, m/s: the top of ``cfrl fly helix --speed``'s range."""
+MAX_WAIT_S = threading.TIMEOUT_MAX
+"""The longest span of time an option may give, s: what this system can wait for
+(``threading.TIMEOUT_MAX``: about 292 years on Linux, 49 days on Windows).  A longer one is not
+a time but a typo; leaving the option out is how to say "no limit"."""
 
 
 def require_finite(**options: float | Iterable[float] | None) -> None:
@@ -19,3 +34,55 @@ def require_finite(**options: float | Iterable[float] | None) -> None:
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 flag = "--" + name.replace("_", "-")
                 raise ConfigError(f"{flag} must be a finite number, got {v!r}")
+
+
+def require_in(option: str, value: float | None, lo: float, hi: float, unit: str, *,
+               lo_open: bool = False) -> None:
+    """ConfigError naming ``option`` (``--duration``) unless ``value`` is a finite number in
+    [``lo``, ``hi``] (``(lo, hi]`` with ``lo_open``), in ``unit``; None is "not given"."""
+    if value is None:
+        return
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if number and math.isfinite(value) and (lo < value if lo_open else lo <= value) and value <= hi:
+        return
+    shown = f"{value:g}" if isinstance(value, float) else repr(value)[:40]  # not 5000 digits
+    raise ConfigError(f"{option} must be a finite number in {'(' if lo_open else '['}{lo:g}, {hi:g}] "
+                      f"{unit}, got {shown}")
+
+
+def plan_helix(*, height: float, radius: float, turns: float, speed: float | None,
+               duration: float | None, z0: float) -> Helix:
+    """The helix ``cfrl fly helix`` (``fleet fly helix``, ``sim fly helix``) flies, centred on the
+    origin, its options checked one by one (ConfigError naming the option): ``speed`` m/s sets
+    the duration from the path length, else ``duration`` s (default 10).  Either way the helix
+    takes at most :data:`MAX_FLIGHT_S` and flies at most :data:`MAX_SPEED_M_S`, so a huge
+    radius, rise or number of turns is refused here rather than as a path of inf or NaN."""
+    from cfrl.control.trajectories import Helix
+
+    require_finite(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0)
+    for flag, value, ok, need in (("--radius", radius, radius >= 0, "radius >= 0 m"),
+                                  ("--turns", turns, turns > 0, "turns > 0"),
+                                  ("--height", height, height >= 0, "height >= 0 m"),
+                                  ("--z0", z0, z0 > 0.1, "a start above 0.1 m")):
+        if not ok:
+            raise ConfigError(f"{flag} {value:g}: the helix needs {need}")
+    if speed is not None and duration is not None:
+        raise ConfigError("give --speed or --duration, not both")
+    shape = f"--radius {radius:g} m, --height {height:g} m, --turns {turns:g}"
+    if speed is not None:
+        if not 0.01 <= speed <= MAX_SPEED_M_S:
+            raise ConfigError(f"speed must be in [0.01, {MAX_SPEED_M_S:g}] m/s, got {speed:g}")
+        helix = Helix.at_speed(speed, radius=radius, height=height, turns=turns, z0=z0)
+        if helix.duration > MAX_FLIGHT_S:
+            raise ConfigError(f"the helix ({shape}) takes {helix.duration:.3g} s at --speed {speed:g} m/s; "
+                              f"at most {MAX_FLIGHT_S:g} s (a battery's worth)")
+        return helix
+    d = 10.0 if duration is None else duration
+    if not 0 < d <= MAX_FLIGHT_S:
+        raise ConfigError(f"--duration {d:g}: the helix needs duration > 0 s, at most {MAX_FLIGHT_S:g} s "
+                          "(a battery's worth)")
+    helix = Helix(radius=radius, height=height, turns=turns, duration=d, z0=z0)
+    if helix.speed > MAX_SPEED_M_S:
+        raise ConfigError(f"the helix ({shape}) in --duration {d:g} s flies {helix.speed:.3g} m/s; "
+                          f"at most {MAX_SPEED_M_S:g} m/s")
+    return helix

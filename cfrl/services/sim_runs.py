@@ -12,6 +12,7 @@ from cfrl.control.trajectories import AXES, Helix, Step
 from cfrl.errors import ConfigError
 from cfrl.model import CF2X
 from cfrl.rl.common.registry import resolve_gains
+from cfrl.services.inputs import plan_helix, require_finite
 from cfrl.services.outputs import check_output, write_with
 from cfrl.sim.aero import AeroOptions
 from cfrl.sim.backend import Physics, make_physics
@@ -58,8 +59,9 @@ def sim_helix(
 ) -> SimResult:
     """Fly the report's helix in simulation; per-axis RMSE and max error against it.  An
     existing ``log`` is refused unless ``overwrite``."""
-    if duration <= 0 or radius < 0 or turns <= 0:
-        raise ConfigError("helix needs duration > 0, radius >= 0, turns > 0")
+    # the flight's own checks (finite, the shape, at most a battery's worth and 2 m/s): a helix
+    # of inf or NaN would fly a path of NaN or fail deep in the physics
+    plan_helix(height=height, radius=radius, turns=turns, speed=None, duration=duration, z0=Helix.z0)
     if overwrite and log is None:
         raise ConfigError("--overwrite replaces a --log file; give --log too")
     check_output(plot, "--plot")  # before flying: a flight is not wasted on a bad path
@@ -120,8 +122,12 @@ def sim_step(
     """The report's step test: step ``size`` m along ``axis``; python-control's step_info."""
     if axis not in AXES:
         raise ConfigError(f"axis must be x, y or z, got {axis!r}")
+    require_finite(size=size)
     if size == 0 or abs(size) > 2.0:
         raise ConfigError("step size must be non-zero and at most 2 m")
+    if axis == "z" and start[2] + size < 0.2:  # as cfrl fly step: not into the floor
+        raise ConfigError(f"the step would take the drone below 0.2 m (--axis z, --size {size:g} m "
+                          f"from {start[2]:g} m)")
     gid, g, sha = _gains(gains)
     mname, model, aero = _model(model)
     a = AXES[axis]
