@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 import re
+import threading
 from dataclasses import dataclass, replace
 from pathlib import Path
 from urllib.parse import parse_qsl, urlsplit
@@ -92,8 +93,11 @@ class SimOptions:
             raise ConfigError(f"loss={self.loss:g}: must be a fraction between 0 and 0.9")
         if not 0.0 <= self.latency_ms <= 2000.0:
             raise ConfigError(f"latency_ms={self.latency_ms:g}: must be between 0 and 2000")
-        if self.drop_after_s is not None and not self.drop_after_s > 0.0:
-            raise ConfigError(f"drop_after_s={self.drop_after_s:g}: must be positive")
+        if self.drop_after_s is not None and not (math.isfinite(self.drop_after_s)
+                                                  and 0.0 < self.drop_after_s <= threading.TIMEOUT_MAX):
+            # inf or 1e300 s is no drop at all: leaving the option out says that
+            raise ConfigError(f"drop_after_s={self.drop_after_s:g}: must be a positive number of seconds, "
+                              f"at most {threading.TIMEOUT_MAX:.3g}")
         if not 3.3 <= self.vbat <= 4.2:
             raise ConfigError(f"vbat={self.vbat:g}: a LiPo cell is between 3.3 and 4.2 V")
         if not all(math.isfinite(f) and abs(f) <= 1.0 for f in self.wind):

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from cfrl.errors import ConfigError
+from cfrl.services.inputs import MAX_WAIT_S
 
 
 def serve_sim(*, host: str, port: int, duration_s: float | None, stop: threading.Event,
@@ -35,9 +36,9 @@ def serve_sim(*, host: str, port: int, duration_s: float | None, stop: threading
     from cfrl.services.outputs import check_output
 
     check_address(host, port)
-    if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
-        raise ConfigError(f"--duration {duration_s:g}: give a positive number of seconds "
-                          "(or leave it out to serve until Ctrl-C)")
+    if duration_s is not None and not (math.isfinite(duration_s) and 0 < duration_s <= MAX_WAIT_S):
+        raise ConfigError(f"--duration {duration_s:g}: give a positive number of seconds, at most "
+                          f"{MAX_WAIT_S:.3g} (or leave it out to serve until Ctrl-C)")
     check_fleet(drones, port, spacing, clock, processes)
     opts = SimOptions(**options)
     for i in range(drones):
