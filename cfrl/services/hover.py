@@ -31,6 +31,7 @@ from cfrl.rl.hover.policy import load_policy, policy_manifest
 from cfrl.rl.hover.train import Progress, TrainOutcome, actor_of, train
 from cfrl.rl.hover.train_config import preset
 from cfrl.rl.hover.wind import TrainingWind, force_steps
+from cfrl.services.inputs import MAX_WAIT_S
 from cfrl.services.outputs import check_folder, check_output, write_with
 from cfrl.services.progress import announce_loop
 
@@ -179,8 +180,9 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
     if seed < 0:
         raise ConfigError("--seed must be >= 0")
     if max_wall_s is not None:
-        if not (math.isfinite(max_wall_s) and max_wall_s > 0):
-            raise ConfigError(f"--max-wall-s must be a positive number of seconds, got {max_wall_s!r}")
+        if not (math.isfinite(max_wall_s) and 0 < max_wall_s <= MAX_WAIT_S):
+            raise ConfigError(f"--max-wall-s must be a positive number of seconds, at most {MAX_WAIT_S:.3g}, "
+                              f"got {max_wall_s!r}")
         overrides = {**(overrides or {}), "max_wall_s": float(max_wall_s)}
     from cfrl.services import hover_population as hp
 
@@ -325,6 +327,20 @@ def _jittered(start: np.ndarray, episodes: int, jitter_m: float, rng: np.random.
     return np.stack(out)
 
 
+def check_start(start: Sequence[float], env: Any) -> None:
+    """ConfigError unless ``start`` (x y z, m) is one an episode of ``env`` can begin at: not
+    below the floor, and within the env's ``bound_m`` of its target (beyond it the episode
+    ends as a crash before the first action)."""
+    where = " ".join(f"{v:g}" for v in start)
+    if start[2] < 0.0:
+        raise ConfigError(f"--start {where}: z is below the floor (0 m)")
+    bound = getattr(env, "bound_m", None)
+    far = math.dist(start, env.target)  # exact for 1e300 too, where a dot product overflows
+    if bound is not None and far > bound:
+        raise ConfigError(f"--start {where} is {far:.3g} m from the target "
+                          f"{' '.join(f'{v:g}' for v in env.target)}; an episode ends beyond {bound:g} m")
+
+
 def eval_hover_job(policy: str = "latest", start: Sequence[float] | None = None, episodes: int = 1,
                    steps: int | None = None, plot: Path | None = None, root: Path | None = None,
                    jitter_m: float = 0.1, seed: int = 0,
@@ -351,6 +367,7 @@ def eval_hover_job(policy: str = "latest", start: Sequence[float] | None = None,
     if start is not None:
         if len(start) != 3 or not all(np.isfinite(start)):
             raise ConfigError("--start needs three finite numbers x y z (m)")
+        check_start(start, pol.env)
         bases = [np.asarray(start, dtype=float)]
     else:
         bases = [np.asarray(pol.env.start, dtype=float), np.asarray(UNSEEN_START)]

@@ -141,6 +141,8 @@ def check_gains(spec: str, model: str, n: int = 100, seed: int = 0,
 
     if isinstance(seed, bool) or not 0 <= seed < 2**32:
         raise ConfigError(f"--seed {seed}: the population seed is 0 to {2**32 - 1}")
+    if isinstance(n, bool) or n < 1:  # named as the option the user gave (evaluate's is generic)
+        raise ConfigError(f"--members must be at least 1, got {n!r}")
     gid, g, _ = resolve_gains(spec)
     return {"command": "gains check", **evaluate(g, gid, model, n, seed, randomize,
                                                  real_errors=real_errors, flights=flights)}

@@ -28,6 +28,7 @@ from cfrl.realdata import FORMATS, RealFlight, load_flight
 from cfrl.realdata.estimate_error import has_estimate_error, logged_estimate_error, mount_deg, mount_offset
 from cfrl.realdata.nanobench import metadata_path
 from cfrl.realdata.quality import FlightIssue, Window, check_flight, corrupt, judged_window
+from cfrl.services.inputs import require_in
 from cfrl.services.outputs import check_folder, check_output, write_with
 from cfrl.services.realdata_gap import Gap, sim_to_real_gap
 from cfrl.sim.models import NamedModel, load_named, model_sha256, save_model
@@ -238,6 +239,10 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
     flight = load_real(path)
     issues = vet(flight, allow_corrupt)
     if seconds is not None:
+        # checked against the flight before anything flies: a slice longer than the flight
+        # (1e300, inf) is no slice, and the whole flight is what leaving the option out gives
+        span = float(flight.t[-1] - flight.t[0])
+        require_in("--seconds", seconds, 0.0, span, "s (the length of the flight)", lo_open=True)
         flight = head(flight, seconds)
     ctrl = _controller(flight, controller)
     gid, g, gsha = _gains(gains)

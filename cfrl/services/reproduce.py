@@ -38,6 +38,7 @@ from typing import Any
 
 from cfrl.errors import ArtifactError, CfrlError, ConfigError, NotReproduced
 from cfrl.rl.common import provenance, registry
+from cfrl.services.outputs import check_folder
 
 PRIMARY = {"gains": registry.GAINS_FILE, "hover": "actor.safetensors"}
 FRACTION_TOLERANCE = 0.02
@@ -191,6 +192,11 @@ def judge(stored: dict[str, float], remade: dict[str, float], tolerance_m: float
     return rows
 
 
+MAX_TOLERANCE_M = 1.0
+"""The widest ``--tolerance-m``, m: the distances judged are centimetres (5 mm by default); a
+tolerance of metres would call any remake that flies at all reproduced."""
+
+
 def reproduce(version: str, kind: str = "hover", tolerance_m: float = 0.005, keep: Path | None = None,
               root: Path | None = None, timeout_s: float | None = None,
               on_recipe: Callable[[Recipe], None] | None = None) -> dict[str, Any]:
@@ -199,11 +205,14 @@ def reproduce(version: str, kind: str = "hover", tolerance_m: float = 0.005, kee
     (after the comparison, carrying the summary) when it is different."""
     if kind not in PRIMARY:
         raise ConfigError(f"unknown kind {kind!r}; choose one of {', '.join(PRIMARY)}")
-    if not (math.isfinite(tolerance_m) and tolerance_m >= 0.0):
-        # inf would pass any remake as within tolerance
-        raise ConfigError(f"--tolerance-m must be a finite distance >= 0, got {tolerance_m!r}")
+    if not (math.isfinite(tolerance_m) and 0.0 <= tolerance_m <= MAX_TOLERANCE_M):
+        # inf, or metres, would pass any remake as within tolerance
+        raise ConfigError(f"--tolerance-m must be a finite distance in [0, {MAX_TOLERANCE_M:g}] m, "
+                          f"got {tolerance_m!r}")
     if keep is not None and keep.exists():
         raise ConfigError(f"--keep {keep} exists; name a new folder")
+    if keep is not None:
+        check_folder(keep, "--keep")  # before the remake, which can take many minutes
     source = root or registry.policies_root()
     stored = registry.resolve(kind, version, source)
     r = recipe(kind, stored.manifest)

@@ -77,6 +77,11 @@ class TrainingWind:
             raise ConfigError("a step disturbance pushes along one axis: give one with --axes")
         if not isinstance(self.switch_every, int) or self.switch_every < 1:
             raise ConfigError("--switch-every must be at least 1 control step")
+        # a wind's strength: its direction is the axes' (a robustness sweep's signed magnitudes
+        # are another matter, cfrl.rl.hover.robustness)
+        if not self.magnitude_n >= 0.0:
+            raise ConfigError(f"--magnitude must be >= 0 N (the axes give the direction), "
+                              f"got {self.magnitude_n!r}")
         # normalised on construction (frozen: set through object.__setattr__)
         object.__setattr__(self, "magnitude_n", float(self.magnitude_n))
         object.__setattr__(self, "axes", names)
