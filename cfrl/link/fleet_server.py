@@ -78,11 +78,13 @@ def check_fleet(n: int, port: int, spacing: float, clock: str = "threads", proce
     if port != 0 and port + n - 1 > 65535:
         raise ConfigError(f"--port {port} with --drones {n}: the ports {port}-{port + n - 1} "
                           "pass 65535; give a lower --port (or 0 for any free ports)")
+    if not (math.isfinite(spacing) and spacing > 0.0):
+        raise ConfigError(f"--spacing {spacing:g}: give a positive distance between drones, m")
     # a second drone stands one spacing from the first: a spacing past the start limit can serve
     # no fleet (with one drone it is unused, and still a typo)
-    if not (math.isfinite(spacing) and 0.0 < spacing <= START_MAX_M):
-        raise ConfigError(f"--spacing {spacing:g}: give a positive distance between drones, at most "
-                          f"{START_MAX_M:g} m")
+    if spacing > START_MAX_M:
+        raise ConfigError(f"--spacing {spacing:g}: a second drone would start {spacing:g} m from the "
+                          f"first, beyond ±{START_MAX_M:g} m")
     far = max(max(abs(x), abs(y)) for x, y in grid_positions(n, spacing))
     if far > START_MAX_M:
         raise ConfigError(f"--spacing {spacing:g} with --drones {n}: the grid reaches {far:g} m, "
