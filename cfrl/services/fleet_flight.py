@@ -244,9 +244,10 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
     if setpoints not in SETPOINT_MODES:
         raise ConfigError(f"setpoints must be one of {', '.join(SETPOINT_MODES)}, got {setpoints!r}")
     check_threshold(max_rmse, "--max-rmse")
-    helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0)
-    fleet = load_fleet(fleet_file)
     lim = flight_limits(limits)
+    helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0,
+                       limits=lim)
+    fleet = load_fleet(fleet_file)
     widest = float(np.linalg.norm(np.subtract(lim.geofence_max, lim.geofence_min)))
     if sep > widest:  # two drones in the box are always closer: the guard would land all at once
         raise ConfigError(f"--min-separation {sep:g} m: wider than the geofence box ({widest:.3g} m "

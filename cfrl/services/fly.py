@@ -83,8 +83,9 @@ def fly_helix(*, deck: str = "flow", height: float = 0.5, radius: float = 0.3, t
     as ``cfrl sim fly helix``).  ``max_rmse`` m: the summary's ``verdict`` fails when the
     estimate's RMSE on any axis is above it."""
     check_threshold(max_rmse, "--max-rmse")
-    helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0)
     lim = flight_limits(limits)
+    helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0,
+                       limits=lim)
     check_inside(np.asarray(helix.sample(np.linspace(0, helix.duration, 100))[0]), lim, "helix",
                  f"--radius {radius:g} m, --height {height:g} m, --z0 {z0:g} m")
     line = command_line(["fly", "helix"], {"deck": deck, "height": height, "radius": radius,

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 from cfrl.errors import ConfigError
 
 if TYPE_CHECKING:
+    from cfrl.config import FlightLimits
     from cfrl.control.trajectories import Helix
 
 MAX_FLIGHT_S = 600.0
@@ -51,12 +52,14 @@ def require_in(option: str, value: float | None, lo: float, hi: float, unit: str
 
 
 def plan_helix(*, height: float, radius: float, turns: float, speed: float | None,
-               duration: float | None, z0: float) -> Helix:
+               duration: float | None, z0: float, limits: FlightLimits | None = None) -> Helix:
     """The helix ``cfrl fly helix`` (``fleet fly helix``, ``sim fly helix``) flies, centred on the
     origin, its options checked one by one (ConfigError naming the option): ``speed`` m/s sets
     the duration from the path length, else ``duration`` s (default 10).  Either way the helix
     takes at most :data:`MAX_FLIGHT_S` and flies at most :data:`MAX_SPEED_M_S`, so a huge
-    radius, rise or number of turns is refused here rather than as a path of inf or NaN."""
+    radius, rise or number of turns is refused here rather than as a path of inf or NaN.  With
+    ``limits`` a helix that fits in the geofence box nowhere (wider, or its altitudes outside
+    it) is refused first, as a geofence error; where it flies is the caller's to check."""
     from cfrl.control.trajectories import Helix
 
     require_finite(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0)
@@ -68,6 +71,12 @@ def plan_helix(*, height: float, radius: float, turns: float, speed: float | Non
             raise ConfigError(f"{flag} {value:g}: the helix needs {need}")
     if speed is not None and duration is not None:
         raise ConfigError("give --speed or --duration, not both")
+    if limits is not None:
+        lo, hi = limits.geofence_min, limits.geofence_max
+        if 2 * radius > min(hi[0] - lo[0], hi[1] - lo[1]) or z0 < lo[2] or z0 + height > hi[2]:
+            box = " .. ".join("(" + ", ".join(f"{v:g}" for v in c) + ")" for c in (lo, hi))
+            raise ConfigError(f"the helix (--radius {radius:g} m, --height {height:g} m, --z0 {z0:g} m) "
+                              f"fits nowhere in the geofence box {box} m")
     shape = f"--radius {radius:g} m, --height {height:g} m, --turns {turns:g}"
     if speed is not None:
         if not 0.01 <= speed <= MAX_SPEED_M_S:
