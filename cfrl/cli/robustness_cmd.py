@@ -27,7 +27,8 @@ def robustness(
     plot: Path | None = typer.Option(None, "--plot", help="Write the figure (PNG): reward per step "
                                      "and final distance against magnitude, 3D paths."),
     workers: int | None = typer.Option(None, "--workers", help="Local worker processes (default: "
-                                       "every core; 1 runs in this process)."),
+                                       "every core; 1 runs in this process; at most one per policy "
+                                       "and axis is started)."),
     ray: str | None = typer.Option(None, "--ray", help="Run on a Ray cluster at this address "
                                    "(auto, ray://head:10001, local); needs cfrl[ray]."),
     seed: int = typer.Option(0, "--seed", help="Seed of the jittered starts."),

@@ -31,7 +31,14 @@ from cfrl.rl.hover.policy import load_policy, policy_manifest
 from cfrl.rl.hover.train import Progress, TrainOutcome, actor_of, train
 from cfrl.rl.hover.train_config import preset
 from cfrl.rl.hover.wind import TrainingWind, force_steps
-from cfrl.services.inputs import MAX_WAIT_S
+from cfrl.services.inputs import (
+    MAX_EPISODES,
+    MAX_SEED,
+    MAX_STEPS,
+    MAX_TIMESTEPS,
+    MAX_WAIT_S,
+    require_at_most,
+)
 from cfrl.services.outputs import check_folder, check_output, write_with
 from cfrl.services.progress import announce_loop
 
@@ -151,6 +158,8 @@ def training_wind(kind: str, magnitude_n: float, axes: str | Sequence[str], swit
     """The validated training disturbance from ``cfrl train hover --disturbance …`` options
     (``axes`` a comma list such as ``x,z,xyz``)."""
     names = tuple(axes.split(",")) if isinstance(axes, str) else tuple(axes)
+    # past the longest episode it never switches: a step disturbance, not switching
+    require_at_most("--switch-every", switch_every, MAX_STEPS, "control steps (an episode's most)")
     return TrainingWind(kind=kind, magnitude_n=magnitude_n, axes=names, switch_every=switch_every,
                         order=order)
 
@@ -179,6 +188,8 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
     """
     if seed < 0:
         raise ConfigError("--seed must be >= 0")
+    require_at_most("--seed", seed, MAX_SEED, "(a 32-bit seed)")  # numpy would raise past it
+    require_at_most("--timesteps", timesteps, MAX_TIMESTEPS, "timesteps")
     if max_wall_s is not None:
         if not (math.isfinite(max_wall_s) and 0 < max_wall_s <= MAX_WAIT_S):
             raise ConfigError(f"--max-wall-s must be a positive number of seconds, at most {MAX_WAIT_S:.3g}, "
@@ -358,6 +369,9 @@ def eval_hover_job(policy: str = "latest", start: Sequence[float] | None = None,
         raise ConfigError("--seed must be >= 0")
     if steps is not None and steps < 1:
         raise ConfigError("--max-steps must be at least 1")
+    require_at_most("--seed", seed, MAX_SEED, "(a 32-bit seed)")
+    require_at_most("--episodes", episodes, MAX_EPISODES, "per start")
+    require_at_most("--max-steps", steps, MAX_STEPS, "actions per episode")
     check_output(plot, "--plot")
     from cfrl.rl.hover.lowlevel_policy import LowLevelPolicy
     from cfrl.rl.hover.policy import default_steps, load_any_policy

@@ -34,6 +34,7 @@ from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig
 from cfrl.rl.hover.lowlevel_eval import MEAN_DISTANCE_HORIZON_S, mean_distance
 from cfrl.rl.hover.lowlevel_population import approach_headroom, lowlevel_population_rollout
 from cfrl.rl.hover.population_batch import population_rollout
+from cfrl.services.inputs import MAX_MEMBERS, require_at_most
 from cfrl.sim.models import NamedModel, effects_sha256, load_named, model_sha256
 from cfrl.sim.population import Population, Spread, sample
 
@@ -53,6 +54,7 @@ POPULATION_SEED = 0
 def check_members(members: int) -> int:
     if isinstance(members, bool) or not isinstance(members, int) or members < 1:
         raise ConfigError(f"--members must be at least 1, got {members!r}")
+    require_at_most("--members", members, MAX_MEMBERS, "drones")
     return members
 
 

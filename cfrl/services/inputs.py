@@ -24,6 +24,30 @@ MAX_WAIT_S = threading.TIMEOUT_MAX
 a time but a typo; leaving the option out is how to say "no limit"."""
 
 
+MAX_SEED = 2**32 - 1
+"""The largest seed: numpy's and SB3's seeding take 32 bits (as ``gains check`` and ``sim://``)."""
+MAX_TIMESTEPS = 10**9
+"""The largest training budget, timesteps: weeks of training on a workstation, far past every
+preset (tens of thousands to a few million)."""
+MAX_EPISODES = 1000
+"""The most episodes per start or per point of an evaluation (the defaults: 1 and 3)."""
+MAX_STEPS = 100_000
+"""The most actions per episode: 1000 s at 100 Hz (the presets' episodes are 100 to 1500)."""
+MAX_MEMBERS = 10_000
+"""The largest population of an evaluation (the defaults: 20 and 100 drones)."""
+
+
+def require_at_most(option: str, value: int | None, hi: int, what: str) -> None:
+    """ConfigError naming ``option`` when the integer ``value`` is above ``hi`` (``what``: the
+    unit and why, for the line); None is "not given".  A value of thousands of digits is shown
+    by its length, so the line stays one short line."""
+    if value is None or value <= hi:
+        return
+    text = str(value)
+    shown = text if len(text) <= 20 else f"{text[:6]}… ({len(text)} digits)"
+    raise ConfigError(f"{option} {shown}: at most {hi:,} {what}")
+
+
 def require_finite(**options: float | Iterable[float] | None) -> None:
     """ConfigError naming the first option (``radius=…`` as ``--radius``) that is not a
     finite number (or holds one that is not); None is "not given"."""

@@ -23,6 +23,7 @@ from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
 from cfrl.control.setpoint import Setpoint
 from cfrl.control.trajectories import Helix
 from cfrl.errors import ConfigError
+from cfrl.services.inputs import MAX_MEMBERS, require_at_most
 from cfrl.sim.kernel import ClosedLoop
 from cfrl.sim.models import effects_sha256, load_named, model_sha256
 from cfrl.sim.population import Population, Spread, run, sample
@@ -143,6 +144,7 @@ def check_gains(spec: str, model: str, n: int = 100, seed: int = 0,
         raise ConfigError(f"--seed {seed}: the population seed is 0 to {2**32 - 1}")
     if isinstance(n, bool) or n < 1:  # named as the option the user gave (evaluate's is generic)
         raise ConfigError(f"--members must be at least 1, got {n!r}")
+    require_at_most("--members", n, MAX_MEMBERS, "drones")
     gid, g, _ = resolve_gains(spec)
     return {"command": "gains check", **evaluate(g, gid, model, n, seed, randomize,
                                                  real_errors=real_errors, flights=flights)}

@@ -28,11 +28,15 @@ from cfrl.realdata import FORMATS, RealFlight, load_flight
 from cfrl.realdata.estimate_error import has_estimate_error, logged_estimate_error, mount_deg, mount_offset
 from cfrl.realdata.nanobench import metadata_path
 from cfrl.realdata.quality import FlightIssue, Window, check_flight, corrupt, judged_window
-from cfrl.services.inputs import require_in
+from cfrl.services.inputs import require_at_most, require_in
 from cfrl.services.outputs import check_folder, check_output, write_with
 from cfrl.services.realdata_gap import Gap, sim_to_real_gap
 from cfrl.sim.models import NamedModel, load_named, model_sha256, save_model
 from cfrl.sim.replay import ReplayTrace, replay_flight
+
+MAX_ROUNDS = 20
+"""The most ``sim calibrate --rounds`` (default 4): each round narrows every parameter's grid
+around the best point, so by then the grid is finer than any flight can tell."""
 
 IMPORT_DIR = Path("flight_logs")
 """Where ``cfrl logs import`` writes when no ``--out`` is given."""
@@ -386,6 +390,7 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
     from cfrl.sim.calibrate import DEFAULT_FIT, PARAMS, check_grid, fit, range_warnings
     from cfrl.sim.models import check_new
 
+    require_at_most("--rounds", rounds, MAX_ROUNDS, "(each flies every grid point through every flight)")
     check_grid(rounds, points)  # before any work
     check_new(name, force=force)
     from cfrl.sim.models import models_dir

@@ -30,6 +30,7 @@ from cfrl.rl.hover.robustness import (
     plan,
     sweep,
 )
+from cfrl.services.inputs import MAX_EPISODES, MAX_SEED, MAX_STEPS, require_at_most
 from cfrl.services.outputs import check_output, write_with
 
 
@@ -84,6 +85,9 @@ def robustness_job(policies: Sequence[str], axes: str | Sequence[str] = DEFAULT_
     if not policies:
         raise ConfigError("give at least one --policy")
     check_output(plot, "--plot")
+    require_at_most("--episodes", episodes, MAX_EPISODES, "per point")
+    require_at_most("--steps", steps, MAX_STEPS, "actions per episode")
+    require_at_most("--seed", seed, MAX_SEED, "(a 32-bit seed)")
     cfg = SweepConfig(axes=tuple(axes.split(",")) if isinstance(axes, str) else tuple(axes),
                       magnitudes_n=parse_magnitudes(magnitudes), episodes=episodes, steps=steps,
                       seed=seed)

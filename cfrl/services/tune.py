@@ -36,6 +36,7 @@ from cfrl.control.trajectories import AXES, Helix, Step
 from cfrl.errors import ArtifactError, ConfigError
 from cfrl.rl.common import registry
 from cfrl.rl.tune.config import DEFAULT_CONFIG, EvalConfig, TuneConfig, get_config
+from cfrl.services.inputs import MAX_SEED, MAX_TIMESTEPS, require_at_most
 from cfrl.services.outputs import check_folder
 from cfrl.services.progress import announce_loop
 from cfrl.sim.closed_loop import FlightTrace, fly, fly_named
@@ -232,6 +233,8 @@ def tune_sim(
 
     if seed < 0:
         raise ConfigError("seed must be >= 0")
+    require_at_most("--seed", seed, MAX_SEED, "(a 32-bit seed)")  # numpy would raise past it
+    require_at_most("--timesteps", timesteps, MAX_TIMESTEPS, "timesteps")
     named = load_named(model)  # an unknown model fails before any training
     check_folder((root or registry.policies_root()) / "gains", "policies folder")  # before training
     cfg = (get_config(config) if isinstance(config, str) else config).with_timesteps(timesteps)

@@ -50,7 +50,10 @@ MEMORY_BUDGET_MIB = 512
 
 # the hostile values, by label (the label is the last part of a case's id)
 NUMBERS = {"nan": "nan", "inf": "inf", "-inf": "-inf", "-1": "-1", "1e300": "1e300",
-           "5000digits": DIGITS}
+           "5000digits": DIGITS,
+           # huge and still an integer (1e300 is not one, 5000 digits are past Python's limit):
+           # what an integer option's own checks must bound
+           "1e18": "1" + "0" * 18}
 PATHS = {"binary": "binary.bin", "folder": "adir", "deep": "deep.json", "missing": "missing.json",
          "unwritable": "/proc/cfrl-tour", "device": "/dev/full", "file": "binary.bin"}
 # what each kind of path option is handed
@@ -105,6 +108,8 @@ ALLOWED: dict[tuple[str, str, str], str] = {
     ("hover", "--target.y", "-1"): "'Hover point x y z, m': y is a place in the room, either side",
     ("eval hover", "--start.x", "-1"): "'Start x y z, m': x is a place, either side of the origin",
     ("eval hover", "--start.y", "-1"): "'Start x y z, m': y is a place, either side of the origin",
+    ("robustness", "--workers", "1e18"): "'at most one per policy and axis is started': a larger "
+                                         "count starts no more processes",
 }
 
 
