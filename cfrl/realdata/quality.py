@@ -21,6 +21,7 @@ Three questions a file name cannot answer reliably:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -223,6 +224,8 @@ def judged_window(flight: RealFlight, spec: str = "manoeuvre") -> Window:
             lo_s, hi_s = (float(x) for x in spec.split(":"))
         except ValueError as exc:
             raise ConfigError(f"window must be manoeuvre, flight or A:B in seconds, got {spec!r}") from exc
+        if not (math.isfinite(lo_s) and math.isfinite(hi_s)):  # 0:inf is no window: say flight
+            raise ConfigError(f"window {spec!r}: A:B takes two finite numbers of seconds")
         if not hi_s > lo_s:
             raise ConfigError(f"window {spec!r}: the end must come after the start")
         mask = sp.active & (t >= lo_s) & (t <= hi_s)

@@ -248,6 +248,7 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
         span = float(flight.t[-1] - flight.t[0])
         require_in("--seconds", seconds, 0.0, span, "s (the length of the flight)", lo_open=True)
         flight = head(flight, seconds)
+    judged_window(flight, window)  # a window that judges nothing is refused before the replay flies
     ctrl = _controller(flight, controller)
     gid, g, gsha = _gains(gains)
     named = load_named(model)
@@ -405,6 +406,8 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
     ctrl_held = [_controller(f, controller) for f in held]
     gid, g, gsha = _gains(gains)
     masks = [judged_window(f, window).mask for f in fitted]
+    for f in held:  # before the fit, which takes minutes: the held-out flights are judged there too
+        judged_window(f, window)
     plist = tuple(params or DEFAULT_FIT)
     eff, identified = identified_effects(fitted, masks, effects)
     res = fit(fitted, params=plist, controller=ctrl_fit, gains=g, rounds=rounds,
