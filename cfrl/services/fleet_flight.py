@@ -75,7 +75,8 @@ from cfrl.services.flight_run import (
     run_flight,
     target_uri,
 )
-from cfrl.services.fly import plan_helix, tracking_summary
+from cfrl.services.fly import tracking_summary
+from cfrl.services.inputs import plan_helix
 from cfrl.services.verdict import check_threshold, rmse_verdict
 from cfrl.telemetry.fleet_log import drone_token
 
@@ -179,7 +180,8 @@ def _plans(fleet: Fleet, helix: Helix, deck: str, log: Path | None, lim: FlightL
         # the geofence is enforced on the estimate (SafetyMonitor), so checked in its frame
         path = np.asarray(traj.sample(np.linspace(0, traj.duration, 100))[0])
         try:
-            check_inside(path, lim, f"helix of {d.name}")
+            check_inside(path, lim, f"helix of {d.name}",
+                         f"--radius {helix.radius:g} m, --height {helix.height:g} m, --z0 {helix.z0:g} m")
         except ConfigError as exc:
             raise ConfigError(f"{exc} (its initial_position {list(d.initial_position)})") from None
         plans.append(DronePlan(d, target_uri(d.uri, deck), traj, to_world, log))
@@ -230,9 +232,14 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
     if setpoints not in SETPOINT_MODES:
         raise ConfigError(f"setpoints must be one of {', '.join(SETPOINT_MODES)}, got {setpoints!r}")
     check_threshold(max_rmse, "--max-rmse")
-    helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0)
-    fleet = load_fleet(fleet_file)
     lim = flight_limits(limits)
+    helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0,
+                       limits=lim)
+    fleet = load_fleet(fleet_file)
+    widest = float(np.linalg.norm(np.subtract(lim.geofence_max, lim.geofence_min)))
+    if sep > widest:  # two drones in the box are always closer: the guard would land all at once
+        raise ConfigError(f"--min-separation {sep:g} m: wider than the geofence box ({widest:.3g} m "
+                          "corner to corner), so every drone would land at once")
     if gains is not None:
         gains_ref(gains)  # a bad set is refused once, before any link
     path = check_log(log, "fleet fly helix")

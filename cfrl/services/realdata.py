@@ -28,10 +28,15 @@ from cfrl.realdata import FORMATS, RealFlight, load_flight
 from cfrl.realdata.estimate_error import has_estimate_error, logged_estimate_error, mount_deg, mount_offset
 from cfrl.realdata.nanobench import metadata_path
 from cfrl.realdata.quality import FlightIssue, Window, check_flight, corrupt, judged_window
+from cfrl.services.inputs import require_at_most, require_in
 from cfrl.services.outputs import check_folder, check_output, write_with
 from cfrl.services.realdata_gap import Gap, sim_to_real_gap
 from cfrl.sim.models import NamedModel, load_named, model_sha256, save_model
 from cfrl.sim.replay import ReplayTrace, replay_flight
+
+MAX_ROUNDS = 20
+"""The most ``sim calibrate --rounds`` (default 4): each round narrows every parameter's grid
+around the best point, so by then the grid is finer than any flight can tell."""
 
 IMPORT_DIR = Path("flight_logs")
 """Where ``cfrl logs import`` writes when no ``--out`` is given."""
@@ -238,7 +243,12 @@ def replay(path: str | Path, controller: str | None = None, gains: str | Melling
     flight = load_real(path)
     issues = vet(flight, allow_corrupt)
     if seconds is not None:
+        # checked against the flight before anything flies: a slice longer than the flight
+        # (1e300, inf) is no slice, and the whole flight is what leaving the option out gives
+        span = float(flight.t[-1] - flight.t[0])
+        require_in("--seconds", seconds, 0.0, span, "s (the length of the flight)", lo_open=True)
         flight = head(flight, seconds)
+    judged_window(flight, window)  # a window that judges nothing is refused before the replay flies
     ctrl = _controller(flight, controller)
     gid, g, gsha = _gains(gains)
     named = load_named(model)
@@ -381,6 +391,7 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
     from cfrl.sim.calibrate import DEFAULT_FIT, PARAMS, check_grid, fit, range_warnings
     from cfrl.sim.models import check_new
 
+    require_at_most("--rounds", rounds, MAX_ROUNDS, "(each flies every grid point through every flight)")
     check_grid(rounds, points)  # before any work
     check_new(name, force=force)
     from cfrl.sim.models import models_dir
@@ -395,6 +406,8 @@ def calibrate(paths: Sequence[str | Path], name: str, params: Sequence[str] | No
     ctrl_held = [_controller(f, controller) for f in held]
     gid, g, gsha = _gains(gains)
     masks = [judged_window(f, window).mask for f in fitted]
+    for f in held:  # before the fit, which takes minutes: the held-out flights are judged there too
+        judged_window(f, window)
     plist = tuple(params or DEFAULT_FIT)
     eff, identified = identified_effects(fitted, masks, effects)
     res = fit(fitted, params=plist, controller=ctrl_fit, gains=g, rounds=rounds,
