@@ -265,14 +265,7 @@ class CrashSafeWriter:
     def add_metadata(self, name: str, data: Mapping[str, Any]) -> None:
         """A named metadata record of string values (e.g. a result summary at the end)."""
         record = {str(k): str(v) for k, v in data.items() if v is not None}
-        with self._lock:
-            self._check_open()
-            if self._failure is not None:
-                self._dropped_failed += 1
-                return
-            with contextlib.suppress(LogWriteError):
-                self._io(lambda: self._writer.add_metadata(name, record))
-                self._io(self._file.flush)
+        self._write_now(lambda: self._writer.add_metadata(name, record))
 
     def attach(self, name: str, data: bytes, media_type: str | None = None) -> None:
         """Attach a file's bytes (media type guessed from ``name`` when not given)."""
@@ -280,17 +273,23 @@ class CrashSafeWriter:
             raise ConfigError(f"attachment {name!r} must be bytes, got {type(data).__name__}")
         mt = media_type or _MEDIA_TYPES.get(Path(name).suffix.lower(), "application/octet-stream")
         now = S.seconds_to_ns(self._clock())
+        self._write_now(lambda: self._writer.add_attachment(create_time=now, log_time=now, name=name,
+                                                            media_type=mt, data=bytes(data)))
+
+    # -- internals ---------------------------------------------------------------------------
+
+    def _write_now(self, op: Callable[[], Any]) -> None:
+        """Run one record write and flush it at once (metadata and attachments are rare and
+        must survive a crash right after); after an earlier write failure it is counted as
+        dropped, like a message."""
         with self._lock:
             self._check_open()
             if self._failure is not None:
                 self._dropped_failed += 1
                 return
             with contextlib.suppress(LogWriteError):
-                self._io(lambda: self._writer.add_attachment(create_time=now, log_time=now, name=name,
-                                                             media_type=mt, data=bytes(data)))
+                self._io(op)
                 self._io(self._file.flush)
-
-    # -- internals ---------------------------------------------------------------------------
 
     def _check_open(self) -> None:
         if self._closed:
