@@ -12,6 +12,7 @@ from rich.table import Table
 from cfrl.cli.params_cmd import GAINSET_HELP
 from cfrl.cli.render import console, err_console, print_json
 from cfrl.errors import LinkError
+from cfrl.services.verdict import HELIX_MAX_RMSE_M
 
 app = typer.Typer(help="Many Crazyflies at once, from a fleet file: status, gain pushes, flights, "
                   "landing.", no_args_is_help=True)
@@ -133,8 +134,9 @@ def fly_helix(
                                    "(default: an existing log is refused)."),
     setpoints: str = typer.Option("shaped", "--setpoints", help="How references are streamed: "
                                   "shaped, position or full_state (as cfrl fly helix)."),
-    max_rmse: float | None = typer.Option(None, "--max-rmse", help="Verdict per drone: it fails when "
-                                          "its tracking RMSE on any axis is above this, m (exit 7)."),
+    max_rmse: float = typer.Option(HELIX_MAX_RMSE_M, "--max-rmse", help="Verdict per drone: it fails "
+                                   "when its tracking RMSE on any axis is above this, m (exit 7; "
+                                   "default: a third of the 0.3 m radius, as cfrl fly helix)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Every enabled drone flies the helix where it stands, all started together.

@@ -14,7 +14,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from cfrl.cli.connect_cmd import URI_HELP
 from cfrl.cli.live_opt import LiveCommand, announce_live, live_option, log_config_option
 from cfrl.cli.render import console, err_console, kv_table, print_json, print_sim_lateness, xyz_table
-from cfrl.services.verdict import raise_if_failed
+from cfrl.services.verdict import HELIX_MAX_RMSE_M, raise_if_failed
 
 app = typer.Typer(help="Fly test trajectories on a drone: preflight, take off, fly, land, report.",
                   no_args_is_help=True)
@@ -123,8 +123,10 @@ def helix(
     uri: str | None = typer.Option(None, "--uri", help=URI_HELP),
     live_port: int | None = live_option(),
     log_config: list[Path] | None = log_config_option(),
-    max_rmse: float | None = typer.Option(None, "--max-rmse", help="Verdict: exit 7 after the flight "
-                                          "when the tracking RMSE on any axis is above this, m."),
+    max_rmse: float = typer.Option(HELIX_MAX_RMSE_M, "--max-rmse", help="Verdict: exit 7 after the "
+                                   "flight when the tracking RMSE on any axis is above this, m "
+                                   "(default: a third of the 0.3 m radius; a drone that missed by "
+                                   "that much did not fly the helix)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Preflight, take off, fly the report's helix at constant speed, land; per-axis tracking.

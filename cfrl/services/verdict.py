@@ -15,6 +15,14 @@ from typing import Any
 from cfrl.errors import ConfigError, FlightError
 
 
+HELIX_MAX_RMSE_M = 0.10
+"""The helix commands' default ``--max-rmse``, m: a third of the report's 0.3 m helix radius.
+A drone tracking its own estimate worse than that on any axis did not fly the helix (the
+tuned and firmware gain sets track it to millimetres on both airframes, a Flow deck's drift
+included, which this RMSE against the drone's own estimate does not see); such a flight must
+not exit 0 just because it landed.  ``--max-rmse`` raises or lowers it."""
+
+
 def check_threshold(value: float | None, option: str, lo: float = 0.0, hi: float = 10.0) -> None:
     """A verdict threshold (m) must be finite and in (``lo``, ``hi``]; ConfigError otherwise."""
     if value is None:

@@ -70,3 +70,23 @@ def test_a_non_finite_or_out_of_range_number_is_refused_before_connecting(
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2, err
     assert len(err) == 1 and flag in err[0]
+
+
+@pytest.mark.timeout(240)
+def test_a_helix_that_misses_by_a_third_of_its_radius_exits_7_without_a_bar(
+        shipped: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    # Position gains a twentieth of the firmware's (kp_xy 0.4 → 0.02, kd_xy 0.2 → 0.01, no
+    # integral): the thrust tilts by about 0.002 rad per cm of error, so a 4 s lap of the 0.3 m
+    # helix (0.47 m/s) is barely followed and the x/y RMSE is a large part of the radius; z
+    # keeps its firmware gains, so it takes off and lands as usual.
+    weak = tmp_path / "weak.json"
+    weak.write_text(json.dumps({"kp_xy": 0.02, "kd_xy": 0.01, "ki_xy": 0.0}))
+    code = run(["fly", "helix", "--deck", "lighthouse", "--gains", str(weak), "--duration", "4",
+                "--json"])
+    cap = capsys.readouterr()
+    out = json.loads(cap.out[cap.out.index("{"):])
+    assert code == 7, cap.err
+    assert out["verdict"]["max_rmse_m"] == 0.10 and out["verdict"]["passed"] is False
+    assert max(out["rmse_m"]["x"], out["rmse_m"]["y"]) > 0.10
+    err = cap.err.strip().splitlines()
+    assert len(err) == 1 and "--max-rmse bar of 100 mm" in err[0]
