@@ -23,6 +23,7 @@ pure-rl the override is released before the session responds.
 from __future__ import annotations
 
 import copy
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -53,6 +54,15 @@ class HoverMeasure:
     settle_s: float = 1.0
     window_s: float = 3.0
     statistic: str = "mean"
+
+    def __post_init__(self) -> None:
+        if self.statistic not in ("mean", "median"):
+            raise ConfigError(f"hover measurement statistic must be mean or median, got {self.statistic!r}")
+        if not (math.isfinite(self.settle_s) and 0.0 <= self.settle_s <= 10.0):
+            raise ConfigError(f"hover measurement settle must be 0-10 s, got {self.settle_s!r}")
+        # at 100 samples a second, under 0.1 s cannot give MEASURE_MIN_SAMPLES
+        if not (math.isfinite(self.window_s) and 0.1 <= self.window_s <= 30.0):
+            raise ConfigError(f"hover measurement window must be 0.1-30 s, got {self.window_s!r}")
 
 
 MEASURE = HoverMeasure()
