@@ -31,7 +31,9 @@ weight lost to formatting or a wrong index shows at 1e-4 or more, so 1e-6 separa
 The measured worst difference is in each message."""
 
 
-@pytest.fixture(scope="module", params=["v5", "v6"])
+# v10: the rates policy of the calibrated CF2.1 (nanobench-cf21-fwcal), centred on the hover
+# command the drone measures at take-off
+@pytest.fixture(scope="module", params=["v5", "v6", "v10"])
 def exported(request, tmp_path_factory):
     version = request.param
     out = tmp_path_factory.mktemp(f"onboard_{version}")
