@@ -87,6 +87,7 @@ from cfrl.firmware.supervisor import Supervisor
 from cfrl.geometry import RAD2DEG, quat_mul, yaw_from_quat
 from cfrl.sim.backend import make_physics
 from cfrl.sim.effects import Actuator
+from cfrl.sim.effects_loop import effects_one
 from cfrl.sim.models import load_named
 from cfrl.sim.state import DroneState
 from cfrl.sim.world import Member
@@ -270,15 +271,14 @@ class Firmware(ParamBindings, CrtpPorts):
             act = self._actuator
             if self._override_actuator is not None and self.params["motorPowerSet.enable"]:
                 act = self._override_actuator
-            _, pwm = act.step_one(pwm, float(self.battery.vbat))
+            pwm, force = effects_one(act, self._effects, self.model, pwm, float(self.battery.vbat),
+                                     self.truth_vel, self.options.wind)
             if self._override_actuator is not None:
                 # one battery filter (stabilizer.c runs it every tick, override or not)
                 other = self._override_actuator if act is self._actuator else self._actuator
                 other.v_filtered = act.v_filtered.copy()
-            if self._effects.drag_k:
-                k = -self.model.mass * self._effects.drag_k  # as drag_force: −m·k·v
-                w = self.options.wind
-                self.physics.external_force[0] = [float(w[i]) + k * self.truth_vel[i] for i in range(3)]
+            if force is not None:
+                self.physics.external_force[0] = force
         self.physics.step(np.array([pwm]))
         pos, vel, quat, omega, rpm = self.physics.truth()
         dt = self.options.physics_step

@@ -14,7 +14,6 @@ from typing import Any
 
 from cfrl.errors import ConfigError, FlightError
 
-
 HELIX_MAX_RMSE_M = 0.10
 """The helix commands' default ``--max-rmse``, m: a third of the report's 0.3 m helix radius.
 A drone tracking its own estimate worse than that on any axis did not fly the helix (the

@@ -40,7 +40,8 @@ import numpy as np
 from cfrl.control.setpoint import Setpoint
 from cfrl.errors import ConfigError
 from cfrl.model import CF2X, GRAVITY
-from cfrl.sim.effects import PWM_MAX, Actuator, Effects, compensate, drag_force, fw_motor_voltage
+from cfrl.sim.effects import PWM_MAX, Effects, compensate, fw_motor_voltage
+from cfrl.sim.effects_loop import EffectsStep
 from cfrl.sim.estimator import NONE as NO_ESTIMATOR_ERROR
 from cfrl.sim.estimator import EstimatorError, wander
 from cfrl.sim.kernel import ClosedLoop, Recording
@@ -219,24 +220,17 @@ def run(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Setpoint], effec
     (:meth:`ClosedLoop.command`).  Like :meth:`ClosedLoop.run`; ``pwm`` holds the ratios the
     firmware would write."""
     n = loop.n
-    act = Actuator(effects, loop.dt, models)
-    drag_k = np.array([e.drag_k for e in effects])
-    mass = np.array([m.mass for m in models])
+    fx = EffectsStep(loop, models, effects)
     keep = steps if record else 1
     rec = Recording(np.empty((keep, n, 3)), np.empty((keep, n, 3)), np.empty((keep, n, 4)),
                     np.empty((keep, n, 3)), np.empty((keep, n, 4)))
-    u_last = np.zeros((n, 4))
     with np.errstate(all="ignore"):
         for k in range(steps):
             s = loop.state()
             j = k if record else 0
             rec.pos[j], rec.vel[j], rec.quat[j], rec.omega[j] = s.pos, s.vel, s.quat, s.omega
-            u = np.nan_to_num(loop.command(setpoint(k), *(None if e is None else e[k]
-                                                          for e in (pos_error, vel_error, att_error))))
-            volts = vbat(k) if vbat is not None else act.battery_model(u_last, k * loop.dt)
-            ratio, seen = act.step(u, volts)
-            u_last = u
-            force = drag_force(s.vel, 1.0, drag_k) * mass[:, None] if drag_k.any() else None
-            loop.step(None, None if force is None else np.nan_to_num(force), np.nan_to_num(seen))
+            u = loop.command(setpoint(k), *(None if e is None else e[k]
+                                            for e in (pos_error, vel_error, att_error)))
+            ratio, _ = fx.step(u, None if vbat is None else vbat(k), t_s=k * loop.dt)
             rec.pwm[j] = ratio
     return rec

@@ -36,7 +36,8 @@ from cfrl.model import CF2X, DEFAULT_MODEL
 from cfrl.realdata.estimate_error import logged_estimate_error
 from cfrl.realdata.flight import RealFlight, SetpointStream
 from cfrl.sim.aero import AeroOptions
-from cfrl.sim.effects import NONE, Actuator, Effects, drag_force
+from cfrl.sim.effects import NONE, Effects
+from cfrl.sim.effects_loop import EffectsStep
 from cfrl.sim.kernel import TICK_S, ClosedLoop, Recording
 from cfrl.sim.state import DroneState
 
@@ -196,12 +197,9 @@ def _run_with_effects(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Se
     controllers seeing the state with ``err`` = (position, velocity, attitude) errors at the
     stream's rows when given)."""
     n = loop.n
-    act = Actuator(effs, dt, models)
-    drag_k = np.array([e.drag_k for e in effs])
-    mass = np.array([m.mass for m in models])
+    fx = EffectsStep(loop, models, effs)
     rec = Recording(np.empty((steps, n, 3)), np.empty((steps, n, 3)), np.empty((steps, n, 4)),
                     np.empty((steps, n, 3)), np.empty((steps, n, 4)))
-    u_last = np.zeros((n, 4))
     for k in range(steps):
         s = loop.state()
         rec.pos[k], rec.vel[k], rec.quat[k], rec.omega[k] = s.pos, s.vel, s.quat, s.omega
@@ -211,12 +209,8 @@ def _run_with_effects(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Se
             pe, ve, ae = (None if e is None else np.broadcast_to(e[rows[k]], (n, e.shape[1]))
                           for e in err)
             u = loop.command(setpoint(k), pe, ve, ae)
-        volts = np.full(n, float(vbat[rows[k]])) if vbat is not None \
-            else act.battery_model(u_last, k * dt)
-        ratio, seen = act.step(u, volts)
-        u_last = u
-        force = drag_force(s.vel, 1.0, drag_k) * mass[:, None] if drag_k.any() else None
-        loop.step(None, force, seen)
+        volts = np.full(n, float(vbat[rows[k]])) if vbat is not None else None
+        ratio, _ = fx.step(u, volts, t_s=k * dt)
         rec.pwm[k] = ratio
     return rec
 

@@ -234,26 +234,20 @@ class TuningFlights:
         raw = np.zeros(n)
         worst = np.zeros(n)
         # A diverging drone overflows harmlessly; its error is counted at the cap.
-        act = None
+        fx = None
         if pop is not None and any(e.any for e in pop.effects):
-            from cfrl.sim.effects import Actuator, drag_force
+            from cfrl.sim.effects_loop import EffectsStep
 
-            act = Actuator(pop.effects, loop.dt, pop.models)
-            drag_k = np.array([e.drag_k for e in pop.effects])
-            mass = np.array([m.mass for m in pop.models])[:, None]
-            u_last = np.zeros((n, 4))
+            fx = EffectsStep(loop, pop.models, pop.effects)
         pos_error = None if pop is None else pop.estimate_error(self.steps, self.dt)
         with np.errstate(all="ignore"):
             for k in range(self.steps):
-                pwm = np.nan_to_num(loop.command(Setpoint(pos=ref_p[k], vel=ref_v[k], acc=ref_a[k]),
-                                                 None if pos_error is None else pos_error[k]))
-                if act is None:
-                    loop.step(None, pwm=pwm)
+                pwm = loop.command(Setpoint(pos=ref_p[k], vel=ref_v[k], acc=ref_a[k]),
+                                   None if pos_error is None else pos_error[k])
+                if fx is None:
+                    loop.step(None, pwm=np.nan_to_num(pwm))
                 else:
-                    _, seen = act.step(pwm, act.battery_model(u_last, k * self.dt))
-                    u_last = pwm
-                    force = np.nan_to_num(drag_force(loop.state().vel, 1.0, drag_k) * mass)
-                    loop.step(None, force, np.nan_to_num(seen))
+                    fx.step(pwm, t_s=k * self.dt)
                 err = loop.state().pos - ref_p[k + 1]
                 e2 = np.einsum("ij,ij->i", err, err)
                 finite = np.isfinite(e2)
