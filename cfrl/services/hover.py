@@ -123,7 +123,7 @@ def _home_rollout(manifest: dict[str, Any]) -> Callable[..., list[EpisodeResult]
     sm = manifest.get("sim_model")
     if not sm:
         return rollout
-    from cfrl.services.hover_population import nominal_rollout
+    from cfrl.rl.hover.population_batch import nominal_rollout
     from cfrl.sim.models import load_named
 
     return nominal_rollout(load_named(sm["name"]))
@@ -234,11 +234,12 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
     _log.info("training hover %s (%s, seed %d)", approach, config, seed)
     sim: dict[str, Any] = {}
     if named is not None:
-        from cfrl.rl.hover.population_batch import PopulationVecEnv
+        from cfrl.rl.hover.population_batch import PopulationVecEnv, nominal_rollout
+        from cfrl.sim.population import redraw_members
 
-        draw = hp.redraw_members(named, randomize, seed)
+        draw = redraw_members(named, randomize, seed)
         sim = {"venv": PopulationVecEnv(env, cfg.n_envs, draw, seed=seed),
-               "eval_rollout": hp.nominal_rollout(named)}
+               "eval_rollout": nominal_rollout(named)}
     outcome = train(env, cfg, seed=seed, progress=announce_loop(progress, _log, "training hover"), **sim)
     evaluation, res = final_evaluation(outcome, sim["eval_rollout"] if named is not None else rollout)
     if named is not None:

@@ -36,11 +36,12 @@ from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig, lowlevel_preset
 from cfrl.rl.hover.lowlevel_eval import mean_distance
 from cfrl.rl.hover.lowlevel_eval import rollout as lowlevel_rollout
 from cfrl.rl.hover.lowlevel_policy import LowLevelPolicy, lowlevel_manifest
+from cfrl.rl.hover.lowlevel_population import lowlevel_nominal_rollout, model_hover_pwm, population_simulation
 from cfrl.rl.hover.lowlevel_train import train_lowlevel
 from cfrl.rl.hover.policy import default_steps, load_any_policy
-from cfrl.rl.hover.td3_torch import EvalRollout, LowLevelOutcome, Progress, Simulation
+from cfrl.rl.hover.td3_torch import EvalRollout, LowLevelOutcome, Progress
 from cfrl.sim.models import NamedModel, load_named
-from cfrl.sim.population import Spread, sample
+from cfrl.sim.population import Spread
 
 TRAINERS = {"ppo": "cfrl.rl.hover.ppo_torch (PPO in torch, asymmetric critic)",
             "td3": "cfrl.rl.hover.td3_torch (TD3 in torch, asymmetric critic)"}
@@ -102,55 +103,6 @@ def final_evaluation(outcome: LowLevelOutcome, fly: EvalRollout = lowlevel_rollo
           "heldout_starts": [list(s) for s in HELDOUT_STARTS],
           "training_evaluation": [r.summary() for r in outcome.last_eval]}
     return ev, res
-
-
-def model_hover_pwm(approach: str, named: NamedModel) -> float:
-    """The command the actions of a policy trained on ``named`` are centred on: the steady
-    command that hovers the model through its effects
-    (:func:`~cfrl.rl.hover.lowlevel_population.hover_command`); ConfigError where the
-    approach cannot hold it in the air at all."""
-    from cfrl.rl.hover.lowlevel_population import command_ceiling, hover_command
-
-    h = hover_command(approach, named.model, named.effects)
-    if not np.isfinite(h):
-        raise ConfigError(f"{named.name} cannot hover under {approach}: its rotors need more than the "
-                          f"{command_ceiling(approach):.0f} PWM counts {approach} can command gives "
-                          "through the model's effects")
-    return h
-
-
-def nominal_rollout(named: NamedModel, hover_pwm: float) -> EvalRollout:
-    """:func:`cfrl.rl.hover.lowlevel_eval.rollout` on the model itself with its effects, the
-    actions centred on ``hover_pwm`` (a policy trained with ``--model``: its evaluations)."""
-    from cfrl.rl.hover.lowlevel_population import lowlevel_population_rollout
-
-    nominal = sample(named.model, named.effects, 1, 0, Spread(), False)
-
-    def fly(actor: Any, env: LowLevelEnvConfig, starts: np.ndarray, steps: int, arrive_m: float = 0.05,
-            settle_steps: int = 0, wind_n: np.ndarray | None = None) -> list[EpisodeResult]:
-        return lowlevel_population_rollout(actor, env, nominal, starts, steps, arrive_m, hover_pwm,
-                                           settle_steps, wind_n=wind_n)
-
-    return fly
-
-
-def population_simulation(env: LowLevelEnvConfig, named: NamedModel, randomize: bool, seed: int,
-                          hover_pwm: float) -> Simulation:
-    """Training on ``named``: every episode a fresh member of the population around it
-    (``randomize``) or the model itself, the env's own randomisation off; the periodic
-    evaluations fly the model itself."""
-    from cfrl.rl.hover.lowlevel_population import PopulationLowLevelBatch
-    from cfrl.services.hover_population import redraw_members
-
-    draw = redraw_members(named, randomize, seed)
-
-    def batch(n: int, batch_seed: int) -> PopulationLowLevelBatch:
-        # each member centred on its own hover command, as the flown policy is on the hover
-        # it measures after take-off (a heavier or weaker drone stays balanced)
-        return PopulationLowLevelBatch(env, draw(n), seed=batch_seed, redraw=draw, hover_pwm=hover_pwm,
-                                       nominal=named.model, member_hover=True)
-
-    return Simulation(batch=batch, rollout=nominal_rollout(named, hover_pwm))
 
 
 def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 0,
@@ -270,7 +222,7 @@ def home_rollout(pol: LowLevelPolicy) -> EvalRollout:
     sm = pol.manifest.get("sim_model")
     if not sm:
         return lowlevel_rollout
-    return nominal_rollout(load_named(sm["name"]), pol.hover_pwm)
+    return lowlevel_nominal_rollout(load_named(sm["name"]), pol.hover_pwm)
 
 
 def rollout_any(pol: Any, starts: np.ndarray, steps: int | None = None, arrive_m: float = 0.05,

@@ -88,8 +88,8 @@ def twin_preflight(pol: Any, model: str, goal: np.ndarray, duration_s: float, to
     ``gains``) from its own start to ``goal`` for ``duration_s`` of simulated time; PreflightError (exit 5)
     when it ends farther than ``tolerance_m`` from the goal or crashes, else what it measured."""
     from cfrl.rl.hover.lowlevel_policy import LowLevelPolicy
-    from cfrl.services.hover_lowlevel import nominal_rollout as lowlevel_nominal
-    from cfrl.services.hover_population import nominal_rollout
+    from cfrl.rl.hover.lowlevel_population import lowlevel_nominal_rollout as lowlevel_nominal
+    from cfrl.rl.hover.population_batch import nominal_rollout
     from cfrl.sim.models import load_named
 
     named = load_named(model)

@@ -36,7 +36,7 @@ from cfrl.rl.hover.lowlevel_population import approach_headroom, lowlevel_popula
 from cfrl.rl.hover.population_batch import population_rollout
 from cfrl.services.inputs import MAX_MEMBERS, require_at_most
 from cfrl.sim.models import NamedModel, effects_sha256, load_named, model_sha256
-from cfrl.sim.population import Population, Spread, sample
+from cfrl.sim.population import Spread, sample
 
 UNSTABLE_M = 0.5
 """A member that ends farther than this from the hover point (or crashes, or turns
@@ -173,32 +173,3 @@ def check_training(approach: str, config: str, model: str | None, randomize: boo
     if members is not None:
         check_members(members)
     return load_named(model)
-
-
-def redraw_members(named: NamedModel, randomize: bool, seed: int,
-                   spread: Spread = Spread()) -> Callable[[int], Population]:
-    """Fresh members for new training episodes: with ``randomize`` each call draws new ones
-    (seeded from the training seed), else copies of the model itself."""
-    rng = np.random.default_rng([seed, 19])
-
-    def draw(k: int) -> Population:
-        if not randomize:
-            return sample(named.model, named.effects, k, 0, spread, False)
-        # member 0 of a sample is the model itself: draw k + 1 and keep the random ones
-        pop = sample(named.model, named.effects, k + 1, int(rng.integers(2**31)), spread, True)
-        return pop.take(np.arange(1, k + 1))
-
-    return draw
-
-
-def nominal_rollout(named: NamedModel) -> Callable[..., list[EpisodeResult]]:
-    """:func:`cfrl.rl.hover.eval.rollout` on the model itself with its effects (training's
-    periodic evaluations: early stopping and the kept weights judged on the model)."""
-    nominal = sample(named.model, named.effects, 1, 0, Spread(), False)
-
-    def fly(actor: Callable[[np.ndarray], np.ndarray], env: HoverEnvConfig, starts: np.ndarray,
-            steps: int, arrive_m: float = 0.05, settle_steps: int = 0,
-            max_time_s: float | None = None) -> list[EpisodeResult]:
-        return population_rollout(actor, env, nominal, starts, steps, arrive_m, settle_steps, max_time_s)
-
-    return fly

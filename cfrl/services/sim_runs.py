@@ -15,7 +15,6 @@ from cfrl.rl.common.registry import resolve_gains
 from cfrl.services.inputs import plan_helix, require_finite
 from cfrl.services.outputs import check_output, write_with
 from cfrl.sim.aero import AeroOptions
-from cfrl.sim.backend import Physics, make_physics
 from cfrl.sim.closed_loop import FlightTrace, fly
 from cfrl.sim.models import load_named, model_sha256
 
@@ -70,16 +69,7 @@ def sim_helix(
     mname, model, maero = _model(model)
     traj = Helix(radius=radius, height=height, turns=turns, duration=duration)
     aero = AeroOptions(ground_effect=ground_effect or maero.ground_effect, drag=drag or maero.drag)
-    phys: str | Physics = backend
-    if gui:
-        if backend != "pybullet":
-            raise ConfigError("--gui needs --backend pybullet")
-        phys = make_physics("pybullet", model=model, aero=aero, gui=True)
-    try:
-        trace = fly(traj, gains=g, backend=phys, model=model, aero=aero, realtime=gui)
-    finally:
-        if gui:
-            phys.close()
+    trace = fly(traj, gains=g, backend=backend, model=model, aero=aero, gui=gui)
     m = tracking(trace.pos, trace.ref)
     summary = {"command": "sim fly helix", "backend": backend, "gains": gid, "gains_sha256": sha,
                "model": mname, "model_sha256": model_sha256(model),

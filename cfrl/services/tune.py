@@ -58,7 +58,7 @@ PAPER_STEP = {
     "default": {"rise_time_s": 0.7728, "settling_time_s": 1.4028, "overshoot": 0.1901, "peak": 1.0067},
 }
 SETTLE_S = 3.0
-"""Hover before a test on a calibrated model, s (as :class:`cfrl.services.population.HelixTest`)."""
+"""Hover before a test on a calibrated model, s (as :class:`cfrl.sim.population_helix.HelixTest`)."""
 _NAN_STEP = StepMetrics(math.nan, math.nan, math.nan, math.nan)
 
 

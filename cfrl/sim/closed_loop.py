@@ -15,6 +15,7 @@ import numpy as np
 from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
 from cfrl.control.setpoint import Setpoint
 from cfrl.control.trajectories import Trajectory
+from cfrl.errors import ConfigError
 from cfrl.model import CF2X, DEFAULT_MODEL
 from cfrl.sim.aero import AeroOptions
 from cfrl.sim.backend import Physics, make_physics
@@ -53,17 +54,22 @@ def fly(
     start: np.ndarray | None = None,
     controller: str = "mellinger",
     realtime: bool = False,
+    gui: bool = False,
 ) -> FlightTrace:
     """Fly one drone along ``trajectory`` from hover at its start; return the trace.
 
-    ``realtime`` paces the loop to the wall clock (for watching it in the pybullet GUI).
+    ``realtime`` paces the loop to the wall clock; ``gui`` opens the pybullet GUI (backend
+    ``pybullet`` only) and flies in real time, to watch it.
 
     ``controller`` selects the firmware controller, ``mellinger`` (with ``gains``) or ``pid``
     (the firmware's cascaded PID at its defaults; ``gains`` then has no effect).
     """
     duration = trajectory.duration if duration is None else duration
+    if gui and backend != "pybullet":
+        raise ConfigError("--gui needs --backend pybullet")
+    realtime = realtime or gui
     phys = backend if not isinstance(backend, str) else make_physics(
-        backend, n=1, dt=DT, model=model, aero=aero)
+        backend, n=1, dt=DT, model=model, aero=aero, gui=gui)
     loop = ClosedLoop(1, controller, gains, phys.model, ticks_per_step=2, physics=phys)
     p0 = np.asarray(trajectory.sample(0.0)[0] if start is None else start, dtype=float)
     loop.set_state(hover_state(p0, phys.model))

@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -45,6 +46,9 @@ from cfrl.sim.effects_loop import EffectsStep
 from cfrl.sim.estimator import NONE as NO_ESTIMATOR_ERROR
 from cfrl.sim.estimator import EstimatorError, wander
 from cfrl.sim.kernel import ClosedLoop, Recording
+
+if TYPE_CHECKING:
+    from cfrl.sim.models import NamedModel
 
 
 @dataclass(frozen=True)
@@ -234,3 +238,20 @@ def run(loop: ClosedLoop, steps: int, setpoint: Callable[[int], Setpoint], effec
             ratio, _ = fx.step(u, None if vbat is None else vbat(k), t_s=k * loop.dt)
             rec.pwm[j] = ratio
     return rec
+
+
+def redraw_members(named: NamedModel, randomize: bool, seed: int,
+                   spread: Spread | None = None) -> Callable[[int], Population]:
+    """Fresh members for new training episodes: with ``randomize`` each call draws new ones
+    (seeded from the training seed), else copies of the model itself."""
+    spread = spread or Spread()
+    rng = np.random.default_rng([seed, 19])
+
+    def draw(k: int) -> Population:
+        if not randomize:
+            return sample(named.model, named.effects, k, 0, spread, False)
+        # member 0 of a sample is the model itself: draw k + 1 and keep the random ones
+        pop = sample(named.model, named.effects, k + 1, int(rng.integers(2**31)), spread, True)
+        return pop.take(np.arange(1, k + 1))
+
+    return draw

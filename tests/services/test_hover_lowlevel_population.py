@@ -74,7 +74,7 @@ def test_the_hover_command_is_the_firmware_curve_solved_by_hand() -> None:
     # a model too heavy for the ceiling cannot hover under rates: one line, not a training run
     heavy = dataclasses.replace(named, model=named.model.replace(mass=named.model.mass * 1.1))
     assert hover_command("rates", heavy.model, e) == math.inf
-    from cfrl.services.hover_lowlevel import model_hover_pwm
+    from cfrl.rl.hover.lowlevel_population import model_hover_pwm
 
     with pytest.raises(ConfigError, match="cannot hover under rates"):
         model_hover_pwm("rates", heavy)
@@ -126,7 +126,7 @@ def test_pure_rl_motor_commands_bypass_the_compensation() -> None:
 
 
 def test_training_flies_a_fresh_member_every_episode_and_no_own_randomisation() -> None:
-    from cfrl.services.hover_lowlevel import model_hover_pwm, population_simulation
+    from cfrl.rl.hover.lowlevel_population import model_hover_pwm, population_simulation
 
     named = load_named(MODEL)
     env = lowlevel_preset("rates")[0]

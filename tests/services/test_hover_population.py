@@ -26,10 +26,10 @@ from cfrl.rl.hover.config import HoverEnvConfig
 from cfrl.rl.hover.policy import load_policy
 from cfrl.rl.hover.population_batch import EffectsLoop, PopulationVecEnv, population_rollout
 from cfrl.services.hover import eval_hover_job, train_hover_job
-from cfrl.services.hover_population import eval_hover_population_job, redraw_members
+from cfrl.services.hover_population import eval_hover_population_job
 from cfrl.sim.kernel import ClosedLoop
 from cfrl.sim.models import load_named
-from cfrl.sim.population import Population, Spread, sample
+from cfrl.sim.population import Population, Spread, redraw_members, sample
 from cfrl.sim.population import run as population_run
 from cfrl.sim.state import hover_state
 

@@ -13,12 +13,13 @@ from cfrl.model import DEFAULT_MODEL
 from cfrl.rl.common import artifact
 from cfrl.rl.common.td3 import TD3Config
 from cfrl.rl.tune.config import EvalConfig, TuneConfig, TuneEnvConfig
-from cfrl.services.population import evaluate, fly_helix
+from cfrl.services.population import evaluate
 from cfrl.services.tune import tune_sim
 from cfrl.sim.aero import AeroOptions
 from cfrl.sim.effects import Effects
 from cfrl.sim.models import save_model
 from cfrl.sim.population import sample
+from cfrl.sim.population_helix import fly_helix
 
 # a few short flights: every stage of the job, nothing tuned (as tests/services/test_tune.py)
 TINY = TuneConfig(name="tiny", env=TuneEnvConfig(defaults="firmware", flight_s=0.4),

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -50,9 +51,11 @@ from cfrl.model import CF2X
 from cfrl.rl.hover.eval import EpisodeResult, fly_episodes
 from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig
 from cfrl.rl.hover.lowlevel_env import MANUAL_THRUST_MAX, LowLevelBatch
+from cfrl.rl.hover.td3_torch import EvalRollout, Simulation
 from cfrl.sim.effects import Effects
 from cfrl.sim.effects_loop import EffectsLoop
-from cfrl.sim.population import Population, Spread
+from cfrl.sim.models import NamedModel
+from cfrl.sim.population import Population, Spread, redraw_members, sample
 from cfrl.sim.trim import hover_command as trim_hover_command
 from cfrl.sim.trim import hover_commands as trim_hover_commands
 from cfrl.sim.trim import hover_need, steady_seen_pwm
@@ -217,3 +220,45 @@ def lowlevel_population_rollout(actor: Callable[[np.ndarray], np.ndarray], env: 
     batch.reset(np.ones(len(big), dtype=bool), per)
     return fly_episodes(batch, batch.observe(), per, batch.target, actor, steps, arrive_m, settle_steps,
                         reward_of=lambda _, info: info["report_reward"])
+
+
+def model_hover_pwm(approach: str, named: NamedModel) -> float:
+    """The command the actions of a policy trained on ``named`` are centred on: the steady
+    command that hovers the model through its effects
+    (:func:`~cfrl.rl.hover.lowlevel_population.hover_command`); ConfigError where the
+    approach cannot hold it in the air at all."""
+    h = hover_command(approach, named.model, named.effects)
+    if not np.isfinite(h):
+        raise ConfigError(f"{named.name} cannot hover under {approach}: its rotors need more than the "
+                          f"{command_ceiling(approach):.0f} PWM counts {approach} can command gives "
+                          "through the model's effects")
+    return h
+
+
+def lowlevel_nominal_rollout(named: NamedModel, hover_pwm: float) -> EvalRollout:
+    """:func:`cfrl.rl.hover.lowlevel_eval.rollout` on the model itself with its effects, the
+    actions centred on ``hover_pwm`` (a policy trained with ``--model``: its evaluations)."""
+    nominal = sample(named.model, named.effects, 1, 0, Spread(), False)
+
+    def fly(actor: Any, env: LowLevelEnvConfig, starts: np.ndarray, steps: int, arrive_m: float = 0.05,
+            settle_steps: int = 0, wind_n: np.ndarray | None = None) -> list[EpisodeResult]:
+        return lowlevel_population_rollout(actor, env, nominal, starts, steps, arrive_m, hover_pwm,
+                                           settle_steps, wind_n=wind_n)
+
+    return fly
+
+
+def population_simulation(env: LowLevelEnvConfig, named: NamedModel, randomize: bool, seed: int,
+                          hover_pwm: float) -> Simulation:
+    """Training on ``named``: every episode a fresh member of the population around it
+    (``randomize``) or the model itself, the env's own randomisation off; the periodic
+    evaluations fly the model itself."""
+    draw = redraw_members(named, randomize, seed)
+
+    def batch(n: int, batch_seed: int) -> PopulationLowLevelBatch:
+        # each member centred on its own hover command, as the flown policy is on the hover
+        # it measures after take-off (a heavier or weaker drone stays balanced)
+        return PopulationLowLevelBatch(env, draw(n), seed=batch_seed, redraw=draw, hover_pwm=hover_pwm,
+                                       nominal=named.model, member_hover=True)
+
+    return Simulation(batch=batch, rollout=lowlevel_nominal_rollout(named, hover_pwm))

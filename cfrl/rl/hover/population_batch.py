@@ -26,7 +26,8 @@ from cfrl.rl.hover.config import HoverEnvConfig
 from cfrl.rl.hover.eval import EpisodeResult, fly_episodes
 from cfrl.rl.hover.vec_env import HoverVecEnv
 from cfrl.sim.effects_loop import EffectsLoop
-from cfrl.sim.population import Population
+from cfrl.sim.models import NamedModel
+from cfrl.sim.population import Population, Spread, sample
 
 Redraw = Callable[[int], Population]
 """``k`` fresh members (a population of k) for the episodes about to start."""
@@ -104,3 +105,16 @@ def population_rollout(actor: Callable[[np.ndarray], np.ndarray], env: HoverEnvC
     obs = batch.reset(np.ones(len(big), dtype=bool), per)
     return fly_episodes(batch, obs, per, np.asarray(env.target, dtype=float), actor, steps, arrive_m,
                         settle_steps, max_time_s=max_time_s)
+
+
+def nominal_rollout(named: NamedModel) -> Callable[..., list[EpisodeResult]]:
+    """:func:`cfrl.rl.hover.eval.rollout` on the model itself with its effects (training's
+    periodic evaluations: early stopping and the kept weights judged on the model)."""
+    nominal = sample(named.model, named.effects, 1, 0, Spread(), False)
+
+    def fly(actor: Callable[[np.ndarray], np.ndarray], env: HoverEnvConfig, starts: np.ndarray,
+            steps: int, arrive_m: float = 0.05, settle_steps: int = 0,
+            max_time_s: float | None = None) -> list[EpisodeResult]:
+        return population_rollout(actor, env, nominal, starts, steps, arrive_m, settle_steps, max_time_s)
+
+    return fly
