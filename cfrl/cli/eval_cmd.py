@@ -19,8 +19,9 @@ def hover(
     start: tuple[float, float, float] | None = typer.Option(
         None, "--start", help="Start x y z, m (default: the training start and the unseen [3, 3, 3])."),
     episodes: int = typer.Option(1, "--episodes", help="Episodes per start (others jittered ±0.1 m)."),
-    max_steps: int | None = typer.Option(None, "--max-steps",
-                                         help="Actions per episode (default: the policy's)."),
+    max_steps: int | None = typer.Option(None, "--steps", "--max-steps",
+                                         help="Actions per episode (default: the policy's; "
+                                         "--max-steps is the older name)."),
     plot: Path | None = typer.Option(None, "--plot", metavar="FILE", help="Write the 3D trajectories (PNG)."),
     model: str | None = typer.Option(None, "--model", help="Fly a population around this named model "
                                      "(cf2x or a calibrated one, with its identified effects) instead."),

@@ -33,7 +33,10 @@ def helix(
     ground_effect: bool = typer.Option(False, "--ground-effect", help="Simulate ground effect."),
     drag: bool = typer.Option(False, "--drag", help="Simulate rotor drag."),
     gui: bool = typer.Option(False, "--gui", help="Show the pybullet window (needs a display)."),
-    log: Path | None = typer.Option(None, "--log", help="Record the flight as an MCAP flight log."),
+    log: bool = typer.Option(False, "--log", help="Record the flight as an MCAP flight log, to "
+                             "flight_logs/UTCTIME-sim-fly-helix.mcap or to LOG_PATH when given."),
+    log_path: Path | None = typer.Argument(None, help="Where --log writes (optional; after --log).",
+                                           show_default=False),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace the --log file if it exists "
                                    "(default: an existing log is refused)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -42,11 +45,18 @@ def helix(
 
     Example: cfrl sim fly helix --gains report-tuned --plot helix.png
     """
+    from cfrl.errors import ConfigError
     from cfrl.services.sim_runs import sim_helix
 
+    if log_path is not None and not log:
+        raise ConfigError(f"{log_path}: a log path needs --log before it")
+    if log and log_path is None:
+        from cfrl.services.flight_run import default_log_path
+
+        log_path = default_log_path("sim fly helix")
     res = sim_helix(gains=gains, backend=backend, height=height, radius=radius, turns=turns,
                     duration=duration, model=model, plot=plot, ground_effect=ground_effect,
-                    drag=drag, gui=gui, log=log, overwrite=overwrite)
+                    drag=drag, gui=gui, log=log_path, overwrite=overwrite)
     s = res.summary
     if json_out:
         print_json(s)

@@ -55,7 +55,15 @@ def test_an_unflyable_member_is_unstable():
 def test_gains_check_cli(weak, capsys):
     assert run(["gains", "check", "report-tuned", "--model", weak, "--members", "4", "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
-    assert s["model"] == weak and s["members"] == 4 and 0.0 <= s["beats_defaults_fraction"] <= 1.0
+    assert s["model"] == weak and s["members"] == 4
+    # the command reports the population job's own figures: the same four members flown again
+    # give the same fractions and RMSEs, and a fraction of four members is a multiple of 1/4
+    from cfrl.services.population import check_gains
+
+    direct = check_gains("report-tuned", weak, n=4)
+    assert s["beats_defaults_fraction"] == direct["beats_defaults_fraction"]
+    assert s["set"] == direct["set"] and s["defaults"] == direct["defaults"]
+    assert (4 * s["beats_defaults_fraction"]).is_integer()
     assert run(["gains", "check", "report-tuned", "--model", "nope"]) == 2
 
 
