@@ -6,6 +6,15 @@ resistance; the current is a small electronics draw plus a motor draw that grows
 motors spin up and keeps falling as charge is used.  ``pm.state`` follows ``pm_stm32f4.c``:
 0 on battery, 3 low power once under ``pm.lowVoltage`` for 5 s, 4 shut down once under
 ``pm.criticalLowVoltage`` for 5 s (the simulated drone then cuts its motors).
+
+A named model with an identified battery (``Effects.battery``, fit to the real flights:
+:mod:`cfrl.sim.effects`) gives its :class:`LoadLaw`: the terminal voltage is then the one
+battery law every fast path flies (:meth:`cfrl.sim.effects.Actuator.battery_model`): rest
+voltage, less ``r_load`` per unit of mean motor command, less ``drop_per_s`` per second the
+motors have run; the charge still counts down for ``pm.batteryLevel``.  The charge-based cell
+stays for an airframe without an identified battery (the report's CF2X, whose fast paths fly
+no battery at all): the twin still needs a voltage for its ``pm`` logs, the supervisor's
+low-battery states and a flight's battery check.
 SI units: V, A, s; charge in A·s.
 """
 
@@ -13,6 +22,8 @@ from __future__ import annotations
 
 import bisect
 from dataclasses import dataclass
+
+from cfrl.sim.effects import Effects
 
 # open-circuit voltage of a LiPo cell against state of charge (0 empty … 1 full)
 _SOC = (0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
@@ -54,14 +65,30 @@ class BatteryModel:
     """Current of one motor at full PWM, A (it scales with PWM^1.5)."""
 
 
-class Battery:
-    """Charge, terminal voltage and power-management state of one battery."""
+@dataclass(frozen=True)
+class LoadLaw:
+    """An identified battery's voltage law (:class:`cfrl.sim.effects.Effects`): ``r_load`` V
+    per unit of mean motor command (PWM/65536), ``drop_per_s`` V per second of motors running."""
 
-    def __init__(self, initial_voltage: float = 4.1, model: BatteryModel | None = None) -> None:
+    r_load: float
+    drop_per_s: float
+
+
+class Battery:
+    """Charge, terminal voltage and power-management state of one battery (``law``: the
+    identified voltage law of the drone's model, see the module)."""
+
+    def __init__(self, initial_voltage: float = 4.1, model: BatteryModel | None = None,
+                 law: LoadLaw | None = None) -> None:
         self.model = model or BatteryModel()
+        self.law = law
+        self.rest_voltage = initial_voltage
+        self.run_s = 0.0
+        """Seconds the motors have run (the identified law's discharge)."""
         self.soc = soc_for(initial_voltage)
         self.current = self.model.idle_current
-        self.vbat = ocv(self.soc) - self.current * self.model.resistance
+        self.vbat = initial_voltage if law is not None \
+            else ocv(self.soc) - self.current * self.model.resistance
         self.state = STATE_BATTERY
         self.low_voltage = 3.2
         self.critical_voltage = 3.0
@@ -74,7 +101,15 @@ class Battery:
         motors = sum(m.motor_current_full * (max(p, 0.0) / 65535.0) ** 1.5 for p in pwm)
         self.current = m.idle_current + motors
         self.soc = max(self.soc - self.current * dt / m.capacity_as, 0.0)
-        self.vbat = max(ocv(self.soc) - self.current * m.resistance, 0.0)
+        if self.law is None:
+            self.vbat = max(ocv(self.soc) - self.current * m.resistance, 0.0)
+        else:
+            if any(p > 0.0 for p in pwm):
+                self.run_s += dt
+            # as Actuator.battery_model: the mean command over 65536, negative ones as 0
+            load = sum(max(p, 0.0) for p in pwm) / 4.0 / 65536.0
+            sag = self.law.r_load * load + self.law.drop_per_s * self.run_s
+            self.vbat = max(self.rest_voltage - sag, 0.0)
         self._low_s = self._low_s + dt if self.vbat < self.low_voltage else 0.0
         self._critical_s = self._critical_s + dt if self.vbat < self.critical_voltage else 0.0
         if self._critical_s > LOW_DURATION_S:
@@ -86,3 +121,12 @@ class Battery:
     def level_percent(self) -> int:
         """``pm.batteryLevel``: charge estimated from the voltage, %."""
         return int(round(100.0 * soc_for(self.vbat)))
+
+
+def battery_for(effects: Effects, initial_voltage: float) -> Battery:
+    """The simulated drone's battery: with an identified battery among the model's effects
+    its :class:`LoadLaw`, resting at ``initial_voltage`` V (the URI's ``vbat``; the shipped
+    calibrated models rest at their flights' 4.1 V, the URI's default), else the charge-based
+    cell at that voltage."""
+    law = LoadLaw(effects.r_load, effects.drop_per_s) if effects.battery else None
+    return Battery(initial_voltage, law=law)

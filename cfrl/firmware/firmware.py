@@ -53,7 +53,7 @@ import numpy as np
 from cfrl.control.mellinger import ControlOutput
 from cfrl.control.stabilizer import Stabilizer
 from cfrl.firmware import crtp
-from cfrl.firmware.battery import STATE_SHUTDOWN, Battery
+from cfrl.firmware.battery import STATE_SHUTDOWN, battery_for
 from cfrl.firmware.catalog import log_entries, param_specs
 from cfrl.firmware.cfassert import (
     REBOOT_MS,
@@ -149,7 +149,7 @@ class Firmware(ParamBindings, CrtpPorts):
             self.world_member.place(self.truth_pos, 0)
         self.truth_acc = [0.0, 0.0, 0.0]
 
-        self.battery = Battery(self.options.vbat)
+        self.battery = battery_for(named.effects, self.options.vbat)
         self.eeprom = Eeprom(self.options.eeprom)
         self.last_client: Any = None
         self.rx_count = self.tx_count = 0

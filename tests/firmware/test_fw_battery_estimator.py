@@ -42,6 +42,40 @@ def test_battery_reports_low_power_after_five_seconds_under_the_threshold() -> N
     assert b.state == STATE_LOW_POWER
 
 
+def test_a_calibrated_model_s_twin_flies_the_fast_paths_battery_law() -> None:
+    # nanobench-cf21-fwcal's identified battery (fit to the real flights): at its hover
+    # command the twin's pm.vbat is the fast paths' Actuator.battery_model at the same running
+    # time, by hand v_rest - r_load * u/65536 - drop_per_s * t: one battery law, sim:// or --fast
+    from cfrl.firmware.battery import battery_for
+    from cfrl.sim.effects import Actuator
+    from cfrl.sim.models import load_named
+
+    named = load_named("nanobench-cf21-fwcal")
+    e = named.effects
+    b = battery_for(e, 4.1)
+    assert b.vbat == 4.1  # at rest, motors off
+    u = 56450.0
+    act = Actuator([e], 0.001, [named.model])
+    for k in range(1, 3001):  # 30 s at the 100 Hz battery step
+        b.step((u,) * 4, 0.01)
+        if k % 500 == 0:
+            fast = float(act.battery_model(np.full((1, 4), u), k * 0.01)[0])
+            by_hand = e.v_rest - e.r_load * u / 65536.0 - e.drop_per_s * k * 0.01
+            assert b.vbat == pytest.approx(fast, abs=1e-12) and fast == pytest.approx(by_hand, abs=1e-12)
+    assert b.vbat == pytest.approx(4.1 - 0.6 * u / 65536.0 - 0.003 * 30.0, abs=1e-9)
+    # motors off: no sag, and the discharge clock stops
+    b.step((0.0,) * 4, 0.01)
+    assert b.vbat == pytest.approx(4.1 - 0.003 * 30.0, abs=1e-9)
+
+
+def test_the_report_s_cf2x_keeps_the_charge_based_cell() -> None:
+    from cfrl.firmware.battery import battery_for
+    from cfrl.sim.models import load_named
+
+    b = battery_for(load_named("cf2x").effects, 4.1)
+    assert b.law is None and b.vbat == pytest.approx(4.1, abs=0.03)
+
+
 def fly_line(est: DeckEstimator, seconds: float, speed: float = 0.2) -> list[float]:
     """Fly along x at 0.4 m for ``seconds``; returns estimate − truth in x, per tick.
 
