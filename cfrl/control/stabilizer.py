@@ -25,7 +25,8 @@ MAIN_LOOP_HZ = 1000
 _ZERO_SETPOINT = Setpoint(mode=Mode.HOLD_Z, thrust_given=True)
 """``setpoint_t`` all zero as the Mellinger reads it: every mode disabled, thrust 0."""
 CONTROLLERS = {"pid": 1, "mellinger": 2}
-"""Controller names and their ``stabilizer.controller`` values."""
+"""Controller names and their ``stabilizer.controller`` values (and ``oot``, the out-of-tree
+controller :attr:`Stabilizer.oot`, where the simulated firmware loaded one)."""
 
 
 class Stabilizer:
@@ -51,15 +52,23 @@ class Stabilizer:
         self._pwm: tuple = ()
         self._pwm_of: ControlOutput | None = None
         self.controller = ""
+        self.oot: Any = None
+        """The out-of-tree controller (``oot(gyro_dps, tick)`` → ControlOutput; it reads the
+        setpoint and state itself: :mod:`cfrl.firmware.oot`), or None."""
         self.select(controller)
 
     def select(self, controller: str) -> None:
         """Switch controller by name (``pid`` or ``mellinger``), as ``stabilizer.controller``."""
-        if controller not in CONTROLLERS:
+        if controller not in CONTROLLERS and not (controller == "oot" and self.oot is not None):
             raise ConfigError(f"unknown controller {controller!r}; choose pid or mellinger")
         if controller == self.controller:
             return
         self.controller = controller
+        if controller == "oot":
+            # controllerOutOfTreeInit only: the PID's loops (which the app may call) keep
+            # their memory, as attitudeControllerInit's isInit guard keeps it
+            self.oot.init()
+            return
         if controller == "pid" and self._pid is None:
             from cfrl.control.pid import PidController
 
@@ -92,6 +101,10 @@ class Stabilizer:
         self.gyro_dps = [self.gyro_lpf[i].apply(c(gyro_dps, i)) for i in range(3)]
 
     def _control(self, sp: Setpoint, pos: Any, vel: Any, quat: Any) -> None:
+        if self.controller == "oot":
+            # called on every tick, the zeroed setpoint included, as controller() is
+            self.last = self.oot(self.gyro_dps, self.tick_count)
+            return
         if sp.mode == Mode.STOP:
             if self.controller == "pid":
                 # the firmware runs the PID on the zero setpoint too, which re-initialises it

@@ -80,6 +80,7 @@ from cfrl.firmware.hlc import HighLevelCommander
 from cfrl.firmware.log_sources import log_getters
 from cfrl.firmware.logs import LogService, LogTable
 from cfrl.firmware.memories import build_memories
+from cfrl.firmware.oot import OotController
 from cfrl.firmware.options import SimOptions
 from cfrl.firmware.params import ParamService, ParamTable
 from cfrl.firmware.setpoints import STOP, for_mellinger, for_pid, level_out
@@ -173,6 +174,8 @@ class Firmware(ParamBindings, CrtpPorts):
         self.halted_until_ms: int | None = None
         """While set, the STM32 is resetting after a failed assert (until this ``now_ms``)."""
         self.boots_after_assert = 0
+        self.oot = OotController(self, self.options.app) if self.options.app is not None else None
+        """The out-of-tree controller app (``sim://?app=DIR``), or None: :mod:`cfrl.firmware.oot`."""
         self._boot(None)
 
     def _boot(self, snap: AssertSnapshot | None) -> None:
@@ -186,6 +189,7 @@ class Firmware(ParamBindings, CrtpPorts):
         """``currentType`` of cfassert.c: what ``system.assertInfo`` prints."""
         self._dump_assert_info = False
         self.stabilizer = Stabilizer("mellinger")
+        self.stabilizer.oot = self.oot
         self.estimator = DeckEstimator(self.options.deck, self.options.seed,
                                        self.model.collision_half_height)
         self.supervisor = Supervisor()
@@ -207,7 +211,7 @@ class Firmware(ParamBindings, CrtpPorts):
         self._acc_peak = 1.0
         self.controller_value = 0
 
-        self.params = ParamTable(param_specs(), self.eeprom)
+        self.params = ParamTable(param_specs() + (self.oot.param_specs() if self.oot else []), self.eeprom)
         self.params.set_local("deck.bcFlow2", int(self.options.deck == "flow"))
         # flowdeck_v1v2.c initialises its VL53L1x through the Z-ranger v2 driver
         self.params.set_local("deck.bcZRanger2", int(self.options.deck == "flow"))
@@ -219,8 +223,11 @@ class Firmware(ParamBindings, CrtpPorts):
         self.param_service = ParamService(self.params)
         self.memory = build_memories(self.options.deck, self.params.eeprom, self._param_ctype,
                                      self.hlc.traj_memory)
+        if self.oot is not None:
+            self.oot.boot()
         self._bind_params()
-        self.logs = LogService(LogTable(log_entries(), log_getters(self)))
+        app_logs, app_getters = self.oot.log_entries() if self.oot is not None else ([], {})
+        self.logs = LogService(LogTable(log_entries() + app_logs, {**log_getters(self), **app_getters}))
         if snap is not None:
             self.boots_after_assert += 1
             # cfAssertNormalStartTest: the snapshot is reported and cleared, the self test fails
@@ -399,7 +406,9 @@ class Firmware(ParamBindings, CrtpPorts):
             self.stabilizer.reset()
             pwm = (0.0, 0.0, 0.0, 0.0)
         self.control = self.stabilizer.last
-        if not sup.motors_allowed or self.battery.state == STATE_SHUTDOWN or csp is STOP:
+        # the zero setpoint stops the in-tree controllers' motors; an out-of-tree one decides
+        stop = csp is STOP and self.stabilizer.controller != "oot"
+        if not sup.motors_allowed or self.battery.state == STATE_SHUTDOWN or stop:
             self.pwm = [0, 0, 0, 0]
         elif self.params["motorPowerSet.enable"]:
             self.pwm = [int(self.params[f"motorPowerSet.m{i}"]) for i in range(1, 5)]
@@ -470,6 +479,8 @@ class Firmware(ParamBindings, CrtpPorts):
         ``timeout`` s (the physics is then left to the process's exit)."""
         if self.world_member is not None:
             self.world_member.leave()  # the body is gone with the power
+        if self.oot is not None:
+            self.oot.close()
         if not self.lock.acquire(timeout=timeout):
             self.record_error("close: a tick still running; physics left open")
             return False

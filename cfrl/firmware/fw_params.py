@@ -39,6 +39,7 @@ from cfrl.control.gains import GAIN_NAMES
 from cfrl.control.gains import GROUP as MEL_GROUP
 from cfrl.errors import CfrlError
 from cfrl.firmware.cfassert import DO_ASSERT_LINE, SYSTEM_FILE, FirmwareAssert
+from cfrl.firmware.oot import OOT_CONTROLLER
 
 try:  # the PID port is optional: without it the simulation flies the Mellinger only
     from cfrl.control import pid as _pid_module
@@ -49,7 +50,7 @@ except ImportError:
     PID_AVAILABLE = False
 
 _PID_GROUPS = ("pid_attitude", "pid_rate", "velCtlPid", "posCtlPid")
-_CONTROLLER_NUMBERS = {"pid": 1, "mellinger": 2}
+_CONTROLLER_NUMBERS = {"pid": 1, "mellinger": 2, "oot": OOT_CONTROLLER}
 """controllerGetType() of each simulated controller (controller.h:31-42)."""
 _UNSIMULATED_CONTROLLERS = (3, 4, 5)
 """INDI, Brescianini, Lee: in the firmware's table (controller.c:27-33), not in the twin."""
@@ -136,6 +137,9 @@ class ParamBindings:
                 self.stabilizer.select("mellinger")
                 if value == 1:
                     self.console("CTRL: PID not in this simulation, flying Mellinger")
+        elif value == OOT_CONTROLLER and self.stabilizer.oot is not None:
+            # a build with CONFIG_CONTROLLER_OOT (sim://?app=DIR): ControllerTypeOot
+            self.stabilizer.select("oot")
         elif value in _UNSIMULATED_CONTROLLERS:
             self.console(f"CTRL: controller {value} not simulated, keeping {self.stabilizer.controller}")
         # any other value: controllerInit returns at once, silently

@@ -21,6 +21,10 @@
   (default ``0,0``).  What it believes follows its deck, as on a real drone: the Lighthouse
   deck measures world positions, so the estimate starts at ``x,y``; the Flow deck (and no
   deck) is relative, so the estimate starts at 0,0 wherever the drone stands;
+- ``app`` an onboard app folder (``cfrl policies export VERSION --onboard DIR``): built with
+  the host's C compiler and run as the firmware's out-of-tree controller
+  (``stabilizer.controller`` 6; :mod:`cfrl.firmware.oot`), its parameters and log group in
+  the TOCs;
 - ``world`` the name of a shared world the drone joins (:mod:`cfrl.sim.world`): the drones of
   one process with the same name are one fleet, watched for their closest approach.
 
@@ -71,6 +75,9 @@ class SimOptions:
     """Where the body stands on the floor at power-on, x, y m (world frame)."""
     world: str | None = None
     """The shared world the drone joins by name (:mod:`cfrl.sim.world`); None: alone."""
+    app: Path | None = None
+    """An onboard app folder (``cfrl policies export VERSION --onboard DIR``) the drone runs as
+    its out-of-tree controller (:mod:`cfrl.firmware.oot`); None: a build without one."""
     physics_dt: float | None = None
     """Physics step, s: 0.001 (one per 1 kHz firmware tick) or 0.002 (two ticks per step);
     None picks by cost: 1 ms for pybullet, 2 ms for numpy (whose 1 ms step costs a quarter of
@@ -132,6 +139,10 @@ class SimOptions:
         load_named(self.model)
         if self.estimate_error is not None:
             load_track(Path(self.estimate_error))
+        if self.app is not None:
+            from cfrl.firmware.oot import built_library
+
+            built_library(Path(self.app))  # no compiler, or C that does not build: one line
 
     def with_changes(self, **changes: object) -> SimOptions:
         """A validated copy with some options changed."""
@@ -175,6 +186,10 @@ def parse_uri(uri: str, check_files: bool = True) -> SimOptions:
                 fields["seed"] = int(text)
             except ValueError:
                 raise ConfigError(f"sim:// option seed={text!r} is not an integer") from None
+        elif key == "app":
+            if not text:
+                raise ConfigError("sim:// option app= needs an app folder")
+            fields["app"] = Path(text)
         elif key == "estimate_error":
             if not text:
                 raise ConfigError("sim:// option estimate_error= needs a file path")
@@ -198,7 +213,7 @@ def parse_uri(uri: str, check_files: bool = True) -> SimOptions:
         else:
             raise ConfigError(
                 f"unknown sim:// option {key!r}; known: deck, loss, latency_ms, drop_after_s, "
-                "vbat, seed, backend, eeprom, wind, model, estimate_error, start, world")
+                "vbat, seed, backend, eeprom, wind, model, estimate_error, start, world, app")
     opts = SimOptions(**fields)  # type: ignore[arg-type]
     if check_files:
         opts.check_files()

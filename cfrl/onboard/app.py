@@ -81,7 +81,7 @@ static float capAngle(float angle)
     return angle;
 }
 """
-    init = """    attitudeControllerInit(ATTITUDE_UPDATE_DT);
+    init = """    attitudeControllerInit(CFRL_ATTITUDE_DT);
 """
     tick = """    if (policyTick) {
         cfrl_policy_rate_command(action, hoverPwm, &thrustPwm, ratesDps);
@@ -90,7 +90,7 @@ static float capAngle(float angle)
         /* as the firmware's PID controller flies a manual rate setpoint: roll and pitch rates
          * straight to the rate loop, the yaw rate integrated into the yaw target of the
          * attitude loop (the twin's BatchRateController does the same) */
-        yawDesired = capAngle(yawDesired + ratesDps[2] * ATTITUDE_UPDATE_DT);
+        yawDesired = capAngle(yawDesired + ratesDps[2] * CFRL_ATTITUDE_DT);
         const float yawMaxDelta = attitudeControllerGetYawMaxDelta();
         if (yawMaxDelta != 0.0f) {
             const float delta = capAngle(yawDesired - state->attitude.yaw);
@@ -151,6 +151,8 @@ def app_source(policy: LowLevelPolicy) -> str:
 #include "policy.h"
 
 #define CFRL_DEG2RAD 0.017453292519943295f
+/* the attitude loop's period, s (the firmware's ATTITUDE_UPDATE_DT lives in a private header) */
+#define CFRL_ATTITUDE_DT (1.0f / ATTITUDE_RATE)
 
 static uint8_t enable;
 static uint8_t running;
