@@ -40,6 +40,11 @@ def hover(
                                "than the ones it was trained on."),
     tolerance: float = typer.Option(0.05, "--tolerance", help="Verdict: exit 7 after the flight when "
                                     "the drone ends farther than this from the target, m."),
+    onboard: bool = typer.Option(False, "--onboard", help="A low-level policy (rates, pure-rl) flies "
+                                 "itself as the drone's out-of-tree controller (an app from cfrl "
+                                 "policies export --onboard): take-off, then no setpoint from here "
+                                 "for --duration, then landing. On sim:// without app= the app is "
+                                 "exported to a temporary folder and built for the twin."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly a hover policy: the actor runs here at its control rate on the drone's state
@@ -50,6 +55,8 @@ def hover(
 
     Example: cfrl hover --policy latest --target 0 0 1 --log
     Example: cfrl hover --policy v1 --model cf2x --check-model cf2x --uri radio://0/80/2M/E7E7E7E7E7
+
+    Example: cfrl hover --policy v6 --onboard --uri 'sim://?app=app-v6'
     """
     from cfrl.services.hover_flight import hover as hover_job
 
@@ -57,7 +64,8 @@ def hover(
         lambda progress: hover_job(policy=policy, target=target, duration=duration, deck=deck, gains=gains,
                                    log=log_spec(log, log_path, overwrite), uri=uri, progress=progress,
                                    live=live_port, log_configs=log_config, tolerance=tolerance,
-                                   force=force, model=model, check_model=check_model),
+                                   force=force, model=model, check_model=check_model,
+                                   onboard=onboard),
         live_port=live_port, json_out=json_out, render=_render)
 
 
@@ -66,6 +74,8 @@ def _render(s: dict) -> None:
         "final distance [m]": s["final_distance_m"],
         "time to within 5 cm [s]": s["time_to_reach_s"] if s["time_to_reach_s"] is not None else "never",
         "actions": s["actions"],
+        **({"setpoints streamed while onboard": s["setpoints_streamed_onboard"]}
+           if s.get("onboard") else {}),
         **({"true final distance [m]": s["truth_final_distance_m"]} if "truth_final_distance_m" in s else {}),
     }))
     console.print(xyz_table("hold error (last 2 s)",

@@ -78,6 +78,9 @@ def serve(
     wind: str = typer.Option("0,0,0", "--wind", help="Constant world-frame force fx,fy,fz, N."),
     model: str = typer.Option("cf2x", "--model",
                               help="Airframe: cf2x or a calibrated model under policies/models."),
+    app: Path | None = typer.Option(None, "--app", help="An onboard app folder (cfrl policies export "
+                                    "VERSION --onboard DIR): built with the host's C compiler and run "
+                                    "as the drone's out-of-tree controller (stabilizer.controller 6)."),
     drones: int = typer.Option(1, "--drones", help="Drones to serve, one UDP port each "
                                                    "(PORT, PORT+1, ...), in one shared world."),
     spacing: float = typer.Option(0.5, "--spacing", help="Distance between the drones' start "
@@ -138,7 +141,7 @@ def serve(
             summary = serve_sim(host=host, port=port, duration_s=duration, stop=stop, on_ready=ready,
                                 deck=deck, loss=loss, latency_ms=latency_ms, drop_after_s=drop_after_s,
                                 vbat=vbat, seed=seed, backend=backend, eeprom=eeprom, wind=wind_n,
-                                model=model, drones=drones, spacing=spacing, fleet_file=fleet_file,
+                                model=model, app=app, drones=drones, spacing=spacing, fleet_file=fleet_file,
                                 clock=clock, processes=processes)
     finally:
         if in_main:

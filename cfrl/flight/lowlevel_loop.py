@@ -83,6 +83,9 @@ class LowLevelFlight:
     hover_command: float | None = None
     """The hover command measured after take-off and flown about, PWM counts (None: the
     policy's own ``hover_pwm``)."""
+    onboard_window_ms: tuple[int, int] | None = None
+    """An onboard flight (:mod:`cfrl.flight.onboard_loop`): the drone's clock (ms) when the app
+    was armed and when the watch ended, as the telemetry stamped them."""
 
 
 def check_lowlevel_uri(approach: str, uri: str) -> None:

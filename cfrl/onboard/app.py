@@ -210,6 +210,8 @@ void controllerOutOfTree(control_t *control, const setpoint_t *setpoint, const s
         }}
         action[0] = action[1] = action[2] = action[3] = 0.0f;
         steps = 0;
+        /* the override is (re)claimed at the first policy tick of every flight */
+        overriding = false;
         running = 1;{arm}
     }}
     /* the first armed tick acts at once, then every divider's tick */

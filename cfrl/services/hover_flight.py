@@ -47,7 +47,7 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
           uri: str | None = None, limits: FlightLimits | None = None, hold_s: float = 2.0,
           progress: Progress | None = None, live: int | None = None,
           log_configs: list[Path] | None = None, tolerance: float = TOLERANCE_M, force: bool = False,
-          model: str | None = None, check_model: str | None = None) -> FlightResult:
+          model: str | None = None, check_model: str | None = None, onboard: bool = False) -> FlightResult:
     """Fly a learned hover policy on the host at its control rate from wherever the drone is,
     toward ``target`` (default: the policy's own), then land.
 
@@ -65,7 +65,13 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
     (:mod:`cfrl.services.hover_pairing`): a drone of another model (``model`` as declared, or
     the ``sim://`` drone's own) or other ``gains`` is refused unless ``force``; with
     ``check_model`` the policy first flies that model in the fast simulation and the flight is
-    refused (exit 5) when it misses there."""
+    refused (exit 5) when it misses there.
+
+    ``onboard``: the drone flies a low-level policy itself, as its out-of-tree controller
+    (:mod:`cfrl.flight.onboard_loop`; the URI as :mod:`cfrl.services.hover_onboard` makes it):
+    the host takes off, arms the app, streams nothing for ``duration`` s, then lands it; the
+    summary's ``setpoints_streamed_onboard`` counts the setpoints the drone took meanwhile
+    (``sim://``)."""
     require_finite(target=target, duration=duration, tolerance=tolerance)
     check_threshold(tolerance, "--tolerance")
     if not MIN_DURATION_S <= duration <= MAX_DURATION_S:
@@ -79,7 +85,12 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
     if not lowlevel:
         check_flyable(pol.approach)
     flown_uri = target_uri(uri, deck)
-    if lowlevel:
+    app_tmp = None
+    if onboard:
+        from cfrl.services.hover_onboard import check_onboard, onboard_uri
+
+        check_onboard(pol)
+    elif lowlevel:
         check_lowlevel_uri(pol.approach, flown_uri)
     pair = pairing(pol.manifest)
     for name in (model, check_model):
@@ -99,7 +110,10 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
     if check_model is not None:
         twin = twin_preflight(pol, check_model, goal, duration, tolerance,
                               None if lowlevel else (gains if gains is not None else pol.env.gains))
-    line = command_line(["hover"], {"policy": policy, "target": list(goal) if target else None,
+    if onboard:
+        flown_uri, app_tmp = onboard_uri(pol, flown_uri)  # last: it may build a temporary app
+    line = command_line(["hover"], {"policy": policy, "onboard": onboard,
+                                     "target": list(goal) if target else None,
                                      "duration": duration, "deck": deck, "uri": uri, "log": bool(log),
                                      "gains": gains if isinstance(gains, str) and not lowlevel else None})
     holder: dict[str, PolicyFlight | LowLevelFlight] = {}
@@ -107,24 +121,36 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
     def body(ctx: FlightContext) -> dict[str, Any]:
         if ctx.recorder is not None:
             ctx.recorder.target(goal)  # drawn in Foxglove beside the drone
-        fly = run_lowlevel_policy if lowlevel else run_policy
+        if onboard:
+            from cfrl.flight.onboard_loop import run_onboard_policy as fly
+        else:
+            fly = run_lowlevel_policy if lowlevel else run_policy
         flown = fly(ctx.session, pol, goal, duration)
         holder["flight"] = flown
         out = _hover_summary(ctx, flown, goal, duration, hold_s)
-        if lowlevel:
+        if onboard:
+            from cfrl.services.hover_onboard import window_setpoints
+
+            out["hover_command_pwm"] = {"measured": flown.hover_command, "trained": pol.hover_pwm}
+            out["controller"] = "out-of-tree app (stabilizer.controller = 6)"
+            out["onboard_window_ms"] = list(flown.onboard_window_ms or ())
+            out["setpoints_streamed_onboard"] = window_setpoints(ctx.drone, flown.onboard_window_ms)
+        elif lowlevel:
             out["hover_command_pwm"] = {"measured": flown.hover_command, "trained": pol.hover_pwm}
             out["controller"] = ("PID rate loop (stabilizer.controller = 1)" if pol.approach == "rates"
                                  else "motor-power override (motorPowerSet)")
         return out
 
-    summary = run_flight(command="hover", command_line=line, uri=uri, deck=deck, gains=gain_spec,
-                         log=log, limits=lim, progress=progress, setpoints="position",
-                         rate_hz=pol.control_hz, body=body, trajectory="hover",
-                         policy=(f"hover/{pol.name}", pol.weights_sha256, pol.version_id),
-                         extra_attachments={"policy_manifest.json": json.dumps(
-                             pol.manifest, indent=2, sort_keys=True).encode()}, live=live,
-                         log_configs=log_configs)
+    try:
+        summary = _run(line, flown_uri if onboard else uri, deck, gain_spec, log, lim, progress, pol, body,
+                       live, log_configs)
+    finally:
+        if app_tmp is not None:
+            import shutil
+
+            shutil.rmtree(app_tmp, ignore_errors=True)
     summary["verdict"] = hover_verdict(summary["final_distance_m"], tolerance)
+    summary["onboard"] = onboard
     summary["trained_on"] = pair.to_dict()
     summary["twin_preflight"] = twin
     summary["warnings"] = warnings
@@ -132,6 +158,18 @@ def hover(*, policy: str, target: tuple[float, float, float] | None = None, dura
     summary["policy_version_id"] = pol.version_id
     summary["approach"] = pol.approach
     return FlightResult(summary=summary, flight=holder.get("flight"))  # type: ignore[arg-type]
+
+
+def _run(line: str, uri: str | None, deck: str, gain_spec: Any, log: LogSpec, lim: FlightLimits,
+         progress: Progress | None, pol: Any, body: Any, live: int | None,
+         log_configs: list[Path] | None) -> dict[str, Any]:
+    return run_flight(command="hover", command_line=line, uri=uri, deck=deck, gains=gain_spec,
+                      log=log, limits=lim, progress=progress, setpoints="position",
+                      rate_hz=pol.control_hz, body=body, trajectory="hover",
+                      policy=(f"hover/{pol.name}", pol.weights_sha256, pol.version_id),
+                      extra_attachments={"policy_manifest.json": json.dumps(
+                          pol.manifest, indent=2, sort_keys=True).encode()}, live=live,
+                      log_configs=log_configs)
 
 
 def _hover_summary(ctx: FlightContext, pf: PolicyFlight | LowLevelFlight, goal: np.ndarray, duration: float,
