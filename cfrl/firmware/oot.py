@@ -15,8 +15,11 @@ stabilizer tick calls ``controllerOutOfTree(control, setpoint, sensors, state, t
 - the tick count since boot (``stabilizerStep_t``),
 
 and turns ``control_t`` into motor commands as the firmware's power distribution does for the
-legacy mode.  The force-torque and per-motor-force modes are not modelled: a tick that writes
-one gives zero motors and is counted as an error (:meth:`Firmware.record_error`).
+legacy mode.  ``crtpIsConnected`` is the twin's link (a packet within the last second),
+``crtpCommanderHighLevelLand`` plans the twin's high-level landing, ``controllerPid`` runs the
+twin's PID controller on this tick's setpoint and estimate.  The force-torque and
+per-motor-force modes are not modelled: a tick that writes one gives zero motors and is
+counted as an error (:meth:`Firmware.record_error`).
 
 The firmware functions the app calls act on the twin: ``paramGetVarId`` / ``paramSetInt`` /
 ``paramGetInt`` on its parameter table (with the write hooks a client's write runs: a
@@ -30,6 +33,7 @@ values are the C variables'), so a client arms it through cflib as on a real dro
 
 from __future__ import annotations
 
+import atexit
 import ctypes as C
 import shutil
 import tempfile
@@ -63,6 +67,7 @@ def built_library(app_dir: Path) -> Path:
     if lib is None or not lib.is_file():
         lib = build_app(app_dir)
         _BUILT[key] = lib
+        atexit.register(shutil.rmtree, lib.parent, True)  # the build folder goes with the process
     return lib
 
 
@@ -88,7 +93,9 @@ class OotController:
             param_id=self._param_id, param_set=self._param_set, param_get=self._param_get,
             att_init=self._att_init, att_correct=self._att_correct, rate_correct=self._rate_correct,
             actuator=lambda: self.fw.stabilizer.pid.attitude.actuator_output(),
-            yaw_max_delta=lambda: float(self.fw.stabilizer.pid.config.yaw_max_delta)))
+            yaw_max_delta=lambda: float(self.fw.stabilizer.pid.config.yaw_max_delta),
+            link_up=lambda: bool(self.fw.link_connected), pid=self._pid, land=self._land))
+        self._gyro: Any = (0.0, 0.0, 0.0)
         self.defaults = {v.name: self._read(v, _param_ctype(v.type_code)) for v in self.app.params}
         """The app's parameters as the C initialises them (restored at every boot)."""
 
@@ -156,6 +163,21 @@ class OotController:
     def _rate_correct(self, actual: tuple[float, ...], desired: tuple[float, ...]) -> None:
         self.fw.stabilizer.pid.attitude.correct_rate(*actual, AttitudeRates(*desired))
 
+    def _pid(self, tick: int) -> tuple[float, float, float, float]:
+        from cfrl.firmware.setpoints import for_pid
+
+        fw, est = self.fw, self.fw.estimator.est
+        o = fw.stabilizer.pid.update(for_pid(fw.active_setpoint, fw._yaw_deg()), est.pos, est.vel, est.quat,
+                                     self._gyro, tick)
+        return o.thrust, o.roll, o.pitch, o.yaw
+
+    def _land(self, height: float, duration: float) -> int:
+        # crtpCommanderHighLevelLand: COMMAND_LAND_2, the current yaw kept, every group
+        hlc = self.fw.hlc
+        if hlc.blocked:
+            return 16  # EBUSY, as handleCommand answers a blocked commander
+        return int(hlc.planner.land(hlc.pos, hlc.yaw, height, hlc.yaw, duration, self.fw.now_ms / 1000.0))
+
     # -- the controller ----------------------------------------------------------------------
     def init(self) -> None:
         """``controllerOutOfTreeInit`` (``controllerInit`` on selection)."""
@@ -190,6 +212,7 @@ class OotController:
         st.position.x, st.position.y, st.position.z = est.pos
         st.velocity.x, st.velocity.y, st.velocity.z = est.vel
         st.acc.x, st.acc.y, st.acc.z = est.acc_g
+        self._gyro = gyro_dps
         c = a.step(tick)
         if c.controlMode != 0:
             fw.record_error(f"out-of-tree controller: control mode {c.controlMode} is not simulated")

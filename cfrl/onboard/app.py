@@ -135,6 +135,7 @@ def app_source(policy: LowLevelPolicy) -> str:
  * An out-of-tree controller (CONFIG_CONTROLLER_OOT, stabilizer.controller = OOT) that runs the
  * policy every {div} stabilizer ticks ({policy.control_hz:g} Hz). Arm with cfrlpol.enable = 1.
  * Written by cfrl from the firmware's documented API; do not edit. */
+#include <math.h>
 #include <stdbool.h>
 #include <stdint.h>
 
@@ -145,6 +146,9 @@ def app_source(policy: LowLevelPolicy) -> str:
 #include "controller.h"
 #include "stabilizer_types.h"
 #include "attitude_controller.h"
+#include "controller_pid.h"
+#include "crtp.h"
+#include "crtp_commander_high_level.h"
 #include "param.h"
 #include "log.h"
 
@@ -153,9 +157,13 @@ def app_source(policy: LowLevelPolicy) -> str:
 #define CFRL_DEG2RAD 0.017453292519943295f
 /* the attitude loop's period, s (the firmware's ATTITUDE_UPDATE_DT lives in a private header) */
 #define CFRL_ATTITUDE_DT (1.0f / ATTITUDE_RATE)
+/* lost link: the landing's speed, m/s, and its shortest duration, s */
+#define CFRL_LAND_SPEED 0.3f
+#define CFRL_LAND_MIN_S 1.0f
 
 static uint8_t enable;
 static uint8_t running;
+static uint8_t linkLost;
 static float hoverPwm = {c_float(policy.hover_pwm)};
 static float target[3] = {{{tx}, {ty}, {tz}}};
 static float history[CFRL_POLICY_HISTORY * 4];
@@ -178,6 +186,7 @@ void controllerOutOfTreeInit(void)
         history[i] = 0.0f;
     }}
     running = 0;
+    linkLost = 0;
 }}
 
 bool controllerOutOfTreeTest(void)
@@ -197,9 +206,19 @@ static void idle(control_t *control)
 void controllerOutOfTree(control_t *control, const setpoint_t *setpoint, const sensorData_t *sensors,
                          const state_t *state, const stabilizerStep_t stabilizerStep)
 {{
-    (void)setpoint;
+    if (enable && running && !crtpIsConnected()) {{
+        /* the link is down mid-flight: stop the policy and land on the firmware's own
+         * controller, the high-level commander's landing flown by its PID */
+        enable = 0;
+        linkLost = 1;
+        crtpCommanderHighLevelLand(0.0f, fmaxf(CFRL_LAND_MIN_S, state->position.z / CFRL_LAND_SPEED));
+    }}
     if (!enable) {{
 {release}        running = 0;
+        if (linkLost) {{
+            controllerPid(control, setpoint, sensors, state, stabilizerStep);
+            return;
+        }}
         idle(control);
         return;
     }}
@@ -212,6 +231,7 @@ void controllerOutOfTree(control_t *control, const setpoint_t *setpoint, const s
         steps = 0;
         /* the override is (re)claimed at the first policy tick of every flight */
         overriding = false;
+        linkLost = 0;
         running = 1;{arm}
     }}
     /* the first armed tick acts at once, then every divider's tick */
@@ -244,6 +264,7 @@ LOG_ADD(LOG_FLOAT, a1, &action[1])
 LOG_ADD(LOG_FLOAT, a2, &action[2])
 LOG_ADD(LOG_FLOAT, a3, &action[3])
 LOG_ADD(LOG_UINT32, steps, &steps)
+LOG_ADD(LOG_UINT8, linkLost, &linkLost)
 LOG_GROUP_STOP(cfrlpol)
 """
 
@@ -290,10 +311,18 @@ Build (needs the ARM toolchain and a crazyflie-firmware checkout):
 Fly: select the controller (stabilizer.controller = OOT), then arm the policy with the
 parameter cfrlpol.enable = 1 (0 stops it and idles the motors). cfrlpol.hover is the PWM the
 actions are centred on, cfrlpol.tx/ty/tz the target (m). The log group cfrlpol holds the
-actions a0..a3 and the number of policy steps.
+actions a0..a3, the number of policy steps and linkLost.
 
-{hover}Not yet verified: this app has not been built against the firmware nor flown; only
-src/policy.c is compiled and compared with the Python policy by cfrl's tests.
+Lost link: when the firmware reports its link down (crtpIsConnected) while the policy flies,
+the app stops the policy, asks the high-level commander to land and flies the firmware's PID
+controller on its setpoints (linkLost = 1 until the next arming). Take off with the
+high-level commander first: its hover setpoint feeds the supervisor's setpoint watchdog while
+the host streams nothing.
+
+{hover}Verified by cfrl: src/policy.c against the Python policy on recorded observations, and
+the whole app built with the host compiler against cfrl's firmware-layout headers and flown by
+cfrl's simulated firmware (sim://?app=DIR). Not yet built against the firmware itself nor
+flown on a drone.
 """
 
 

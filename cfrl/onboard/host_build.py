@@ -108,12 +108,16 @@ ATT_CORRECT = C.CFUNCTYPE(None, C.POINTER(C.c_float), C.POINTER(C.c_float))
 RATE_CORRECT = C.CFUNCTYPE(None, C.POINTER(C.c_float))
 ACTUATOR = C.CFUNCTYPE(None, C.POINTER(C.c_int16))
 YAW_MAX_DELTA = C.CFUNCTYPE(C.c_float)
+LINK_UP = C.CFUNCTYPE(C.c_int)
+PID = C.CFUNCTYPE(None, C.c_uint32, C.POINTER(C.c_float))
+LAND = C.CFUNCTYPE(C.c_int, C.c_float, C.c_float)
 
 
 class _Api(C.Structure):
     _fields_ = [("param_id", PARAM_ID), ("param_set", PARAM_SET), ("param_get", PARAM_GET),
                 ("att_init", ATT_INIT), ("att_correct", ATT_CORRECT), ("rate_correct", RATE_CORRECT),
-                ("actuator", ACTUATOR), ("yaw_max_delta", YAW_MAX_DELTA)]
+                ("actuator", ACTUATOR), ("yaw_max_delta", YAW_MAX_DELTA), ("link_up", LINK_UP),
+                ("pid", PID), ("land", LAND)]
 
 
 @dataclass
@@ -123,7 +127,9 @@ class HostApi:
     ``param_id(group, name)`` → TOC id or −1; ``param_set(id, value)``; ``param_get(id)``;
     ``att_init(dt)``; ``att_correct(actual rpy, desired rpy)`` → desired rates;
     ``rate_correct(actual rates, desired rates)``; ``actuator()`` → (roll, pitch, yaw) int16;
-    ``yaw_max_delta()`` deg."""
+    ``yaw_max_delta()`` deg; ``link_up()`` (``crtpIsConnected``); ``pid(tick)`` → the PID
+    controller's (thrust, roll, pitch, yaw) on this tick's setpoint and state;
+    ``land(height m, duration s)`` → the high-level commander's answer."""
 
     param_id: Callable[[str, str], int]
     param_set: Callable[[int, int], None]
@@ -133,6 +139,9 @@ class HostApi:
     rate_correct: Callable[[tuple[float, ...], tuple[float, ...]], None]
     actuator: Callable[[], tuple[int, int, int]]
     yaw_max_delta: Callable[[], float]
+    link_up: Callable[[], bool]
+    pid: Callable[[int], tuple[float, float, float, float]]
+    land: Callable[[float, float], int]
 
 
 @dataclass(frozen=True)
@@ -221,13 +230,17 @@ class HostApp:
         def actuator(o: C.Array) -> None:
             o[0], o[1], o[2] = api.actuator()
 
+        def pid(tick: int, o: C.Array) -> None:
+            o[0], o[1], o[2], o[3] = api.pid(tick)
+
         # the callbacks must outlive every call into the library: kept on the instance
         self._api = _Api(
             PARAM_ID(lambda g, n: api.param_id(g.decode(), n.decode())),
             PARAM_SET(api.param_set), PARAM_GET(api.param_get), ATT_INIT(api.att_init),
             ATT_CORRECT(att_correct),
             RATE_CORRECT(lambda i: api.rate_correct((i[0], i[1], i[2]), (i[3], i[4], i[5]))),
-            ACTUATOR(actuator), YAW_MAX_DELTA(api.yaw_max_delta))
+            ACTUATOR(actuator), YAW_MAX_DELTA(api.yaw_max_delta), LINK_UP(lambda: int(bool(api.link_up()))),
+            PID(pid), LAND(api.land))
         C.memmove(C.addressof(_Api.in_dll(self.lib, "cfrl_host_api")), C.addressof(self._api),
                   C.sizeof(_Api))
 

@@ -166,6 +166,26 @@ void controllerOutOfTree(control_t *control, const setpoint_t *setpoint, const s
                          const state_t *state, const stabilizerStep_t stabilizerStep);
 #endif
 """,
+    "controller_pid.h": """#ifndef CFRL_HOST_CONTROLLER_PID_H
+#define CFRL_HOST_CONTROLLER_PID_H
+#include "stabilizer_types.h"
+void controllerPidInit(void);
+bool controllerPidTest(void);
+void controllerPid(control_t *control, const setpoint_t *setpoint, const sensorData_t *sensors,
+                   const state_t *state, const stabilizerStep_t stabilizerStep);
+#endif
+""",
+    "crtp.h": """#ifndef CFRL_HOST_CRTP_H
+#define CFRL_HOST_CRTP_H
+#include <stdbool.h>
+bool crtpIsConnected(void);
+#endif
+""",
+    "crtp_commander_high_level.h": """#ifndef CFRL_HOST_CRTP_COMMANDER_HIGH_LEVEL_H
+#define CFRL_HOST_CRTP_COMMANDER_HIGH_LEVEL_H
+int crtpCommanderHighLevelLand(const float absoluteHeight_m, const float duration_s);
+#endif
+""",
     "attitude_controller.h": """#ifndef CFRL_HOST_ATTITUDE_CONTROLLER_H
 #define CFRL_HOST_ATTITUDE_CONTROLLER_H
 #include <stdbool.h>
@@ -233,6 +253,9 @@ SHIM_C = """/* cfrl's host shim: the firmware functions an onboard app calls, an
 #include "task.h"
 #include "param.h"
 #include "attitude_controller.h"
+#include "controller_pid.h"
+#include "crtp.h"
+#include "crtp_commander_high_level.h"
 
 typedef struct {
   int (*param_id)(const char *group, const char *name);
@@ -243,6 +266,9 @@ typedef struct {
   void (*rate_correct)(const float *in);
   void (*actuator)(int16_t *out);
   float (*yaw_max_delta)(void);
+  int (*link_up)(void);
+  void (*pid)(uint32_t tick, float *out);
+  int (*land)(float height, float duration);
 } cfrl_host_api_t;
 
 cfrl_host_api_t cfrl_host_api;
@@ -302,4 +328,32 @@ void attitudeControllerGetActuatorOutput(int16_t *roll, int16_t *pitch, int16_t 
 }
 
 float attitudeControllerGetYawMaxDelta(void) { return cfrl_host_api.yaw_max_delta(); }
+
+bool crtpIsConnected(void) { return cfrl_host_api.link_up() != 0; }
+
+int crtpCommanderHighLevelLand(const float absoluteHeight_m, const float duration_s)
+{
+  return cfrl_host_api.land(absoluteHeight_m, duration_s);
+}
+
+void controllerPidInit(void) {}
+
+bool controllerPidTest(void) { return true; }
+
+/* the twin's PID flies this tick's setpoint on its estimate: the same values the structs
+ * were filled from, so they are not read back here */
+void controllerPid(control_t *control, const setpoint_t *setpoint, const sensorData_t *sensors,
+                   const state_t *state, const stabilizerStep_t stabilizerStep)
+{
+  float out[4];
+  (void)setpoint;
+  (void)sensors;
+  (void)state;
+  cfrl_host_api.pid(stabilizerStep, out);
+  control->controlMode = controlModeLegacy;
+  control->thrust = out[0];
+  control->roll = (int16_t)out[1];
+  control->pitch = (int16_t)out[2];
+  control->yaw = (int16_t)out[3];
+}
 """

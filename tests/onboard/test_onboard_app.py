@@ -28,7 +28,6 @@ STUBS = {
 #include <stdbool.h>
 #define RATE_MAIN_LOOP 1000
 #define ATTITUDE_RATE 500
-#define ATTITUDE_UPDATE_DT (1.0f / ATTITUDE_RATE)
 #define RATE_DO_EXECUTE(RATE_HZ, TICK) ((TICK) % (RATE_MAIN_LOOP / (RATE_HZ)) == 0)
 typedef uint32_t stabilizerStep_t;
 typedef struct { float x, y, z; } vec3_t;
@@ -54,6 +53,13 @@ bool controllerOutOfTreeTest(void);
 void controllerOutOfTree(control_t *control, const setpoint_t *setpoint, const sensorData_t *sensors,
                          const state_t *state, const stabilizerStep_t stabilizerStep);
 """,
+    "controller_pid.h": """#include "stabilizer_types.h"
+void controllerPid(control_t *control, const setpoint_t *setpoint, const sensorData_t *sensors,
+                   const state_t *state, const stabilizerStep_t stabilizerStep);
+""",
+    "crtp.h": "#include <stdbool.h>\nbool crtpIsConnected(void);\n",
+    "crtp_commander_high_level.h": "int crtpCommanderHighLevelLand(const float absoluteHeight_m,\n"
+                                   "                               const float duration_s);\n",
     "attitude_controller.h": """#include <stdint.h>
 void attitudeControllerInit(const float updateDt);
 void attitudeControllerCorrectRatePID(float rollRateActual, float pitchRateActual, float yawRateActual,
@@ -76,6 +82,7 @@ void paramSetInt(paramVarId_t varid, int valuei);
 """,
     "log.h": """#define LOG_FLOAT 1
 #define LOG_UINT32 2
+#define LOG_UINT8 3
 #define LOG_GROUP_START(g) static const void *const log_##g[] = {
 #define LOG_ADD(type, name, address) (const void *)(address),
 #define LOG_GROUP_STOP(g) 0 }; const void *const *log_group_##g = log_##g;
