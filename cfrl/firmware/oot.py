@@ -217,6 +217,10 @@ class OotController:
         if c.controlMode != 0:
             fw.record_error(f"out-of-tree controller: control mode {c.controlMode} is not simulated")
             return ControlOutput(0.0, 0.0, 0.0, 0.0)
+        # the app may write its own parameters (a lost link disarms it): the table reads them
+        values, ids = fw.params.values, fw.params.toc.ids
+        for v in a.params:
+            values[ids[f"{a.param_group}.{v.name}"]] = self._read(v, _param_ctype(v.type_code))
         lg = c.u.legacy
         return ControlOutput(float(lg.thrust), float(lg.roll), float(lg.pitch), float(lg.yaw))
 

@@ -179,6 +179,9 @@ CASES: list[tuple[list[str], int, str]] = [
     (["fly", "step", "--size", "3"], 2, "at most 1 m"),
     (["hover", "--policy", "v1", "--target", "0", "0", "0.1"], 2, "at least 0.2 m"),
     (["hover", "--policy", "v1", "--duration", "0"], 2, "--duration must be in [1, 600] s"),
+    (["hover", "--policy", "v1", "--onboard"], 2, "--onboard flies low-level policies"),
+    (["hover", "--policy", "v5", "--onboard", "--uri", "sim://?app=adir"], 2, "no src/*.c"),
+    (["hover", "--policy", "v5", "--uri", "sim://?app="], 2, "app= needs an app folder"),
     (["hover", "--policy", "v1", "--target", "50", "0", "1"], 2, "geofence"),
     # usage errors: one line too
     (["fly", "helix", "--bogus"], 2, "No such option: --bogus"),
