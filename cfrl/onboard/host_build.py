@@ -161,6 +161,9 @@ def find_compiler() -> str:
         path = shutil.which(n)
         if path:
             return path
+    if given:
+        raise ConfigError(f"the onboard app needs a C compiler to run in the twin (${COMPILER_ENV}={given} "
+                          "is not one on the PATH)")
     raise ConfigError("the onboard app needs a C compiler to run in the twin (none of "
                       f"{', '.join(names)} on the PATH; set ${COMPILER_ENV})")
 
