@@ -28,6 +28,10 @@ echo of the write carries the value sent, as ``paramWriteProcess`` echoes the pa
 non-finite controller output (a NaN gain) gives zero motors, as the STM32's float-to-integer
 conversion does, and restarts the controller; a streamed setpoint with a NaN or infinite value
 is dropped at decode and counted (:attr:`Firmware.setpoints_refused`).
+
+A drone with an onboard app (``sim://?app=DIR``) is a build with ``CONFIG_CONTROLLER_OOT``:
+there 6 (``ControllerTypeOot``) selects the app's out-of-tree controller and reads back 6
+(:mod:`cfrl.firmware.oot`); without one, 6 is past ``ControllerType_COUNT`` and ignored.
 """
 
 from __future__ import annotations
