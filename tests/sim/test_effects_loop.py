@@ -18,6 +18,7 @@ from cfrl.sim.state import hover_state
 
 PKG = Path(__file__).resolve().parents[2] / "cfrl"
 HOME = {"sim/effects.py", "sim/effects_loop.py"}
+"""The effects and their one step; ``sim/effects_batch.py`` (the episode batches) steps through it."""
 CALLERS = ["sim/population.py", "sim/replay.py", "rl/tune/env.py", "rl/hover/population_batch.py",
            "rl/hover/lowlevel_population.py", "firmware/firmware.py"]
 
@@ -48,7 +49,21 @@ def test_only_the_effects_loop_steps_an_actuator_or_computes_drag() -> None:
 def test_every_listed_caller_flies_through_the_effects_loop() -> None:
     for rel in CALLERS:
         text = (PKG / rel).read_text()
-        assert "cfrl.sim.effects_loop import" in text, rel
+        assert "cfrl.sim.effects_loop import" in text or "cfrl.sim.effects_batch import" in text, rel
+    assert "cfrl.sim.effects_loop import EffectsStep" in (PKG / "sim/effects_batch.py").read_text()
+
+
+def test_the_simulated_crazyflie_starts_without_the_kernel() -> None:
+    # the twin takes its one-drone effects step from effects_loop; the batched kernel (and
+    # numba, about a second of every sim:// drone's start) must stay out of its imports
+    import subprocess
+    import sys
+
+    code = ("import sys, cfrl.firmware.firmware; "
+            "print('numba' in sys.modules, 'cfrl.sim.kernel' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         check=True)
+    assert out.stdout.split() == ["False", "False"], out.stdout
 
 
 def test_drag_is_minus_m_k_v_on_top_of_the_asked_force() -> None:

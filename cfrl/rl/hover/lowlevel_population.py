@@ -5,7 +5,7 @@ drone i flying member i of a :class:`~cfrl.sim.population.Population`: the membe
 (mass, thrust map, motor lag) in the physics and its identified effects (battery sag, the
 firmware's battery-voltage compensation, motor trim, drag; :mod:`cfrl.sim.effects`) between
 the policy's commands and the rotors, stepped by
-:class:`~cfrl.sim.effects_loop.EffectsLoop` as the closed-loop population flights
+:class:`~cfrl.sim.effects_batch.EffectsLoop` as the closed-loop population flights
 do.  The env's own domain randomisation (its thrust gain, extra weight and motor lag) is off:
 the population is the randomisation.  With ``redraw`` every new episode of a drone flies a
 fresh member (``cfrl train hover --approach rates|pure-rl --config fast --model NAME
@@ -53,7 +53,7 @@ from cfrl.rl.hover.lowlevel_config import LowLevelEnvConfig
 from cfrl.rl.hover.lowlevel_env import MANUAL_THRUST_MAX, LowLevelBatch
 from cfrl.rl.hover.td3_torch import EvalRollout, Simulation
 from cfrl.sim.effects import Effects
-from cfrl.sim.effects_loop import EffectsLoop
+from cfrl.sim.effects_batch import EffectsLoop
 from cfrl.sim.models import NamedModel
 from cfrl.sim.population import Population, Spread, redraw_members, sample
 from cfrl.sim.trim import hover_command as trim_hover_command

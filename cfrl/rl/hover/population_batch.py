@@ -25,7 +25,7 @@ from cfrl.rl.hover.batch import TICKS_PER_STEP, HoverBatch
 from cfrl.rl.hover.config import HoverEnvConfig
 from cfrl.rl.hover.eval import EpisodeResult, fly_episodes
 from cfrl.rl.hover.vec_env import HoverVecEnv
-from cfrl.sim.effects_loop import EffectsLoop
+from cfrl.sim.effects_batch import EffectsLoop
 from cfrl.sim.models import NamedModel
 from cfrl.sim.population import Population, Spread, sample
 
