@@ -156,7 +156,7 @@ def test_overwrite_replaces_the_earlier_log(helix_log: tuple[Path, dict]) -> Non
 @pytest.mark.timeout(150)
 def test_the_default_helix_log_exports_to_csv_and_imports_back(helix_log: tuple[Path, dict], env: Path,
                                                                capsys: pytest.CaptureFixture) -> None:
-    log, _ = helix_log
+    log, summary = helix_log
     out = env / "csv"
     rc, exported = _json(["logs", "export", str(log), "--csv", "--out", str(out), "--json"])
     assert rc == 0
@@ -197,10 +197,16 @@ def test_the_default_helix_log_exports_to_csv_and_imports_back(helix_log: tuple[
     for p in back.setpoint.pos[during]:
         assert np.min(np.abs(streamed - p).max(axis=1)) == 0.0
     # The flight window runs from take-off to the motors' stop, the manoeuvre is the helix.
+    # Host events are placed on the drone's clock through the offset of the samples near them:
+    # 0.2 s on a drone that kept time; a simulated drone starved of CPU (its own count, from the
+    # flight's summary) fell behind by up to late_ms_max and jumped over skipped_ms, and a host
+    # event near that can land that far off on its clock.
+    rt = summary.get("sim_realtime") or {}
+    slack = 0.2 + (rt.get("late_ms_max", 0) + rt.get("skipped_ms", 0)) / 1000.0
     a, b = imported["flight_window_s"]
-    assert abs(a - at("takeoff")) < 0.2 and b > at("landing")
+    assert abs(a - at("takeoff")) < slack and b > at("landing") - slack, (a, at("takeoff"), rt)
     m0, m1 = imported["manoeuvre_window_s"]
-    assert abs(m0 - t_start) < 0.2 and abs(m1 - t_end) < 0.2
+    assert abs(m0 - t_start) < slack and abs(m1 - t_end) < slack, (m0, t_start, m1, t_end, rt)
     with open(blocks["host_setpoint"], newline="") as fh:
         header = next(csv.reader(fh))
     assert header == ["Timestamp", "setpoint.x", "setpoint.y", "setpoint.z", "setpoint.yaw", "host_time_s"]
