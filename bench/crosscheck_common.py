@@ -88,18 +88,28 @@ CHAIN_FILES = {
 CHAIN_SOURCES = ["filter.c", "power_distribution_quadrotor.c"]
 
 
-def stabilizer_loop(controller_call: str) -> str:
+LEGACY_PRINT = r"""printf("%.9g %d %d %d %d %d %d %d\n", ctl.thrust, ctl.roll, ctl.pitch, ctl.yaw,
+           pwm.motors.m1, pwm.motors.m2, pwm.motors.m3, pwm.motors.m4);"""
+FORCE_TORQUE_PRINT = r"""printf("%.9g %.9g %.9g %.9g %d %d %d %d\n", ctl.thrustSi, ctl.torqueX,
+           ctl.torqueY, ctl.torqueZ, pwm.motors.m1, pwm.motors.m2, pwm.motors.m3, pwm.motors.m4);"""
+"""The 8 output columns of a controller in ``controlModeLegacy`` (thrust PWM, int16 torques)
+or ``controlModeForceTorque`` (thrust N, torques N·m), then the four motor PWMs."""
+
+
+def stabilizer_loop(controller_call: str, after_fill: str = "", output: str = LEGACY_PRINT) -> str:
     """C statements: every scenario row through the stabilizer chain as ``stabilizer.c`` runs
     it each tick — the raw gyro through the 80 Hz low-pass at 1 kHz (the BMI088 driver's
     filter), ``controller_call`` (a statement filling ``control_t ctl`` from ``sp``, ``se``,
     ``st`` and the tick ``v[0]``), power distribution and cap — printing thrust, the three
-    torques and the four motor PWMs (8 columns)."""
+    torques and the four motor PWMs (8 columns, ``output``).  ``after_fill``: statements
+    run after the row is read (a harness reading more columns than the common 42)."""
     return r"""
   lpf2pData lpf[3]; for (int i = 0; i < 3; i++) lpf2pInit(&lpf[i], 1000, 80);
   control_t ctl = {0};
   double v[42]; setpoint_t sp; state_t st; sensorData_t se;
   while (read_row(v)) {
     fill(v, &sp, &st, &se);
+    """ + after_fill + r"""
     se.gyro.x = lpf2pApply(&lpf[0], (float)v[39]);
     se.gyro.y = lpf2pApply(&lpf[1], (float)v[40]);
     se.gyro.z = lpf2pApply(&lpf[2], (float)v[41]);
@@ -107,8 +117,7 @@ def stabilizer_loop(controller_call: str) -> str:
     motors_thrust_uncapped_t unc; motors_thrust_pwm_t pwm;
     powerDistribution(&ctl, &unc);
     powerDistributionCap(&unc, &pwm);
-    printf("%.9g %d %d %d %d %d %d %d\n", ctl.thrust, ctl.roll, ctl.pitch, ctl.yaw,
-           pwm.motors.m1, pwm.motors.m2, pwm.motors.m3, pwm.motors.m4);
+    """ + output + r"""
   }
 """
 

@@ -1,8 +1,11 @@
-"""Legacy quadrotor power distribution and the PWM to rotor-speed map.
+"""Quadrotor power distribution (legacy and force/torque) and the PWM to rotor-speed map.
 
-``power_distribution`` follows ``power_distribution_quadrotor.c``: r = roll/2 and
-p = pitch/2 truncated to int16, per-motor sums truncated to int32, then all four reduced by
-the excess over 65535 and floored at the idle thrust (0 on a CF2.x without arming).
+``power_distribution`` follows ``power_distribution_quadrotor.c`` for ``controlModeLegacy``
+(PID, Mellinger): r = roll/2 and p = pitch/2 truncated to int16, per-motor sums truncated to
+int32; :func:`power_distribution_force_torque` for ``controlModeForceTorque`` (Lee): each
+motor's force from thrust (N) and torques (N·m) over the arm and ``THRUST2TORQUE``, floored at
+0 and scaled by 65535 / ``THRUST_MAX``.  Then both cap alike: all four reduced by the excess
+over 65535 and floored at the idle thrust (0 on a CF2.x without arming).
 
 The firmware compensates the PWM for battery voltage between those two steps; the PWM to
 RPM map below is the one fitted to compensated motors, so the simulation applies no
@@ -79,6 +82,12 @@ def power_distribution(
     m2 = ops.clip(ops.trunc(s2), INT32_MIN, INT32_MAX)
     m3 = ops.clip(ops.trunc(s3), INT32_MIN, INT32_MAX)
     m4 = ops.clip(ops.trunc(s4), INT32_MIN, INT32_MAX)
+    return _cap(m1, m2, m3, m4, idle, ops)
+
+
+def _cap(m1: Any, m2: Any, m3: Any, m4: Any, idle: float,
+         ops: ScalarOps | Any) -> tuple[Any, Any, Any, Any]:
+    """``powerDistributionCap``: all four lowered by the highest's excess over 65535."""
     highest = ops.maximum(ops.maximum(m1, m2), ops.maximum(m3, m4))
     reduction = ops.maximum(highest - PWM_MAX, 0.0)
     return (
@@ -87,6 +96,34 @@ def power_distribution(
         ops.maximum(m3 - reduction, idle),
         ops.maximum(m4 - reduction, idle),
     )
+
+
+# platform_defaults_cf2.h of a default cf2 build (CONFIG_ENABLE_THRUST_BAT_COMPENSATED with
+# CONFIG_CRAZYFLIE_21_PLUS): the arm (m), the N per motor of a full command, the yaw torque per N
+_F32 = np.float32
+ARM_LENGTH = _F32(0.046)
+THRUST_MAX = _F32(0.12)
+THRUST2TORQUE = _F32(0.0069928948992470565)
+_ARM = _F32(0.707106781) * ARM_LENGTH
+_QUARTER = _F32(0.25)
+
+
+def power_distribution_force_torque(thrust_si: float, torque_x: float, torque_y: float,
+                                    torque_z: float, idle: float = 0.0) -> tuple[float, ...]:
+    """Motor PWM m1..m4 from ``controlModeForceTorque`` outputs: thrust N, torques N·m (body
+    x, y, z), in float32 as the C; a NaN raises ``ValueError`` at the int conversion (the
+    caller's non-finite path, as for the legacy mode)."""
+    with np.errstate(all="ignore"):
+        roll = _QUARTER / _ARM * _F32(torque_x)
+        pitch = _QUARTER / _ARM * _F32(torque_y)
+        thrust = _QUARTER * _F32(thrust_si)
+        yaw = _QUARTER * _F32(torque_z) / THRUST2TORQUE
+        forces = (thrust - roll - pitch - yaw, thrust - roll + pitch + yaw,
+                  thrust + roll + pitch - yaw, thrust + roll - pitch + yaw)
+        scale = _F32(PWM_MAX)
+        m = [float(math.trunc(min(float(f / THRUST_MAX * scale), INT32_MAX)))
+             if not f < 0 else 0.0 for f in forces]
+    return _cap(m[0], m[1], m[2], m[3], idle, SCALAR)
 
 
 def pwm_to_rpm(pwm: np.ndarray, model: CF2X | Any) -> np.ndarray:

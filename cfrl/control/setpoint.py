@@ -32,6 +32,8 @@ class Setpoint:
     pos: Any = (0.0, 0.0, 0.0)
     vel: Any = (0.0, 0.0, 0.0)
     acc: Any = (0.0, 0.0, 0.0)
+    jerk: Any = (0.0, 0.0, 0.0)
+    """m/s³, the high-level commander's (``setpoint_t.jerk``); the Lee reads it."""
     yaw_deg: Any = 0.0
     yaw_rate_deg: Any = 0.0
     roll_deg: Any = 0.0

@@ -1,8 +1,10 @@
 """The firmware's stabilizer chain: gyro filter → controller → power distribution.
 
 ``stabilizer.c`` runs at 1 kHz: each tick the gyro sample is low-pass filtered, the selected
-controller runs when its rate divides the tick (Mellinger 500 Hz; PID attitude 500 Hz and
-position 100 Hz), and the power distribution turns the last control output into motor PWM.
+controller runs when its rate divides the tick (Mellinger and Lee 500 Hz; PID attitude 500 Hz
+and position 100 Hz), and the power distribution turns the last control output into motor PWM
+in the output's mode: legacy (PID, Mellinger: PWM thrust and int16 torques) or force/torque
+(Lee: N and N·m).
 :class:`Stabilizer` does the same on the simulation clock, for one drone on floats or for a
 batch on arrays.
 """
@@ -17,14 +19,16 @@ from cfrl.control.filters import Lpf2p
 from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
 from cfrl.control.mellinger import ControlOutput, MellingerState, mellinger_step
 from cfrl.control.ops import SCALAR, ScalarOps
-from cfrl.control.power import power_distribution
+from cfrl.control.power import power_distribution, power_distribution_force_torque
 from cfrl.control.setpoint import Mode, Setpoint
 from cfrl.errors import ConfigError
 
 MAIN_LOOP_HZ = 1000
 _ZERO_SETPOINT = Setpoint(mode=Mode.HOLD_Z, thrust_given=True)
 """``setpoint_t`` all zero as the Mellinger reads it: every mode disabled, thrust 0."""
-CONTROLLERS = {"pid": 1, "mellinger": 2}
+_LEE_ZERO = Setpoint(mode=Mode.STOP)
+"""``setpoint_t`` all zero as the Lee reads it (no ``fw_modes``: every mode disabled)."""
+CONTROLLERS = {"pid": 1, "mellinger": 2, "lee": 5}
 """Controller names and their ``stabilizer.controller`` values."""
 
 
@@ -46,17 +50,20 @@ class Stabilizer:
         self.gyro_dps: list[Any] = [0.0, 0.0, 0.0]
         self.mel = MellingerState()
         self._pid: Any = None
+        self._lee: Any = None
         self.tick_count = 0
-        self.last: ControlOutput = ControlOutput(0.0, 0.0, 0.0, 0.0)
+        self.last: Any = ControlOutput(0.0, 0.0, 0.0, 0.0)
+        """The last ``control_t``: a legacy :class:`ControlOutput` or the Lee's force/torque one."""
         self._pwm: tuple = ()
         self._pwm_of: ControlOutput | None = None
         self.controller = ""
         self.select(controller)
 
     def select(self, controller: str) -> None:
-        """Switch controller by name (``pid`` or ``mellinger``), as ``stabilizer.controller``."""
+        """Switch controller by name (a key of :data:`CONTROLLERS`), as ``stabilizer.controller``."""
         if controller not in CONTROLLERS:
-            raise ConfigError(f"unknown controller {controller!r}; choose pid or mellinger")
+            raise ConfigError(f"unknown controller {controller!r}; choose one of "
+                              f"{', '.join(CONTROLLERS)}")
         if controller == self.controller:
             return
         self.controller = controller
@@ -75,11 +82,22 @@ class Stabilizer:
             self._pid = PidController()
         return self._pid
 
+    @property
+    def lee(self) -> Any:
+        """The Lee controller (its parameters are the firmware's ``ctrlLee`` group)."""
+        if self._lee is None:
+            from cfrl.control.lee import LeeController
+
+            self._lee = LeeController()
+        return self._lee
+
     def reset(self) -> None:
         """Controller memory back to power-on (integrators, previous rates)."""
         self.mel = MellingerState()
         if self._pid is not None:
             self._pid.reset()
+        if self._lee is not None:
+            self._lee.init()
         self.last = ControlOutput(0.0, 0.0, 0.0, 0.0)
 
     def imu(self, gyro_dps: Any) -> None:
@@ -92,6 +110,14 @@ class Stabilizer:
         self.gyro_dps = [self.gyro_lpf[i].apply(c(gyro_dps, i)) for i in range(3)]
 
     def _control(self, sp: Setpoint, pos: Any, vel: Any, quat: Any) -> None:
+        if self.controller == "lee":
+            # the Lee reads the firmware's modes itself, the zeroed setpoint's included (its
+            # z-disabled, thrust-0 branch: zero output, integrators reset); odd ticks hold
+            out = self.lee.update(_LEE_ZERO if sp.mode == Mode.STOP else sp, pos, vel, quat,
+                                  self.gyro_dps, self.tick_count)
+            if out is not None:
+                self.last = out
+            return
         if sp.mode == Mode.STOP:
             if self.controller == "pid":
                 # the firmware runs the PID on the zero setpoint too, which re-initialises it
@@ -119,11 +145,17 @@ class Stabilizer:
         # return the held values anew: the same output gives the same PWM
         if o is not self._pwm_of and not (self.ops is SCALAR and self._pwm_of is not None
                                           and _same(o, self._pwm_of)):
-            self._pwm = power_distribution(o.thrust, o.roll, o.pitch, o.yaw, ops=self.ops)
+            if isinstance(o, ControlOutput):
+                self._pwm = power_distribution(o.thrust, o.roll, o.pitch, o.yaw, ops=self.ops)
+            else:  # controlModeForceTorque
+                self._pwm = power_distribution_force_torque(o.thrust_si, o.torque_x, o.torque_y,
+                                                            o.torque_z)
             self._pwm_of = o
         return self._pwm
 
 
-def _same(a: ControlOutput, b: ControlOutput) -> bool:
+def _same(a: Any, b: Any) -> bool:
     """Equal outputs of one drone (floats; NaN never equal, so it is recomputed)."""
+    if not isinstance(a, ControlOutput) or not isinstance(b, ControlOutput):
+        return False
     return a.thrust == b.thrust and a.roll == b.roll and a.pitch == b.pitch and a.yaw == b.yaw

@@ -16,7 +16,8 @@ motors.c:1079-1096; the default ESC protocol is OneShot125, src/modules/src/Kcon
 Parameter lines: ``group.name  type  flags  default`` with flags ``p`` persistent, ``r``
 read-only, ``c`` core, ``-`` none; default ``*``: the controller's own default, whose one
 source is the controller's module — :data:`cfrl.control.gains.FIRMWARE_DEFAULTS` for the
-Mellinger's ``ctrlMel.*``, :class:`cfrl.control.pid_params.PidParams` for the PID's
+Mellinger's ``ctrlMel.*``, :class:`cfrl.control.lee.LeeParams` for the Lee's ``ctrlLee.*``,
+:class:`cfrl.control.pid_params.PidParams` for the PID's
 ``pid_attitude.*``, ``pid_rate.*``, ``velCtlPid.*`` and ``posCtlPid.*`` (whose C types the
 lines must state as the PID module has them: a test checks) — or the build's own, for
 ``firmware.revision0/1`` (the release's commit, :func:`cfrl.firmware.version.revision_words`).
@@ -28,6 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from cfrl.control.gains import FIRMWARE_DEFAULTS
+from cfrl.control.lee import LEE_DEFAULT_PARAMS
 from cfrl.control.pid_params import PARAM_TABLE as PID_PARAMS
 from cfrl.control.pid_params import PidParams, get_param
 from cfrl.firmware.cvalues import (
@@ -154,6 +156,31 @@ ctrlMel.ki_m_z            float pc  *
 ctrlMel.kd_omega_rp       float pc  *
 ctrlMel.i_range_m_xy      float p   *
 ctrlMel.i_range_m_z       float p   *
+ctrlLee.KR_x              float -   *
+ctrlLee.KR_y              float -   *
+ctrlLee.KR_z              float -   *
+ctrlLee.KI_x              float -   *
+ctrlLee.KI_y              float -   *
+ctrlLee.KI_z              float -   *
+ctrlLee.Kw_x              float -   *
+ctrlLee.Kw_y              float -   *
+ctrlLee.Kw_z              float -   *
+ctrlLee.J_x               float -   *
+ctrlLee.J_y               float -   *
+ctrlLee.J_z               float -   *
+ctrlLee.Kpos_Px           float -   *
+ctrlLee.Kpos_Py           float -   *
+ctrlLee.Kpos_Pz           float -   *
+ctrlLee.Kpos_P_limit      float -   *
+ctrlLee.Kpos_Dx           float -   *
+ctrlLee.Kpos_Dy           float -   *
+ctrlLee.Kpos_Dz           float -   *
+ctrlLee.Kpos_D_limit      float -   *
+ctrlLee.Kpos_Ix           float -   *
+ctrlLee.Kpos_Iy           float -   *
+ctrlLee.Kpos_Iz           float -   *
+ctrlLee.Kpos_I_limit      float -   *
+ctrlLee.mass              float -   *
 velCtlPid.vxKp            float p   *
 velCtlPid.vxKi            float p   *
 velCtlPid.vxKd            float p   *
@@ -362,6 +389,40 @@ ctrlMel.i_err_z float
 ctrlMel.zdx float
 ctrlMel.zdy float
 ctrlMel.zdz float
+ctrlLee.KR_x float
+ctrlLee.KR_y float
+ctrlLee.KR_z float
+ctrlLee.Kw_x float
+ctrlLee.Kw_y float
+ctrlLee.Kw_z float
+ctrlLee.Kpos_Px float
+ctrlLee.Kpos_Py float
+ctrlLee.Kpos_Pz float
+ctrlLee.Kpos_Dx float
+ctrlLee.Kpos_Dy float
+ctrlLee.Kpos_Dz float
+ctrlLee.thrustSi float
+ctrlLee.torquex float
+ctrlLee.torquey float
+ctrlLee.torquez float
+ctrlLee.rpyx float
+ctrlLee.rpyy float
+ctrlLee.rpyz float
+ctrlLee.rpydx float
+ctrlLee.rpydy float
+ctrlLee.rpydz float
+ctrlLee.error_posx float
+ctrlLee.error_posy float
+ctrlLee.error_posz float
+ctrlLee.error_velx float
+ctrlLee.error_vely float
+ctrlLee.error_velz float
+ctrlLee.omegax float
+ctrlLee.omegay float
+ctrlLee.omegaz float
+ctrlLee.omegarx float
+ctrlLee.omegary float
+ctrlLee.omegarz float
 controller.cmd_thrust float
 controller.cmd_roll float
 controller.cmd_pitch float
@@ -521,6 +582,7 @@ _REVISION0, _REVISION1 = revision_words()
 _STAR_DEFAULTS: dict[str, float | int] = {
     **FIRMWARE_DEFAULTS.to_params(),
     **{n: get_param(PidParams(), n) for n in PID_PARAMS},
+    **LEE_DEFAULT_PARAMS,
     "firmware.revision0": _REVISION0,
     "firmware.revision1": _REVISION1,
 }

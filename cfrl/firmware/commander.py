@@ -70,6 +70,8 @@ class FwSetpoint:
     pos: list[float] = field(default_factory=_vec)
     vel: list[float] = field(default_factory=_vec)
     acc: list[float] = field(default_factory=_vec)
+    jerk: list[float] = field(default_factory=_vec)
+    """m/s³: the high-level commander's (``crtp_commander_high_level.c``); 0 otherwise."""
     roll: float = 0.0
     pitch: float = 0.0
     yaw: float = 0.0
@@ -88,7 +90,8 @@ class FwSetpoint:
     timestamp_ms: int = 0
 
     def copy(self) -> FwSetpoint:
-        return replace(self, pos=list(self.pos), vel=list(self.vel), acc=list(self.acc))
+        return replace(self, pos=list(self.pos), vel=list(self.vel), acc=list(self.acc),
+                       jerk=list(self.jerk))
 
 
 class NonFiniteSetpoint(ValueError):

@@ -82,7 +82,7 @@ from cfrl.firmware.logs import LogService, LogTable
 from cfrl.firmware.memories import build_memories
 from cfrl.firmware.options import SimOptions
 from cfrl.firmware.params import ParamService, ParamTable
-from cfrl.firmware.setpoints import STOP, for_mellinger, for_pid, level_out
+from cfrl.firmware.setpoints import CONTROLLER_SETPOINTS, STOP, level_out
 from cfrl.firmware.supervisor import Supervisor
 from cfrl.geometry import RAD2DEG, quat_mul, yaw_from_quat
 from cfrl.sim.backend import make_physics
@@ -382,10 +382,7 @@ class Firmware(ParamBindings, CrtpPorts):
             sp = FwSetpoint()
         self.active_setpoint = sp
 
-        if self.stabilizer.controller == "pid":
-            csp = for_pid(sp, self._yaw_deg())
-        else:
-            csp = for_mellinger(sp)
+        csp = CONTROLLER_SETPOINTS[self.stabilizer.controller](sp, self._yaw_deg())
         pos_seen, vel_seen, quat_seen = est.pos, est.vel, est.quat
         if self._est_track is not None:
             pos_seen, vel_seen, quat_seen = self._with_recorded_error(now, sp, pos_seen, vel_seen,

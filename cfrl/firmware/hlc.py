@@ -223,7 +223,7 @@ class HighLevelCommander:
         a = StabMode.ABS
         return FwSetpoint(
             pos=pt.pos.tolist(), vel=pt.vel.tolist(), acc=pt.acc.tolist(),
-            yaw=math.degrees(pt.yaw), roll_rate=math.degrees(pt.omega[0]),
+            jerk=pt.jerk.tolist(), yaw=math.degrees(pt.yaw), roll_rate=math.degrees(pt.omega[0]),
             pitch_rate=math.degrees(pt.omega[1]), yaw_rate=math.degrees(pt.omega[2]),
             mode_x=a, mode_y=a, mode_z=a, mode_yaw=a)
 

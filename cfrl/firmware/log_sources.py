@@ -16,6 +16,8 @@ import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from cfrl.control.lee import LOG_NAMES as LEE_LOG_NAMES
+from cfrl.control.lee import log_value
 from cfrl.firmware.memory import TYPE_LH
 from cfrl.geometry import RAD2DEG, legacy_rpy_deg
 
@@ -89,6 +91,13 @@ def log_getters(fw: Firmware) -> dict[str, Getter]:
     g["ctrlMel.i_err_z"] = lambda: mel().i_error_z
     for i, n in enumerate(("zdx", "zdy", "zdz")):
         g[f"ctrlMel.{n}"] = (lambda i=i: mel().z_axis_desired[i])
+
+    def lee_value(name: str) -> float:
+        lee = fw.stabilizer.lee
+        return log_value(lee.params, lee.state, name)
+
+    for n in LEE_LOG_NAMES:
+        g[f"ctrlLee.{n}"] = (lambda n=n: lee_value(n))
 
     def pid_value(name: str) -> float:
         if fw.stabilizer.controller != "pid":

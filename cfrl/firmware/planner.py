@@ -104,6 +104,8 @@ class TrajPoint:
     acc: np.ndarray
     yaw: float
     omega: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    jerk: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    """m/s³ (``setpoint_t.jerk``, which the Lee reads)."""
 
 
 def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -172,7 +174,7 @@ class Planner:
             self.state = PlanState.IDLE
         p, v, a, j = self.move.eval(t)
         return TrajPoint(pos=p[:3], vel=v[:3], acc=a[:3], yaw=float(p[3]),
-                         omega=flat_rates(a[:3], j[:3], float(p[3]), float(v[3])))
+                         omega=flat_rates(a[:3], j[:3], float(p[3]), float(v[3])), jerk=j[:3])
 
     def _vertical(self, pos: np.ndarray, yaw: float, height: float, goal_yaw: float,
                   duration: float, t: float) -> Move:

@@ -13,6 +13,8 @@ differently, so the mapping depends on the controller in use:
 - PID: x/y absolute or velocity → POSITION with ``xy_velocity_mode`` (velocities in the body
   frame for hover setpoints), z velocity → ``z_velocity_mode``; z held with x/y released →
   HOLD_Z; everything released → MANUAL (rates with ``rp_rate_mode``).
+- Lee (``controller_lee.c``): the firmware modes as they are (``fw_modes``), with the jerk;
+  it picks its branch itself (:mod:`cfrl.control.lee`).
 
 The all-zero setpoint (every mode disabled, no thrust: a stop, or no flight clearance) is
 STOP for both: the motors stop and the controllers reset.  A setpoint that still names modes
@@ -72,6 +74,21 @@ def for_mellinger(sp: FwSetpoint) -> Setpoint:
     return Setpoint(mode=Mode.HOLD_Z, **kw)
 
 
+def _fw_modes(sp: FwSetpoint) -> SetpointModes:
+    m = PidStabMode
+    return SetpointModes(x=m(sp.mode_x), y=m(sp.mode_y), z=m(sp.mode_z), roll=m(sp.mode_roll),
+                         pitch=m(sp.mode_pitch), yaw=m(sp.mode_yaw), quat=m(sp.mode_quat))
+
+
+def for_lee(sp: FwSetpoint, yaw_deg: float = 0.0) -> Setpoint:
+    """The setpoint as the firmware's Lee reads it: every field and mode, the jerk included
+    (``yaw_deg`` unused: the Lee takes the estimate's yaw from the state)."""
+    if _is_zero(sp):
+        return STOP
+    return Setpoint(mode=Mode.POSITION, fw_modes=_fw_modes(sp), jerk=tuple(sp.jerk),
+                    **_common(sp))
+
+
 def for_pid(sp: FwSetpoint, yaw_deg: float) -> Setpoint:
     """The setpoint as the firmware's PID reads it; ``yaw_deg`` is the estimated yaw (used to
     turn body velocities into world ones when :class:`Setpoint` has no body flag)."""
@@ -79,10 +96,7 @@ def for_pid(sp: FwSetpoint, yaw_deg: float) -> Setpoint:
         return STOP
     kw = _common(sp)
     if _HAS_FW_MODES:
-        m = PidStabMode
-        kw["fw_modes"] = SetpointModes(
-            x=m(sp.mode_x), y=m(sp.mode_y), z=m(sp.mode_z), roll=m(sp.mode_roll),
-            pitch=m(sp.mode_pitch), yaw=m(sp.mode_yaw), quat=m(sp.mode_quat))
+        kw["fw_modes"] = _fw_modes(sp)
     rate = sp.mode_roll == StabMode.VELOCITY or sp.mode_pitch == StabMode.VELOCITY
     if _HAS_RP_RATE:
         kw["rp_rate_mode"] = rate
@@ -101,6 +115,15 @@ def for_pid(sp: FwSetpoint, yaw_deg: float) -> Setpoint:
             vx, vy, vz = sp.vel
             kw["vel"] = (vx * c - vy * s, vx * s + vy * c, vz)
     return Setpoint(mode=Mode.POSITION, **kw)
+
+
+def _mellinger_map(sp: FwSetpoint, yaw_deg: float) -> Setpoint:
+    return for_mellinger(sp)
+
+
+CONTROLLER_SETPOINTS = {"pid": for_pid, "mellinger": _mellinger_map, "lee": for_lee}
+"""Each simulated controller's mapping, ``(setpoint, estimated yaw deg) → Setpoint``, by its
+:data:`cfrl.control.stabilizer.CONTROLLERS` name."""
 
 
 def level_out(sp: FwSetpoint) -> FwSetpoint:
