@@ -30,6 +30,9 @@ _LEE_ZERO = Setpoint(mode=Mode.STOP)
 """``setpoint_t`` all zero as the Lee reads it (no ``fw_modes``: every mode disabled)."""
 CONTROLLERS = {"pid": 1, "mellinger": 2, "lee": 5}
 """Controller names and their ``stabilizer.controller`` values."""
+KERNEL_CONTROLLERS = ("pid", "mellinger")
+"""The controllers the batched closed loop (:mod:`cfrl.sim.kernel`) runs: the Lee port is one
+drone's, float32 scalar by scalar, and flies in the simulated firmware only."""
 
 
 class Stabilizer:

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from cfrl.control.gains import FIRMWARE_DEFAULTS, MellingerGains
-from cfrl.control.stabilizer import CONTROLLERS
+from cfrl.control.stabilizer import KERNEL_CONTROLLERS
 from cfrl.errors import ConfigError, LogFileError
 from cfrl.realdata import FORMATS, RealFlight, load_flight
 from cfrl.realdata.estimate_error import has_estimate_error, logged_estimate_error, mount_deg, mount_offset
@@ -161,7 +161,7 @@ def import_log(path: str | Path, fmt: str | None = None, out: str | Path | None 
 
 def _controller(flight: RealFlight, controller: str | None) -> str:
     c = controller or flight.metadata.get("controller_hint") or "pid"
-    if c not in CONTROLLERS:
+    if c not in KERNEL_CONTROLLERS:
         raise ConfigError(f"unknown controller {c!r}; choose pid or mellinger")
     return c
 

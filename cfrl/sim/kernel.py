@@ -42,7 +42,7 @@ from cfrl.control.ops import BATCH, SCALAR
 from cfrl.control.pid import setpoint_modes
 from cfrl.control.pid_params import PidParams
 from cfrl.control.setpoint import Mode, Setpoint
-from cfrl.control.stabilizer import _ZERO_SETPOINT, CONTROLLERS, Stabilizer
+from cfrl.control.stabilizer import _ZERO_SETPOINT, KERNEL_CONTROLLERS, Stabilizer
 from cfrl.errors import ConfigError
 from cfrl.geometry import RAD2DEG, quat_mul
 from cfrl.model import CF2X, DEFAULT_MODEL
@@ -120,7 +120,7 @@ class ClosedLoop:
             raise ConfigError("a closed loop needs at least one drone")
         if ticks_per_step not in (1, 2):
             raise ConfigError("ticks_per_step must be 1 (1 ms physics) or 2 (2 ms physics)")
-        if controller not in CONTROLLERS:
+        if controller not in KERNEL_CONTROLLERS:
             raise ConfigError(f"unknown controller {controller!r}; choose pid or mellinger")
         self.n = n
         self.controller = controller
