@@ -23,17 +23,45 @@ no velocity mode.
 
 from __future__ import annotations
 
-import math
 import struct
 from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
+from cfrl.control.f32math import (
+    DEG2RAD,
+    HALF,
+    ONE,
+    ZERO,
+    F,
+    Mat,
+    Vec,
+    clamp,
+    mat2quat,
+    mcolumn,
+    mcolumns,
+    mmul,
+    mtranspose,
+    mvmul,
+    quat2rotmat,
+    quat2rpy,
+    rpy2quat,
+    state_yaw_deg,
+    vadd,
+    vcross,
+    vdot,
+    vmul,
+    vneg,
+    vnormalize,
+    vscl,
+    vsub,
+    yaw_quat,
+    zv,
+)
 from cfrl.control.pid_position import StabMode
 from cfrl.control.setpoint import Setpoint
 
-F = np.float32
 ATTITUDE_RATE_HZ = 500
 DT = F(1.0) / F(ATTITUDE_RATE_HZ)
 """``(float)(1.0f/ATTITUDE_RATE)``, s."""
@@ -44,16 +72,7 @@ THRUST_MAX = F(0.12)
 ``CONFIG_ENABLE_THRUST_BAT_COMPENSATED`` with ``CONFIG_CRAZYFLIE_21_PLUS``)."""
 MAX_THRUST = F(4) * THRUST_MAX
 """``powerDistributionGetMaxThrust()``: four motors, N."""
-_DEG2RAD = F(F(3.14159265358979323846) / F(180.0))
-"""``radians()`` of math3d.h: ``(M_PI_F / 180.0f) * degrees``."""
-_ZERO = F(0.0)
-_ONE = F(1.0)
-_TWO = F(2.0)
-_HALF = F(0.5)
 
-Vec = tuple[Any, Any, Any]
-Mat = tuple[Vec, Vec, Vec]
-"""Row-major 3×3 (``m[i][j]``, row i, column j), float32 entries."""
 
 
 @dataclass
@@ -106,34 +125,30 @@ LOG_NAMES = ("KR_x", "KR_y", "KR_z", "Kw_x", "Kw_y", "Kw_z", "Kpos_Px", "Kpos_Py
 """The ``ctrlLee`` log variables in the C's LOG_ADD order (all float)."""
 
 
-def _zv() -> Vec:
-    return (_ZERO, _ZERO, _ZERO)
-
-
-_ZERO_MAT: Mat = (_zv(), _zv(), _zv())
+_ZERO_MAT: Mat = (zv(), zv(), zv())
 
 
 @dataclass
 class LeeState:
     """``controllerLee_t``'s memory and logged variables (float32 vectors)."""
 
-    thrust_si: Any = _ZERO
-    i_error_pos: Vec = field(default_factory=_zv)
-    i_error_att: Vec = field(default_factory=_zv)
-    p_error: Vec = field(default_factory=_zv)
-    v_error: Vec = field(default_factory=_zv)
-    rpy: Vec = field(default_factory=_zv)
-    rpy_des: Vec = field(default_factory=_zv)
+    thrust_si: Any = ZERO
+    i_error_pos: Vec = field(default_factory=zv)
+    i_error_att: Vec = field(default_factory=zv)
+    p_error: Vec = field(default_factory=zv)
+    v_error: Vec = field(default_factory=zv)
+    rpy: Vec = field(default_factory=zv)
+    rpy_des: Vec = field(default_factory=zv)
     R_des: Mat = _ZERO_MAT
     """The desired rotation, kept between calls (zero before the first, as the static)."""
-    omega: Vec = field(default_factory=_zv)
-    omega_r: Vec = field(default_factory=_zv)
-    u: Vec = field(default_factory=_zv)
+    omega: Vec = field(default_factory=zv)
+    omega_r: Vec = field(default_factory=zv)
+    u: Vec = field(default_factory=zv)
 
     def reset(self) -> None:
         """``controllerLeeReset``: the two integrators only."""
-        self.i_error_pos = _zv()
-        self.i_error_att = _zv()
+        self.i_error_pos = zv()
+        self.i_error_att = zv()
 
 
 
@@ -191,121 +206,6 @@ class ForceTorqueOutput:
         return float(self._legacy()[2])
 
 
-# -- math3d.h, float32 ------------------------------------------------------------------------
-
-def _vadd(a: Vec, b: Vec) -> Vec:
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
-
-
-def _vsub(a: Vec, b: Vec) -> Vec:
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
-
-
-def _vscl(s: Any, v: Vec) -> Vec:
-    return (s * v[0], s * v[1], s * v[2])
-
-
-def _vmul(a: Vec, b: Vec) -> Vec:
-    return (a[0] * b[0], a[1] * b[1], a[2] * b[2])
-
-
-def _vneg(v: Vec) -> Vec:
-    return (-v[0], -v[1], -v[2])
-
-
-def _vdot(a: Vec, b: Vec) -> Any:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _vcross(a: Vec, b: Vec) -> Vec:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _vnormalize(v: Vec) -> Vec:
-    # vdiv: the reciprocal first, then a product per component
-    return _vscl(_ONE / np.sqrt(_vdot(v, v)), v)
-
-
-def _clamp(x: Any, lo: Any, hi: Any) -> Any:
-    if x < lo:
-        return lo
-    if x > hi:
-        return hi
-    return x
-
-
-def _mcolumns(a: Vec, b: Vec, c: Vec) -> Mat:
-    return ((a[0], b[0], c[0]), (a[1], b[1], c[1]), (a[2], b[2], c[2]))
-
-
-def _mcolumn(m: Mat, j: int) -> Vec:
-    return (m[0][j], m[1][j], m[2][j])
-
-
-def _mtranspose(m: Mat) -> Mat:
-    return _mcolumns(m[0], m[1], m[2])
-
-
-def _mmul(a: Mat, b: Mat) -> Mat:
-    return tuple(tuple(a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j]
-                       for j in range(3)) for i in range(3))  # type: ignore[return-value]
-
-
-def _mvmul(a: Mat, v: Vec) -> Vec:
-    return (a[0][0] * v[0] + a[0][1] * v[1] + a[0][2] * v[2],
-            a[1][0] * v[0] + a[1][1] * v[1] + a[1][2] * v[2],
-            a[2][0] * v[0] + a[2][1] * v[1] + a[2][2] * v[2])
-
-
-def quat2rotmat(x: Any, y: Any, z: Any, w: Any) -> Mat:
-    """Rotation matrix of the quaternion (x, y, z, w), math3d.h's expressions."""
-    t = _TWO
-    return ((_ONE - t * y * y - t * z * z, t * x * y - t * z * w, t * x * z + t * y * w),
-            (t * x * y + t * z * w, _ONE - t * x * x - t * z * z, t * y * z - t * x * w),
-            (t * x * z - t * y * w, t * y * z + t * x * w, _ONE - t * x * x - t * y * y))
-
-
-def quat2rpy(x: Any, y: Any, z: Any, w: Any) -> Vec:
-    """Roll, pitch, yaw (rad) of the quaternion, math3d.h's (pitch NaN past ±1, as asinf)."""
-    s = _TWO * (w * y - x * z)
-    pitch = np.arcsin(s) if -_ONE <= s <= _ONE else F(math.nan)
-    return (np.arctan2(_TWO * (w * x + y * z), _ONE - _TWO * (x * x + y * y)), pitch,
-            np.arctan2(_TWO * (w * z + x * y), _ONE - _TWO * (y * y + z * z)))
-
-
-def _mat2quat(m: Mat) -> tuple[Any, Any, Any, Any]:
-    def root(v: Any) -> Any:
-        return np.sqrt(max(_ZERO, v)) / _TWO
-
-    w = root(_ONE + m[0][0] + m[1][1] + m[2][2])
-    x = root(_ONE + m[0][0] - m[1][1] - m[2][2])
-    y = root(_ONE - m[0][0] + m[1][1] - m[2][2])
-    z = root(_ONE - m[0][0] - m[1][1] + m[2][2])
-    return (F(math.copysign(x, m[2][1] - m[1][2])), F(math.copysign(y, m[0][2] - m[2][0])),
-            F(math.copysign(z, m[1][0] - m[0][1])), w)
-
-
-def _rpy2quat(r: Any, p: Any, y: Any) -> tuple[Any, Any, Any, Any]:
-    cr, sr = np.cos(r / _TWO), np.sin(r / _TWO)
-    cp, sp = np.cos(p / _TWO), np.sin(p / _TWO)
-    cy, sy = np.cos(y / _TWO), np.sin(y / _TWO)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
-
-
-def state_yaw_deg(x: Any, y: Any, z: Any, w: Any) -> Any:
-    """``state->attitude.yaw``, deg, as the Kalman core computes it from its quaternion."""
-    yaw = np.arctan2(_TWO * (x * y + w * z), w * w + x * x - y * y - z * z)
-    return yaw * F(57.29577951308232)
-
-
-def yaw_quat(yaw_deg: float) -> tuple[float, float, float, float]:
-    """The setpoint quaternion of a full-state setpoint whose yaw is ``yaw_deg`` (the twin's
-    decoder keeps the yaw of the quaternion it decodes, the only part the Lee reads)."""
-    h = math.radians(yaw_deg) / 2.0
-    return (0.0, 0.0, float(F(math.sin(h))), float(F(math.cos(h))))
-
-
 # -- the controller ----------------------------------------------------------------------------
 
 def _v32(v: Any) -> Vec:
@@ -337,11 +237,11 @@ def _step(p: LeeParams, s: LeeState, sp: Setpoint, pos: Any, vel: Any, quat: Any
     mass = F(p.mass)
     qx, qy, qz, qw = (F(v) for v in quat)
 
-    desired_yaw = _ZERO
+    desired_yaw = ZERO
     if mode("yaw") == StabMode.VELOCITY:
-        desired_yaw = _DEG2RAD * (state_yaw_deg(qx, qy, qz, qw) + F(sp.yaw_rate_deg) * dt)
+        desired_yaw = DEG2RAD * (state_yaw_deg(qx, qy, qz, qw) + F(sp.yaw_rate_deg) * dt)
     elif mode("yaw") == StabMode.ABS:
-        desired_yaw = _DEG2RAD * F(sp.yaw_deg)
+        desired_yaw = DEG2RAD * F(sp.yaw_deg)
     elif mode("quat") == StabMode.ABS:
         s.rpy_des = quat2rpy(*(F(v) for v in yaw_quat(sp.yaw_deg)))
         desired_yaw = s.rpy_des[2]
@@ -351,61 +251,61 @@ def _step(p: LeeParams, s: LeeState, sp: Setpoint, pos: Any, vel: Any, quat: Any
         acc = _v32(sp.acc)
         acc_d = (acc[0], acc[1], acc[2] + GRAVITY)
         lp, ld = F(p.Kpos_P_limit), F(p.Kpos_D_limit)
-        pos_e = tuple(_clamp(e, -lp, lp) for e in _vsub(_v32(sp.pos), _v32(pos)))
-        vel_e = tuple(_clamp(e, -ld, ld) for e in _vsub(_v32(sp.vel), _v32(vel)))
-        s.i_error_pos = _vadd(s.i_error_pos, _vscl(dt, pos_e))  # type: ignore[arg-type]
+        pos_e = tuple(clamp(e, -lp, lp) for e in vsub(_v32(sp.pos), _v32(pos)))
+        vel_e = tuple(clamp(e, -ld, ld) for e in vsub(_v32(sp.vel), _v32(vel)))
+        s.i_error_pos = vadd(s.i_error_pos, vscl(dt, pos_e))  # type: ignore[arg-type]
         s.p_error, s.v_error = pos_e, vel_e  # type: ignore[assignment]
         kp = (F(p.Kpos_Px), F(p.Kpos_Py), F(p.Kpos_Pz))
         kd = (F(p.Kpos_Dx), F(p.Kpos_Dy), F(p.Kpos_Dz))
         ki = (F(p.Kpos_Ix), F(p.Kpos_Iy), F(p.Kpos_Iz))
-        f_d = _vadd(_vadd(acc_d, _vmul(kd, vel_e)),  # type: ignore[arg-type]
-                    _vadd(_vmul(kp, pos_e), _vmul(ki, s.i_error_pos)))  # type: ignore[arg-type]
+        f_d = vadd(vadd(acc_d, vmul(kd, vel_e)),  # type: ignore[arg-type]
+                    vadd(vmul(kp, pos_e), vmul(ki, s.i_error_pos)))  # type: ignore[arg-type]
         rot = quat2rotmat(qx, qy, qz, qw)
-        thrust_si = mass * _vdot(f_d, _mvmul(rot, (_ZERO, _ZERO, _ONE)))
+        thrust_si = mass * vdot(f_d, mvmul(rot, (ZERO, ZERO, ONE)))
         s.thrust_si = thrust_si
         if thrust_si < F(0.01):  # the accumulated errors reset while on the ground
             s.reset()
-        zdes: Vec = (_ZERO, _ZERO, _ONE)
-        ydes: Vec = (_ZERO, _ONE, _ZERO)
+        zdes: Vec = (ZERO, ZERO, ONE)
+        ydes: Vec = (ZERO, ONE, ZERO)
         if thrust_si > 0:
-            zdes = _vnormalize(f_d)
-        zcrossx = _vcross(zdes, (np.cos(desired_yaw), np.sin(desired_yaw), _ZERO))
-        if np.sqrt(_vdot(zcrossx, zcrossx)) > 0:
-            ydes = _vnormalize(zcrossx)
-        s.R_des = _mcolumns(_vcross(ydes, zdes), ydes, zdes)
+            zdes = vnormalize(f_d)
+        zcrossx = vcross(zdes, (np.cos(desired_yaw), np.sin(desired_yaw), ZERO))
+        if np.sqrt(vdot(zcrossx, zcrossx)) > 0:
+            ydes = vnormalize(zcrossx)
+        s.R_des = mcolumns(vcross(ydes, zdes), ydes, zdes)
     else:
         if mode("z") == StabMode.DISABLE and F(sp.thrust) < F(1000):
             s.reset()
             return ForceTorqueOutput(0.0, 0.0, 0.0, 0.0)
         thrust_si = F(sp.thrust) / F(65535) * MAX_THRUST
         # the legacy coordinate system, where pitch is inverted
-        s.R_des = quat2rotmat(*_rpy2quat(_DEG2RAD * F(sp.roll_deg),
-                                         -(_DEG2RAD * F(sp.pitch_deg)), desired_yaw))
+        s.R_des = quat2rotmat(*rpy2quat(DEG2RAD * F(sp.roll_deg),
+                                         -(DEG2RAD * F(sp.pitch_deg)), desired_yaw))
 
     s.rpy = quat2rpy(qx, qy, qz, qw)
     rot = quat2rotmat(qx, qy, qz, qw)
     r_des = s.R_des
-    s.rpy_des = quat2rpy(*_mat2quat(r_des))
-    r_des_t, rot_t = _mtranspose(r_des), _mtranspose(rot)
-    a, b = _mmul(r_des_t, rot), _mmul(rot_t, r_des)
-    e_r = _vscl(_HALF, (a[2][1] - b[2][1], a[0][2] - b[0][2], a[1][0] - b[1][0]))
-    s.omega = _vscl(_DEG2RAD, _v32(gyro_dps))
-    xdes, ydes, zdes = _mcolumn(r_des, 0), _mcolumn(r_des, 1), _mcolumn(r_des, 2)
-    hw: Vec = _zv()
+    s.rpy_des = quat2rpy(*mat2quat(r_des))
+    r_des_t, rot_t = mtranspose(r_des), mtranspose(rot)
+    a, b = mmul(r_des_t, rot), mmul(rot_t, r_des)
+    e_r = vscl(HALF, (a[2][1] - b[2][1], a[0][2] - b[0][2], a[1][0] - b[1][0]))
+    s.omega = vscl(DEG2RAD, _v32(gyro_dps))
+    xdes, ydes, zdes = mcolumn(r_des, 0), mcolumn(r_des, 1), mcolumn(r_des, 2)
+    hw: Vec = zv()
     jerk = _v32(sp.jerk)
     if thrust_si != 0:
-        hw = _vscl(mass / thrust_si, _vsub(jerk, _vscl(_vdot(zdes, jerk), zdes)))
-    yaw_rate = (_DEG2RAD * F(sp.yaw_rate_deg)) * _vdot(zdes, (_ZERO, _ZERO, _ONE))
-    omega_des = (-_vdot(hw, ydes), _vdot(hw, xdes), yaw_rate)
-    s.omega_r = _mvmul(_mmul(rot_t, r_des), omega_des)
-    omega_error = _vsub(s.omega, s.omega_r)
-    s.i_error_att = _vadd(s.i_error_att, _vscl(dt, e_r))
+        hw = vscl(mass / thrust_si, vsub(jerk, vscl(vdot(zdes, jerk), zdes)))
+    yaw_rate = (DEG2RAD * F(sp.yaw_rate_deg)) * vdot(zdes, (ZERO, ZERO, ONE))
+    omega_des = (-vdot(hw, ydes), vdot(hw, xdes), yaw_rate)
+    s.omega_r = mvmul(mmul(rot_t, r_des), omega_des)
+    omega_error = vsub(s.omega, s.omega_r)
+    s.i_error_att = vadd(s.i_error_att, vscl(dt, e_r))
     k_r = (F(p.KR_x), F(p.KR_y), F(p.KR_z))
     k_w = (F(p.Kw_x), F(p.Kw_y), F(p.Kw_z))
     k_i = (F(p.KI_x), F(p.KI_y), F(p.KI_z))
     inertia = (F(p.J_x), F(p.J_y), F(p.J_z))
-    s.u = _vadd(_vadd(_vneg(_vmul(k_r, e_r)), _vneg(_vmul(k_w, omega_error))),
-                _vadd(_vneg(_vmul(k_i, s.i_error_att)), _vcross(s.omega, _vmul(inertia, s.omega))))
+    s.u = vadd(vadd(vneg(vmul(k_r, e_r)), vneg(vmul(k_w, omega_error))),
+                vadd(vneg(vmul(k_i, s.i_error_att)), vcross(s.omega, vmul(inertia, s.omega))))
     return ForceTorqueOutput(float(thrust_si), float(s.u[0]), float(s.u[1]), float(s.u[2]))
 
 
