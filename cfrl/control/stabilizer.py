@@ -2,9 +2,9 @@
 
 ``stabilizer.c`` runs at 1 kHz: each tick the gyro sample is low-pass filtered, the selected
 controller runs when its rate divides the tick (Mellinger and Lee 500 Hz; PID attitude 500 Hz
-and position 100 Hz), and the power distribution turns the last control output into motor PWM
-in the output's mode: legacy (PID, Mellinger: PWM thrust and int16 torques) or force/torque
-(Lee: N and N·m).
+and position 100 Hz; Brescianini rates 1 kHz and position 100 Hz), and the power distribution
+turns the last control output into motor PWM in the output's mode: legacy (PID, Mellinger:
+PWM thrust and int16 torques) or force/torque (Lee, Brescianini: N and N·m).
 :class:`Stabilizer` does the same on the simulation clock, for one drone on floats or for a
 batch on arrays.
 """
@@ -27,8 +27,9 @@ MAIN_LOOP_HZ = 1000
 _ZERO_SETPOINT = Setpoint(mode=Mode.HOLD_Z, thrust_given=True)
 """``setpoint_t`` all zero as the Mellinger reads it: every mode disabled, thrust 0."""
 _LEE_ZERO = Setpoint(mode=Mode.STOP)
-"""``setpoint_t`` all zero as the Lee reads it (no ``fw_modes``: every mode disabled)."""
-CONTROLLERS = {"pid": 1, "mellinger": 2, "lee": 5}
+"""``setpoint_t`` all zero as the Lee and the Brescianini read it (no ``fw_modes``: every mode
+disabled)."""
+CONTROLLERS = {"pid": 1, "mellinger": 2, "brescianini": 4, "lee": 5}
 """Controller names and their ``stabilizer.controller`` values."""
 KERNEL_CONTROLLERS = ("pid", "mellinger")
 """The controllers the batched closed loop (:mod:`cfrl.sim.kernel`) runs: the Lee port is one
@@ -54,6 +55,7 @@ class Stabilizer:
         self.mel = MellingerState()
         self._pid: Any = None
         self._lee: Any = None
+        self._brescianini: Any = None
         self.tick_count = 0
         self.last: Any = ControlOutput(0.0, 0.0, 0.0, 0.0)
         """The last ``control_t``: a legacy :class:`ControlOutput` or the Lee's force/torque one."""
@@ -94,6 +96,15 @@ class Stabilizer:
             self._lee = LeeController()
         return self._lee
 
+    @property
+    def brescianini(self) -> Any:
+        """The Brescianini controller (its parameters are the firmware's ``ctrlAtt`` group)."""
+        if self._brescianini is None:
+            from cfrl.control.brescianini import BrescianiniController
+
+            self._brescianini = BrescianiniController()
+        return self._brescianini
+
     def reset(self) -> None:
         """Controller memory back to power-on (integrators, previous rates)."""
         self.mel = MellingerState()
@@ -113,11 +124,13 @@ class Stabilizer:
         self.gyro_dps = [self.gyro_lpf[i].apply(c(gyro_dps, i)) for i in range(3)]
 
     def _control(self, sp: Setpoint, pos: Any, vel: Any, quat: Any) -> None:
-        if self.controller == "lee":
-            # the Lee reads the firmware's modes itself, the zeroed setpoint's included (its
-            # z-disabled, thrust-0 branch: zero output, integrators reset); odd ticks hold
-            out = self.lee.update(_LEE_ZERO if sp.mode == Mode.STOP else sp, pos, vel, quat,
-                                  self.gyro_dps, self.tick_count)
+        if self.controller in ("lee", "brescianini"):
+            # they read the firmware's modes themselves, the zeroed setpoint's included (the
+            # Lee's z-disabled, thrust-0 branch: zero output, integrators reset; the
+            # Brescianini's zero output); the Lee's odd ticks hold
+            ctrl = self.lee if self.controller == "lee" else self.brescianini
+            out = ctrl.update(_LEE_ZERO if sp.mode == Mode.STOP else sp, pos, vel, quat,
+                              self.gyro_dps, self.tick_count)
             if out is not None:
                 self.last = out
             return

@@ -17,6 +17,7 @@ Parameter lines: ``group.name  type  flags  default`` with flags ``p`` persisten
 read-only, ``c`` core, ``-`` none; default ``*``: the controller's own default, whose one
 source is the controller's module — :data:`cfrl.control.gains.FIRMWARE_DEFAULTS` for the
 Mellinger's ``ctrlMel.*``, :class:`cfrl.control.lee.LeeParams` for the Lee's ``ctrlLee.*``,
+:class:`cfrl.control.brescianini.BrescianiniParams` for the Brescianini's ``ctrlAtt.*``,
 :class:`cfrl.control.pid_params.PidParams` for the PID's
 ``pid_attitude.*``, ``pid_rate.*``, ``velCtlPid.*`` and ``posCtlPid.*`` (whose C types the
 lines must state as the PID module has them: a test checks) — or the build's own, for
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from cfrl.control.brescianini import DEFAULT_PARAMS as BRESCIANINI_DEFAULT_PARAMS
 from cfrl.control.gains import FIRMWARE_DEFAULTS
 from cfrl.control.lee import LEE_DEFAULT_PARAMS
 from cfrl.control.pid_params import PARAM_TABLE as PID_PARAMS
@@ -181,6 +183,13 @@ ctrlLee.Kpos_Iy           float -   *
 ctrlLee.Kpos_Iz           float -   *
 ctrlLee.Kpos_I_limit      float -   *
 ctrlLee.mass              float -   *
+ctrlAtt.tau_xy            float -   *
+ctrlAtt.zeta_xy           float -   *
+ctrlAtt.tau_z             float -   *
+ctrlAtt.zeta_z            float -   *
+ctrlAtt.tau_rp            float -   *
+ctrlAtt.mixing_factor     float -   *
+ctrlAtt.coll_fairness     float -   *
 velCtlPid.vxKp            float p   *
 velCtlPid.vxKi            float p   *
 velCtlPid.vxKd            float p   *
@@ -583,6 +592,7 @@ _STAR_DEFAULTS: dict[str, float | int] = {
     **FIRMWARE_DEFAULTS.to_params(),
     **{n: get_param(PidParams(), n) for n in PID_PARAMS},
     **LEE_DEFAULT_PARAMS,
+    **BRESCIANINI_DEFAULT_PARAMS,
     "firmware.revision0": _REVISION0,
     "firmware.revision1": _REVISION1,
 }

@@ -3,13 +3,15 @@
 Mixed into :class:`cfrl.firmware.firmware.Firmware` (its ``params``, ``stabilizer``,
 ``supervisor``, ``hlc``, ``legacy`` and ``battery``): ``ctrlMel.*`` to the Mellinger's gains
 (taken as sent, no bounds, as the firmware), the PID groups to the PID port, ``ctrlLee.*`` to
-the Lee port, ``stabilizer.controller`` to the controller selection, ``hlCommander.*``,
-``flightmode.*``, ``supervisor.*``, ``pm.*`` to their subsystems, and ``system.assertInfo`` /
-``doAssert`` / ``kalman.resetEstimation`` to requests the tick acts on.
+the Lee port, ``ctrlAtt.*`` to the Brescianini port, ``stabilizer.controller`` to the
+controller selection, ``hlCommander.*``, ``flightmode.*``, ``supervisor.*``, ``pm.*`` to their
+subsystems, and ``system.assertInfo`` / ``doAssert`` / ``kalman.resetEstimation`` to requests
+the tick acts on.
 
 Parameters that act: ``ctrlMel.*`` (the Mellinger's gains, taken as sent, no bounds),
 ``pid_attitude`` / ``pid_rate`` / ``velCtlPid`` / ``posCtlPid`` (routed to the PID port),
-``ctrlLee.*`` (the Lee's gains, inertia and mass, taken as sent),
+``ctrlLee.*`` (the Lee's gains, inertia and mass, taken as sent), ``ctrlAtt.*`` (the
+Brescianini's time constants, damping, mixing and fairness),
 ``stabilizer.controller`` and ``stabilizer.stop``, ``kalman.resetEstimation`` and
 ``kalman.initialX/Y/Z``, ``hlCommander.*``, ``flightmode.*`` (legacy commander), ``supervisor.*``,
 ``pm.lowVoltage`` / ``pm.criticalLowVoltage``, ``motorPowerSet.*``, ``powerDist.idleThrust``;
@@ -17,14 +19,15 @@ Parameters that act: ``ctrlMel.*`` (the Mellinger's gains, taken as sent, no bou
 with a positioning deck and 1 without, and is stored when written: the estimate always
 follows the deck model.  The others hold what is written (subsystems not simulated).
 
-Controllers: ``stabilizer.controller`` 1 selects the PID, 2 the Mellinger, 5 the Lee
-(:mod:`cfrl.control.lee`, force/torque output through the force/torque power distribution),
-0 (auto, the power-on value) the PID, as the firmware; the parameter then reads back the
+Controllers: ``stabilizer.controller`` 1 selects the PID, 2 the Mellinger, 4 the
+Brescianini (:mod:`cfrl.control.brescianini`), 5 the Lee (:mod:`cfrl.control.lee`; both with
+force/torque output through the force/torque power distribution), 0 (auto, the power-on
+value) the PID, as the firmware; the parameter then reads back the
 controller that flies (1 from power-on, as the firmware's auto-select writes
 ``controllerGetType()`` back), so a write of 0 reads back 1.  When :mod:`cfrl.control.pid`
 cannot be imported the simulation has no PID (1 and 0 fly the Mellinger, read back 2, and the
-console says so).  Values 3 and 4 (INDI, Brescianini) fly in the firmware but are not
-simulated: the controller in use stays, the console says so, and the parameter reads back the
+console says so).  Value 3 (INDI) flies in the firmware but is not simulated: the
+controller in use stays, the console says so, and the parameter reads back the
 one that stays — what the firmware reads back for a type it cannot switch to (6 and above,
 silently, as it does).  The echo of the write carries the value sent, as
 ``paramWriteProcess`` echoes the packet.  A non-finite controller output (a NaN gain) gives
@@ -52,12 +55,13 @@ except ImportError:
     PID_AVAILABLE = False
 
 _PID_GROUPS = ("pid_attitude", "pid_rate", "velCtlPid", "posCtlPid")
-_CONTROLLER_NUMBERS = {"pid": 1, "mellinger": 2, "lee": 5}
+_CONTROLLER_NUMBERS = {"pid": 1, "mellinger": 2, "brescianini": 4, "lee": 5}
 """controllerGetType() of each simulated controller (controller.h:31-42)."""
 _CONTROLLER_BY_NUMBER = {n: name for name, n in _CONTROLLER_NUMBERS.items()}
-_UNSIMULATED_CONTROLLERS = (3, 4)
-"""INDI, Brescianini: in the firmware's table (controller.c:27-33), not in the twin."""
+_UNSIMULATED_CONTROLLERS = (3,)
+"""INDI: in the firmware's table (controller.c:27-33), not in the twin."""
 _LEE_GROUP = "ctrlLee"
+_BRESCIANINI_GROUP = "ctrlAtt"
 
 
 class ParamBindings:
@@ -86,6 +90,8 @@ class ParamBindings:
         for group in _PID_GROUPS:
             p.on_write(group + ".*", lambda n, v: self._set_pid(n, v))
         p.on_write(_LEE_GROUP + ".*", lambda n, v: self.stabilizer.lee.set_param(
+            n.split(".", 1)[1], float(v)))
+        p.on_write(_BRESCIANINI_GROUP + ".*", lambda n, v: self.stabilizer.brescianini.set_param(
             n.split(".", 1)[1], float(v)))
         p.on_write("stabilizer.controller", lambda n, v: self._select_controller(int(v)))
         p.on_write("stabilizer.stop", lambda n, v: setattr(self.supervisor, "param_stop", v != 0))
@@ -130,10 +136,10 @@ class ParamBindings:
         # ignores a type >= ControllerType_COUNT (6 on a build without an out-of-tree
         # controller), so the old controller stays and its number is written back; 0 (auto)
         # becomes the PID (CONFIG_CONTROLLER_PID is not set on a default cf2 build, so the
-        # #else, DEFAULT_CONTROLLER = ControllerTypePID, controller.c:48-66).  INDI and
-        # Brescianini (3, 4) are not simulated: the twin takes them as a type it cannot switch
-        # to, keeps flying the controller it has and reads that one back, so the parameter
-        # always names the controller that flies.
+        # #else, DEFAULT_CONTROLLER = ControllerTypePID, controller.c:48-66).  INDI (3) is
+        # not simulated: the twin takes it as a type it cannot switch to, keeps flying the
+        # controller it has and reads that one back, so the parameter always names the
+        # controller that flies.
         if value in (0, 1):
             if PID_AVAILABLE:
                 self.stabilizer.select("pid")

@@ -13,8 +13,9 @@ differently, so the mapping depends on the controller in use:
 - PID: x/y absolute or velocity → POSITION with ``xy_velocity_mode`` (velocities in the body
   frame for hover setpoints), z velocity → ``z_velocity_mode``; z held with x/y released →
   HOLD_Z; everything released → MANUAL (rates with ``rp_rate_mode``).
-- Lee (``controller_lee.c``): the firmware modes as they are (``fw_modes``), with the jerk;
-  it picks its branch itself (:mod:`cfrl.control.lee`).
+- Lee (``controller_lee.c``) and Brescianini (``controller_brescianini.c``): the firmware
+  modes as they are (``fw_modes``), with the jerk; they pick their branches themselves
+  (:mod:`cfrl.control.lee`, :mod:`cfrl.control.brescianini`).
 
 The all-zero setpoint (every mode disabled, no thrust: a stop, or no flight clearance) is
 STOP for both: the motors stop and the controllers reset.  A setpoint that still names modes
@@ -121,7 +122,8 @@ def _mellinger_map(sp: FwSetpoint, yaw_deg: float) -> Setpoint:
     return for_mellinger(sp)
 
 
-CONTROLLER_SETPOINTS = {"pid": for_pid, "mellinger": _mellinger_map, "lee": for_lee}
+CONTROLLER_SETPOINTS = {"pid": for_pid, "mellinger": _mellinger_map, "brescianini": for_lee,
+                        "lee": for_lee}
 """Each simulated controller's mapping, ``(setpoint, estimated yaw deg) → Setpoint``, by its
 :data:`cfrl.control.stabilizer.CONTROLLERS` name."""
 

@@ -72,11 +72,11 @@ def test_controller_write_reads_back_what_flies(tmp_path: Path) -> None:
     assert len(r.fw.console_lines) == lines
 
 
-@pytest.mark.parametrize("value", [3, 4])
+@pytest.mark.parametrize("value", [3])
 def test_unsimulated_controllers_keep_and_name_the_one_flying(tmp_path: Path, value: int) -> None:
-    # INDI and Brescianini fly in the firmware (controller.c:27-33); the twin does not have
-    # them, keeps the PID, says so, and reads back the PID as for a type it cannot take (the
-    # Lee, 5, flies: tests/firmware/test_fw_lee.py)
+    # INDI flies in the firmware (controller.c:27-33); the twin does not have it, keeps the
+    # PID, says so, and reads back the PID as for a type it cannot take (the Brescianini, 4,
+    # and the Lee, 5, fly: tests/firmware/test_fw_lee.py)
     r = Rig(tmp_path)
     r.write_u8("stabilizer.controller", value)
     assert r.fw.stabilizer.controller == "pid"

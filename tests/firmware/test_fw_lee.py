@@ -1,6 +1,7 @@
 """``stabilizer.controller`` 5 flies the Lee, with its ``ctrlLee`` parameter and log groups,
-as firmware 2026.08 has them (``controller_lee.c``: ``g_self`` defaults at :47-67, PARAM_ADD
-at :268-305, LOG_ADD at :308-367; ``controller.c:27-33`` the table), over raw CRTP."""
+and 4 the Brescianini with its ``ctrlAtt`` parameters, as firmware 2026.08 has them
+(``controller_lee.c``: ``g_self`` defaults at :46-67, PARAM_ADD at :282-317, LOG_ADD at
+:320-373; ``controller.c:27-33`` the table), over raw CRTP."""
 
 from __future__ import annotations
 
@@ -103,3 +104,23 @@ def test_legacy_members_read_the_force_torque_bytes() -> None:
     raw = struct.pack("<ffff", 0.3, 1e-4, -2e-4, 5e-5)
     assert o.thrust == -2e-4
     assert (o.roll, o.pitch, o.yaw) == struct.unpack("<hhh", raw[:6])
+
+
+# controller_brescianini.c: the statics at :54-81, PARAM_ADD (group ctrlAtt) at :412-428
+C_BRESCIANINI_PARAMS = [("tau_xy", 0.3), ("zeta_xy", 0.85), ("tau_z", 0.3), ("zeta_z", 0.85),
+                        ("tau_rp", 0.25), ("mixing_factor", 1.0), ("coll_fairness", 0.25)]
+
+
+def test_writing_4_flies_the_brescianini_with_its_ctrl_att_params(tmp_path: Path) -> None:
+    r = Rig(tmp_path)
+    assert r.write("stabilizer.controller", "B", 4)[-1] == 4
+    assert r.read("stabilizer.controller", "B") == 4 and r.fw.stabilizer.controller == "brescianini"
+    names = [n for n in r.fw.params.toc.ids if n.startswith("ctrlAtt.")]
+    assert names == [f"ctrlAtt.{n}" for n, _ in C_BRESCIANINI_PARAMS]
+    for short, default in C_BRESCIANINI_PARAMS:
+        spec = r.fw.params.specs[r.ident(f"ctrlAtt.{short}")]
+        assert spec.entry.ctype.name == "float"
+        assert not spec.entry.type_byte & (PARAM_CORE | PARAM_EXTENDED | PARAM_RONLY)
+        assert r.read(f"ctrlAtt.{short}", "f") == np.float32(default)
+    r.write("ctrlAtt.tau_rp", "f", 0.2)
+    assert r.fw.stabilizer.brescianini.params.tau_rp == float(np.float32(0.2))
