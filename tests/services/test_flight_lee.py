@@ -21,6 +21,7 @@ import math
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cfrl.flight import paramio, preflight
@@ -64,29 +65,43 @@ def yaw_gains_for_the_model() -> dict[str, float]:
     return {n: getattr(p, n) * scale for n in ("KR_z", "Kw_z", "KI_z")}
 
 
-def lee_z_step_model() -> dict:
-    """The Lee's altitude loop, linearised about hover on the simulated drone.
+def lee_z_step_model(size: float = 0.3, dt: float = 1e-4) -> dict:
+    """The Lee's altitude loop on the simulated drone, integrated by hand.
 
-    ``controller_lee.c`` asks for the thrust ``m_L·(g + Kp·e + Kd·ė)`` with its own mass
-    ``m_L`` (0.029 kg, ``CF_MASS``); the force/torque distribution commands each motor
-    ``F/4 · 65535 / THRUST_MAX`` (0.12 N); the simulated motor turns ``rpm = a·PWM + b`` and
-    gives ``kf·rpm²``.  So an asked-for acceleration ``u`` gives the drone (mass ``m``) the
-    acceleration ``k·u`` with ``k = (dT/dF) · m_L / m``, ``dT/dF = 2·kf·rpm_h·a·65535/0.12``
-    at hover (rpm_h where four rotors hold ``m·g``).  The loop is then
-    ``k·Kp / (s² + k·Kd·s + k·Kp)``: with Kp 7, Kd 4 (``g_self``) and the default model k is
-    1.44, a 0.92 s rise and no overshoot (ζ 0.91).  Over a 0.3 m step k grows with the rotor
-    speed (the map is quadratic): integrated by hand with the map it is 0.89 s, 1 % over;
-    offline on the twin (no wall clock) 0.90 s and 2.5 %.
+    ``controller_lee.c`` asks for the thrust ``F = m_L·(g + Kp·e − Kd·ż)`` (its own mass
+    ``m_L`` 0.029 kg, ``CF_MASS``; Kp 7, Kd 4, ``g_self``; a position setpoint has no velocity,
+    so ė = −ż); the force/torque distribution commands each motor ``F/4 · 65535 / THRUST_MAX``
+    (0.12 N); the simulated motor turns ``rpm = a·PWM + b`` and gives ``kf·rpm²``, so the
+    drone (mass ``m``) accelerates by ``(4·kf·rpm² − m·g)/m``.  From the hover equilibrium
+    (where the four rotors hold ``m·g``: 3 mm above the reference, no integral) the reference
+    steps by ``size``; rise 10–90 % and overshoot of the response.  Linearised about hover the
+    loop is ``k·Kp / (s² + k·Kd·s + k·Kp)`` with ``k`` 1.44: 0.92 s, no overshoot; with the
+    map's curvature 0.91 s for 0.3 m.
     """
-    from physics_kit import linear_z_step
-
     from cfrl.control.lee import LeeParams
     from cfrl.model import DEFAULT_MODEL as M
 
     p = LeeParams()
-    rpm_h = math.sqrt(M.mass * 9.81 / (4.0 * M.kf))
-    k = 2.0 * M.kf * rpm_h * M.pwm2rpm_scale * 65535.0 / 0.12 * p.mass / M.mass
-    return {"k": k, **linear_z_step(k * p.Kpos_Pz, k * p.Kpos_Dz, 1.0)}
+    g = 9.81
+
+    def accel(e: float, vz: float) -> float:
+        force = p.mass * (g + p.Kpos_Pz * e - p.Kpos_Dz * vz)
+        pwm = min(max(force / 4.0 / 0.12 * 65535.0, 0.0), 65535.0)
+        rpm = M.pwm2rpm_scale * pwm + M.pwm2rpm_const if pwm > 0 else 0.0
+        return (4.0 * M.kf * rpm * rpm - M.mass * g) / M.mass
+
+    rpm_h = math.sqrt(M.mass * g / (4.0 * M.kf))
+    force_h = 4.0 * (rpm_h - M.pwm2rpm_const) / M.pwm2rpm_scale / 65535.0 * 0.12
+    z0 = -(force_h / p.mass - g) / p.Kpos_Pz  # height over the old reference at equilibrium
+    z, vz, zs = z0, 0.0, []
+    for _ in range(int(5.0 / dt)):
+        vz += accel(size - z, vz) * dt
+        z += vz * dt
+        zs.append((z - z0) / size)
+    y = np.array(zs)
+    t = np.arange(len(y)) * dt
+    return {"rise_time_s": float(t[np.argmax(y >= 0.9)] - t[np.argmax(y >= 0.1)]),
+            "overshoot": max(0.0, float(y.max()) - 1.0)}
 
 
 @pytest.mark.timeout(120)
@@ -100,13 +115,16 @@ def test_z_step_flown_on_the_lee(sim_env: Path):
     assert s["clock"] == "drone"
     assert "Lee controller selected" in s["preflight"]
     clock = s.get("sim_realtime")
-    # The bar: the linear rise less 0.05 s (the map's stiffening over the step, 0.03 s by
-    # hand) up to 30 % above it (the streamed 50 Hz setpoints, the Lighthouse estimate's
-    # noise in the D term, a host falling behind: all only slow it), and under 8 % overshoot
-    # (the model has none; the same allowance as the Mellinger's step test)
+    # The bar: 10 % under the model's rise up to 30 % above it.  Measured 0.88-0.89 s (truth
+    # and estimate, host load 2) and 0.90 s on the twin stepped without a wall clock: 1-4 %
+    # quicker than the model, within the timing of the step (taken from the first 50 Hz
+    # setpoint the drone got) and of the 100 Hz state log, less any rest the model lacks (not
+    # traced).  Above: the streamed setpoints, the Lighthouse estimate's noise in the D term,
+    # a host falling behind only slow it (a host at load 4 gave 1.6 s: rerun when it is idle).
+    # Under 8 % overshoot: the model's 0.1 % and the Mellinger step test's allowance.
     for key in ("", "truth"):
         m = s[key] if key else s
-        assert lin["rise_time_s"] - 0.05 <= m["rise_time_s"] <= 1.3 * lin["rise_time_s"], (key, m, lin, clock)
+        assert 0.9 * lin["rise_time_s"] <= m["rise_time_s"] <= 1.3 * lin["rise_time_s"], (key, m, lin, clock)
         assert m["overshoot"] < 0.08 and m["peak"] == pytest.approx(1.0, abs=0.08), (key, m, clock)
     log = read_flight(s["log"])
     assert [e.phase for e in log.events][-2:] == ["landing", "landed"]
