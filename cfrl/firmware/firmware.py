@@ -7,7 +7,8 @@ sent it) and answers through the ``emit(raw, client)`` callback, as the firmware
 physics (every physics step) → sensors and deck estimator → high-level commander (100 Hz)
 → commander slot (priority rule) → supervisor (25 Hz: arming, watchdog, tumble) and its
 setpoint override → controller on the *estimate* (:class:`~cfrl.control.stabilizer.Stabilizer`:
-gyro filter, Mellinger or PID, power distribution) → motors → battery → due log blocks.
+gyro filter, PID, Mellinger, Brescianini or Lee, power distribution) → motors → battery → due
+log blocks.
 
 Memories (CRTP port 4) are :mod:`cfrl.firmware.memories`: EEPROM, trajectory memory, deck
 memories as a CF2.1 registers them.
