@@ -7,7 +7,8 @@ sent it) and answers through the ``emit(raw, client)`` callback, as the firmware
 physics (every physics step) → sensors and deck estimator → high-level commander (100 Hz)
 → commander slot (priority rule) → supervisor (25 Hz: arming, watchdog, tumble) and its
 setpoint override → controller on the *estimate* (:class:`~cfrl.control.stabilizer.Stabilizer`:
-gyro filter, Mellinger or PID, power distribution) → motors → battery → due log blocks.
+gyro filter, PID, Mellinger, Brescianini or Lee, power distribution) → motors → battery → due
+log blocks.
 
 Memories (CRTP port 4) are :mod:`cfrl.firmware.memories`: EEPROM, trajectory memory, deck
 memories as a CF2.1 registers them.
@@ -83,7 +84,7 @@ from cfrl.firmware.memories import build_memories
 from cfrl.firmware.oot import OotController
 from cfrl.firmware.options import SimOptions
 from cfrl.firmware.params import ParamService, ParamTable
-from cfrl.firmware.setpoints import STOP, for_mellinger, for_pid, level_out
+from cfrl.firmware.setpoints import CONTROLLER_SETPOINTS, STOP, level_out
 from cfrl.firmware.supervisor import Supervisor
 from cfrl.geometry import RAD2DEG, quat_mul, yaw_from_quat
 from cfrl.sim.backend import make_physics
@@ -389,10 +390,7 @@ class Firmware(ParamBindings, CrtpPorts):
             sp = FwSetpoint()
         self.active_setpoint = sp
 
-        if self.stabilizer.controller == "pid":
-            csp = for_pid(sp, self._yaw_deg())
-        else:
-            csp = for_mellinger(sp)
+        csp = CONTROLLER_SETPOINTS[self.stabilizer.controller](sp, self._yaw_deg())
         pos_seen, vel_seen, quat_seen = est.pos, est.vel, est.quat
         if self._est_track is not None:
             pos_seen, vel_seen, quat_seen = self._with_recorded_error(now, sp, pos_seen, vel_seen,
