@@ -123,9 +123,10 @@ def _mellinger_map(sp: FwSetpoint, yaw_deg: float) -> Setpoint:
 
 
 CONTROLLER_SETPOINTS = {"pid": for_pid, "mellinger": _mellinger_map, "brescianini": for_lee,
-                        "lee": for_lee}
+                        "lee": for_lee, "oot": _mellinger_map}
 """Each simulated controller's mapping, ``(setpoint, estimated yaw deg) → Setpoint``, by its
-:data:`cfrl.control.stabilizer.CONTROLLERS` name."""
+:data:`cfrl.control.stabilizer.CONTROLLERS` name (``oot``: the app reads the firmware's
+``setpoint_t`` itself, :mod:`cfrl.firmware.oot`; the twin keeps the Mellinger's form beside it)."""
 
 
 def level_out(sp: FwSetpoint) -> FwSetpoint:
