@@ -73,10 +73,10 @@ from cfrl.firmware.commander import (
 from cfrl.firmware.crtp import Packet
 from cfrl.firmware.eeprom import Eeprom
 from cfrl.firmware.estimate_track import load_track
-from cfrl.firmware.estimator import DeckEstimator
 from cfrl.firmware.fw_params import PID_AVAILABLE, ParamBindings
 from cfrl.firmware.fw_ports import DEVICE_TYPE, FIRMWARE_VERSION, INBOX_MAX, PROTOCOL_VERSION, CrtpPorts
 from cfrl.firmware.hlc import HighLevelCommander
+from cfrl.firmware.kalman_estimator import FirmwareEstimator, MeasurementConfig
 from cfrl.firmware.log_sources import log_getters
 from cfrl.firmware.logs import LogService, LogTable
 from cfrl.firmware.memories import build_memories
@@ -186,8 +186,11 @@ class Firmware(ParamBindings, CrtpPorts):
         """``currentType`` of cfassert.c: what ``system.assertInfo`` prints."""
         self._dump_assert_info = False
         self.stabilizer = Stabilizer("mellinger")
-        self.estimator = DeckEstimator(self.options.deck, self.options.seed,
-                                       self.model.collision_half_height)
+        o = self.options
+        self.estimator = FirmwareEstimator(
+            o.deck, o.seed, self.model.collision_half_height, o.estimator,
+            lambda name: self.params[name], lambda: self.supervisor.is_flying,
+            MeasurementConfig(lh_rate_hz=o.lh_rate, lh_delay_ms=o.lh_delay_ms))
         self.supervisor = Supervisor()
         self.commander = Commander()
         self.legacy = LegacyDecoder()
@@ -220,6 +223,9 @@ class Firmware(ParamBindings, CrtpPorts):
         self.memory = build_memories(self.options.deck, self.params.eeprom, self._param_ctype,
                                      self.hlc.traj_memory)
         self._bind_params()
+        # stabilizer.c switches the estimator when the parameter changes (and at power-on)
+        self.params.on_write("stabilizer.estimator", lambda n, v: self.estimator.select(int(v)))
+        self.estimator.select(int(self.params["stabilizer.estimator"]))
         self.logs = LogService(LogTable(log_entries(), log_getters(self)))
         if snap is not None:
             self.boots_after_assert += 1

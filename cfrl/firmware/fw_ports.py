@@ -238,6 +238,7 @@ class CrtpPorts:
     def _localization(self, pk: Packet) -> None:
         if pk.channel == 0 and len(pk.data) == 12:
             self.ext_pos = list(struct.unpack("<fff", pk.data))
+            self.estimator.external_position(self.ext_pos)
         elif pk.channel == 1 and pk.data:
             kind = pk.data[0]
             if kind == 3:
@@ -247,6 +248,7 @@ class CrtpPorts:
             elif kind == 8 and len(pk.data) == 29:
                 v = struct.unpack("<7f", pk.data[1:])
                 self.ext_pos, self.ext_quat = list(v[:3]), list(v[3:])
+                self.estimator.external_pose(self.ext_pos, self.ext_quat)
 
     def _platform(self, pk: Packet) -> list[Packet]:
         if not pk.data:

@@ -17,17 +17,24 @@ conversion of ``estimator_kalman.c`` live in :mod:`cfrl.firmware.kalman_estimato
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import dataclass
 
 import numpy as np
 
+from cfrl.firmware import kalman_jit
+
 F32 = np.float32
+USE_JIT: bool = kalman_jit.AVAILABLE
+"""Run the compiled kernels (:mod:`cfrl.firmware.kalman_jit`) rather than the numpy code:
+numba installed and not turned off (``CFRL_NUMBA=0``); both are held to the C."""
 DIM = 9
 X, Y, Z, PX, PY, PZ, D0, D1, D2 = range(DIM)
 GRAVITY = F32(9.81)  # physicalConstants.h GRAVITY_MAGNITUDE
 MAX_COVARIANCE = F32(100.0)
 MIN_COVARIANCE = F32(1e-6)
 EPS = F32(1e-6)
+_MAX_F, _MIN_F = float(MAX_COVARIANCE), float(MIN_COVARIANCE)
 _HALF = F32(0.5)
 _EYE = np.eye(DIM, dtype=F32)
 
@@ -71,11 +78,11 @@ def _f(x: float) -> np.float32:
 def _bound(p: np.ndarray) -> np.ndarray:
     """The firmware's covariance clamp after symmetrisation: NaN or above the maximum → the
     maximum (any element), diagonal below the minimum → the minimum."""
-    p[np.isnan(p) | (p > MAX_COVARIANCE)] = MAX_COVARIANCE
-    d = np.diagonal(p).copy()
-    low = d < MIN_COVARIANCE
-    if low.any():
-        idx = np.flatnonzero(low)
+    if not p.max() <= MAX_COVARIANCE:  # NaN fails the comparison too
+        p[np.isnan(p) | (p > MAX_COVARIANCE)] = MAX_COVARIANCE
+    d = np.diagonal(p)
+    if d.min() < MIN_COVARIANCE:
+        idx = np.flatnonzero(d < MIN_COVARIANCE)
         p[idx, idx] = MIN_COVARIANCE
     return p
 
@@ -109,6 +116,20 @@ def _attitude_rotation(d0: np.float32, d1: np.float32, d2: np.float32) -> np.nda
     ], dtype=F32)
 
 
+def _process_noise(p: KalmanParams, dt: np.float32) -> np.ndarray:
+    """``addProcessNoiseDt``'s additions to the diagonal for a time step ``dt`` (s)."""
+    acc_xy, acc_z = _f(p.proc_noise_acc_xy), _f(p.proc_noise_acc_z)
+    vel, pos, att = _f(p.proc_noise_vel), _f(p.proc_noise_pos), _f(p.proc_noise_att)
+    pxy = acc_xy * dt * dt + vel * dt + pos
+    pz = acc_z * dt * dt + vel * dt + pos
+    vxy = acc_xy * dt + vel
+    vz = acc_z * dt + vel
+    arp = _f(p.meas_noise_gyro_rollpitch) * dt + att
+    ay = _f(p.meas_noise_gyro_yaw) * dt + att
+    return np.array([pxy * pxy, pxy * pxy, pz * pz, vxy * vxy, vxy * vxy, vz * vz,
+                     arp * arp, arp * arp, ay * ay], dtype=F32)
+
+
 class KalmanCore:
     """``kalmanCoreData_t`` and the functions of ``kalman_core.c`` that act on it."""
 
@@ -116,16 +137,28 @@ class KalmanCore:
         self.S = np.zeros(DIM, dtype=F32)
         self.q = np.zeros(4, dtype=F32)
         self.R = np.eye(3, dtype=F32)
-        self.P = np.zeros((DIM, DIM), dtype=F32)
+        self._P = np.zeros((DIM, DIM), dtype=F32)
+        self._pending_diag: list[float] | None = None
         self.initial_q = np.zeros(4, dtype=F32)
         self.is_updated = False
         self.last_prediction_ms = now_ms
         self.last_process_noise_ms = now_ms
         self.baro_reference_height = F32(0.0)
+        self._symmetric = True
+        """P is exactly symmetric and within its bounds (false after a prediction)."""
+        self.version = 0
+        """Counts the changes of S, q and R (what :meth:`externalize` reads)."""
+        self.diag: list[float] | None = None
+        """P's diagonal after the last process noise (None once P changed since)."""
+        self._dt_cache: dict[int, np.float32] = {}
+        self._noise_key: tuple[float, ...] = ()
+        self._noise_add = np.zeros(DIM, dtype=F32)
+        self._noise_add_list = [0.0] * DIM
         self.init(params, now_ms)
 
     def init(self, p: KalmanParams, now_ms: int) -> None:
         """``kalmanCoreInit``: at the initial position, level, at the initial yaw, at rest."""
+        self.version += 1
         self.S[:] = 0
         self.S[X], self.S[Y], self.S[Z] = _f(p.initial_x), _f(p.initial_y), _f(p.initial_z)
         half = _f(p.initial_yaw) / F32(2)
@@ -141,6 +174,8 @@ class KalmanCore:
                         (D2, p.std_initial_attitude_yaw)):
             self.P[idx, idx] = _f(sd) * _f(sd)
         self.baro_reference_height = F32(0.0)
+        self._symmetric = False  # the initial xy variance is above the bound until clamped
+        self.diag = None
         self.is_updated = False
         self.last_prediction_ms = now_ms
         self.last_process_noise_ms = now_ms
@@ -160,6 +195,18 @@ class KalmanCore:
     def _predict_dt(self, p: KalmanParams, acc: tuple[np.float32, np.float32, np.float32],
                     gyro: tuple[np.float32, np.float32, np.float32], dt: np.float32,
                     flying: bool) -> None:
+        if USE_JIT:
+            par = np.array((p.drag_b_x, p.drag_b_y, p.drag_b_z, p.cop_x, p.cop_y, p.cop_z,
+                            p.attitude_reversion), dtype=F32)
+            P = self.P
+            kalman_jit.predict(self.S, self.q, self.R, P, self.initial_q, par,
+                               np.array(acc, dtype=F32), np.array(gyro, dtype=F32), F32(dt),
+                               flying)
+            self._symmetric = False
+            self.diag = None
+            self.is_updated = True
+            self.version += 1
+            return
         S, R = self.S, self.R
         ax, ay, az = acc
         gx, gy, gz = gyro
@@ -188,6 +235,7 @@ class KalmanCore:
         two = F32(2.0)
         A[6:9, 6:9] = _attitude_rotation(gx * dt / two, gy * dt / two, gz * dt / two)
         self.P = (A @ self.P) @ A.T
+        self._symmetric = False
 
         if flying:
             dx = spx * dt
@@ -219,34 +267,72 @@ class KalmanCore:
             t = [keep * t[i] + rev * self.initial_q[i] for i in range(4)]
         _store_normalised(self.q, t)
         self.is_updated = True
+        self.version += 1
 
     def add_process_noise(self, p: KalmanParams, now_ms: int) -> None:
         """``kalmanCoreAddProcessNoise``: the process noise of the time since the last call."""
-        dt = F32(now_ms - self.last_process_noise_ms) / F32(1000.0)
-        if dt > 0:
+        dt_ms = now_ms - self.last_process_noise_ms
+        if dt_ms > 0:
+            dt = self._dt_cache.get(dt_ms)
+            if dt is None:
+                dt = self._dt_cache.setdefault(dt_ms, F32(dt_ms) / F32(1000.0))
             self._process_noise_dt(p, dt)
             self.last_process_noise_ms = now_ms
 
     def _process_noise_dt(self, p: KalmanParams, dt: np.float32) -> None:
-        acc_xy, acc_z = _f(p.proc_noise_acc_xy), _f(p.proc_noise_acc_z)
-        vel, pos, att = _f(p.proc_noise_vel), _f(p.proc_noise_pos), _f(p.proc_noise_att)
-        pxy = acc_xy * dt * dt + vel * dt + pos
-        pz = acc_z * dt * dt + vel * dt + pos
-        vxy = acc_xy * dt + vel
-        vz = acc_z * dt + vel
-        arp = _f(p.meas_noise_gyro_rollpitch) * dt + att
-        ay = _f(p.meas_noise_gyro_yaw) * dt + att
-        add = np.array([pxy * pxy, pxy * pxy, pz * pz, vxy * vxy, vxy * vxy, vz * vz,
-                        arp * arp, arp * arp, ay * ay], dtype=F32)
+        key = (float(dt), p.proc_noise_acc_xy, p.proc_noise_acc_z, p.proc_noise_vel,
+               p.proc_noise_pos, p.proc_noise_att, p.meas_noise_gyro_rollpitch,
+               p.meas_noise_gyro_yaw)
+        if key != self._noise_key:
+            self._noise_key = key
+            self._noise_add = _process_noise(p, dt)
+            self._noise_add_list = self._noise_add.tolist()
+        if USE_JIT:
+            kalman_jit.process_noise(self.P, self._noise_add)
+            self.diag = None
+            self._symmetric = True
+            return
+        if self._symmetric:
+            # P is exactly symmetric and bounded since the last clamp: symmetrising it again
+            # changes nothing and only the diagonal moves; while it stays within its bounds it
+            # is kept as floats and written into P when P is next read.  The double sum of two
+            # float32 rounded to float32 is their float32 sum.
+            diag = self.diag if self.diag is not None else self._P.diagonal().tolist()
+            new = array("f", [a + b for a, b in zip(diag, self._noise_add_list, strict=True)]).tolist()
+            total = sum(new)  # NaN makes it unequal to itself
+            if total == total and _MIN_F <= min(new) and max(new) <= _MAX_F:
+                self.diag = self._pending_diag = new
+                return
         P = self.P
-        idx = np.arange(DIM)
-        P[idx, idx] += add
+        P.flat[::DIM + 1] = P.diagonal() + self._noise_add
         self.P = _bound(_HALF * P + _HALF * P.T)
+        self._symmetric = True
+
+    @property
+    def P(self) -> np.ndarray:
+        """The covariance (9×9 float32, row-major in the state order)."""
+        if self._pending_diag is not None:
+            self._P.flat[::DIM + 1] = self._pending_diag
+            self._pending_diag = None
+        return self._P
+
+    @P.setter
+    def P(self, value: np.ndarray) -> None:
+        self._P = value
+        self._pending_diag = None
+        self.diag = None
 
     # -- measurement update --------------------------------------------------------------
     def scalar_update(self, h: np.ndarray, error: np.float32, std_meas_noise: np.float32) -> None:
         """``kalmanCoreScalarUpdate``: one scalar measurement with Jacobian row ``h`` (float32,
         9), innovation ``error`` and measurement noise std dev; the Joseph-form covariance."""
+        if USE_JIT:
+            kalman_jit.scalar_update(self.S, self.P, h, F32(error), F32(std_meas_noise))
+            self.diag = None
+            self._symmetric = True
+            self.is_updated = True
+            self.version += 1
+            return
         P = self.P
         pht = P @ h
         r = std_meas_noise * std_meas_noise
@@ -258,7 +344,9 @@ class KalmanCore:
         kh = np.outer(k, h) - _EYE
         P = (kh @ P) @ kh.T
         self.P = _bound(_HALF * P + _HALF * P.T + np.outer(k * r, k))
+        self._symmetric = True
         self.is_updated = True
+        self.version += 1
 
     def update_with_baro(self, p: KalmanParams, baro_asl: float, flying: bool) -> None:
         """``kalmanCoreUpdateWithBaro`` (not used by the 2026.08 estimator: its baro update is
@@ -278,6 +366,13 @@ class KalmanCore:
         error, symmetrise and bound ``P``.  False (and nothing done) without an update."""
         if not self.is_updated:
             return False
+        if USE_JIT:
+            kalman_jit.finalize(self.S, self.q, self.R, self.P)
+            self.diag = None
+            self._symmetric = True
+            self.is_updated = False
+            self.version += 1
+            return True
         S = self.S
         v0, v1, v2 = S[D0], S[D1], S[D2]
         lim, big = F32(0.1e-3), F32(10)
@@ -292,7 +387,9 @@ class KalmanCore:
         S[D0] = S[D1] = S[D2] = 0
         P = self.P
         self.P = _bound(_HALF * P + _HALF * P.T)
+        self._symmetric = True
         self.is_updated = False
+        self.version += 1
         return True
 
     def _update_rotation(self) -> None:
@@ -327,21 +424,24 @@ class KalmanCore:
     def decouple_xy(self) -> None:
         """``kalmanCoreDecoupleXY``: x, y and their velocities reset to 0 with the maximum
         variance and no correlation (``KALMAN_DECOUPLE_XY`` builds)."""
+        self.version += 1
+        P = self.P
         for s in (X, PX, Y, PY):
-            self.P[s, :] = 0
-            self.P[:, s] = 0
-            self.P[s, s] = MAX_COVARIANCE
+            P[s, :] = 0
+            P[:, s] = 0
+            P[s, s] = MAX_COVARIANCE
             self.S[s] = 0
+        self.diag = None
 
 
 def within_bounds(core: KalmanCore, max_position: float = 100.0, max_velocity: float = 10.0) -> bool:
     """``kalmanSupervisorIsStateWithinBounds``: every position within ±``max_position`` m and
     body velocity within ±``max_velocity`` m/s (a bound of 0 or less is not checked)."""
-    s = core.S
+    s = core.S.tolist()
     for i in range(3):
-        if max_position > 0 and abs(float(s[X + i])) > max_position:
+        if max_position > 0 and abs(s[X + i]) > max_position:
             return False
-        if max_velocity > 0 and abs(float(s[PX + i])) > max_velocity:
+        if max_velocity > 0 and abs(s[PX + i]) > max_velocity:
             return False
     return True
 
@@ -353,20 +453,23 @@ class SubSampler:
 
     def __init__(self, factor: float) -> None:
         self.factor = F32(factor)
-        self.sum = [F32(0.0), F32(0.0), F32(0.0)]
-        self.count = 0
+        self.samples: list[tuple[float, float, float]] = []
         self.sub = (F32(0.0), F32(0.0), F32(0.0))
 
     def add(self, x: float, y: float, z: float) -> None:
-        s = self.sum
-        self.sum = [s[0] + F32(x), s[1] + F32(y), s[2] + F32(z)]
-        self.count += 1
+        self.samples.append((x, y, z))
+
+    @property
+    def count(self) -> int:
+        return len(self.samples)
 
     def finalize(self) -> tuple[np.float32, np.float32, np.float32]:
-        if self.count > 0:
-            n = F32(self.count)
+        if self.samples:
+            # each sample a float32 (Axis3f), summed in float32 in arrival order (cumsum is
+            # sequential, where sum would pair)
+            s = np.cumsum(np.array(self.samples, dtype=F32), axis=0, dtype=F32)[-1]
+            n = F32(len(self.samples))
             f = self.factor
-            self.sub = (self.sum[0] * f / n, self.sum[1] * f / n, self.sum[2] * f / n)
-            self.count = 0
-            self.sum = [F32(0.0), F32(0.0), F32(0.0)]
+            self.sub = (s[0] * f / n, s[1] * f / n, s[2] * f / n)
+            self.samples = []
         return self.sub

@@ -16,6 +16,7 @@ import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from cfrl.firmware.kalman_estimator import kalman_log_getters
 from cfrl.firmware.memory import TYPE_LH
 from cfrl.geometry import RAD2DEG, legacy_rpy_deg
 
@@ -148,6 +149,8 @@ def log_getters(fw: Firmware) -> dict[str, Getter]:
     vec("kalman", lambda: est.est.var_vel, ("varPX", "varPY", "varPZ"))
     # kalman.q0..q3 are w, x, y, z
     vec("kalman", lambda: (est.est.quat[3], *est.est.quat[:3]), ("q0", "q1", "q2", "q3"))
+    # while the port of the firmware's filter runs, the kalman group is its own state
+    g.update(kalman_log_getters(est, g))
 
     g["range.zrange"] = lambda: est.sens.zrange_mm
     g["motion.motion"] = lambda: int(est.sens.squal > 0)

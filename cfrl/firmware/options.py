@@ -22,7 +22,13 @@
   deck measures world positions, so the estimate starts at ``x,y``; the Flow deck (and no
   deck) is relative, so the estimate starts at 0,0 wherever the drone stands;
 - ``world`` the name of a shared world the drone joins (:mod:`cfrl.sim.world`): the drones of
-  one process with the same name are one fleet, watched for their closest approach.
+  one process with the same name are one fleet, watched for their closest approach;
+- ``estimator`` what serves ``stabilizer.estimator`` 2 (the firmware's choice with a
+  positioning deck): ``kalman`` (the port of the firmware's Kalman filter,
+  :mod:`cfrl.firmware.kalman_estimator`) or ``noise`` (default: the fast noise model on the
+  truth, :mod:`cfrl.firmware.estimator`);
+- ``lh_rate`` the Lighthouse deck's position rate for the Kalman filter, Hz (default 50;
+  1–500), ``lh_delay_ms`` its delay (default 10; 0–500).
 
 cflib's radio options that tools append (``safelink``, ``autoping``, ``ackfilter``) are
 accepted and ignored; any other name, or an option given twice, is an error.  ``seed`` is 0 to
@@ -44,6 +50,7 @@ from cfrl.errors import ConfigError
 SCHEME = "sim"
 DECKS = ("flow", "lighthouse", "none")
 BACKENDS = ("numpy", "pybullet")
+ESTIMATORS = ("kalman", "noise")
 _IGNORED = {"safelink", "autoping", "ackfilter"}
 START_MAX_M = 1000.0
 """The farthest start from the world origin, m (a lab, not a map: far out, float32 logs
@@ -71,6 +78,12 @@ class SimOptions:
     """Where the body stands on the floor at power-on, x, y m (world frame)."""
     world: str | None = None
     """The shared world the drone joins by name (:mod:`cfrl.sim.world`); None: alone."""
+    estimator: str = "noise"
+    """What serves ``stabilizer.estimator`` 2: ``kalman`` or ``noise`` (see the module)."""
+    lh_rate: float = 50.0
+    """Lighthouse positions into the Kalman filter, Hz."""
+    lh_delay_ms: float = 10.0
+    """Their delay from the measured instant, ms."""
     physics_dt: float | None = None
     """Physics step, s: 0.001 (one per 1 kHz firmware tick) or 0.002 (two ticks per step);
     None picks by cost: 1 ms for pybullet, 2 ms for numpy (whose 1 ms step costs a quarter of
@@ -115,6 +128,12 @@ class SimOptions:
         if self.world is not None and not _WORLD_NAME.fullmatch(self.world):
             raise ConfigError(f"world={self.world!r}: a name of letters, digits, '-', '_', '.' "
                               "or ':' (at most 64)")
+        if self.estimator not in ESTIMATORS:
+            raise ConfigError(f"estimator={self.estimator!r}: choose one of {', '.join(ESTIMATORS)}")
+        if not 1.0 <= self.lh_rate <= 500.0:
+            raise ConfigError(f"lh_rate={self.lh_rate:g}: must be between 1 and 500 Hz")
+        if not 0.0 <= self.lh_delay_ms <= 500.0:
+            raise ConfigError(f"lh_delay_ms={self.lh_delay_ms:g}: must be between 0 and 500 ms")
         if self.physics_dt not in (None, 0.001, 0.002):
             raise ConfigError(f"physics_dt={self.physics_dt:g}: 0.001 or 0.002 s")
 
@@ -166,9 +185,9 @@ def parse_uri(uri: str, check_files: bool = True) -> SimOptions:
         if key in seen:
             raise ConfigError(f"sim:// option {key} is given twice; give it once")
         seen.add(key)
-        if key in ("deck", "backend", "model"):
+        if key in ("deck", "backend", "model", "estimator"):
             fields[key] = text
-        elif key in ("loss", "latency_ms", "vbat", "drop_after_s"):
+        elif key in ("loss", "latency_ms", "vbat", "drop_after_s", "lh_rate", "lh_delay_ms"):
             fields[key] = _number(key, text)
         elif key == "seed":
             try:
@@ -198,7 +217,8 @@ def parse_uri(uri: str, check_files: bool = True) -> SimOptions:
         else:
             raise ConfigError(
                 f"unknown sim:// option {key!r}; known: deck, loss, latency_ms, drop_after_s, "
-                "vbat, seed, backend, eeprom, wind, model, estimate_error, start, world")
+                "vbat, seed, backend, eeprom, wind, model, estimate_error, start, world, "
+                "estimator, lh_rate, lh_delay_ms")
     opts = SimOptions(**fields)  # type: ignore[arg-type]
     if check_files:
         opts.check_files()
