@@ -285,7 +285,8 @@ class KalmanCore:
                p.meas_noise_gyro_yaw)
         if key != self._noise_key:
             self._noise_key = key
-            self._noise_add = _process_noise(p, dt)
+            with np.errstate(all="ignore"):  # any float a parameter takes, as the C
+                self._noise_add = _process_noise(p, dt)
             self._noise_add_list = self._noise_add.tolist()
         if USE_JIT:
             kalman_jit.process_noise(self.P, self._noise_add)

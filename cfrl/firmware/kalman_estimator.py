@@ -18,8 +18,8 @@ wakes the task.  Measurements (:class:`MeasurementConfig`): the Lighthouse deck'
 beam position (σ 0.01 m in the filter, as ``lighthouse_position_est.c``) at ``lh_rate_hz``
 after ``lh_delay_ms``; the Flow deck's counts every 10 ms (from the true body velocity over
 the height and the body rates, the model ``mm_flow.c`` assumes, with ``flow_noise_counts``
-of noise, rounded to counts, dropped at 100 counts or more as the deck driver does, and only
-above the PMW3901's 8 cm minimum) and its ToF range every 25 ms (below 5 m, the σ of
+of noise, rounded to counts, dropped at 100 counts or more as the deck driver does; below
+0.1 m at that height, the filter's own floor) and its ToF range every 25 ms (below 5 m, the σ of
 ``zranger2.c``); external positions and poses sent over CRTP, with ``locSrv.extPosStdDev``
 and ``extQuatStdDev``.  Units: SI inside; the firmware's g and deg/s for the IMU.
 """
@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cfrl.firmware import kalman_jit
 from cfrl.firmware.estimator import DeckEstimator, Estimate, Sensors
 from cfrl.firmware.kalman_core import KalmanCore, KalmanParams, SubSampler, within_bounds
 from cfrl.firmware.kalman_mm import (
@@ -57,7 +58,7 @@ PARAM_FIELDS = {
 ``coreParams`` directly: a write takes effect at the next call that reads it)."""
 FLOW_K = 0.01 * 35.0 / 0.71674 * 10.0
 """Counts per (rad of flow) in one 10 ms frame: dt·Npix/θpix over ``FLOW_RESOLUTION``."""
-PMW_MIN_HEIGHT = 0.08
+FLOW_MIN_HEIGHT = 0.1
 TOF_MAX_M = 5.0
 _EXP_COEFF = math.log(0.2 / 0.0025) / (4.0 - 2.5)
 
@@ -85,6 +86,8 @@ class FirmwareEstimator:
                  param: Callable[[str], float], is_flying: Callable[[], bool],
                  config: MeasurementConfig | None = None) -> None:
         self.noise = DeckEstimator(deck, seed, floor_offset)
+        if implementation == "kalman":
+            kalman_jit.warm_up()  # before the real-time loop runs, not in its first tick
         self.deck = deck
         self.implementation = implementation
         self.param = param
@@ -212,6 +215,11 @@ class FirmwareEstimator:
         self._gyro.add(*s.gyro)
         self._acc_latest = (s.acc[0], s.acc[1], s.acc[2])
         self._gyro_latest = (s.gyro[0], s.gyro[1], s.gyro[2])
+        if now - self._rate_window_ms >= 1000:  # statsCnt: the events of the last second
+            c = self._counts
+            self.rates = (float(c[0]), float(c[1]), float(c[2]))
+            self._counts = [0, 0, 0]
+            self._rate_window_ms = now
         counts = self._counts
         if now >= self._next_prediction_ms:
             self._read_params()
@@ -231,10 +239,6 @@ class FirmwareEstimator:
             self._init_kalman(now)
         self._externalize(self._pending)
         counts[0] += 1
-        if now - self._rate_window_ms >= 1000:
-            self.rates = (float(counts[0]), float(counts[1]), float(counts[2]))
-            self._counts = [0, 0, 0]
-            self._rate_window_ms = now
 
     def _measure(self, now: int, pos: list[float], vel: list[float], quat: list[float],
                  omega: list[float]) -> None:
@@ -271,9 +275,9 @@ class FirmwareEstimator:
         """One PMW3901 frame: counts from the truth (body velocity, tilt, height, rates)."""
         core = self.core
         assert core is not None
-        height = pos[2] - self.noise.floor_offset
-        if height < PMW_MIN_HEIGHT:
-            return
+        # below the filter's 0.1 m floor the counts are computed at it, as the model does
+        # (on the floor at rest they are noise around 0, which holds the velocity at 0)
+        height = max(pos[2] - self.noise.floor_offset, FLOW_MIN_HEIGHT)
         x, y, z, w = quat
         r22 = 1.0 - 2.0 * (x * x + y * y)
         if r22 < 0.1:

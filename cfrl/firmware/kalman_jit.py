@@ -237,4 +237,25 @@ def finalize(S, q, R, P):
     _sym_bound(P, np.zeros((N, N), dtype=np.float32))
 
 
-__all__ = ["AVAILABLE", "finalize", "predict", "process_noise", "scalar_update"]
+_warm = False
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel now, once per process: the first
+    call costs one to two seconds, which inside the real-time loop would stall the drone."""
+    global _warm
+    if _warm or not AVAILABLE:
+        return
+    S, q, R = np.zeros(N, dtype=F32), np.array((1, 0, 0, 0), dtype=F32), np.eye(3, dtype=F32)
+    P = np.eye(N, dtype=F32)
+    v3 = np.zeros(3, dtype=F32)
+    predict(S, q, R, P, q.copy(), np.zeros(7, dtype=F32), v3, v3, F32(0.01), False)
+    process_noise(P, np.zeros(N, dtype=F32))
+    h = np.zeros(N, dtype=F32)
+    h[0] = 1
+    scalar_update(S, P, h, F32(0.0), F32(1.0))
+    finalize(S, q, R, P)
+    _warm = True
+
+
+__all__ = ["AVAILABLE", "finalize", "predict", "process_noise", "scalar_update", "warm_up"]

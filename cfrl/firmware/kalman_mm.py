@@ -9,13 +9,18 @@ measurement in the PMW3901's accumulated counts (the firmware reads "10× the mo
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ParamSpec, TypeVar
 
 import numpy as np
 
 from cfrl.firmware.kalman_core import D0, DIM, F32, PX, PY, KalmanCore, X, Z
 
+P = ParamSpec("P")
+T = TypeVar("T")
 FLOW_RESOLUTION = F32(0.10)
 NPIX = F32(35.0)
 THETAPIX = F32(0.71674)
@@ -45,18 +50,32 @@ class FlowLog:
     meas_ny: float = 0.0
 
 
+def _quiet(f: Callable[P, T]) -> Callable[P, T]:
+    """Run ``f`` without numpy's floating-point warnings: a non-finite measurement (a CRTP
+    pose of NaN) makes a NaN state silently, as the C does."""
+
+    @functools.wraps(f)
+    def run(*args: P.args, **kwargs: P.kwargs) -> T:
+        with np.errstate(all="ignore"):
+            return f(*args, **kwargs)
+
+    return run
+
+
 def _unit(i: int) -> np.ndarray:
     h = np.zeros(DIM, dtype=F32)
     h[i] = 1
     return h
 
 
+@_quiet
 def update_with_position(core: KalmanCore, pos: tuple[float, float, float], std_dev: float) -> None:
     """``kalmanCoreUpdateWithPosition``: three scalar updates of x, y, z."""
     for i in range(3):
         core.scalar_update(_unit(X + i), F32(pos[i]) - core.S[X + i], F32(std_dev))
 
 
+@_quiet
 def update_with_pose(core: KalmanCore, pos: tuple[float, float, float],
                      quat: tuple[float, float, float, float], std_pos: float,
                      std_quat: float) -> None:
@@ -79,6 +98,7 @@ def update_with_pose(core: KalmanCore, pos: tuple[float, float, float],
         core.scalar_update(_unit(D0 + i), err[i], F32(std_quat))
 
 
+@_quiet
 def update_with_flow(core: KalmanCore, flow: FlowMeasurement, gyro_deg: tuple[float, float, float],
                      deck_pos: tuple[float, float, float] = (0.0, 0.0, 0.0),
                      log: FlowLog | None = None) -> None:
@@ -112,6 +132,7 @@ def update_with_flow(core: KalmanCore, flow: FlowMeasurement, gyro_deg: tuple[fl
         log.meas_nx, log.meas_ny = float(meas_x), float(meas_y)
 
 
+@_quiet
 def update_with_tof(core: KalmanCore, distance: float, std_dev: float) -> bool:
     """``kalmanCoreUpdateWithTof``: the down-range ``distance`` (m) against the height over
     the cosine of the tilt less half the 15° cone; skipped (False) when tilted more than
