@@ -4,9 +4,11 @@ Needs a crazyflie-firmware git checkout (a work tree or a bare mirror; its files
 ``git show HEAD:…`` into a temporary folder) and gcc.  The C side is the firmware's
 ``kalman_core.c``, ``mm_position.c``, ``mm_pose.c``, ``mm_flow.c``, ``mm_tof.c`` and
 ``axis3fSubSampler.c`` (the IMU averaging between predictions), behind a small command
-harness of ours; the stub headers it needs (``cf_math.h`` with plain matrix products and
-libm's float trigonometry in place of CMSIS-DSP, which the mirror does not carry,
-``cfassert.h``, ``static_mem.h``) are written here.  The Python side is
+harness of ours; the port runs both ways it can (numba's kernels,
+:mod:`cfrl.firmware.kalman_jit`, and the numpy code used without numba).  The stub headers
+the C needs (``cf_math.h`` with plain matrix products and libm's float trigonometry in
+place of CMSIS-DSP, which the mirror does not carry, ``cfassert.h``, ``static_mem.h``) are
+written here.  The Python side is
 :mod:`cfrl.firmware.kalman_core` and :mod:`cfrl.firmware.kalman_mm`.
 
 The chain is what ``estimator_kalman.c``'s task does every 1 ms tick: an accelerometer (g)
@@ -39,6 +41,8 @@ from typing import Any
 import numpy as np
 from crosscheck_common import CHAIN_FILES, build, firmware_version
 from kalman_chain import Cmd, chain, run_port
+
+from cfrl.firmware import kalman_core
 
 FIXTURE = Path(__file__).resolve().parents[1] / "tests" / "firmware" / "data" / "kalman_c_fixture.json"
 
@@ -224,15 +228,20 @@ def main() -> int:
             (work / name).write_text(text)
         exe = build(args.firmware, work, FILES, SOURCES, HARNESS)
         runs = []
+        paths = [True, False] if kalman_core.USE_JIT else [False]
         for seed in range(args.seeds):
             cmds = chain(args.ticks, seed)
             c = run_c(exe, cmds)
-            py = run_port(cmds)
-            r = compare(py, c)
-            r["seed"] = seed
-            r["commands"] = {k: sum(1 for x in cmds if x.op == k) for k in "pnxoftz"}
-            runs.append(r)
-            print(json.dumps(r))
+            for jit in paths:
+                # both ways the port runs: numba's kernels, and the numpy code without numba
+                kalman_core.USE_JIT = jit
+                r = compare(run_port(cmds), c)
+                r["seed"] = seed
+                r["path"] = "numba" if jit else "numpy"
+                r["commands"] = {k: sum(1 for x in cmds if x.op == k) for k in "pnxoftz"}
+                runs.append(r)
+                print(json.dumps(r))
+            kalman_core.USE_JIT = paths[0]
         if args.fixture:
             cmds = chain(600, 1234)
             c = run_c(exe, cmds)
@@ -243,11 +252,15 @@ def main() -> int:
                 "firmware": firmware_version(args.firmware), "ticks": 600, "seed": 1234,
                 "every": 10, "rows": c[::10].tolist()}) + "\n")
     from results_io import write_result
-    worst = {k: max(r[k]["max_rel_diff"] for r in runs) for k in columns()}
+    by_path = {}
+    for path in sorted({r["path"] for r in runs}):
+        sel = [r for r in runs if r["path"] == path]
+        by_path[path] = {
+            "worst_rel_diff": {k: max(r[k]["max_rel_diff"] for r in sel) for k in columns()},
+            "worst_abs_diff": {k: max(r[k]["max_abs_diff"] for r in sel) for k in columns()}}
     write_result("kalman_crosscheck", {
         "firmware": firmware_version(args.firmware), "ticks_per_seed": args.ticks,
-        "seeds": args.seeds, "tolerance_rel": TOL_REL, "worst_rel_diff": worst,
-        "worst_abs_diff": {k: max(r[k]["max_abs_diff"] for r in runs) for k in columns()},
+        "seeds": args.seeds, "tolerance_rel": TOL_REL, "by_path": by_path,
         "ticks_over_tolerance": sum(r["ticks_over_tolerance"] for r in runs),
         "passed": all(r["ticks_over_tolerance"] == 0 for r in runs), "runs": runs})
     return 0 if all(r["ticks_over_tolerance"] == 0 for r in runs) else 1

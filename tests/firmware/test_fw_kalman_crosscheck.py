@@ -17,11 +17,14 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
 
 from kalman_chain import chain, run_port  # noqa: E402
 from kalman_crosscheck import FILES, FIXTURE, HARNESS, KALMAN_STUBS, SOURCES, compare, run_c  # noqa: E402
+
+from cfrl.firmware import kalman_core  # noqa: E402
 
 FIRMWARE = os.environ.get("CFRL_FIRMWARE", "/work/.mirror/bitcraze+crazyflie-firmware/repo")
 
@@ -34,7 +37,11 @@ def _have_firmware() -> bool:
     return r.returncode == 0
 
 
-def test_port_matches_recorded_c_outputs():
+@pytest.mark.parametrize("jit", [True, False], ids=["numba", "numpy"])
+def test_port_matches_recorded_c_outputs(jit: bool, monkeypatch: pytest.MonkeyPatch):
+    if jit and not kalman_core.kalman_jit.AVAILABLE:
+        jit = False  # without numba the core always runs its numpy code: that is checked
+    monkeypatch.setattr(kalman_core, "USE_JIT", jit)
     data = json.loads(FIXTURE.read_text())
     c = np.array(data["rows"], dtype=float)
     py = run_port(chain(data["ticks"], data["seed"]))[::data["every"]]
