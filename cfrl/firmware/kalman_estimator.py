@@ -122,6 +122,7 @@ class FirmwareEstimator:
         self.resets = 0
         """Times the state-bounds supervisor reset the filter."""
         self._t_ms = 0
+        self._init_due = False
         self._max_pos = 100.0
         self._max_vel = 10.0
         self._ext_version = -1
@@ -149,7 +150,8 @@ class FirmwareEstimator:
             return
         want = estimator_type == 2 and self.implementation == "kalman"
         if want and not self.kalman_active:
-            self._init_kalman(self._t_ms)
+            # at the next tick, on its clock (a drone rebooted after an assert is not at 0 ms)
+            self._init_due = True
         self.kalman_active = want
 
     def _read_params(self) -> None:
@@ -196,8 +198,11 @@ class FirmwareEstimator:
         """Advance by one tick given the truth (as :meth:`DeckEstimator.update`)."""
         self._t_ms = now = int(round(t * 1000))
         self.noise.update(t, dt, pos, vel, acc_world, quat, omega)
-        if not self.kalman_active or self.core is None:
+        if not self.kalman_active:
             return  # the noise model as it always was (its IMU has no bias)
+        if self._init_due:
+            self._init_due = False
+            self._init_kalman(now)
         s = self.noise.sens
         gb, ab = self.gyro_bias, self.acc_bias
         s.gyro = [s.gyro[0] + gb[0], s.gyro[1] + gb[1], s.gyro[2] + gb[2]]

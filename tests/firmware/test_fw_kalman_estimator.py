@@ -49,8 +49,10 @@ def test_lighthouse_estimate_converges_and_the_parameter_switches(tmp_path: Path
     _write(fw, "stabilizer.estimator", "<B", 1)
     assert not est.kalman_active and est.est is est.noise.est
     _write(fw, "stabilizer.estimator", "<B", 2)
+    fw.advance(1)
     assert est.kalman_active and est.core is not None
-    assert float(est.core.P[0, 0]) == pytest.approx(1e4)  # kalmanCoreInit: 100² again
+    # kalmanCoreInit again: 100² of x variance, clamped to MAX_COVARIANCE by the first finalise
+    assert float(est.core.P[0, 0]) == 100.0 and est.core.last_prediction_ms == fw.now_ms - 1
 
 
 def test_flow_deck_on_the_floor_holds_still(tmp_path: Path):
