@@ -24,8 +24,10 @@ thread, which works the queue before each tick, as the firmware's CRTP tasks tak
 from their queues.  The queue is bounded (:data:`INBOX_MAX`, oldest dropped and
 counted), so no burst of datagrams can hold up the link or the tick.
 
-Which parameters act and how the controller is selected: :mod:`cfrl.firmware.fw_params`;
-the ports and the packet intake: :mod:`cfrl.firmware.fw_ports`.
+The firmware is three parts: the body under it (physics, effects, battery, truth:
+:mod:`cfrl.firmware.body`), the CRTP ports and the packet intake (:mod:`cfrl.firmware.fw_ports`)
+with which parameters act and how the controller is selected (:mod:`cfrl.firmware.fw_params`),
+and here the boot and the tick.
 
 A failed ``ASSERT`` (:mod:`cfrl.firmware.cfassert`: the carefree ``flightmode.yawMode`` 0 on a
 legacy setpoint, ``system.doAssert``) does what ``assertFail`` does: motors stopped at once, the
@@ -42,7 +44,6 @@ estimator and supervisor never run and its motors stay off, until a power cycle
 from __future__ import annotations
 
 import collections
-import dataclasses
 import logging
 import math
 import threading
@@ -54,7 +55,8 @@ import numpy as np
 from cfrl.control.mellinger import ControlOutput
 from cfrl.control.stabilizer import Stabilizer
 from cfrl.firmware import crtp
-from cfrl.firmware.battery import STATE_SHUTDOWN, battery_for
+from cfrl.firmware.battery import STATE_SHUTDOWN
+from cfrl.firmware.body import Body
 from cfrl.firmware.catalog import log_entries, param_specs
 from cfrl.firmware.cfassert import (
     REBOOT_MS,
@@ -87,11 +89,6 @@ from cfrl.firmware.params import ParamService, ParamTable
 from cfrl.firmware.setpoints import CONTROLLER_SETPOINTS, STOP, level_out
 from cfrl.firmware.supervisor import Supervisor
 from cfrl.geometry import RAD2DEG, quat_mul, yaw_from_quat
-from cfrl.sim.backend import make_physics
-from cfrl.sim.effects import Actuator
-from cfrl.sim.effects_loop import effects_one
-from cfrl.sim.models import load_named
-from cfrl.sim.state import DroneState
 from cfrl.sim.world import Member
 
 LINK_TIMEOUT_MS = 1000
@@ -106,7 +103,7 @@ log = logging.getLogger("cfrl.sim")
 
 
 
-class Firmware(ParamBindings, CrtpPorts):
+class Firmware(Body, ParamBindings, CrtpPorts):
     """One powered-on simulated Crazyflie (see the module docstring)."""
 
     def __init__(self, options: SimOptions, emit: Emit, world_member: Member | None = None) -> None:
@@ -117,41 +114,10 @@ class Firmware(ParamBindings, CrtpPorts):
         self.emit = emit
         self.lock = threading.RLock()
         self.now_ms = 0
-        named = load_named(self.options.model)
-        self.model = named.model
-        self.physics = make_physics(self.options.backend, n=1, dt=self.options.physics_step,
-                                    model=self.model, aero=named.aero)
-        # on the floor at the start position: the truth is world-frame; what the estimator
-        # makes of it is the deck's business (cfrl.firmware.estimator: lighthouse absolute,
-        # flow relative to where it stands)
-        sx, sy = self.options.start
-        self.physics.reset(DroneState.at_rest(1, np.array([sx, sy, self.model.collision_half_height])))
-        self.physics.external_force[:] = np.array(self.options.wind, dtype=float)
-        # the model's identified effects (battery, firmware compensation, trim, drag) between
-        # the power distribution and the rotors, as the fast path flies them (cfrl.sim.effects)
-        self._effects = named.effects if named.effects.any else None
-        self._actuator = Actuator([named.effects], self.options.physics_step, [self.model]) \
-            if self._effects else None
-        # motors.c motorsSetRatio: with motorPowerSet.enable the parameter *replaces* the ratio
-        # the power distribution compensated, so the override reaches the motors uncompensated
-        self._override_actuator = Actuator([dataclasses.replace(named.effects, compensation=False)],
-                                           self.options.physics_step, [self.model]) \
-            if self._effects and named.effects.compensation else None
-        self._ticks_per_physics = int(round(self.options.physics_step * 1000))
+        self._init_body()
         self._est_track = load_track(self.options.estimate_error) if self.options.estimate_error else None
         self._est_track_t0: int | None = None
         """The tick the first position setpoint arrived at (the recorded error's time zero)."""
-        s = self.physics.state()
-        self.truth_pos = s.pos[0].tolist()
-        self.truth_vel = s.vel[0].tolist()
-        self.truth_quat = s.quat[0].tolist()
-        self.truth_omega = s.omega[0].tolist()
-        self.truth_rpm = s.rpm[0].tolist()
-        if self.world_member is not None:
-            self.world_member.place(self.truth_pos, 0)
-        self.truth_acc = [0.0, 0.0, 0.0]
-
-        self.battery = battery_for(named.effects, self.options.vbat)
         self.eeprom = Eeprom(self.options.eeprom)
         self.last_client: Any = None
         self.rx_count = self.tx_count = 0
@@ -276,34 +242,6 @@ class Firmware(ParamBindings, CrtpPorts):
     def _yaw_deg(self) -> float:
         x, y, z, w = self.estimator.est.quat
         return yaw_from_quat(x, y, z, w) * RAD2DEG
-
-    def _step_physics(self) -> None:
-        # plain floats all the way (Actuator.step_one, PybulletPhysics.truth): this runs every
-        # 1 ms of wall time, and numpy on four numbers costs more than the arithmetic
-        pwm: list[float] = [float(x) for x in self.pwm]
-        if self._actuator is not None and self._effects is not None:
-            act = self._actuator
-            if self._override_actuator is not None and self.params["motorPowerSet.enable"]:
-                act = self._override_actuator
-            pwm, force = effects_one(act, self._effects, self.model, pwm, float(self.battery.vbat),
-                                     self.truth_vel, self.options.wind)
-            if self._override_actuator is not None:
-                # one battery filter (stabilizer.c runs it every tick, override or not)
-                other = self._override_actuator if act is self._actuator else self._actuator
-                other.v_filtered = act.v_filtered.copy()
-            if force is not None:
-                self.physics.external_force[0] = force
-        self.physics.step(np.array([pwm]))
-        pos, vel, quat, omega, rpm = self.physics.truth()
-        dt = self.options.physics_step
-        self.truth_acc = [(vel[i] - self.truth_vel[i]) / dt for i in range(3)]
-        self.truth_pos = pos
-        self.truth_vel = vel
-        self.truth_quat = quat
-        self.truth_omega = omega
-        self.truth_rpm = rpm
-        if self.world_member is not None:
-            self.world_member.update(self.now_ms, pos)
 
     def tick(self) -> None:
         """Advance the firmware by one millisecond (queued packets first)."""

@@ -20,7 +20,7 @@ PKG = Path(__file__).resolve().parents[2] / "cfrl"
 HOME = {"sim/effects.py", "sim/effects_loop.py"}
 """The effects and their one step; ``sim/effects_batch.py`` (the episode batches) steps through it."""
 CALLERS = ["sim/population.py", "sim/replay.py", "rl/tune/env.py", "rl/hover/population_batch.py",
-           "rl/hover/lowlevel_population.py", "firmware/firmware.py"]
+           "rl/hover/lowlevel_population.py", "firmware/body.py"]
 
 
 def _calls(path: Path) -> set[str]:
