@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from contextlib import nullcontext
 from pathlib import Path
 
@@ -96,13 +97,38 @@ def push(
     console.print(t)
 
 
+DECK_HELP = ("Positioning deck every drone needs: lighthouse (world-frame estimate: each drone's "
+             "trajectory is moved onto its initial_position) or flow (relative estimate from 0,0 at "
+             "take-off: each trajectory is flown unshifted, about the drone's own take-off point).")
+GAINS_HELP = ("Push and verify this gain set on every drone first (v1, latest, firmware, a file); "
+              "default: each drone flies its current gains.")
+MIN_SEP_HELP = ("Minimum separation, m, centre to centre. Before any drone takes off: refused (exit 5, "
+                "naming the pair) when two drones stand closer, would fly their trajectories (started "
+                "together) closer, or one's climb or landing would pass closer to where another waits "
+                "(standing, holding its start or end). In flight, a guard: when two drones' estimates "
+                "(in the world frame, one of them airborne) come closer, every drone lands and the "
+                "command exits 6 naming the pair. Default 0.251: twice the CF2X's rotor-tip-to-tip "
+                "span, 2·(arm 0.0397 + prop radius 0.0231) m (cfrl.model). 0 turns both off.")
+ON_ABORT_HELP = ("When one drone fails (safety abort, link lost, preflight, flight error): land every "
+                 "drone (land), or let the others fly on (continue). Ctrl-C and the separation guard "
+                 "always land all.")
+SETPOINTS_HELP = "How references are streamed: shaped, position or full_state (as cfrl fly)."
+OVERWRITE_HELP = "Replace the --log file if it exists (default: an existing log is refused)."
+LOG_PATH_HELP = "Where --log writes (a .mcap file; after --log)."
+
+
+def _log_help(what: str) -> str:
+    return (f"One MCAP for the whole fleet flight, flight_logs/UTCTIME-fleet-fly-{what}.mcap (or "
+            "LOG_PATH): each drone's channels under its own prefix (/cf1/pose, …; the fleet file's "
+            "name made topic-safe), its metadata as cfrl.flight/NAME and cfrl.result/NAME, the fleet "
+            "file attached. Read one drone with cfrl logs info LOG --drone NAME or cfrl compare-logs "
+            "A B --drone NAME.")
+
+
 @fly_app.command("helix")
 def fly_helix(
     fleet: Path = typer.Option(..., "--fleet", help=FLEET_HELP),
-    deck: str = typer.Option("lighthouse", "--deck", help=(
-        "Positioning deck every drone needs: lighthouse (world-frame estimate: each helix is "
-        "centred on the drone's initial_position) or flow (relative estimate from 0,0 at take-off: "
-        "each helix is flown unshifted, about the drone's own take-off point).")),
+    deck: str = typer.Option("lighthouse", "--deck", help=DECK_HELP),
     height: float = typer.Option(0.5, help="Rise of the helix, m."),
     radius: float = typer.Option(0.3, help="Radius, m."),
     turns: float = typer.Option(1.0, help="Number of turns."),
@@ -110,30 +136,13 @@ def fly_helix(
                                        "(default: the path in 10 s)."),
     duration: float | None = typer.Option(None, help="Time along the helix, s (instead of --speed)."),
     z0: float = typer.Option(0.5, "--z0", help="Altitude of the start of the helix, m."),
-    gains: str | None = typer.Option(None, "--gains", help="Push and verify this gain set on every "
-                                     "drone first (v1, latest, firmware, a file); default: each "
-                                     "drone flies its current gains."),
-    min_separation: float | None = typer.Option(
-        None, "--min-separation", help="Separation guard, m, centre to centre: when two drones' "
-        "estimates (in the world frame, one of them airborne) come closer, every drone lands and "
-        "the command exits 6 naming the pair. Default 0.251: twice the CF2X's rotor-tip-to-tip "
-        "span, 2·(arm 0.0397 + prop radius 0.0231) m (cfrl.model). 0 turns the guard off."),
-    on_abort: str = typer.Option("land", "--on-abort", help="When one drone fails (safety abort, "
-                                 "link lost, preflight, flight error): land every drone (land), or "
-                                 "let the others fly on (continue). Ctrl-C and the separation "
-                                 "guard always land all."),
-    log: bool = typer.Option(False, "--log", help="One MCAP for the whole fleet flight, flight_logs/"
-                             "UTCTIME-fleet-fly-helix.mcap (or LOG_PATH): each drone's channels "
-                             "under its own prefix (/cf1/pose, …; the fleet file's name made "
-                             "topic-safe), its metadata as cfrl.flight/NAME and cfrl.result/NAME, "
-                             "the fleet file attached. Read one drone with cfrl logs info LOG "
-                             "--drone NAME or cfrl compare-logs A B --drone NAME."),
-    log_path: Path | None = typer.Argument(None, help="Where --log writes (a .mcap file; after --log).",
-                                           show_default=False),
-    overwrite: bool = typer.Option(False, "--overwrite", help="Replace the --log file if it exists "
-                                   "(default: an existing log is refused)."),
-    setpoints: str = typer.Option("shaped", "--setpoints", help="How references are streamed: "
-                                  "shaped, position or full_state (as cfrl fly helix)."),
+    gains: str | None = typer.Option(None, "--gains", help=GAINS_HELP),
+    min_separation: float | None = typer.Option(None, "--min-separation", help=MIN_SEP_HELP),
+    on_abort: str = typer.Option("land", "--on-abort", help=ON_ABORT_HELP),
+    log: bool = typer.Option(False, "--log", help=_log_help("helix")),
+    log_path: Path | None = typer.Argument(None, help=LOG_PATH_HELP, show_default=False),
+    overwrite: bool = typer.Option(False, "--overwrite", help=OVERWRITE_HELP),
+    setpoints: str = typer.Option("shaped", "--setpoints", help=SETPOINTS_HELP),
     max_rmse: float = typer.Option(HELIX_MAX_RMSE_M, "--max-rmse", help="Verdict per drone: it fails "
                                    "when its tracking RMSE on any axis is above this, m (exit 7; "
                                    "default: a third of the 0.3 m radius, as cfrl fly helix)."),
@@ -146,9 +155,10 @@ def fly_helix(
     drone is there; then all start at one host instant: a shared start time, not a broadcast
     command (each drone takes its own streamed setpoints; the start skew is reported). Each
     drone is judged on its own clock as cfrl fly helix judges one. If a drone fails, or on
-    Ctrl-C, every other drone lands (--on-abort). Exit 0 when every drone passed; otherwise,
-    after the table, one line naming the drones that failed and the worst drone's exit code
-    (6 for the separation guard and Ctrl-C).
+    Ctrl-C, every other drone lands (--on-abort). Before any drone takes off, plans closer than
+    --min-separation are refused (exit 5). Exit 0 when every drone passed; otherwise, after the
+    table, one line naming the drones that failed and the worst drone's exit code (6 for the
+    separation guard and Ctrl-C).
 
     Example: cfrl fleet fly helix --fleet crazyflies.yaml --duration 5 --log
     """
@@ -165,26 +175,85 @@ def fly_helix(
     if json_out:
         print_json(s)
     else:
-        _render_fleet_helix(s)
+        _render_fleet(s, "fleet helix", tuple(
+            (f"RMSE {a} [m]", lambda r, a=a: f"{r['rmse_m'][a]:.4f}") for a in "xyz"))
     raise_if_fleet_failed(s)
 
 
-def _render_fleet_helix(s: dict) -> None:
-    t = Table(title=escape(f"fleet helix, {s['deck']} deck ({s['fleet']})"))
-    for col in ("drone", "RMSE x [m]", "RMSE y [m]", "RMSE z [m]", "start [ms]", "verdict"):
+@fly_app.command("step")
+def fly_step(
+    fleet: Path = typer.Option(..., "--fleet", help=FLEET_HELP),
+    axis: str = typer.Option("z", help="Axis of the step: x, y or z (the same for every drone)."),
+    size: float = typer.Option(0.5, help="Step size, m."),
+    deck: str = typer.Option("lighthouse", "--deck", help=DECK_HELP),
+    z0: float = typer.Option(0.5, "--z0", help="Hover altitude before the step, m."),
+    settle: float = typer.Option(2.0, help="Hover time before the step, s."),
+    duration: float = typer.Option(4.0, help="Time judged after the step, s."),
+    gains: str | None = typer.Option(None, "--gains", help=GAINS_HELP),
+    min_separation: float | None = typer.Option(None, "--min-separation", help=MIN_SEP_HELP),
+    on_abort: str = typer.Option("land", "--on-abort", help=ON_ABORT_HELP),
+    log: bool = typer.Option(False, "--log", help=_log_help("step")),
+    log_path: Path | None = typer.Argument(None, help=LOG_PATH_HELP, show_default=False),
+    overwrite: bool = typer.Option(False, "--overwrite", help=OVERWRITE_HELP),
+    setpoints: str = typer.Option("shaped", "--setpoints", help=SETPOINTS_HELP),
+    max_rmse: float | None = typer.Option(None, "--max-rmse", help="Verdict per drone: it fails when "
+                                          "its RMSE against its step reference on any axis is above "
+                                          "this, m (exit 7; default: no verdict, as cfrl fly step)."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Every enabled drone flies the report's step test where it stands, all stepping together.
+
+    As cfrl fly step, moved to each drone's place: hover at --z0 for --settle s, then a step of
+    --size m along --axis. The drones take off on their own links, hold the step's start until
+    every drone is there, and start together (so they step at one instant; the start skew is
+    reported). Each drone is judged on its own clock: rise time, settling time, overshoot, peak,
+    and the RMSE against its step reference. Separation, --on-abort, the guard, --log and the
+    exit codes are cfrl fleet fly helix's.
+
+    Example: cfrl fleet fly step --fleet crazyflies.yaml --axis z --size 0.3 --log
+    """
+    from cfrl.cli.fly_cmd import live, log_spec
+    from cfrl.services.fleet_flight import fleet_fly_step, raise_if_fleet_failed
+
+    spec = log_spec(log, log_path, overwrite)
+    with live(not json_out) as progress:
+        s = fleet_fly_step(fleet, axis=axis, size=size, deck=deck, z0=z0, settle_s=settle,
+                           duration=duration, gains=gains, log=spec, min_separation=min_separation,
+                           on_abort=on_abort, setpoints=setpoints, max_rmse=max_rmse,
+                           progress=progress)
+    if json_out:
+        print_json(s)
+    else:
+        _render_fleet(s, f"fleet step {size:+g} m along {axis}", (
+            ("rise [s]", lambda r: _num(r["rise_time_s"], ".3f")),
+            ("settling [s]", lambda r: _num(r["settling_time_s"], ".3f")),
+            ("overshoot [%]", lambda r: _num(100 * r["overshoot"], ".1f")),
+            ("RMSE x/y/z [m]", lambda r: "/".join(f"{r['rmse_m'][a]:.4f}" for a in "xyz"))))
+    raise_if_fleet_failed(s)
+
+
+Column = tuple[str, Callable[[dict], str]]
+
+
+def _verdict(r: dict) -> str:
+    if r.get("verdict"):
+        return "passed" if r["ok"] else f"[red]FAILED[/] {escape(r.get('error', ''))}"
+    return "flown" if r["ok"] else f"[red]FAILED[/] {escape(r.get('error', ''))}"
+
+
+def _render_fleet(s: dict, title: str, columns: tuple[Column, ...]) -> None:
+    t = Table(title=escape(f"{title}, {s['deck']} deck ({s['fleet']})"))
+    for col in ("drone", *(c for c, _ in columns), "start [ms]", "verdict"):
         t.add_column(col, justify="right" if "[" in col else "left")
     for r in s["drones"]:
         if "rmse_m" in r:
-            rm = r["rmse_m"]
-            v = r.get("verdict")
-            verdict = ("passed" if r["ok"] else f"[red]FAILED[/] {escape(r.get('error', ''))}") if v \
-                else ("flown" if r["ok"] else f"[red]FAILED[/] {escape(r.get('error', ''))}")
             off = r.get("start_offset_s")
-            t.add_row(escape(r["name"]), f"{rm['x']:.4f}", f"{rm['y']:.4f}", f"{rm['z']:.4f}",
-                      _num(None if off is None else 1000 * off, "+.1f"), verdict)
+            t.add_row(escape(r["name"]), *(f(r) for _, f in columns),
+                      _num(None if off is None else 1000 * off, "+.1f"), _verdict(r))
         else:
             what = "stopped with the fleet" if r.get("aborted_by_fleet") else "[red]FAILED[/]"
-            t.add_row(escape(r["name"]), "—", "—", "—", "—", f"{what}: {escape(r.get('error', ''))}")
+            t.add_row(escape(r["name"]), *("—" for _ in columns), "—",
+                      f"{what}: {escape(r.get('error', ''))}")
     console.print(t)
     skew = s.get("start_skew_s")
     closest = s.get("closest_m")

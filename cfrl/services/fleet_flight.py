@@ -1,208 +1,69 @@
-"""``cfrl fleet fly helix`` and ``cfrl fleet land``: every enabled drone of a fleet file flies.
+"""``cfrl fleet fly helix`` and ``cfrl fleet fly step``: every enabled drone of a fleet file
+flies the helix, or the report's step test, where it stands, all started together.
 
-Each drone flies on its own thread through the one-drone flight engine
-(:func:`~cfrl.services.flight_run.run_flight`: its own link, MCAP, preflight, session and
-guaranteed landing) with :func:`cfrl.flight.trajectory.fly`, the helix moved to where the drone
-stands.  Three things join the flights:
-
-- a **start line** (:class:`StartLine`): after its take-off climb each drone holds the helix's
-  start, streaming hold setpoints, until every drone is there; then all start their helix at
-  one host instant (a shared start time, not a broadcast command: each drone still takes its
-  own streamed setpoints, so the skew between them is measured and reported);
-- a **shared abort** (:class:`FleetSignal`): the request every session checks before each
-  setpoint and on every wait.  One drone failing (a safety abort, a lost link, a preflight
-  refusal, a flight error), Ctrl-C, or the separation guard trips it, and every other drone's
-  session raises :class:`FleetAbort` at its next check and lands (``on_abort="continue"``:
-  one drone's own failure leaves the others flying; Ctrl-C and the guard still land all);
-- a **separation guard** (:class:`SeparationGuard`): a thread reads every drone's latest
-  estimate, in the world frame, and trips the abort (:class:`SeparationAbort`, exit 6) when
-  two drones, one of them airborne, come closer than ``min_separation`` m.
-
-Frames: the Lighthouse deck measures world positions, so a drone's estimate there is in the
-world frame and its helix is centred on its ``initial_position``; the Flow deck is a relative
-sensor whose estimate starts at 0, 0 where the drone took off, so its helix is flown
-unshifted (centred on its take-off point in the world), and the guard adds the drone's
-``initial_position`` to its estimate to compare it with the others.
-
-Logs: one MCAP for the whole fleet flight (:class:`~cfrl.telemetry.fleet_log.FleetLogWriter`,
-default ``flight_logs/<UTC stamp>-fleet-fly-helix.mcap``; an existing file is refused unless
-overwritten on purpose): each drone records through its own recorder into the one file, its
-channels under its own prefix (``/cf1/pose`` …, the name from the fleet file made topic-safe),
-its provenance and result as ``cfrl.flight/<drone>`` and ``cfrl.result/<drone>``, and the fleet
-file is attached.  No per-drone files: ``read_flight(path, drone=NAME)``, ``cfrl logs info
---drone`` and ``cfrl compare-logs --drone`` read one drone out of it.  SI units: m, s.
+This module holds the plans (the trajectory each drone flies and how its flight is judged, on
+its own clock, as ``cfrl fly helix`` and ``cfrl fly step`` judge one); the fleet flight itself
+(pre-flight separation check, start line, shared abort, separation guard, one MCAP) is
+:mod:`cfrl.services.fleet_engine`'s.  ``cfrl fleet land`` is :mod:`cfrl.services.fleet_land`.
+A log's default path is ``flight_logs/<UTC stamp>-fleet-fly-<helix|step>.mcap``; read one drone
+out of it with ``read_flight(path, drone=NAME)``, ``cfrl logs info --drone`` and
+``cfrl compare-logs --drone``.  SI units: m, s.
 """
 
 from __future__ import annotations
 
-import itertools
-import math
-import threading
-import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from cfrl.analysis.metrics import tracking
 from cfrl.config import FlightLimits
-from cfrl.control.trajectories import Helix
-from cfrl.errors import (
-    CfrlError,
-    ConfigError,
-    FlightError,
-    LinkError,
-    LogWriteError,
-    PreflightError,
-    SafetyAbort,
+from cfrl.control.trajectories import Helix, Step
+from cfrl.fleet.fleetfile import load_fleet
+from cfrl.flight.trajectory import TrajectoryFlight
+from cfrl.services.fleet_engine import (
+    DEFAULT_MIN_SEPARATION_M,
+    ERRORS,
+    DronePlan,
+    FleetRun,
+    FleetSpec,
+    SeparationGuard,
+    _code,
+    _line,
+    arm_span_m,
+    check_fleet_log,
+    check_options,
+    check_separation,
+    fleet_plans,
+    fly_fleet,
+    raise_if_fleet_failed,
 )
-from cfrl.fleet.fleetfile import Fleet, FleetDrone, load_fleet
-from cfrl.flight.fleet_sync import START_WAIT_S, FleetAbort, FleetSignal, SeparationAbort, StartLine
-from cfrl.flight.safety import InterruptGuard, OperatorInterrupt
-from cfrl.flight.session import LANDED_Z_M, SETPOINT_MODES
-from cfrl.flight.trajectory import TrajectoryFlight, fly
-from cfrl.model import CF2X, DEFAULT_MODEL
-from cfrl.services.flight_run import (
-    FlightContext,
-    LogSpec,
-    check_inside,
-    check_log,
-    command_line,
-    flight_limits,
-    gains_ref,
-    run_flight,
-    target_uri,
-)
-from cfrl.services.fly import tracking_summary
+from cfrl.services.flight_run import LogSpec, check_log, command_line, flight_limits, gains_ref
+from cfrl.services.fly import plan_step, step_metrics, tracking_summary
 from cfrl.services.inputs import plan_helix
-from cfrl.services.verdict import check_threshold, rmse_verdict
-from cfrl.telemetry.fleet_log import drone_token
+from cfrl.services.verdict import check_threshold
 
-FLEET_DECKS = ("flow", "lighthouse")
-ON_ABORT = ("land", "continue")
-GUARD_PERIOD_S = 0.01
-"""The separation guard reads the estimates at 100 Hz, the state blocks' rate."""
+Progress = Callable[[str, float | None], None]
 
 
-def arm_span_m(model: CF2X = DEFAULT_MODEL) -> float:
-    """The airframe's size, m: rotor tip to rotor tip across a diagonal (2·(arm + prop radius);
-    0.126 m for the CF2X)."""
-    return 2.0 * (model.arm + model.prop_radius)
-
-
-DEFAULT_MIN_SEPARATION_M = 2.0 * arm_span_m()
-"""Twice the CF2X's tip-to-tip span (0.251 m), centre to centre."""
-
-
-@dataclass
-class DronePlan:
-    """What one drone flies: its fleet entry, URI, helix (m, its estimate's frame), the offset
-    (m) from its estimate to the world frame and its log path."""
-
-    drone: FleetDrone
-    uri: str
-    helix: Helix
-    to_world: np.ndarray
-    log: Path | None
-
-
-@dataclass
-class SeparationGuard:
-    """A thread that trips ``signal`` when two drones come closer than ``min_m`` (m)."""
-
-    plans: dict[str, DronePlan]
-    signal: FleetSignal
-    min_m: float
-    contexts: dict[str, FlightContext] = field(default_factory=dict)
-    closest_m: float = math.inf
-    """The least distance between two drones' estimates seen while one was airborne, m."""
-    closest_pair: tuple[str, str] = ("", "")
-    _lock: threading.Lock = field(default_factory=threading.Lock)
-    _stop: threading.Event = field(default_factory=threading.Event)
-    _thread: threading.Thread | None = None
-
-    def register(self, name: str, ctx: FlightContext) -> None:
-        with self._lock:
-            self.contexts[name] = ctx
-
-    def positions(self) -> dict[str, tuple[np.ndarray, bool]]:
-        """Each flying drone's latest estimate in the world frame (m) and whether airborne."""
-        with self._lock:
-            # in the fleet file's order, so a pair is named as the file lists it
-            items = [(n, self.contexts[n]) for n in self.plans if n in self.contexts]
-        out = {}
-        for name, ctx in items:
-            s = ctx.streams.latest()
-            if s is not None and np.all(np.isfinite(s.pos)):
-                out[name] = (s.pos + self.plans[name].to_world, ctx.session.airborne)
-        return out
-
-    def check_once(self) -> None:
-        pos = self.positions()
-        for (a, (pa, fa)), (b, (pb, fb)) in itertools.combinations(pos.items(), 2):
-            if not (fa or fb):
-                continue  # two drones standing on the floor are where the operator put them
-            d = float(np.linalg.norm(pa - pb))
-            if d < self.closest_m:
-                self.closest_m, self.closest_pair = d, (a, b)
-            if self.min_m > 0 and d < self.min_m:
-                self.signal.trip(f"{a} and {b} came {d:.3f} m apart, closer than the minimum "
-                                 f"separation of {self.min_m:.3g} m", kind=SeparationAbort)
-
-    def _run(self) -> None:
-        while not self._stop.wait(GUARD_PERIOD_S):
-            self.check_once()
-
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="cfrl-fleet-guard", daemon=True)
-        self._thread.start()
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join()
-
-
-def _plans(fleet: Fleet, helix: Helix, deck: str, log: Path | None, lim: FlightLimits
-           ) -> list[DronePlan]:
-    plans = []
-    for d in fleet.enabled:
-        at = np.array([d.initial_position[0], d.initial_position[1], 0.0])
-        if deck == "lighthouse":
-            # world-frame estimate: the helix is moved to stand on the drone's start
-            traj, to_world = replace(helix, center=(float(at[0]), float(at[1]))), np.zeros(3)
-        else:
-            # relative estimate from 0, 0 at take-off: the helix as it is, the drone's start
-            # only needed to compare it with the others
-            traj, to_world = helix, at
-        # the geofence is enforced on the estimate (SafetyMonitor), so checked in its frame
-        path = np.asarray(traj.sample(np.linspace(0, traj.duration, 100))[0])
-        try:
-            check_inside(path, lim, f"helix of {d.name}",
-                         f"--radius {helix.radius:g} m, --height {helix.height:g} m, --z0 {helix.z0:g} m")
-        except ConfigError as exc:
-            raise ConfigError(f"{exc} (its initial_position {list(d.initial_position)})") from None
-        plans.append(DronePlan(d, target_uri(d.uri, deck), traj, to_world, log))
-    return plans
-
-
-def _code(exc: BaseException) -> int:
-    if isinstance(exc, CfrlError):
-        return exc.exit_code
-    if isinstance(exc, KeyboardInterrupt):
-        return SafetyAbort.exit_code
-    return 1
-
-
-def _line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0] if text else type(exc).__name__
-
-
-ERRORS: dict[int, type[CfrlError]] = {2: ConfigError, 4: LinkError, 5: PreflightError, 6: SafetyAbort,
-                                      7: FlightError}
+def _prepare(fleet_file: str | Path, traj: Helix | Step, what: str, shape: str, words: list[str],
+             options: dict[str, Any], spec: FleetSpec, *, deck: str, gains: str | None, log: LogSpec,
+             sep: float, on_abort: str, setpoints: str, rate_hz: float, lim: FlightLimits,
+             max_rmse: float | None) -> FleetRun:
+    """Everything refused before any link: the fleet file, each drone's plan inside the
+    geofence, the gain set, the log, then the planned separation (PreflightError, exit 5)."""
+    fleet = load_fleet(fleet_file)
+    if gains is not None:
+        gains_ref(gains)  # a bad set is refused once, before any link
+    path = check_log(log, " ".join(words))
+    plans = fleet_plans(fleet, traj, deck, path, lim, what, shape)
+    fleet_bytes = check_fleet_log(fleet, plans, path)
+    closest = check_separation(plans, sep, what)
+    line = command_line(words, {"fleet": str(fleet_file), "deck": deck, **options, "gains": gains,
+                                "min_separation": sep, "on_abort": on_abort, "setpoints": setpoints,
+                                "log": bool(log)})
+    return FleetRun(spec, fleet, plans, line, deck, gains, path, fleet_bytes, sep, on_abort, setpoints,
+                    rate_hz, lim, max_rmse, planned_closest_m=closest)
 
 
 def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height: float = 0.5,
@@ -211,232 +72,81 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
                     log: LogSpec = None, min_separation: float | None = None,
                     on_abort: str = "land", setpoints: str = "shaped", rate_hz: float = 50.0,
                     max_rmse: float | None = None, limits: FlightLimits | None = None,
-                    progress: Callable[[str, float | None], None] | None = None) -> dict[str, Any]:
-    """Every enabled drone flies the helix (see the module), all started together.
+                    progress: Progress | None = None) -> dict[str, Any]:
+    """Every enabled drone flies the helix (see :mod:`cfrl.services.fleet_engine`), all started
+    together; each judged as ``cfrl fly helix`` judges one (tracking RMSE per axis).
 
     Refused before any link (ConfigError): a bad fleet file, deck, helix, threshold,
-    ``min_separation`` (m, >= 0; 0 turns the guard off; default :data:`DEFAULT_MIN_SEPARATION_M`),
-    ``on_abort``, gain set, URI option or log path (a :data:`~cfrl.services.flight_run.LogSpec`:
-    the one fleet log's file; its drone names must make distinct topic prefixes).  The summary
-    has a row per drone (RMSE, verdict, its start's offset from the first drone's, its outcome)
-    and, when any drone failed, ``failure`` (``exit_code`` and one ``message``), which
+    ``min_separation`` (m, >= 0; 0 turns the guard and the pre-flight check off; default
+    :data:`DEFAULT_MIN_SEPARATION_M`), ``on_abort``, gain set, URI option or log path (the one
+    fleet log's file; its drone names must make distinct topic prefixes); drones standing or
+    flying their helices closer than ``min_separation`` (PreflightError).  The summary has a row
+    per drone (RMSE, verdict, its start's offset from the first drone's, its outcome) and, when
+    any drone failed, ``failure`` (``exit_code`` and one ``message``), which
     :func:`raise_if_fleet_failed` raises; ``log_error``: the fleet log's write failure, if any."""
-    if deck not in FLEET_DECKS:
-        raise ConfigError(f"deck must be one of {', '.join(FLEET_DECKS)} (a fleet flies on a "
-                          f"positioning deck), got {deck!r}")
-    if on_abort not in ON_ABORT:
-        raise ConfigError(f"--on-abort must be one of {', '.join(ON_ABORT)}, got {on_abort!r}")
-    sep = DEFAULT_MIN_SEPARATION_M if min_separation is None else min_separation
-    if isinstance(sep, bool) or not isinstance(sep, int | float) or not math.isfinite(sep) or sep < 0:
-        raise ConfigError(f"--min-separation must be a finite distance >= 0 m, got {min_separation!r}")
-    if setpoints not in SETPOINT_MODES:
-        raise ConfigError(f"setpoints must be one of {', '.join(SETPOINT_MODES)}, got {setpoints!r}")
-    check_threshold(max_rmse, "--max-rmse")
     lim = flight_limits(limits)
+    sep = check_options(deck, on_abort, min_separation, setpoints, lim)
+    check_threshold(max_rmse, "--max-rmse")
     helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0,
                        limits=lim)
-    fleet = load_fleet(fleet_file)
-    widest = float(np.linalg.norm(np.subtract(lim.geofence_max, lim.geofence_min)))
-    if sep > widest:  # two drones in the box are always closer: the guard would land all at once
-        raise ConfigError(f"--min-separation {sep:g} m: wider than the geofence box ({widest:.3g} m "
-                          "corner to corner), so every drone would land at once")
-    if gains is not None:
-        gains_ref(gains)  # a bad set is refused once, before any link
-    path = check_log(log, "fleet fly helix")
-    plans = _plans(fleet, helix, deck, path, lim)
-    if path is not None:
-        from cfrl.telemetry.fleet_log import drone_tokens
 
-        drone_tokens(p.drone.name for p in plans)  # two names, one prefix: refused before any link
-        try:
-            fleet_bytes = Path(fleet.source).read_bytes()
-        except OSError as exc:
-            raise ConfigError(f"fleet file {fleet.source}: cannot be read ({exc.strerror})") from None
-    line = command_line(["fleet", "fly", "helix"], {
-        "fleet": str(fleet_file), "deck": deck, "height": height, "radius": radius, "turns": turns,
-        "speed": speed, "duration": duration, "gains": gains, "min_separation": sep,
-        "on_abort": on_abort, "setpoints": setpoints, "log": bool(log)})
-    signal = FleetSignal()
-    by_name = {p.drone.name: p for p in plans}
-    guard = SeparationGuard(by_name, signal, float(sep))
-    line_up = StartLine(list(by_name))
-    flights: dict[str, TrajectoryFlight] = {}
-    say = progress or (lambda text, frac: None)
-    writer: Any = None
-    if path is not None:
-        from cfrl.telemetry.fleet_log import FleetLogWriter
+    def judge(flight: TrajectoryFlight, plan: DronePlan) -> dict[str, Any]:
+        return {**tracking_summary(flight), "duration_s": plan.traj.duration,
+                "speed_m_s": helix.speed}
 
-        src = "sim" if all(p.uri.startswith("sim://") for p in plans) else "mixed" if any(
-            p.uri.startswith("sim://") for p in plans) else plans[0].uri.split(":", 1)[0]
-        writer = FleetLogWriter(path, {"command": line, "fleet": fleet.source, "deck": deck,
-                                       "trajectory": "helix", "source": src, "setpoints": setpoints},
-                                {Path(fleet.source).name: fleet_bytes},
-                                drones=[p.drone.name for p in plans])
-
-    def one(plan: DronePlan) -> dict[str, Any]:
-        name = plan.drone.name
-
-        def body(ctx: FlightContext) -> dict[str, Any]:
-            guard.register(name, ctx)
-            try:
-                # the fleet may have aborted while this drone was in preflight: no take-off
-                ctx.session.check(True)
-                flight = fly(ctx.session, plan.helix, plan.helix.duration, "helix",
-                             ready=lambda s, start: line_up.hold(name, s, start, START_WAIT_S))
-            except BaseException as exc:
-                own_failure(name, exc)  # the others land now, while this one lands itself
-                raise
-            flights[name] = flight
-            return {**tracking_summary(flight), "duration_s": plan.helix.duration,
-                    "speed_m_s": plan.helix.speed, "t0_host": flight.t0_host}
-
-        rec = None if writer is None else (lambda meta, att: writer.drone(name, meta, att))
-        try:
-            return run_flight(command="fleet fly helix", command_line=line, uri=plan.uri, deck=deck,
-                              gains=gains, log=None, limits=lim, progress=None, setpoints=setpoints,
-                              rate_hz=rate_hz, body=body, trajectory="helix", interrupt=signal,
-                              recorder=rec)
-        except BaseException as exc:
-            own_failure(name, exc)  # before the take-off (link, preflight): nothing to land
-            raise
-
-    def own_failure(name: str, exc: BaseException) -> None:
-        line_up.withdraw(name)  # (--on-abort continue) the others do not wait for it
-        if isinstance(exc, FleetAbort | KeyboardInterrupt) and signal.requested.is_set():
-            return  # this drone is landing because of the fleet's abort, not failing of its own
-        if on_abort == "land":
-            signal.trip(f"{name} failed: {_line(exc)}", by=name)
-
-    say(f"flying {len(plans)} drones", None)
-    results: list[Any] = []
-    guard.start()
-    try:
-        with InterruptGuard() as ctrl_c, ThreadPoolExecutor(max_workers=len(plans),
-                                                            thread_name_prefix="cfrl-fleet") as pool:
-            futures = [pool.submit(one, p) for p in plans]
-            try:
-                while not all(f.done() for f in futures):
-                    if ctrl_c.requested.is_set():
-                        signal.trip(f"interrupted by the operator ({ctrl_c.signal_name or 'SIGINT'})")
-                    time.sleep(0.05)
-            except KeyboardInterrupt:
-                # a second Ctrl-C: every session stops its motors at its next check; those
-                # already landing are told to stop at once, from here
-                signal.trip("interrupted by the operator (a second interrupt)")
-                signal.hard = True
-                for ctx in list(guard.contexts.values()):
-                    try:
-                        ctx.session.cf.high_level_commander.stop()
-                        ctx.session.cf.commander.send_stop_setpoint()
-                    except Exception:  # noqa: BLE001, S110 - a dead link: its watchdog stops it
-                        pass
-                for f in futures:
-                    f.exception()
-            for f in futures:
-                exc = f.exception()
-                results.append(exc if exc is not None else f.result())
-    finally:
-        guard.stop()
-        log_error = _close_log(writer)
-    out = _summary(fleet, plans, results, guard, signal, line_up, flights, sep, on_abort, max_rmse,
-                   path, deck)
-    out["log_error"] = log_error
-    return out
+    spec = FleetSpec("fleet fly helix", "helix", "helix", judge,
+                     lambda p: {"helix_center": list(p.traj.center)},  # type: ignore[union-attr]
+                     ("samples", "truth_rmse_m", "speed_m_s", "duration_s"))
+    run = _prepare(fleet_file, helix, "helix",
+                   f"--radius {radius:g} m, --height {height:g} m, --z0 {z0:g} m",
+                   ["fleet", "fly", "helix"],
+                   {"height": height, "radius": radius, "turns": turns, "speed": speed,
+                    "duration": duration}, spec, deck=deck, gains=gains, log=log, sep=sep,
+                   on_abort=on_abort, setpoints=setpoints, rate_hz=rate_hz, lim=lim, max_rmse=max_rmse)
+    return fly_fleet(run, progress)
 
 
-def _close_log(writer: Any) -> str | None:
-    """Close the fleet log once every drone has landed; a write failure is kept, not raised
-    (the drones have flown and their results are measured)."""
-    if writer is None:
-        return None
-    try:
-        writer.close()
-    except LogWriteError as exc:
-        return str(exc)
-    return None
+STEP_KEYS = ("rise_time_s", "settling_time_s", "overshoot", "peak", "axis", "size_m", "samples",
+             "truth")
 
 
-def _summary(fleet: Fleet, plans: list[DronePlan], results: list[Any], guard: SeparationGuard,
-             signal: FleetSignal, line_up: StartLine, flights: dict[str, TrajectoryFlight], sep: float,
-             on_abort: str, max_rmse: float | None, log: Path | None, deck: str) -> dict[str, Any]:
-    rows: list[dict[str, Any]] = []
-    t0s = {n: f.t0_host for n, f in flights.items()}
-    first = min(t0s.values()) if t0s else None
-    own: list[tuple[str, int, str]] = []  # (drone, exit code, why) of failures of their own
-    for plan, r in zip(plans, results, strict=True):
-        name = plan.drone.name
-        ctx = guard.contexts.get(name)
-        last = ctx.streams.latest() if ctx is not None else None
-        row: dict[str, Any] = {"name": name, "uri": plan.uri,
-                               "initial_position": list(plan.drone.initial_position),
-                               "helix_center": list(plan.helix.center),
-                               "log": str(plan.log) if plan.log else None,
-                               "log_drone": drone_token(name) if plan.log else None,
-                               "final_z_m": float(last.pos[2]) if last is not None else None,
-                               "on_floor": None if last is None else bool(last.pos[2] < LANDED_Z_M)}
-        if isinstance(r, BaseException):
-            landed_by_fleet = isinstance(r, FleetAbort | KeyboardInterrupt) and signal.requested.is_set() \
-                and signal.by != name
-            row.update(ok=False, exit_code=_code(r), error=_line(r), aborted_by_fleet=landed_by_fleet)
-            if not landed_by_fleet:
-                own.append((name, _code(r), _line(r)))
-        else:
-            verdict = rmse_verdict(r["rmse_m"], max_rmse)
-            row.update(ok=verdict is None or verdict["passed"], exit_code=0, verdict=verdict,
-                       rmse_m=r["rmse_m"], max_error_m=r["max_error_m"], clock=r["clock"],
-                       samples=r["samples"], truth_rmse_m=r.get("truth_rmse_m"),
-                       speed_m_s=r["speed_m_s"], duration_s=r["duration_s"],
-                       gains=r["gains"], battery_v=r["battery_v"], sim_realtime=r.get("sim_realtime"),
-                       log_error=r.get("log_error"), aborted_by_fleet=False)
-            if name in t0s and first is not None:
-                row["start_offset_s"] = t0s[name] - first
-            if not row["ok"]:
-                row["exit_code"] = FlightError.exit_code
-                row["error"] = verdict["reason"] if verdict else ""
-                own.append((name, FlightError.exit_code, row["error"]))
-        rows.append(row)
-    skew = (max(t0s.values()) - min(t0s.values())) if len(t0s) > 1 else (0.0 if t0s else None)
-    summary: dict[str, Any] = {
-        "command": "fleet fly helix", "fleet": fleet.source, "form": fleet.form, "deck": deck,
-        "drones": rows, "start_skew_s": skew, "min_separation_m": sep, "on_abort": on_abort,
-        "closest_m": guard.closest_m if math.isfinite(guard.closest_m) else None,
-        "closest_pair": list(guard.closest_pair) if math.isfinite(guard.closest_m) else None,
-        "log": str(log) if log else None,
-        "disabled": [d.name for d in fleet.drones if not d.enabled],
-        "abort": signal.reason or None, "failure": None}
-    failed = [r["name"] for r in rows if not r["ok"]]
-    if failed:
-        landed = [r["name"] for r in rows if r.get("aborted_by_fleet")]
-        if signal.requested.is_set() and signal.by is None:
-            code = SafetyAbort.exit_code  # the guard or Ctrl-C stopped the fleet
-            message = (f"fleet fly helix aborted: {signal.reason}; stopped with the fleet: "
-                       f"{', '.join(landed) or 'none'}")
-            mine = [(n, why) for n, _, why in own]
-            if mine:
-                message += "; failed on their own: " + "; ".join(f"{n}: {why}" for n, why in mine)
-        else:
-            code = max(c for _, c, _ in own) if own else SafetyAbort.exit_code
-            names = [n for n, _, _ in own]
-            message = (f"fleet fly helix failed on {', '.join(names) or ', '.join(failed)}: "
-                       + ("; ".join(f"{n}: {why}" for n, _, why in own) or signal.reason))
-            if landed:
-                message += f"; stopped with the fleet: {', '.join(landed)}"
-        summary["failure"] = {"exit_code": code, "message": message,
-                              "separation": signal.kind is SeparationAbort and signal.requested.is_set()}
-    return summary
+def fleet_fly_step(fleet_file: str | Path, *, axis: str = "z", size: float = 0.5,
+                   deck: str = "lighthouse", z0: float = 0.5, settle_s: float = 2.0,
+                   duration: float = 4.0, gains: str | None = None, log: LogSpec = None,
+                   min_separation: float | None = None, on_abort: str = "land",
+                   setpoints: str = "shaped", rate_hz: float = 50.0, max_rmse: float | None = None,
+                   limits: FlightLimits | None = None, progress: Progress | None = None
+                   ) -> dict[str, Any]:
+    """Every enabled drone flies the report's step test (``cfrl fly step``'s: hover at z0,
+    step ``size`` m along ``axis`` after ``settle_s`` s, judged ``duration`` s after it) moved
+    to where it stands, all started together through the start line, so every drone steps at
+    the same instant.  Each drone is judged on its own clock as ``cfrl fly step`` judges one:
+    rise time, settling time, overshoot and peak (python-control's step_info) along the axis,
+    and the tracking RMSE against its step reference (``max_rmse`` m: its verdict).  Refusals,
+    the abort, the guard and the summary are :func:`fleet_fly_helix`'s."""
+    lim = flight_limits(limits)
+    sep = check_options(deck, on_abort, min_separation, setpoints, lim)
+    check_threshold(max_rmse, "--max-rmse")
+    step = plan_step(axis=axis, size=size, z0=z0, settle_s=settle_s, duration=duration)
+
+    def judge(flight: TrajectoryFlight, plan: DronePlan) -> dict[str, Any]:
+        traj: Step = plan.traj  # type: ignore[assignment]
+        est, tru = step_metrics(flight, traj)  # about its own start, on its own clock
+        track = tracking(flight.estimate.pos, flight.estimate.ref)
+        return {**est.to_dict(), "axis": axis, "size_m": size, "clock": flight.clock,
+                "samples": len(flight.estimate), "rmse_m": track.rmse_m,
+                "max_error_m": track.max_error_m, "truth": tru.to_dict() if tru is not None else None}
+
+    spec = FleetSpec("fleet fly step", "step", f"step {size:+g} m along {axis}", judge,
+                     lambda p: {"step_start": list(p.traj.start)},  # type: ignore[union-attr]
+                     STEP_KEYS)
+    run = _prepare(fleet_file, step, "step", f"--axis {axis}, --size {size:g} m, --z0 {z0:g} m",
+                   ["fleet", "fly", "step"],
+                   {"axis": axis, "size": size, "z0": z0, "settle": settle_s, "duration": duration},
+                   spec, deck=deck, gains=gains, log=log, sep=sep, on_abort=on_abort,
+                   setpoints=setpoints, rate_hz=rate_hz, lim=lim, max_rmse=max_rmse)
+    return fly_fleet(run, progress)
 
 
-def raise_if_fleet_failed(summary: dict[str, Any]) -> None:
-    """The fleet flight's failure as its exception (one line; exit code the worst drone's)."""
-    f = summary.get("failure")
-    if not f:
-        return
-    if f.get("separation"):
-        raise SeparationAbort(f["message"])
-    if summary.get("abort", "") and str(summary["abort"]).startswith("interrupted by the operator"):
-        raise OperatorInterrupt(f["message"])
-    raise ERRORS.get(f["exit_code"], CfrlError)(f["message"])
-
-
-__all__ = ["DEFAULT_MIN_SEPARATION_M", "SeparationGuard", "arm_span_m", "fleet_fly_helix",
-           "raise_if_fleet_failed"]
+__all__ = ["DEFAULT_MIN_SEPARATION_M", "ERRORS", "DronePlan", "SeparationGuard", "_code", "_line",
+           "arm_span_m", "fleet_fly_helix", "fleet_fly_step", "raise_if_fleet_failed"]

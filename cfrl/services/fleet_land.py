@@ -14,7 +14,7 @@ from cfrl.flight.connection import connect
 from cfrl.flight.session import LANDED_Z_M, FlightSession
 from cfrl.flight.streams import DroneStreams
 from cfrl.services.fleet import _each
-from cfrl.services.fleet_flight import ERRORS, _code, _line
+from cfrl.services.fleet_engine import ERRORS, _code, _line
 from cfrl.services.flight_run import flight_limits
 
 

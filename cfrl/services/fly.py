@@ -110,18 +110,10 @@ def fly_helix(*, deck: str = "flow", height: float = 0.5, radius: float = 0.3, t
     return FlightResult(summary=summary, flight=flight)
 
 
-def fly_step(*, axis: str = "z", size: float = 0.5, deck: str = "flow", z0: float = 0.5,
-             settle_s: float = 2.0, duration: float = 4.0, gains: str | MellingerGains | None = None,
-             log: LogSpec = None, uri: str | None = None, setpoints: str = "shaped",
-             rate_hz: float = 50.0, limits: FlightLimits | None = None,
-             progress: Progress | None = None, live: int | None = None,
-             log_configs: list[Path] | None = None, max_rmse: float | None = None) -> FlightResult:
-    """The report's step test flown: hover at (0, 0, z0), step ``size`` m along ``axis``;
-    rise time, settling time, overshoot and peak (python-control's step_info) from the
-    drone's estimate (and truth, on the simulator), and the tracking RMSE against the step
-    reference (``max_rmse`` m: the summary's ``verdict`` fails above it on any axis)."""
+def plan_step(*, axis: str, size: float, z0: float, settle_s: float, duration: float) -> Step:
+    """The report's step test, checked (ConfigError): hover at (0, 0, ``z0``) m for
+    ``settle_s`` s, then a step of ``size`` m along ``axis`` judged ``duration`` s after it."""
     require_finite(size=size, z0=z0, settle=settle_s, duration=duration)
-    check_threshold(max_rmse, "--max-rmse")
     if axis not in AXES:
         raise ConfigError(f"axis must be x, y or z, got {axis!r}")
     if size == 0 or abs(size) > 1.0:
@@ -133,15 +125,30 @@ def fly_step(*, axis: str = "z", size: float = 0.5, deck: str = "flow", z0: floa
     if settle_s + duration > MAX_FLIGHT_S:
         raise ConfigError(f"--settle {settle_s:g} s and --duration {duration:g} s: the step test would fly "
                           f"{settle_s + duration:.3g} s; at most {MAX_FLIGHT_S:g} s (a battery's worth)")
-    step = Step(start=(0.0, 0.0, z0), axis=AXES[axis], size=size, t_step=settle_s,
+    if (z0 + size if axis == "z" else z0) < 0.2:
+        raise ConfigError(f"the step would take the drone below 0.2 m (--axis {axis}, --size {size:g} m, "
+                          f"--z0 {z0:g} m)")
+    return Step(start=(0.0, 0.0, z0), axis=AXES[axis], size=size, t_step=settle_s,
                 duration=settle_s + duration)
+
+
+def fly_step(*, axis: str = "z", size: float = 0.5, deck: str = "flow", z0: float = 0.5,
+             settle_s: float = 2.0, duration: float = 4.0, gains: str | MellingerGains | None = None,
+             log: LogSpec = None, uri: str | None = None, setpoints: str = "shaped",
+             rate_hz: float = 50.0, limits: FlightLimits | None = None,
+             progress: Progress | None = None, live: int | None = None,
+             log_configs: list[Path] | None = None, max_rmse: float | None = None) -> FlightResult:
+    """The report's step test flown: hover at (0, 0, z0), step ``size`` m along ``axis``;
+    rise time, settling time, overshoot and peak (python-control's step_info) from the
+    drone's estimate (and truth, on the simulator), and the tracking RMSE against the step
+    reference (``max_rmse`` m: the summary's ``verdict`` fails above it on any axis)."""
+    check_threshold(max_rmse, "--max-rmse")
+    step = plan_step(axis=axis, size=size, z0=z0, settle_s=settle_s, duration=duration)
     lim = flight_limits(limits)
     end = np.array(step.start)
     end[step.axis] += size
     shape = f"--axis {axis}, --size {size:g} m, --z0 {z0:g} m"
     check_inside(np.stack([np.array(step.start), end]), lim, "step", shape)
-    if end[2] < 0.2:
-        raise ConfigError(f"the step would take the drone below 0.2 m ({shape})")
     line = command_line(["fly", "step"], {"axis": axis, "size": size, "deck": deck,
                                            "gains": gains if isinstance(gains, str) else None,
                                            "uri": uri, "setpoints": setpoints, "log": bool(log)})

@@ -222,11 +222,12 @@ def test_an_existing_fleet_log_is_refused_before_any_link(tmp_path: Path,
 # -- aborts: the separation guard, a lost link -------------------------------------------------
 
 @pytest.mark.timeout(120)
-def test_drones_whose_helices_meet_are_landed_by_the_guard(env: Path, capsys: pytest.CaptureFixture) -> None:
-    # the file gives both the same start, so both helices are the same path; the drones really
-    # stand 0.3 m apart: cf1 flies towards cf2's place at the helix start
+def test_drones_the_file_places_wrong_are_landed_by_the_guard(env: Path, capsys: pytest.CaptureFixture) -> None:
+    # the file says cf2 stands a metre from cf1, so the plans pass the pre-flight check; it
+    # really stands 0.15 m from cf1: as soon as one is airborne the estimates (Lighthouse:
+    # world positions) are closer than the guard's bar
     path, world = fleet_file(env, [Place("cf1", (0.0, 0.0), (0.0, 0.0)),
-                                   Place("cf2", (0.3, 0.0), (0.0, 0.0))])
+                                   Place("cf2", (0.15, 0.0), (1.0, 0.0))])
     try:
         code = run(["fleet", "fly", "helix", "--fleet", str(path), "--duration", str(HELIX_S)])
         cap = capsys.readouterr()
@@ -333,6 +334,48 @@ def test_fleet_land_lands_the_flying_drones_and_names_the_unreachable(env: Path,
 
 
 # -- refused before any link -------------------------------------------------------------------
+
+@pytest.mark.parametrize("places, says", [
+    # the file puts both on one spot: refused standing, 0 m apart
+    ([(0.0, 0.0), (0.0, 0.0)], "cf1 and cf2 would be 0.000 m apart standing at their initial positions"),
+    # 0.28 m apart (standing and, flown together, all along the helices: more than 0.251), but
+    # the helices overlap: cf2's starts at (-0.28 + 0.3, 0, 0.5), on the line cf1 flies from
+    # its climb (0, 0, 0.5) to its own start (0.3, 0, 0.5): a cf2 holding its start there
+    # while cf1 is still on its way is 0 m from it
+    ([(0.0, 0.0), (-0.28, 0.0)], "cf1 and cf2 would be 0.000 m apart taking off to the helix's start"),
+])
+def test_plans_closer_than_the_separation_are_refused_before_any_link(
+        places: list[tuple[float, float]], says: str, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    # unreachable URIs: a link attempt would be exit 4, so exit 5 means nothing was opened
+    p = tmp_path / "close.yaml"
+    p.write_text("robots:\n" + "".join(
+        f"  cf{i + 1}:\n    uri: udp://127.0.0.1:{9 - i}\n    initial_position: [{x}, {y}, 0.0]\n"
+        for i, (x, y) in enumerate(places)))
+    assert run(["fleet", "fly", "helix", "--fleet", str(p)]) == 5
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and says in err[0] and "minimum separation of 0.251 m" in err[0], err
+    assert "no drone flew" in err[0]
+    # a third drone, far away and listed first, does not change which pair is named
+    p.write_text(p.read_text().replace("robots:\n", "robots:\n  cf0:\n    uri: udp://127.0.0.1:7\n"
+                                                     "    initial_position: [1.0, 1.0, 0.0]\n"))
+    assert run(["fleet", "fly", "helix", "--fleet", str(p)]) == 5
+    assert says in capsys.readouterr().err
+    # and --min-separation 0 turns the check off with the guard
+    assert run(["fleet", "fly", "helix", "--fleet", str(p), "--min-separation", "0"]) == 4
+
+
+def test_a_narrower_helix_on_the_same_places_passes_the_check(tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture) -> None:
+    # a 0.5 m grid (cfrl sim serve's default spacing): the 0.3 m helix starts 0.2 m beside the
+    # next drone's climb (refused); a 0.2 m one 0.3 m from it, past the 0.251 m bar (to the links)
+    p = tmp_path / "grid.yaml"
+    p.write_text("drones:\n" + "".join(
+        f"  - {{name: cf{i + 1}, uri: 'udp://127.0.0.1:{9 - i}', initial_position: [{x}, {y}, 0]}}\n"
+        for i, (x, y) in enumerate([(0, 0), (0.5, 0), (0, 0.5), (0.5, 0.5)])))
+    assert run(["fleet", "fly", "helix", "--fleet", str(p)]) == 5
+    err = capsys.readouterr().err
+    assert "cf1 and cf2 would be 0.200 m apart taking off" in err and "(and 1 more pairs)" in err, err
+    assert run(["fleet", "fly", "helix", "--fleet", str(p), "--radius", "0.2"]) == 4
 
 def _unreachable_fleet(root: Path) -> Path:
     p = root / "far.yaml"
