@@ -222,7 +222,8 @@ def test_an_existing_fleet_log_is_refused_before_any_link(tmp_path: Path,
 # -- aborts: the separation guard, a lost link -------------------------------------------------
 
 @pytest.mark.timeout(120)
-def test_drones_the_file_places_wrong_are_landed_by_the_guard(env: Path, capsys: pytest.CaptureFixture) -> None:
+def test_drones_the_file_places_wrong_are_landed_by_the_guard(env: Path,
+                                                              capsys: pytest.CaptureFixture) -> None:
     # the file says cf2 stands a metre from cf1, so the plans pass the pre-flight check; it
     # really stands 0.15 m from cf1: as soon as one is airborne the estimates (Lighthouse:
     # world positions) are closer than the guard's bar
@@ -280,7 +281,8 @@ def test_on_abort_continue_lets_the_others_fly_on(env: Path, capsys: pytest.Capt
         assert last.startswith("error: fleet fly helix failed on cf2: cf2: "), last
         assert "stopped with the fleet" not in last  # cf1 flew on, whenever cf2 failed
         row = next(ln for ln in cap.out.splitlines() if "cf1" in ln)
-        assert "flown" in row and "FAILED" not in row, cap.out
+        # cf1 flew its helix and was judged (the CLI's default --max-rmse gives it a verdict)
+        assert "passed" in row and "FAILED" not in row and "stopped" not in row, cap.out
         assert "FAILED" in next(ln for ln in cap.out.splitlines() if "cf2" in ln)
     finally:
         worlds.forget(world)
