@@ -106,8 +106,9 @@ def test_two_drones_step_together_and_each_is_judged_on_its_own_clock(env: Path)
         lin = _bounds()
         for name, r in rows.items():
             assert r["clock"] == "drone", name
-            _judged_as_fly_step(r, lin, name)
-            _judged_as_fly_step(r["truth"], lin, (name, "truth"))
+            # what the drone's own clock skipped is in the message: a starved host shows there
+            _judged_as_fly_step(r, lin, (name, r["sim_realtime"]))
+            _judged_as_fly_step(r["truth"], lin, (name, "truth", r["sim_realtime"]))
         assert out["start_skew_s"] is not None and out["start_skew_s"] >= 0.0
         assert out["planned_closest_m"] == pytest.approx(1.0)
         for pos in truth(world).values():
