@@ -232,6 +232,62 @@ def fly_step(
     raise_if_fleet_failed(s)
 
 
+@app.command("hover")
+def hover(
+    fleet: Path = typer.Option(..., "--fleet", help=FLEET_HELP),
+    policy: str = typer.Option(..., "--policy", help="Hover policy: vN, latest, its id (sha256:…) or a "
+                               "version folder (a position-delta one, as cfrl hover flies)."),
+    target: tuple[float, float, float] | None = typer.Option(
+        None, "--target", help="Hover point x y z, m, moved by each drone's initial_position "
+        "(default: the policy's own target)."),
+    duration: float = typer.Option(15.0, "--duration", help="Time the policy flies, s (a closed-loop "
+                                   "policy from the floor needs about 10 s to arrive)."),
+    deck: str = typer.Option("lighthouse", "--deck", help=DECK_HELP),
+    gains: str | None = typer.Option(None, "--gains", help="Mellinger gain set under the policy on "
+                                     "every drone (default: the one it was trained with)."),
+    min_separation: float | None = typer.Option(None, "--min-separation", help=MIN_SEP_HELP),
+    on_abort: str = typer.Option("land", "--on-abort", help=ON_ABORT_HELP),
+    log: bool = typer.Option(False, "--log", help=_log_help("hover").replace("fleet-fly-hover",
+                                                                             "fleet-hover")),
+    log_path: Path | None = typer.Argument(None, help=LOG_PATH_HELP, show_default=False),
+    overwrite: bool = typer.Option(False, "--overwrite", help=OVERWRITE_HELP),
+    force: bool = typer.Option(False, "--force", help="Fly a policy on an airframe or gain set other "
+                               "than the ones it was trained on."),
+    tolerance: float = typer.Option(0.05, "--tolerance", help="Verdict per drone: it fails (exit 7) "
+                                    "when it ends farther than this from its target, m."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Every enabled drone flies a stored hover policy to its target, all started together.
+
+    As cfrl hover, with each drone's target moved by its initial_position. The policy lifts each
+    drone itself, so the drones wait on the floor, linked and through their preflights, until
+    all are ready; then all start their policies at one host instant. Each drone is judged on
+    its own clock: final distance, time to come within 5 cm, verdict with --tolerance.
+    Separation, --on-abort, the guard, --log and the exit codes are cfrl fleet fly helix's.
+
+    Example: cfrl fleet hover --fleet crazyflies.yaml --policy v1 --duration 12 --log
+    """
+    from cfrl.cli.fly_cmd import live, log_spec
+    from cfrl.services.fleet_engine import raise_if_fleet_failed
+    from cfrl.services.fleet_hover import fleet_hover
+
+    spec = log_spec(log, log_path, overwrite)
+    with live(not json_out) as progress:
+        s = fleet_hover(fleet, policy=policy, target=target, duration=duration, deck=deck, gains=gains,
+                        log=spec, min_separation=min_separation, on_abort=on_abort,
+                        tolerance=tolerance, force=force, progress=progress)
+    if json_out:
+        print_json(s)
+    else:
+        for w in s.get("warnings", []):
+            err_console.print(f"[yellow]warning:[/] {escape(w)}", highlight=False)
+        _render_fleet(s, f"fleet hover {s['policy']}", (
+            ("target", lambda r: " ".join(f"{v:+.2f}" for v in r["target"])),
+            ("final distance [m]", lambda r: _num(r["final_distance_m"], ".3f")),
+            ("reached [s]", lambda r: _num(r["time_to_reach_s"], ".2f"))))
+    raise_if_fleet_failed(s)
+
+
 Column = tuple[str, Callable[[dict], str]]
 
 

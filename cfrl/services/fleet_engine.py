@@ -32,9 +32,7 @@ each drone's channels under its own prefix (``/cf1/pose`` …), its provenance a
 
 from __future__ import annotations
 
-import itertools
 import math
-import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -45,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from cfrl.config import FlightLimits
-from cfrl.control.trajectories import Helix, Step
+from cfrl.control.trajectories import Helix, Hover, Step
 from cfrl.errors import (
     CfrlError,
     ConfigError,
@@ -57,21 +55,26 @@ from cfrl.errors import (
 )
 from cfrl.fleet.fleetfile import Fleet, FleetDrone
 from cfrl.fleet.separation import closest_planned, conflicts, planned_path
-from cfrl.flight.fleet_sync import START_WAIT_S, FleetAbort, FleetSignal, SeparationAbort, StartLine
+from cfrl.flight.fleet_sync import (
+    START_WAIT_S,
+    FleetAbort,
+    FleetSignal,
+    SeparationAbort,
+    SeparationGuard,
+    StartLine,
+)
 from cfrl.flight.safety import InterruptGuard, OperatorInterrupt
 from cfrl.flight.session import LANDED_Z_M, SETPOINT_MODES
-from cfrl.flight.trajectory import TrajectoryFlight, fly
+from cfrl.flight.trajectory import fly
 from cfrl.model import CF2X, DEFAULT_MODEL
 from cfrl.services.flight_run import FlightContext, check_inside, run_flight, target_uri
 from cfrl.services.verdict import rmse_verdict
 from cfrl.telemetry.fleet_log import drone_token
 
-FleetTrajectory = Helix | Step
+FleetTrajectory = Helix | Step | Hover
 
 FLEET_DECKS = ("flow", "lighthouse")
 ON_ABORT = ("land", "continue")
-GUARD_PERIOD_S = 0.01
-"""The separation guard reads the estimates at 100 Hz, the state blocks' rate."""
 
 
 def arm_span_m(model: CF2X = DEFAULT_MODEL) -> float:
@@ -96,67 +99,12 @@ class DronePlan:
     log: Path | None
 
 
-@dataclass
-class SeparationGuard:
-    """A thread that trips ``signal`` when two drones come closer than ``min_m`` (m)."""
-
-    plans: dict[str, DronePlan]
-    signal: FleetSignal
-    min_m: float
-    contexts: dict[str, FlightContext] = field(default_factory=dict)
-    closest_m: float = math.inf
-    """The least distance between two drones' estimates seen while one was airborne, m."""
-    closest_pair: tuple[str, str] = ("", "")
-    _lock: threading.Lock = field(default_factory=threading.Lock)
-    _stop: threading.Event = field(default_factory=threading.Event)
-    _thread: threading.Thread | None = None
-
-    def register(self, name: str, ctx: FlightContext) -> None:
-        with self._lock:
-            self.contexts[name] = ctx
-
-    def positions(self) -> dict[str, tuple[np.ndarray, bool]]:
-        """Each flying drone's latest estimate in the world frame (m) and whether airborne."""
-        with self._lock:
-            # in the fleet file's order, so a pair is named as the file lists it
-            items = [(n, self.contexts[n]) for n in self.plans if n in self.contexts]
-        out = {}
-        for name, ctx in items:
-            s = ctx.streams.latest()
-            if s is not None and np.all(np.isfinite(s.pos)):
-                out[name] = (s.pos + self.plans[name].to_world, ctx.session.airborne)
-        return out
-
-    def check_once(self) -> None:
-        pos = self.positions()
-        for (a, (pa, fa)), (b, (pb, fb)) in itertools.combinations(pos.items(), 2):
-            if not (fa or fb):
-                continue  # two drones standing on the floor are where the operator put them
-            d = float(np.linalg.norm(pa - pb))
-            if d < self.closest_m:
-                self.closest_m, self.closest_pair = d, (a, b)
-            if self.min_m > 0 and d < self.min_m:
-                self.signal.trip(f"{a} and {b} came {d:.3f} m apart, closer than the minimum "
-                                 f"separation of {self.min_m:.3g} m", kind=SeparationAbort)
-
-    def _run(self) -> None:
-        while not self._stop.wait(GUARD_PERIOD_S):
-            self.check_once()
-
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="cfrl-fleet-guard", daemon=True)
-        self._thread.start()
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join()
-
-
 def moved(traj: FleetTrajectory, xy: tuple[float, float]) -> FleetTrajectory:
     """``traj`` moved by ``xy`` (m) in the horizontal plane."""
     if isinstance(traj, Helix):
         return replace(traj, center=(traj.center[0] + xy[0], traj.center[1] + xy[1]))
+    if isinstance(traj, Hover):
+        return replace(traj, point=(traj.point[0] + xy[0], traj.point[1] + xy[1], traj.point[2]))
     return replace(traj, start=(traj.start[0] + xy[0], traj.start[1] + xy[1], traj.start[2]))
 
 
@@ -274,13 +222,18 @@ class FleetSpec:
     """The log's ``trajectory``: ``helix``, ``step``."""
     label: str
     """What each session calls the trajectory in its events."""
-    judge: Callable[[TrajectoryFlight, DronePlan], dict[str, Any]]
-    """A drone's result from its flight (on its own clock); it holds ``rmse_m``, ``max_error_m``
-    and ``clock`` at least."""
+    judge: Callable[[FlightContext, Any, DronePlan], dict[str, Any]]
+    """A drone's result from its flight (on its own clock); it holds ``rmse_m`` and
+    ``max_error_m`` at least."""
     row: Callable[[DronePlan], dict[str, Any]]
     """The plan's own fields of a drone's row (where its trajectory is)."""
     result_keys: tuple[str, ...]
     """The judged result's fields copied into a passed drone's row, besides the shared ones."""
+    fly: Callable[[FlightContext, DronePlan, StartLine, str], Any] | None = None
+    """How a drone flies its plan, given the start line and its name; its flight has ``t0_host``
+    (default: :func:`cfrl.flight.trajectory.fly` of its trajectory, held at the line)."""
+    verdict: Callable[[dict[str, Any]], dict[str, Any] | None] | None = None
+    """A drone's verdict from its result (default: its RMSE against ``max_rmse``)."""
 
 
 @dataclass
@@ -292,7 +245,8 @@ class FleetRun:
     plans: list[DronePlan]
     line: str
     deck: str
-    gains: str | None
+    gains: Any
+    """What run_flight pushes first: a gain set's name or file, a policy's set, or None."""
     log: Path | None
     fleet_bytes: bytes | None
     min_separation: float
@@ -302,6 +256,8 @@ class FleetRun:
     limits: FlightLimits
     max_rmse: float | None
     planned_closest_m: float | None = None
+    flight_kw: dict[str, Any] = field(default_factory=dict)
+    """More of :func:`~cfrl.services.flight_run.run_flight`'s arguments (a policy's provenance)."""
 
 
 def fly_fleet(run: FleetRun, progress: Callable[[str, float | None], None] | None = None
@@ -313,7 +269,7 @@ def fly_fleet(run: FleetRun, progress: Callable[[str, float | None], None] | Non
     by_name = {p.drone.name: p for p in plans}
     guard = SeparationGuard(by_name, signal, run.min_separation)
     line_up = StartLine(list(by_name))
-    flights: dict[str, TrajectoryFlight] = {}
+    flights: dict[str, Any] = {}
     say = progress or (lambda text, frac: None)
     writer: Any = None
     if run.log is not None:
@@ -335,20 +291,24 @@ def fly_fleet(run: FleetRun, progress: Callable[[str, float | None], None] | Non
             try:
                 # the fleet may have aborted while this drone was in preflight: no take-off
                 ctx.session.check(True)
-                flight = fly(ctx.session, plan.traj, plan.traj.duration, spec.label,
-                             ready=lambda s, start: line_up.hold(name, s, start, START_WAIT_S))
+                if spec.fly is not None:
+                    flight = spec.fly(ctx, plan, line_up, name)
+                else:
+                    flight = fly(ctx.session, plan.traj, plan.traj.duration, spec.label,
+                                 ready=lambda s, start: line_up.hold(name, s, start, START_WAIT_S))
             except BaseException as exc:
                 own_failure(name, exc)  # the others land now, while this one lands itself
                 raise
             flights[name] = flight
-            return {**spec.judge(flight, plan), "t0_host": flight.t0_host}
+            return {**spec.judge(ctx, flight, plan), "t0_host": flight.t0_host}
 
         rec = None if writer is None else (lambda meta, att: writer.drone(name, meta, att))
         try:
             return run_flight(command=spec.command, command_line=run.line, uri=plan.uri, deck=deck,
                               gains=run.gains, log=None, limits=lim, progress=None,
                               setpoints=setpoints, rate_hz=run.rate_hz, body=body,
-                              trajectory=spec.trajectory, interrupt=signal, recorder=rec)
+                              trajectory=spec.trajectory, interrupt=signal, recorder=rec,
+                              **run.flight_kw)
         except BaseException as exc:
             own_failure(name, exc)  # before the take-off (link, preflight): nothing to land
             raise
@@ -412,7 +372,7 @@ SHARED_KEYS = ("rmse_m", "max_error_m", "clock", "gains", "battery_v")
 
 
 def fleet_summary(run: FleetRun, results: list[Any], guard: SeparationGuard, signal: FleetSignal,
-                  flights: dict[str, TrajectoryFlight]) -> dict[str, Any]:
+                  flights: dict[str, Any]) -> dict[str, Any]:
     """A row per drone (its verdict against ``max_rmse``, its start's offset from the first
     drone's, its outcome) and, when any drone failed, ``failure`` (``exit_code`` and one
     ``message``), which :func:`raise_if_fleet_failed` raises."""
@@ -439,9 +399,9 @@ def fleet_summary(run: FleetRun, results: list[Any], guard: SeparationGuard, sig
             if not landed_by_fleet:
                 own.append((name, _code(r), _line(r)))
         else:
-            verdict = rmse_verdict(r["rmse_m"], run.max_rmse)
+            verdict = run.spec.verdict(r) if run.spec.verdict else rmse_verdict(r["rmse_m"], run.max_rmse)
             row.update(ok=verdict is None or verdict["passed"], exit_code=0, verdict=verdict,
-                       **{k: r[k] for k in SHARED_KEYS}, sim_realtime=r.get("sim_realtime"),
+                       **{k: r.get(k) for k in SHARED_KEYS}, sim_realtime=r.get("sim_realtime"),
                        log_error=r.get("log_error"), aborted_by_fleet=False,
                        **{k: r.get(k) for k in run.spec.result_keys})
             if name in t0s and first is not None:

@@ -90,7 +90,7 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
     helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0,
                        limits=lim)
 
-    def judge(flight: TrajectoryFlight, plan: DronePlan) -> dict[str, Any]:
+    def judge(ctx: Any, flight: TrajectoryFlight, plan: DronePlan) -> dict[str, Any]:
         return {**tracking_summary(flight), "duration_s": plan.traj.duration,
                 "speed_m_s": helix.speed}
 
@@ -129,7 +129,7 @@ def fleet_fly_step(fleet_file: str | Path, *, axis: str = "z", size: float = 0.5
     check_threshold(max_rmse, "--max-rmse")
     step = plan_step(axis=axis, size=size, z0=z0, settle_s=settle_s, duration=duration)
 
-    def judge(flight: TrajectoryFlight, plan: DronePlan) -> dict[str, Any]:
+    def judge(ctx: Any, flight: TrajectoryFlight, plan: DronePlan) -> dict[str, Any]:
         traj: Step = plan.traj  # type: ignore[assignment]
         est, tru = step_metrics(flight, traj)  # about its own start, on its own clock
         track = tracking(flight.estimate.pos, flight.estimate.ref)

@@ -198,6 +198,8 @@ CASES: list[tuple[list[str], int, str]] = [
     (["fleet", "fly", "step", "--fleet", "missing.yaml"], 2, "missing.yaml does not exist"),
     (["fleet", "fly", "step", "--fleet", "missing.yaml", "--axis", "w"], 2, "axis must be x, y or z"),
     (["fleet", "fly", "step", "--fleet", "missing.yaml", "--settle", "0.1"], 2, "--settle"),
+    (["fleet", "hover", "--fleet", "missing.yaml", "--policy", "v1"], 2, "missing.yaml does not exist"),
+    (["fleet", "hover", "--fleet", "missing.yaml", "--policy", "v1", "--tolerance", "-1"], 2, "--tolerance"),
     (["fleet", "land", "--fleet", "missing.yaml"], 2, "missing.yaml does not exist"),
     (["train", "hover", "--approach", "bogus"], 2, "bogus"),
     (["train", "hover", "--seed", "-1"], 2, "--seed"),

@@ -49,7 +49,7 @@ def test_json_is_a_flag_everywhere() -> None:
 def test_log_is_a_flag_with_an_optional_path_except_in_replay() -> None:
     found = _with("--log")
     assert set(found) == {"fly helix", "fly step", "hover", "fleet fly helix", "fleet fly step",
-                          "sim fly helix", "sim replay"}
+                          "fleet hover", "sim fly helix", "sim replay"}
     for c, o in found.items():
         if c == "sim replay":
             # its positional LOG is the real flight: the written log's path must follow --log

@@ -97,6 +97,7 @@ VALID: dict[str, dict[str, list[str]]] = {
     "fleet params push": {"gainset": ["v1"], "--fleet": ["fleet.yaml"]},
     "fleet fly helix": {"--fleet": ["fleet.yaml"]},
     "fleet fly step": {"--fleet": ["fleet.yaml"]},
+    "fleet hover": {"--fleet": ["fleet.yaml"], "--policy": ["v1"]},
 }
 # What an option needs beside it when its help says "with --X" or "after --X" (and one whose
 # help names a value of another option: "switching: ...").
