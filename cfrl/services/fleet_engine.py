@@ -1,11 +1,12 @@
 """The fleet-flight engine: every enabled drone of a fleet file flies its plan, together.
 
-The plans (helix, step) are :mod:`cfrl.services.fleet_flight`'s.  Each drone flies on its own
-thread through :func:`~cfrl.services.flight_run.run_flight` (its own link, recorder, preflight,
-session, guaranteed landing) with :func:`cfrl.flight.trajectory.fly`.  Before any link opens,
-the plans are checked against the minimum separation (:mod:`cfrl.fleet.separation`: where the
-drones stand and where they fly together; a refusal is a PreflightError, exit 5, naming the
-pair).  Three things join the flights:
+The plans are :mod:`cfrl.services.fleet_flight`'s (helix, step) and
+:mod:`cfrl.services.fleet_hover`'s.  Each drone flies on its own thread through
+:func:`~cfrl.services.flight_run.run_flight` (its own link, recorder, preflight, session,
+guaranteed landing) with :func:`cfrl.flight.trajectory.fly` (or its plan's own flight).
+Before any link opens, the plans are checked against the minimum separation
+(:mod:`cfrl.fleet.separation`: where the drones stand and where they fly together; a refusal
+is a PreflightError, exit 5, naming the pair).  Three things join the flights:
 
 - a **start line** (:class:`StartLine`): after its climb each drone holds its trajectory's
   start until every drone is there; then all start at one host instant (a shared start time,

@@ -109,6 +109,8 @@ NEEDS_EXTRA = {("train hover", "--switch-every"): ["--disturbance", "switching"]
 ALLOWED: dict[tuple[str, str, str], str] = {
     ("hover", "--target.x", "-1"): "'Hover point x y z, m': x is a place in the room, either side",
     ("hover", "--target.y", "-1"): "'Hover point x y z, m': y is a place in the room, either side",
+    ("fleet hover", "--target.x", "-1"): "'Hover point x y z, m': x is a place in the room, either side",
+    ("fleet hover", "--target.y", "-1"): "'Hover point x y z, m': y is a place in the room, either side",
     ("eval hover", "--start.x", "-1"): "'Start x y z, m': x is a place, either side of the origin",
     ("eval hover", "--start.y", "-1"): "'Start x y z, m': y is a place, either side of the origin",
     ("robustness", "--workers", "1e18"): "'at most one per policy and axis is started': a larger "
