@@ -83,8 +83,9 @@ def serve(
                                     "as the drone's out-of-tree controller (stabilizer.controller 6)."),
     drones: int = typer.Option(1, "--drones", help="Drones to serve, one UDP port each "
                                                    "(PORT, PORT+1, ...), in one shared world."),
-    spacing: float = typer.Option(0.5, "--spacing", help="Distance between the drones' start "
-                                                         "positions on the floor grid, m."),
+    spacing: float = typer.Option(1.0, "--spacing", help="Distance between the drones' start "
+                                  "positions on the floor grid, m (default 1: the fleet flights' "
+                                  "0.3 m helix then passes their pre-flight separation check)."),
     fleet_file: Path | None = typer.Option(None, "--fleet-file",
                                            help="Write crazyswarm2's crazyflies.yaml listing the "
                                                 "served drones here."),

@@ -16,7 +16,7 @@ from cfrl.services.inputs import MAX_WAIT_S
 
 def serve_sim(*, host: str, port: int, duration_s: float | None, stop: threading.Event,
               on_ready: Callable[[Any], None] | None = None, drones: int = 1,
-              spacing: float = 0.5, fleet_file: Path | None = None, clock: str = "threads",
+              spacing: float = 1.0, fleet_file: Path | None = None, clock: str = "threads",
               processes: int = 1, **options: Any) -> dict[str, Any]:
     """Validate the simulated drone's ``options`` (the fields of
     :class:`cfrl.firmware.options.SimOptions`), serve it at ``udp://host:port`` until

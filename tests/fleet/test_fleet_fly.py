@@ -368,7 +368,7 @@ def test_plans_closer_than_the_separation_are_refused_before_any_link(
 
 def test_a_narrower_helix_on_the_same_places_passes_the_check(tmp_path: Path,
                                                               capsys: pytest.CaptureFixture) -> None:
-    # a 0.5 m grid (cfrl sim serve's default spacing): the 0.3 m helix starts 0.2 m beside the
+    # a 0.5 m grid: the 0.3 m helix starts 0.2 m beside the
     # next drone's climb (refused); a 0.2 m one 0.3 m from it, past the 0.251 m bar (to the links)
     p = tmp_path / "grid.yaml"
     p.write_text("drones:\n" + "".join(
