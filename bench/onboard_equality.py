@@ -1,17 +1,19 @@
 """The exported onboard C against the Python policy: ``bench/results/onboard_equality.json``.
 
-For each shipped low-level version (v5 rates, v6 pure-rl): export the app, compile
-``src/policy.c`` with the host gcc (-O2 -std=c11 -ffp-contract=off), and on the observations of
-the policy's own rollouts in its training env (64 randomised drones × 160 control steps, the
-env's start draws) compare the C action with ``LowLevelPolicy.act_batch`` and the C
-observation with ``actor_observation``.  The same helpers as tests/onboard/ (one definition
-of the check).
+For each shipped low-level version (v5 rates, v6 pure-rl, v10 rates on the calibrated CF2.1):
+export the app, compile ``src/policy.c`` with the host gcc (-O2 -std=c11 -ffp-contract=off),
+and on the observations of the policy's own rollouts in its training env (``--drones``
+randomised drones × ``--steps`` control steps, the env's start draws; by default 640 × 160 =
+102 400, issue 29's "100 000 recorded observations") compare the C action with
+``LowLevelPolicy.act_batch`` and the C observation with ``actor_observation``.  The same
+helpers as tests/onboard/ (one definition of the check).
 
     nice -n 19 python bench/onboard_equality.py
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import tempfile
@@ -32,11 +34,11 @@ from cfrl.rl.hover.lowlevel_env import actor_observation  # noqa: E402
 from cfrl.rl.hover.lowlevel_policy import load_lowlevel_policy  # noqa: E402
 
 
-def measure(version: str, work: Path) -> dict:
+def measure(version: str, work: Path, drones: int, steps: int) -> dict:
     summary = export_onboard(version, work / version, root=REPO_POLICIES)
     policy = load_lowlevel_policy(version, REPO_POLICIES)
     lib = compile_policy(work / version, work / version)
-    rec = record_rollouts(policy)
+    rec = record_rollouts(policy, n=drones, steps=steps)
     act_diff = np.abs(c_actions(lib, rec.obs).astype(float) - policy.act_batch(rec.obs))
     f = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
     pos, quat, vel, omega, hist = f(rec.pos), f(rec.quat), f(rec.vel), f(rec.omega), f(rec.history)
@@ -56,15 +58,21 @@ def measure(version: str, work: Path) -> dict:
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--drones", type=int, default=640, help="randomised drones per rollout batch")
+    ap.add_argument("--steps", type=int, default=160, help="control steps each")
+    ap.add_argument("--versions", nargs="+", default=["v5", "v6", "v10"])
+    a = ap.parse_args()
     load = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
-        rows = {v: measure(v, Path(tmp)) for v in ("v5", "v6")}
+        rows = {v: measure(v, Path(tmp), a.drones, a.steps) for v in a.versions}
     for r in rows.values():
         print(f"{r['version']} ({r['approach']}): {r['observations']} observations, worst action "
               f"difference {r['worst_action_diff']:.3g}, worst observation difference "
               f"{r['worst_observation_diff']:.3g}")
     write_result("onboard_equality", {
-        "source": "the policy's own rollouts in its training env (64 randomised drones x 160 steps)",
+        "source": f"the policy's own rollouts in its training env ({a.drones} randomised drones x "
+                  f"{a.steps} steps)",
         "compiler_flags": "-O2 -std=c11 -ffp-contract=off", **rows}, load_before=load)
 
 

@@ -168,12 +168,18 @@ def test_the_fleet_logs_one_mcap_with_each_drone_under_its_prefix(two_apart, env
         for axis, v in rows[name]["rmse_m"].items():
             assert float(result[f"rmse_m.{axis}"]) == pytest.approx(v, rel=1e-5), (name, axis)
         # and its channels are its flight: the helix about its own start, judged again from the
-        # file (host clock, compare-logs) to within a few mm of the drone-clock judgement
+        # file (host clock, compare-logs) to within 10 mm of the drone-clock judgement on a
+        # drone that kept time; a simulated drone starved of CPU (two in one process on 2
+        # cores) fell behind the host clock by up to late_ms_max and skipped skipped_ms, its
+        # own count, and at the helix's speed the host-clock judgement can move by that much
         centre = np.array(rows[name]["helix_center"])
         assert np.abs(np.median(log.reference.pos[:, :2], axis=0) - centre).max() < 0.35
+        rt = rows[name].get("sim_realtime") or {}
+        lag_s = (rt.get("late_ms_max", 0) + rt.get("skipped_ms", 0)) / 1000.0
+        tol = 0.01 + SHORT["speed"] * lag_s
         rep = compare_logs([log_path, log_path], drones=[name, name])
         for axis, v in rep.summary["logs"][0]["rmse_m"].items():
-            assert v == pytest.approx(rows[name]["rmse_m"][axis], abs=0.01), (name, axis)
+            assert v == pytest.approx(rows[name]["rmse_m"][axis], abs=tol), (name, axis, rt)
 
 
 @pytest.mark.timeout(120)
