@@ -2,6 +2,11 @@
 
 from importlib.metadata import PackageNotFoundError, version
 
+from cfrl.maths_pin import pin as _pin_maths
+
+# before any cfrl module loads numpy or torch: they read their dispatch settings only then
+_pin_maths()
+
 try:
     __version__ = version("cfrl")
 except PackageNotFoundError:  # running from a source tree that is not installed

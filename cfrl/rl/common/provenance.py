@@ -16,7 +16,7 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
-from cfrl import __version__
+from cfrl import __version__, maths_pin
 
 CPU_FLAGS = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512_vnni", "amx_tile")
 """The CPU features that change which maths kernels torch and numpy run."""
@@ -57,7 +57,8 @@ def cpu() -> dict[str, Any]:
 
 def software() -> dict[str, Any]:
     """The ``software`` block of a new manifest: package versions, the source commit, the CPU
-    and the thread counts torch trains with."""
+    the thread counts torch trains with, and the maths kernels the process dispatches
+    (:mod:`cfrl.maths_pin`)."""
     import gymnasium
     import numpy as np
     import stable_baselines3
@@ -67,7 +68,8 @@ def software() -> dict[str, Any]:
             "torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
             "gymnasium": gymnasium.__version__, "commit": source_commit(), "cpu": cpu(),
             "torch_threads": torch.get_num_threads(),
-            "torch_interop_threads": torch.get_num_interop_threads()}
+            "torch_interop_threads": torch.get_num_interop_threads(),
+            "maths_dispatch": maths_pin.effective()}
 
 
 def differences(made: dict[str, Any], now: dict[str, Any]) -> list[str]:
