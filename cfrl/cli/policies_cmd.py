@@ -166,5 +166,10 @@ def _render_reproduce(s: dict, json_out: bool) -> None:
     console.print(t)
     console.print(f"{escape(s['primary'])}: " + ("the same bytes" if s["bytes_equal"] else
                                                   f"differs, first at {escape(s['first_difference'])}"))
+    changed = s.get("config_differences") or []
+    if changed:
+        console.print(f"the recipe's settings changed since it was made ({len(changed)}):")
+        for line in changed[:12]:
+            console.print(f"  {escape(line)}", highlight=False)
     for line in s["software_differences"]:
         console.print(f"  {escape(line)}", highlight=False)

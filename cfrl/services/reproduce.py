@@ -192,6 +192,17 @@ def judge(stored: dict[str, float], remade: dict[str, float], tolerance_m: float
     return rows
 
 
+def config_differences(stored: Any, remade: Any, at: str = "") -> list[str]:
+    """Each setting of two manifests' ``config`` blocks that differs, as ``path: stored → remade``:
+    a recipe whose preset changed since the version was made names what changed."""
+    if isinstance(stored, dict) and isinstance(remade, dict):
+        out: list[str] = []
+        for key in sorted(set(stored) | set(remade), key=str):
+            out += config_differences(stored.get(key), remade.get(key), f"{at}.{key}" if at else str(key))
+        return out
+    return [] if stored == remade else [f"{at}: {stored!r} stored, {remade!r} remade"]
+
+
 MAX_TOLERANCE_M = 1.0
 """The widest ``--tolerance-m``, m: the distances judged are centimetres (5 mm by default); a
 tolerance of metres would call any remake that flies at all reproduced."""
@@ -237,6 +248,8 @@ def reproduce(version: str, kind: str = "hover", tolerance_m: float = 0.005, kee
             "recipe": r.line, "recipe_source": r.source, "verdict": verdict,
             "bytes_equal": diff is None, "primary": PRIMARY[kind], "first_difference": diff,
             "files_equal": files, "quality": rows, "tolerance_m": tolerance_m,
+            "config_differences": config_differences(stored.manifest.get("config"),
+                                                     remade.manifest.get("config")),
             "software_differences": provenance.differences(stored.manifest.get("software") or {},
                                                            remade.manifest.get("software") or {}),
             "remade_wall_s": out.get("wall_time_s", out.get("wall_s")),

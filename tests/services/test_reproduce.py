@@ -140,3 +140,12 @@ def test_software_record_names_commit_cpu_and_threads_and_its_differences() -> N
     lines = provenance.differences(older, s)
     assert f"torch: 2.0.0 when made, {s['torch']} now" in lines
     assert any(line.startswith("commit: not recorded when made") for line in lines)
+
+
+def test_config_differences_name_each_changed_setting_by_its_path() -> None:
+    stored = {"name": "fast", "train": {"patience": 2, "hidden": [64, 64]}, "env": {"history": 8}}
+    remade = {"name": "fast", "train": {"patience": 1, "hidden": [64, 64], "symmetry_weight": 1.0},
+              "env": {"history": 8}}
+    assert rp.config_differences(stored, remade) == [
+        "train.patience: 2 stored, 1 remade", "train.symmetry_weight: None stored, 1.0 remade"]
+    assert rp.config_differences(stored, stored) == []
