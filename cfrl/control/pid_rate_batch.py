@@ -64,18 +64,23 @@ def legacy_yaw_deg(quat: np.ndarray) -> np.ndarray:
 
 @dataclass
 class _Pid:
-    """One PID axis for n drones (``PidObject`` without the D filter)."""
+    """PID axes for n drones (``PidObject`` without the D filter): one axis with float gains
+    and state (n,), or several side by side with gains (k,) and state (n, k), every element
+    computed as the one-axis form computes it (the same doubles)."""
 
-    kp: float
-    ki: float
-    kd: float
-    kff: float
-    i_limit: float
+    kp: float | np.ndarray
+    ki: float | np.ndarray
+    kd: float | np.ndarray
+    kff: float | np.ndarray
+    i_limit: float | np.ndarray
     n: int
+    width: int = 0
+    """0: one axis, state (n,); k: k axes, state (n, k)."""
 
     def __post_init__(self) -> None:
-        self.prev = np.zeros(self.n)
-        self.integ = np.zeros(self.n)
+        shape = (self.n, self.width) if self.width else (self.n,)
+        self.prev = np.zeros(shape)
+        self.integ = np.zeros(shape)
 
     def reset(self, rows: np.ndarray, actual: np.ndarray) -> None:
         self.prev[rows] = actual[rows]
@@ -95,6 +100,10 @@ class _Pid:
         return self.kp * err + self.kd * deriv + self.ki * self.integ + self.kff * desired
 
 
+_LEGACY_PITCH = np.array([1.0, -1.0, 1.0])
+"""The rate loop's legacy pitch sign: desired −q against −gyro y (a sign flip is exact)."""
+
+
 class BatchRateController:
     """The firmware's PID in attitude-rate mode for ``n`` drones.
 
@@ -108,12 +117,12 @@ class BatchRateController:
         if p.rate_filt_enable or p.att_filt_enable:
             raise ConfigError("the batched rate loop does not model the PID's D-term filters")
         self.n = n
-        g = p.roll_rate
-        self.roll_rate = _Pid(g.kp, g.ki, g.kd, g.kff, ROLL_RATE_INTEGRATION_LIMIT, n)
-        g = p.pitch_rate
-        self.pitch_rate = _Pid(g.kp, g.ki, g.kd, g.kff, ROLL_RATE_INTEGRATION_LIMIT, n)
-        g = p.yaw_rate
-        self.yaw_rate = _Pid(g.kp, g.ki, g.kd, g.kff, YAW_RATE_INTEGRATION_LIMIT, n)
+        # the roll, pitch and yaw rate PIDs side by side (state (n, 3)): a third of the numpy
+        # calls per 500 Hz step, which is what a small batch (an evaluation's few drones) pays
+        axes = (p.roll_rate, p.pitch_rate, p.yaw_rate)
+        self.rate = _Pid(*(np.array([getattr(g, k) for g in axes]) for k in ("kp", "ki", "kd", "kff")),
+                         np.array([ROLL_RATE_INTEGRATION_LIMIT, ROLL_RATE_INTEGRATION_LIMIT,
+                                   YAW_RATE_INTEGRATION_LIMIT]), n, width=3)
         g = p.yaw
         self.yaw = _Pid(g.kp, g.ki, g.kd, g.kff, YAW_INTEGRATION_LIMIT, n)
         self.yaw_max_delta = np.float32(p.yaw_max_delta)
@@ -122,9 +131,9 @@ class BatchRateController:
         self._fresh = np.ones(n, dtype=bool)
         """Drones whose next step is the first in rate mode: the firmware re-initialises its
         PIDs on a change of setpoint modes, from the attitude of that tick."""
-        self.lpf = [Lpf2p(), Lpf2p(), Lpf2p()]
-        for f in self.lpf:
-            f.d1, f.d2 = np.zeros(n), np.zeros(n)
+        self.lpf = Lpf2p()
+        """The gyro's three axes in one filter (state (n, 3))."""
+        self.lpf.d1, self.lpf.d2 = np.zeros((n, 3)), np.zeros((n, 3))
 
     def reset(self, rows: np.ndarray, quat: np.ndarray) -> None:
         """Power-on memory for the drones in ``rows`` (bool (n,)), sitting at ``quat``.
@@ -135,9 +144,8 @@ class BatchRateController:
         """
         self.reset_pids(rows, quat)
         self._fresh[rows] = True
-        for f in self.lpf:
-            f.d1[rows] = 0.0
-            f.d2[rows] = 0.0
+        self.lpf.d1[rows] = 0.0
+        self.lpf.d2[rows] = 0.0
 
     def reset_pids(self, rows: np.ndarray, quat: np.ndarray, keep_target: bool = False) -> None:
         """``controllerPidReinitialize`` (and, unless ``keep_target``, the yaw target taken
@@ -146,15 +154,13 @@ class BatchRateController:
         if not keep_target:
             self.yaw_desired[rows] = yaw[rows]
         self.yaw.reset(rows, yaw)
-        zero = np.zeros(self.n)
-        for pid in (self.roll_rate, self.pitch_rate, self.yaw_rate):
-            pid.reset(rows, zero)
+        self.rate.reset(rows, np.zeros((self.n, 3)))
 
     def step_500hz(self, thrust: np.ndarray, rates_dps: np.ndarray, quat: np.ndarray,
                    gyro_dps: np.ndarray) -> np.ndarray:
         """One 500 Hz control step (two 1 kHz gyro samples of the same state); PWM (n, 4)."""
         # the even tick filters its sample, then the controller runs; the odd tick only filters
-        g = [f.apply(gyro_dps[:, i]) for i, f in enumerate(self.lpf)]
+        g = self.lpf.apply(gyro_dps)
         if self._fresh.any():
             self.reset_pids(self._fresh, quat, keep_target=True)
             self._fresh[:] = False
@@ -170,16 +176,13 @@ class BatchRateController:
                           np.where(d < -self.yaw_max_delta, yaw32 - self.yaw_max_delta, yd))
         self.yaw_desired = _cap_angle(yd)
         yaw_rate_des = self.yaw.update(self.yaw_desired, yaw, yaw=True)
-        # legacy pitch sign in the rate loop: desired −q against −gyro y
-        r = self.roll_rate.update(rates_dps[:, 0], g[0])
-        p = self.pitch_rate.update(-rates_dps[:, 1], -g[1])
-        y = self.yaw_rate.update(yaw_rate_des, g[2])
-        roll, pitch, yaw_cmd = (np.trunc(np.clip(v, -_INT16, _INT16)) for v in (r, p, y))
+        desired = np.stack([rates_dps[:, 0], -rates_dps[:, 1], yaw_rate_des], axis=1)
+        out = np.trunc(np.clip(self.rate.update(desired, g * _LEGACY_PITCH), -_INT16, _INT16))
+        roll, pitch, yaw_cmd = out[:, 0], out[:, 1], out[:, 2]
         zero = np.asarray(thrust) == 0.0
         m = power_distribution(thrust, np.where(zero, 0.0, roll), np.where(zero, 0.0, pitch),
                                np.where(zero, 0.0, -yaw_cmd), ops=BATCH)
-        for i, f in enumerate(self.lpf):
-            f.apply(gyro_dps[:, i])
+        self.lpf.apply(gyro_dps)
         if zero.any():
             # zero thrust re-initialises the PIDs and takes the estimated yaw as the target
             self.reset_pids(zero, quat)
