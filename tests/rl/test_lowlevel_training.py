@@ -84,3 +84,40 @@ def test_lowlevel_configs_are_checked_on_construction(make, message: str) -> Non
 
     with pytest.raises(ConfigError, match=message):
         make()
+
+
+
+def test_the_symmetry_loss_pulls_an_actor_to_the_airframes_mirror_symmetry() -> None:
+    import torch
+
+    from cfrl.rl.hover import ppo_torch
+    from cfrl.rl.hover.lowlevel_symmetry import action_mirror, observation_mirror
+
+    torch.set_num_threads(1)
+    for approach in ("pure-rl", "rates"):
+        env = LowLevelEnvConfig(approach=approach)
+        torch.manual_seed(0)
+        actor = ppo_torch._mlp(env.obs_dim, (32, 32), env.act_dim, squash=True)
+        torch.nn.init.normal_(actor[-2].weight, std=0.3)  # an actor far from symmetric
+        obs = torch.from_numpy(LowLevelBatch(env, n=256, seed=11).observe())
+        mirrors = ppo_torch._mirrors(env)
+
+        def gap(actor=actor, obs=obs, env=env) -> float:
+            with torch.no_grad():
+                a = actor(obs).numpy()
+                return float(np.mean([np.sum((actor(torch.from_numpy(observation_mirror(env, m)(
+                    obs.numpy()))).numpy() - action_mirror(env, m)(a)) ** 2, axis=1).mean()
+                    for m in ("x", "y")]))
+
+        before = gap()
+        # the loss is the gap the maps measure, computed independently here
+        with torch.no_grad():
+            assert float(ppo_torch.symmetry_loss(actor, obs, actor(obs), mirrors)) == pytest.approx(
+                2 * before, rel=1e-4)
+        opt = torch.optim.Adam(actor.parameters(), lr=3e-3)
+        for _ in range(200):
+            loss = ppo_torch.symmetry_loss(actor, obs, actor(obs), mirrors)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        assert gap() < 0.05 * before, (approach, before, gap())

@@ -21,7 +21,10 @@ al., 2023, and what we measured here), and where each lives:
 - a positive per-step reward (``alive``) so ending an episode early is never attractive;
 - domain randomisation of weight, thrust map and motor lag, a first-order motor model;
 - observations normalised by fixed scales, the position error clipped to ``pos_clip_m`` so far
-  starts look like the edge of the training region.
+  starts look like the edge of the training region;
+- (ours, issue 30) a mirror-symmetry loss on the actor (:mod:`cfrl.rl.hover.lowlevel_symmetry`):
+  the airframe is symmetric about both body planes, a symmetric policy cannot settle to one
+  side of the target, and the learner need not learn each side separately.
 """
 
 from __future__ import annotations
@@ -219,16 +222,18 @@ class LowLevelTrainConfig:
     start_scale_start: float = 0.3
     """Box starts begin this close to the target (a share of the box) and spread to the whole
     box over the same curriculum."""
-    eval_every: int = 131_072
-    """Transitions between evaluations."""
+    eval_every: int = 65_536
+    """Transitions between evaluations (131 072 until issue 30: with the stop rule at the first
+    evaluation within goal_tol_m, a finer cadence stops sooner)."""
     eval_steps: int = 400
     """Actions per evaluation episode (4 s)."""
     eval_random_starts: int = 4
     """Evaluation starts besides ``start``: seeded draws from the training start box."""
     goal_tol_m: float = 0.05
-    patience: int = 2
+    patience: int = 1
     """Stop once every evaluation episode ends within goal_tol_m in this many evaluations in
-    a row (and the curriculum is complete)."""
+    a row (and the curriculum is complete).  1 since issue 30 (2 before): the version's own
+    15 s evaluation, from the held-out starts too, judges the result, not the stop rule."""
     final_eval_steps: int = 1_500
     """Actions per episode of the evaluation written into the version (15 s: enough to fly
     in from 3.5 m)."""
@@ -239,6 +244,10 @@ class LowLevelTrainConfig:
     clip: float = 0.2
     epochs: int = 10
     minibatches: int = 4
+    symmetry_weight: float = 1.0
+    """PPO: weight of the mirror-symmetry loss on the actor (:mod:`cfrl.rl.hover.lowlevel_symmetry`:
+    the squared difference between the action at a mirrored observation and the mirrored
+    action, over both mirrors); 0: none (the preset before issue 30)."""
 
     def __post_init__(self) -> None:
         """Check every field on construction (ConfigError naming it)."""
@@ -254,6 +263,8 @@ class LowLevelTrainConfig:
             raise ConfigError("max_wall_s > 0, gamma and tau in (0, 1] required")
         if not self.hidden or any(w < 1 for w in self.hidden):
             raise ConfigError("hidden needs at least one positive layer width")
+        if not self.symmetry_weight >= 0:
+            raise ConfigError("symmetry_weight must be >= 0")
         if not 0 <= self.curriculum_start <= 1 or self.curriculum_steps < 1:
             raise ConfigError("curriculum_start in [0, 1] and curriculum_steps >= 1 required")
 

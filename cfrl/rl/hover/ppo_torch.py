@@ -47,6 +47,27 @@ def _mlp(d_in: int, hidden: tuple[int, ...], d_out: int, squash: bool) -> Any:
     return nn.Sequential(*layers)
 
 
+def symmetry_loss(actor: Any, obs: Any, mean: Any, mirrors: list[tuple[Any, Any, Any, Any]]) -> Any:
+    """Σ over the mirrors of the mean squared distance between the actor's action at the
+    mirrored observations and the mirror image of its action ``mean`` at ``obs``."""
+    return sum(((actor(obs[:, oi] * osg) - mean[:, ai] * asg) ** 2).sum(-1).mean()
+               for oi, osg, ai, asg in mirrors)
+
+
+def _mirrors(env: LowLevelEnvConfig) -> list[tuple[Any, Any, Any, Any]]:
+    """Both mirror maps of the observation and the action, as torch index and sign tensors."""
+    import torch
+
+    from cfrl.rl.hover.lowlevel_symmetry import action_mirror, observation_mirror
+
+    out = []
+    for m in ("x", "y"):
+        om, am = observation_mirror(env, m), action_mirror(env, m)
+        out.append((torch.from_numpy(om.index), torch.from_numpy(om.sign),
+                    torch.from_numpy(am.index), torch.from_numpy(am.sign)))
+    return out
+
+
 def train_ppo(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
               progress: Progress | None = None, sim: Simulation | None = None) -> LowLevelOutcome:
     """Train until converged, out of timesteps or out of wall time."""
@@ -64,12 +85,15 @@ def train_ppo(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
     actor = _mlp(od, tuple(cfg.hidden), ad, squash=True)
     critic = _mlp(od + pd, tuple(cfg.hidden), 1, squash=False)
     log_std = torch.nn.Parameter(torch.full((ad,), math.log(cfg.noise_std)))
-    opt_a = torch.optim.Adam([*actor.parameters(), log_std], lr=cfg.actor_lr)
-    opt_c = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr)
+    # fused: one kernel for all of a network's tensors (3x less CPU per step than foreach,
+    # measured on this host; the step is dominated by per-op overhead at these sizes)
+    opt_a = torch.optim.Adam([*actor.parameters(), log_std], lr=cfg.actor_lr, fused=True)
+    opt_c = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr, fused=True)
     gamma, lam, vscale = cfg.gamma, cfg.gae_lambda, 1.0 - cfg.gamma
 
     steps_done, next_eval = 0, cfg.eval_every
     obs, priv = batch.observe(), batch.privileged()
+    mirrors = _mirrors(env) if cfg.symmetry_weight > 0 else []
 
     b_obs = torch.zeros(T, n, od)
     b_priv = torch.zeros(T, n, pd)
@@ -134,6 +158,8 @@ def train_ppo(env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int = 0,
                 ratio = torch.exp(lp - flp[j])
                 loss_a = -torch.min(ratio * fadv[j],
                                     ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * fadv[j]).mean()
+                if mirrors:
+                    loss_a = loss_a + cfg.symmetry_weight * symmetry_loss(actor, fo[j], mean, mirrors)
                 opt_a.zero_grad(set_to_none=True)
                 loss_a.backward()
                 opt_a.step()
