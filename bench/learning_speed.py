@@ -62,6 +62,13 @@ JOBS: dict[str, list[str]] = {
 TIMEOUT_S = 1800.0
 
 
+def _commit() -> str:
+    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True)
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "cfrl"], cwd=REPO,
+                           capture_output=True, text=True).stdout.strip()
+    return out.stdout.strip() + ("+dirty" if dirty else "")
+
+
 def unpack(commit: str, into: Path) -> Path:
     """``cfrl/`` at ``commit`` unpacked under ``into`` (the folder to put on PYTHONPATH)."""
     arc = subprocess.run(["git", "archive", commit, "cfrl"], cwd=REPO, capture_output=True, check=True)
@@ -122,8 +129,8 @@ def tune_quality(summary: dict[str, Any]) -> dict[str, Any]:
             "train_wall_s": summary.get("train_wall_s")}
 
 
-def run_one(job: str, seed: int, pythonpath: Path | None) -> dict[str, Any]:
-    """One job, one seed, in a fresh process; its row."""
+def run_one(job: str, seed: int, pythonpath: Path | None, keep: Path | None = None) -> dict[str, Any]:
+    """One job, one seed, in a fresh process; its row (``keep``: copy the version made there)."""
     root = scratch_policies()
     env = dict(os.environ, CFRL_POLICIES=str(root))
     if pythonpath is not None:
@@ -151,6 +158,8 @@ def run_one(job: str, seed: int, pythonpath: Path | None) -> dict[str, Any]:
         else:
             row.update(hover_quality(s))
             row["train_s_to_threshold"] = train_s_to_threshold(Path(s["path"]) / "learning_curve.csv")
+        if keep is not None:
+            shutil.copytree(s["path"], keep / f"{job}-seed{seed}", dirs_exist_ok=True)
         return row
     finally:
         shutil.rmtree(root, ignore_errors=True)
@@ -194,27 +203,41 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     ap.add_argument("--baseline", default=DEFAULT_BASELINE, help="commit whose recipes are the baseline")
     ap.add_argument("--no-baseline", action="store_true", help="measure this checkout only")
+    ap.add_argument("--baseline-seeds", nargs="+", type=int, default=None,
+                    help="seeds the baseline runs (default: all of --seeds)")
     ap.add_argument("--name", default="learning_speed", help="result file name (bench/results/NAME.json)")
+    ap.add_argument("--update", action="store_true",
+                    help="keep the other jobs' entries of an existing result file")
+    ap.add_argument("--keep", type=Path, default=None,
+                    help="copy each current run's version folder here (JOB-seedS)")
     args = ap.parse_args(argv)
     load_before = os.getloadavg()
     data: dict[str, Any] = {"threshold_m": THRESHOLD_M, "host": host(), "complete": False,
                             "baseline_commit": None if args.no_baseline else args.baseline,
                             "commands": {j: "cfrl " + " ".join(JOBS[j]) + " --seed S" for j in args.jobs},
                             "jobs": {}}
+    old_file = REPO / "bench" / "results" / f"{args.name}.json"
+    if args.update and old_file.is_file():
+        data["jobs"] = {k: v for k, v in json.loads(old_file.read_text())["jobs"].items()
+                        if k not in args.jobs}
+        data["commands"] = {**json.loads(old_file.read_text()).get("commands", {}), **data["commands"]}
     with tempfile.TemporaryDirectory(prefix="cfrl-baseline-") as tmp:
         base = None if args.no_baseline else unpack(args.baseline, Path(tmp))
+        base_seeds = set(args.seeds if args.baseline_seeds is None else args.baseline_seeds)
         for job in args.jobs:
             cur: list[dict[str, Any]] = []
             old: list[dict[str, Any]] = []
-            entry: dict[str, Any] = {"seeds": cur}
+            entry: dict[str, Any] = {"measured": {"commit": _commit(), "date": time.strftime(
+                "%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "loadavg_before": list(os.getloadavg())},
+                "seeds": cur}
             if base is not None:
                 entry["baseline"] = {"commit": args.baseline, "seeds": old}
             data["jobs"][job] = entry
             for seed in args.seeds:
                 for rows, path, label in ((old, base, "baseline"), (cur, None, "current")):
-                    if label == "baseline" and base is None:
+                    if label == "baseline" and (base is None or seed not in base_seeds):
                         continue
-                    r = run_one(job, seed, path)
+                    r = run_one(job, seed, path, None if label == "baseline" else args.keep)
                     rows.append(r)
                     print(f"{job} seed {seed} {label}: {json.dumps(r)}", file=sys.stderr, flush=True)
                     entry.update(summarise(cur, job))
