@@ -51,7 +51,7 @@ def remake(kind: str, version: str, timeout_s: float) -> dict[str, Any]:
     if "{" in out:
         d = json.loads(out[out.index("{"):])
         keep = ("verdict", "recipe", "recipe_source", "bytes_equal", "first_difference", "quality",
-                "software_differences", "remade_wall_s")
+                "config_differences", "software_differences", "remade_wall_s")
         return {**{k: d.get(k) for k in keep}, "exit_code": proc.returncode, "wall_s": wall}
     err = proc.stderr.strip().splitlines()
     return {"verdict": "failed", "exit_code": proc.returncode, "error": err[-1] if err else "",
@@ -65,6 +65,8 @@ def main() -> None:
                     help="remake the versions whose recorded training took less (default 200 s)")
     ap.add_argument("--only", nargs="*", default=None, help="KIND/VERSION, e.g. gains/v1 hover/v9")
     ap.add_argument("--timeout-s", type=float, default=3600.0)
+    ap.add_argument("--update", action="store_true",
+                    help="keep the other versions' entries of the existing reproduce.json")
     args = ap.parse_args()
     load_before = os.getloadavg()
     chosen = []
@@ -75,9 +77,13 @@ def main() -> None:
         elif args.all or wall is None or wall < args.max_train_s:
             chosen.append((kind, version, wall))
     results: dict[str, Any] = {}
+    old = ROOT / "bench" / "results" / "reproduce.json"
+    if args.update and old.is_file():
+        results = json.loads(old.read_text(encoding="utf-8"))["versions"]
     for kind, version, wall in chosen:
         r = remake(kind, version, args.timeout_s)
         r["recorded_train_wall_s"] = wall
+        r["remade_at"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
         results[f"{kind}/{version}"] = r
         print(f"{kind}/{version:4s} {r['verdict']:17s} {r.get('first_difference') or r.get('error') or ''}"
               f"  ({r['wall_s']:.0f} s)", flush=True)
@@ -86,7 +92,8 @@ def main() -> None:
         counts[r["verdict"]] = counts.get(r["verdict"], 0) + 1
     path = write_result("reproduce", {"versions": results, "counts": counts,
                                       "selection": "all" if args.all else args.only or
-                                      f"recorded training under {args.max_train_s:g} s"},
+                                      f"recorded training under {args.max_train_s:g} s",
+                                      "updated": bool(args.update)},
                         load_before=load_before)
     print(f"{counts} -> {path}")
 

@@ -123,10 +123,16 @@ class Battery:
         return int(round(100.0 * soc_for(self.vbat)))
 
 
-def battery_for(effects: Effects, initial_voltage: float) -> Battery:
+DEFAULT_VBAT = 4.1
+"""The rest voltage of a drone with no identified battery (a charged cell), V."""
+
+
+def battery_for(effects: Effects, initial_voltage: float | None = None) -> Battery:
     """The simulated drone's battery: with an identified battery among the model's effects
-    its :class:`LoadLaw`, resting at ``initial_voltage`` V (the URI's ``vbat``; the shipped
-    calibrated models rest at their flights' 4.1 V, the URI's default), else the charge-based
-    cell at that voltage."""
-    law = LoadLaw(effects.r_load, effects.drop_per_s) if effects.battery else None
-    return Battery(initial_voltage, law=law)
+    its :class:`LoadLaw`, resting at ``initial_voltage`` V (the URI's ``vbat``) or, when that
+    is None, at the law's own ``v_rest``; else the charge-based cell at ``initial_voltage``
+    (default :data:`DEFAULT_VBAT`)."""
+    if effects.battery:
+        rest = effects.v_rest if initial_voltage is None else initial_voltage
+        return Battery(rest, law=LoadLaw(effects.r_load, effects.drop_per_s))
+    return Battery(DEFAULT_VBAT if initial_voltage is None else initial_voltage)

@@ -8,7 +8,8 @@
 - ``loss`` fraction of streamed packets lost in each direction (0–0.9), ``latency_ms`` one-way
   delay added to every packet, ``drop_after_s`` the link goes silent that long after it
   opened (see :mod:`cfrl.link.faults` for exactly what each fault touches);
-- ``vbat`` initial battery voltage, V (default 4.1; 3.3–4.2);
+- ``vbat`` initial battery voltage, V (3.3–4.2; default: a calibrated model's identified rest
+  voltage, else 4.1);
 - ``seed`` of every noise source (default 0: runs repeat);
 - ``backend`` physics, ``pybullet`` (default: the reference, and for one drone the cheaper in
   real time) or ``numpy``;
@@ -70,7 +71,8 @@ class SimOptions:
     loss: float = 0.0
     latency_ms: float = 0.0
     drop_after_s: float | None = None
-    vbat: float = 4.1
+    vbat: float | None = None
+    """Initial battery voltage, V; None: an identified battery's own rest voltage, else 4.1."""
     seed: int = 0
     backend: str = "pybullet"
     eeprom: Path | None = None
@@ -118,7 +120,7 @@ class SimOptions:
             # inf or 1e300 s is no drop at all: leaving the option out says that
             raise ConfigError(f"drop_after_s={self.drop_after_s:g}: must be a positive number of seconds, "
                               f"at most {threading.TIMEOUT_MAX:.3g}")
-        if not 3.3 <= self.vbat <= 4.2:
+        if self.vbat is not None and not 3.3 <= self.vbat <= 4.2:
             raise ConfigError(f"vbat={self.vbat:g}: a LiPo cell is between 3.3 and 4.2 V")
         if not all(math.isfinite(f) and abs(f) <= 1.0 for f in self.wind):
             raise ConfigError(f"wind={self.wind}: each component must be within ±1 N")

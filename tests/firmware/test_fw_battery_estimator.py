@@ -148,3 +148,18 @@ def test_imu_readings_are_in_firmware_units() -> None:
     assert est.sens.gyro[0] == pytest.approx(math.degrees(0.1), abs=1.0)
     assert est.sens.acc[2] == pytest.approx(math.cos(0.5), abs=0.02)  # g along body z
     assert est.sens.acc[1] == pytest.approx(math.sin(0.5), abs=0.02)
+
+
+def test_an_identified_battery_rests_at_its_own_voltage_unless_the_uri_says() -> None:
+    import dataclasses
+
+    from cfrl.firmware.battery import battery_for
+    from cfrl.firmware.options import parse_uri
+    from cfrl.sim.models import load_named
+
+    e = dataclasses.replace(load_named("nanobench-cf21-fwcal").effects, v_rest=3.95)
+    assert parse_uri("sim://").vbat is None
+    assert battery_for(e).vbat == 3.95 and battery_for(e, 4.0).vbat == 4.0
+    cf2x = load_named("cf2x").effects
+    assert battery_for(cf2x).vbat == pytest.approx(4.1, abs=0.03)
+    assert battery_for(cf2x, 3.8).vbat == pytest.approx(3.8, abs=0.03)
