@@ -376,3 +376,57 @@ def model_array(params: Any, n: int) -> np.ndarray:
         out[:, c] = np.reshape(np.asarray(getattr(params, name), dtype=float), (-1,))
     return out
 
+
+
+@njit(cache=True)
+def track_steps(steps: int, ticks: int, tick0: int, ref_p: np.ndarray, ref_v: np.ndarray,
+                ref_a: np.ndarray, sps: np.ndarray, mode: int, yaw_rate_mode: bool,
+                thrust_given: bool, g: np.ndarray, mem: np.ndarray, lpf: np.ndarray, held: np.ndarray,
+                rad2deg: float, dt: float, mp: np.ndarray, ground_effect: bool, drag: bool,
+                ext: np.ndarray, pos: np.ndarray, vel: np.ndarray, quat: np.ndarray,
+                omega: np.ndarray, rpm: np.ndarray, rotor_x: np.ndarray, rotor_y: np.ndarray,
+                yaw_sign: np.ndarray, gravity: float, out_pos: np.ndarray) -> int:
+    """``steps`` physics steps of the closed loop in one call, step k's setpoint the position
+    ``ref_p[k]`` m, velocity ``ref_v[k]`` m/s and acceleration ``ref_a[k]`` m/s² (1, 3) rows
+    shared by every drone (the scalars ``sps`` (1, 7)).
+
+    Each step is :meth:`cfrl.sim.kernel.ClosedLoop.command` then
+    :meth:`~cfrl.sim.kernel.ClosedLoop.step` with the PWM through ``np.nan_to_num``, as a
+    Python loop over those calls flies it: :func:`mellinger_ticks` from tick ``tick0 + k *
+    ticks`` on the gyro in deg/s (``omega * rad2deg``), then :func:`physics_step`.  The state
+    arrays (N, ·) are stepped in place (the controller memory ``mem`` and the held PWM
+    ``held`` too) and the position after step k goes to ``out_pos[k]`` (N, 3) m.  Returns the
+    number of steps flown."""
+    n = pos.shape[0]
+    rows = np.zeros(4, dtype=np.int64)
+    gyro = np.empty((n, 3))
+    pwm = np.empty((n, 4))
+    pos_o, vel_o, quat_o = np.empty_like(pos), np.empty_like(vel), np.empty_like(quat)
+    omega_o, rpm_o = np.empty_like(omega), np.empty_like(rpm)
+    big = np.finfo(np.float64).max
+    for k in range(steps):
+        for i in range(n):
+            for a in range(3):
+                gyro[i, a] = omega[i, a] * rad2deg
+        mellinger_ticks(ticks, tick0 + k * ticks, ref_p[k:k + 1], ref_v[k:k + 1], ref_a[k:k + 1],
+                        sps, rows, mode, yaw_rate_mode, thrust_given, g, pos, vel, quat, gyro, mem,
+                        lpf, held)
+        for i in range(n):
+            for j in range(4):
+                v = held[i, j]  # np.nan_to_num: NaN to 0, ±inf to the largest finite float
+                if v != v:
+                    v = 0.0
+                elif v == math.inf:
+                    v = big
+                elif v == -math.inf:
+                    v = -big
+                pwm[i, j] = v
+        physics_step(dt, pwm, mp, ground_effect, drag, ext, pos, vel, quat, omega, rpm, rotor_x,
+                     rotor_y, yaw_sign, gravity, pos_o, vel_o, quat_o, omega_o, rpm_o)
+        pos[...] = pos_o
+        vel[...] = vel_o
+        quat[...] = quat_o
+        omega[...] = omega_o
+        rpm[...] = rpm_o
+        out_pos[k] = pos
+    return steps

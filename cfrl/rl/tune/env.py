@@ -51,6 +51,7 @@ from cfrl.rl.common.vec_env import BatchedVecEnv
 from cfrl.rl.tune.config import TuneEnvConfig
 from cfrl.sim.kernel import TICK_S, ClosedLoop
 from cfrl.sim.state import hover_state
+from cfrl.sim.track import can_track, track
 
 N_ACTIONS = len(REPORT_GAIN_NAMES)
 
@@ -180,6 +181,9 @@ class TuningFlights:
         self._pop_rng = np.random.default_rng(None if seed is None else seed + 7919)
         self.circle = Circle(radius=cfg.radius, duration=cfg.period, z0=cfg.altitude)
         self.ticks_per_step = cfg.physics_ticks
+        self.compiled = True
+        """Fly each batch in one compiled call where the kernel allows (:mod:`cfrl.sim.track`;
+        the same flights as the step-by-step loop, which False forces)."""
         self.dt = self.ticks_per_step * TICK_S
         """Physics step of a training flight, s (see ``TuneEnvConfig.ticks_per_step``)."""
         self.steps = int(round(cfg.flight_s / self.dt))
@@ -241,20 +245,31 @@ class TuningFlights:
             fx = EffectsStep(loop, pop.models, pop.effects)
         pos_error = None if pop is None else pop.estimate_error(self.steps, self.dt)
         with np.errstate(all="ignore"):
-            for k in range(self.steps):
-                pwm = loop.command(Setpoint(pos=ref_p[k], vel=ref_v[k], acc=ref_a[k]),
-                                   None if pos_error is None else pos_error[k])
-                if fx is None:
-                    loop.step(None, pwm=np.nan_to_num(pwm))
-                else:
-                    fx.step(pwm, t_s=k * self.dt)
-                err = loop.state().pos - ref_p[k + 1]
-                e2 = np.einsum("ij,ij->i", err, err)
+            if fx is None and pos_error is None and self.compiled and can_track(loop):
+                # the same flight in one compiled call (cfrl.sim.track), then the same error
+                # sums over its positions, elementwise and added in step order
+                err = track(loop, ref_p[:-1], ref_v[:-1], ref_a[:-1]) - ref_p[1:, None, :]
+                e2 = np.einsum("kij,kij->ki", err, err)
                 finite = np.isfinite(e2)
                 e2 = np.where(finite, e2, np.inf)
-                clipped += np.minimum(e2, cap2)
-                raw += np.where(finite, e2, 0.0)
-                worst = np.maximum(worst, e2)
+                clipped += np.add.reduce(np.minimum(e2, cap2), axis=0)
+                raw += np.add.reduce(np.where(finite, e2, 0.0), axis=0)
+                worst = np.maximum(worst, np.maximum.reduce(e2, axis=0))
+            else:
+                for k in range(self.steps):
+                    pwm = loop.command(Setpoint(pos=ref_p[k], vel=ref_v[k], acc=ref_a[k]),
+                                       None if pos_error is None else pos_error[k])
+                    if fx is None:
+                        loop.step(None, pwm=np.nan_to_num(pwm))
+                    else:
+                        fx.step(pwm, t_s=k * self.dt)
+                    err = loop.state().pos - ref_p[k + 1]
+                    e2 = np.einsum("ij,ij->i", err, err)
+                    finite = np.isfinite(e2)
+                    e2 = np.where(finite, e2, np.inf)
+                    clipped += np.minimum(e2, cap2)
+                    raw += np.where(finite, e2, 0.0)
+                    worst = np.maximum(worst, e2)
             s = loop.state()
             final = np.concatenate([s.pos, rpy_from_quat(s.quat)], axis=1)
         final = np.clip(np.nan_to_num(final), OBS_LOW, OBS_HIGH).astype(np.float32)
