@@ -85,21 +85,40 @@ def evaluate(gains: MellingerGains, ev: EvalConfig, named: NamedModel | None = N
     """Fly the report's helix and step tests with ``gains`` on ``ev.backend``, or (``named``)
     on that calibrated model with its effects (:func:`cfrl.sim.closed_loop.fly_named`, after
     a settling hover): a set whose feed-forward is trimmed to a model is judged on it."""
+    helix, rmse_m, rmse_3d_m = helix_test(gains, ev, named)
+    step, sm = step_test(gains, ev, named)
+    return SetEvaluation(helix=helix, helix_rmse_m=rmse_m, helix_rmse_3d_m=rmse_3d_m,
+                         step=step, step_metrics=sm)
+
+
+def _fly_it(traj: Any, gains: MellingerGains, ev: EvalConfig, named: NamedModel | None) -> FlightTrace:
+    if named is None:
+        return fly(traj, gains=gains, backend=ev.backend)
+    return fly_named(traj, gains, named, settle_s=SETTLE_S)
+
+
+def helix_test(gains: MellingerGains, ev: EvalConfig,
+               named: NamedModel | None = None) -> tuple[FlightTrace, dict[str, float], float]:
+    """:func:`evaluate`'s helix flight: the trace and its RMSE per axis and in 3D, m (a flight
+    of its own, so it may fly beside the step test)."""
     if ev.step_axis not in AXES:
         raise ConfigError(f"step axis must be x, y or z, got {ev.step_axis!r}")
-
-    def fly_it(traj: Any) -> FlightTrace:
-        if named is None:
-            return fly(traj, gains=gains, backend=ev.backend)
-        return fly_named(traj, gains, named, settle_s=SETTLE_S)
-
-    helix = fly_it(Helix(radius=ev.helix_radius, height=ev.helix_height, duration=ev.helix_duration))
+    helix = _fly_it(Helix(radius=ev.helix_radius, height=ev.helix_height, duration=ev.helix_duration),
+                    gains, ev, named)
     tm = tracking(helix.pos, helix.ref)
+    return helix, tm.rmse_m, tm.rmse_3d_m
+
+
+def step_test(gains: MellingerGains, ev: EvalConfig,
+              named: NamedModel | None = None) -> tuple[FlightTrace, StepMetrics]:
+    """:func:`evaluate`'s step flight: the trace and its step-response metrics."""
+    if ev.step_axis not in AXES:
+        raise ConfigError(f"step axis must be x, y or z, got {ev.step_axis!r}")
     a = AXES[ev.step_axis]
     start = (0.0, 0.0, 0.5)
     step_traj = Step(start=start, axis=a, size=ev.step_size, t_step=ev.step_settle_s,
                      duration=ev.step_settle_s + ev.step_duration_s)
-    step = fly_it(step_traj)
+    step = _fly_it(step_traj, gains, ev, named)
     k = step.t >= ev.step_settle_s
     y = step.pos[k, a]
     try:
@@ -110,8 +129,7 @@ def evaluate(gains: MellingerGains, ev: EvalConfig, named: NamedModel | None = N
         sm = _NAN_STEP
     if not np.all(np.isfinite(y)):
         sm = _NAN_STEP
-    return SetEvaluation(helix=helix, helix_rmse_m=tm.rmse_m, helix_rmse_3d_m=tm.rmse_3d_m,
-                         step=step, step_metrics=sm)
+    return step, sm
 
 
 def _no_worse(tuned: float, default: float, tol: float = 1e-9) -> bool:
@@ -252,41 +270,28 @@ def tune_sim(
 
         ff = feed_forward(named)
     # Heavy imports (torch, SB3, matplotlib) only once the inputs are known to be good.
-    from cfrl.analysis.error_plots import plot_tracking_error
-    from cfrl.analysis.plots import plot_tracking
-    from cfrl.rl.tune.train import train
+    from cfrl.services.tune_side import train_and_judge
 
     t0 = time.perf_counter()
     _log.info("tuning %s (seed %d)", cfg.name, seed)
-    res = train(cfg, seed=seed, progress=announce_loop(
-        None if progress is None else (lambda d, n: progress("train", d, n)), _log, "tuning"))
-    sets = {"tuned": res.tuned, "default": base, "random": res.random_initial}
-    ev: dict[str, SetEvaluation] = {}
-    for i, (name, g) in enumerate(sets.items()):
-        if progress is not None:
-            progress("evaluate", i, len(sets))
-        ev[name] = evaluate(g, cfg.eval, named if trim else None)
-    if progress is not None:
-        progress("evaluate", len(sets), len(sets))
-    checks = _checks(ev)
-    pop_eval = None
-    if model != "cf2x" or randomize:
-        from cfrl.services.population import evaluate as evaluate_population
-
-        if progress is not None:
-            progress("population", 0, 1)
-        pop_eval = evaluate_population(res.tuned, "tuned", model, population, seed)
-        if progress is not None:
-            progress("population", 1, 1)
-    version = registry.next_version("gains", root)
     with tempfile.TemporaryDirectory(prefix="cfrl-tune-") as tmp:
-        helix_png = plot_tracking({LABELS[k]: e.helix for k, e in ev.items()}, Path(tmp) / "helix.png",
-                                  title=f"helix, {cfg.eval.backend}: tuned vs default vs random-initial")
-        error_png = plot_tracking_error({LABELS[k]: e.helix for k, e in ev.items()},
-                                        Path(tmp) / "helix_error.png",
-                                        title="helix tracking error (position − reference)")
-        step_png = plot_tracking({LABELS[k]: e.step for k, e in ev.items()}, Path(tmp) / "step.png",
-                                 title=f"step {cfg.eval.step_size:+g} m along {cfg.eval.step_axis}")
+        # the judging flights and figures run beside the learner where there is a second core
+        res, ev, (helix_png, error_png, step_png) = train_and_judge(
+            cfg, seed, base, named if trim else None, Path(tmp), announce_loop(
+                None if progress is None else (lambda d, n: progress("train", d, n)), _log, "tuning"),
+            progress)
+        sets = {"tuned": res.tuned, "default": base, "random": res.random_initial}
+        checks = _checks(ev)
+        pop_eval = None
+        if model != "cf2x" or randomize:
+            from cfrl.services.population import evaluate as evaluate_population
+
+            if progress is not None:
+                progress("population", 0, 1)
+            pop_eval = evaluate_population(res.tuned, "tuned", model, population, seed)
+            if progress is not None:
+                progress("population", 1, 1)
+        version = registry.next_version("gains", root)
         wall_s = time.perf_counter() - t0
         rep: dict[str, Any] = {
             "version": version, "config": cfg.name, "why": cfg.why, "seed": seed,

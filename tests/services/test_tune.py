@@ -172,3 +172,29 @@ def test_tampered_gain_file_fails_its_sha256_check(tmp_path, runs):
     assert rows[0]["valid"] is False and "sha256" in rows[0]["error"] and rows[1]["valid"]
     with pytest.raises(ArtifactError):
         show_gain_version("v1", copy)
+
+
+def test_judging_beside_the_learner_writes_the_bytes_of_judging_after_it(tmp_path, monkeypatch):
+    """The defaults' and random-initial set's flights and the figures made in a second process
+    while TD3 trains (cfrl.services.tune_side) are those made in turn in the job's process."""
+    from cfrl.rl.common import side
+
+    out = {}
+    for cores in (2, 1):
+        monkeypatch.setattr(side, "local_cores", lambda cores=cores: cores)
+        out[cores] = tune_sim(TINY, seed=6, root=tmp_path / str(cores)).path
+    for name in sorted(FILES - {"report.json", "report.md"}):
+        assert (out[2] / name).read_bytes() == (out[1] / name).read_bytes(), name
+    reports = [json.loads((out[c] / "report.json").read_text()) for c in (2, 1)]
+    for rep in reports:
+        rep.pop("wall_s"), rep.pop("train_wall_s")
+    assert reports[0] == reports[1]
+    assert reports[0]["gains"]["random"] != reports[0]["gains"]["default"]
+
+
+def test_the_random_initial_set_is_heard_while_training_and_is_the_result_s():
+    from cfrl.rl.tune.train import train
+
+    heard = []
+    res = train(TINY, seed=7, on_random=heard.append)
+    assert heard == [res.random_initial]

@@ -20,10 +20,13 @@ from cfrl.control.gains import MellingerGains
 from cfrl.errors import ConfigError
 from cfrl.rl.common.td3 import make_td3
 from cfrl.rl.tune.config import TuneConfig
-from cfrl.rl.tune.env import GainTuneVecEnv
+from cfrl.rl.tune.env import GainMap, GainTuneVecEnv
 
 Progress = Callable[[int, int], None]
 """Called as ``progress(timesteps_done, timesteps_total)`` while training."""
+RandomInitial = Callable[[MellingerGains], None]
+"""Called once, as soon as it is known, with the random-initial set (the first warm-up flight's:
+the same set :attr:`TrainResult.random_initial` holds, unless the replay buffer wraps)."""
 
 
 @dataclass
@@ -51,19 +54,30 @@ class TrainResult:
 
 
 class _ProgressCallback(BaseCallback):
-    def __init__(self, progress: Progress | None, total: int) -> None:
+    def __init__(self, progress: Progress | None, total: int, gmap: GainMap,
+                 on_random: RandomInitial | None = None) -> None:
         super().__init__()
         self._progress = progress
         self._total = total
+        self._gmap = gmap
+        self._on_random = on_random
 
     def _on_step(self) -> bool:
+        if self._on_random is not None:
+            buf = self.model.replay_buffer
+            if buf.pos > 0 or buf.full:  # the first step's flights are stored from the second on
+                self._on_random(self._gmap.gains(np.asarray(buf.actions[0, 0], dtype=float)))
+                self._on_random = None
         if self._progress is not None:
             self._progress(min(self.num_timesteps, self._total), self._total)
         return True
 
 
-def train(config: TuneConfig, seed: int = 0, progress: Progress | None = None) -> TrainResult:
-    """Tune the gains with TD3 as ``config`` says; deterministic for a given ``seed``."""
+def train(config: TuneConfig, seed: int = 0, progress: Progress | None = None,
+          on_random: RandomInitial | None = None) -> TrainResult:
+    """Tune the gains with TD3 as ``config`` says; deterministic for a given ``seed``.
+
+    ``on_random`` hears the random-initial set while training goes on (to judge it meanwhile)."""
     td3 = config.td3
     if td3.timesteps < td3.n_envs:
         raise ConfigError(f"timesteps ({td3.timesteps}) must be at least n_envs ({td3.n_envs}); "
@@ -79,7 +93,8 @@ def train(config: TuneConfig, seed: int = 0, progress: Progress | None = None) -
         # SB3 counts n_envs transitions per env step; stop at the budget, not past it.
         rounds = -(-td3.timesteps // td3.n_envs)
         model.learn(total_timesteps=rounds * td3.n_envs,
-                    callback=_ProgressCallback(progress, rounds * td3.n_envs))
+                    callback=_ProgressCallback(progress, rounds * td3.n_envs, env.flights.gain_map,
+                                               on_random))
         obs = env.flights.nominal_obs()
         tuned_action, _ = model.predict(obs, deterministic=True)
         # The buffer stores the actions actually flown; entry 0 is the first warm-up sample.
