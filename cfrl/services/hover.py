@@ -25,10 +25,11 @@ from cfrl.errors import CfrlError, ConfigError
 from cfrl.rl.common import provenance
 from cfrl.rl.common.policy import WEIGHTS_FILE
 from cfrl.rl.common.registry import policies_root, write_version
+from cfrl.rl.common.side import Side
 from cfrl.rl.hover.config import HoverEnvConfig
 from cfrl.rl.hover.eval import EpisodeResult, rollout
 from cfrl.rl.hover.policy import load_policy, policy_manifest
-from cfrl.rl.hover.train import Progress, TrainOutcome, actor_of, train
+from cfrl.rl.hover.train import Progress, TrainOutcome, actor_of, fly_network, train
 from cfrl.rl.hover.train_config import preset
 from cfrl.rl.hover.wind import TrainingWind, force_steps
 from cfrl.services.inputs import (
@@ -86,20 +87,45 @@ def evaluate_final(actor: Callable[[np.ndarray], np.ndarray], env: HoverEnvConfi
     return ev, res
 
 
-def final_evaluation(outcome: TrainOutcome, fly: Callable[..., list[EpisodeResult]] = rollout
-                     ) -> tuple[dict[str, Any], list[EpisodeResult]]:
+def final_evaluation(outcome: TrainOutcome, fly: Callable[..., list[EpisodeResult]] = rollout,
+                     side: Side | None = None) -> tuple[dict[str, Any], list[EpisodeResult]]:
     """The origin-style start and the unseen start [3, 3, 3], full-length episodes, flown by
-    ``fly`` (see :func:`evaluate_final`)."""
+    ``fly`` (see :func:`evaluate_final`); with ``side`` running a second process (and ``fly``
+    the report's CF2X) the held-out batch flies there meanwhile (the same batch)."""
     env, cfg = outcome.env, outcome.train
     actor = actor_of(outcome.net, env.approach)
-    ev, res = evaluate_final(actor, env, cfg.final_eval_steps, cfg.goal_tol_m, fly)
-    ev["training_evaluation"] = _episode_dicts(outcome.last_eval)
     # beside the recorded pair: the origin, [3, 3, 3] and the held-out starts, one batch
     from cfrl.services.hover_lowlevel import evaluation_starts, judge
 
-    held = fly(actor, env, evaluation_starts(env.start), cfg.final_eval_steps, cfg.goal_tol_m)
+    held_starts = evaluation_starts(env.start)
+    there = None
+    if side is not None and side.parallel and fly is rollout:
+        there = side.submit(fly_network, outcome.net, env.approach, env, held_starts,
+                            cfg.final_eval_steps, cfg.goal_tol_m, 0)
+    ev, res = evaluate_final(actor, env, cfg.final_eval_steps, cfg.goal_tol_m, fly)
+    ev["training_evaluation"] = _episode_dicts(outcome.last_eval)
+    held = there.result() if there is not None else fly(actor, env, held_starts, cfg.final_eval_steps,
+                                                         cfg.goal_tol_m)
     ev["heldout"] = judge(held, env.target)
     return ev, res
+
+
+def _curve_figure(rows: list[dict[str, float]], out: Path, title: str) -> Path:
+    from cfrl.analysis.hover_plots import plot_learning_curve  # matplotlib: where it draws only
+
+    return plot_learning_curve(rows, out, title)
+
+
+def _paths_figure(res: list[EpisodeResult], target: Sequence[float], out: Path, title: str) -> Path:
+    from cfrl.analysis.hover_plots import plot_trajectories_3d
+
+    return plot_trajectories_3d(res, target, out, title)
+
+
+def warm_side() -> None:
+    """Import, in the worker beside a training, what its evaluations and figures need."""
+    import cfrl.analysis.hover_plots  # noqa: F401
+    import cfrl.services.hover_lowlevel  # noqa: F401
 
 
 def rerun_recorded_evaluation(policy: str, root: Path | None = None) -> dict[str, Any]:
@@ -240,26 +266,32 @@ def train_hover_job(approach: str = "closed-loop", config: str = "fast", timeste
         draw = redraw_members(named, randomize, seed)
         sim = {"venv": PopulationVecEnv(env, cfg.n_envs, draw, seed=seed),
                "eval_rollout": nominal_rollout(named)}
-    outcome = train(env, cfg, seed=seed, progress=announce_loop(progress, _log, "training hover"), **sim)
-    evaluation, res = final_evaluation(outcome, sim["eval_rollout"] if named is not None else rollout)
-    if named is not None:
-        evaluation["flown_on"] = named.name
-    population = None
-    if named is not None:
-        population = hp.population_evaluation(actor_of(outcome.net, env.approach), env, named.name,
-                                               members, hp.POPULATION_SEED, True, cfg.final_eval_steps,
-                                               cfg.goal_tol_m)
-    check = outcome.export_check
-    if check > 1e-4:
-        raise ConfigError(f"exported network disagrees with the trained one by {check:g}")
-
-    from cfrl.analysis.hover_plots import plot_learning_curve, plot_trajectories_3d
-
-    with tempfile.TemporaryDirectory(prefix="cfrl-hover-") as tmp:
+    # the second core, where there is one: half of each periodic evaluation, the held-out
+    # flights of the final one and the figures (the same episodes and figures, sooner)
+    with Side() as side, tempfile.TemporaryDirectory(prefix="cfrl-hover-") as tmp:
         t = Path(tmp)
+        if side.parallel:
+            side.submit(warm_side)
+        outcome = train(env, cfg, seed=seed, progress=announce_loop(progress, _log, "training hover"),
+                        side=side, **sim)
+        evaluation, res = final_evaluation(outcome, sim["eval_rollout"] if named is not None else rollout,
+                                           side)
+        if named is not None:
+            evaluation["flown_on"] = named.name
         title = f"hover {approach} ({config}, seed {seed})"
-        plot_learning_curve([p.row() for p in outcome.curve], t / "learning_curve.png", title)
-        plot_trajectories_3d(res, env.target, t / "trajectories.png", title)
+        figures = [side.submit(_curve_figure, [p.row() for p in outcome.curve], t / "learning_curve.png",
+                               title),
+                   side.submit(_paths_figure, res, env.target, t / "trajectories.png", title)]
+        population = None
+        if named is not None:
+            population = hp.population_evaluation(actor_of(outcome.net, env.approach), env, named.name,
+                                                   members, hp.POPULATION_SEED, True, cfg.final_eval_steps,
+                                                   cfg.goal_tol_m)
+        check = outcome.export_check
+        if check > 1e-4:
+            raise ConfigError(f"exported network disagrees with the trained one by {check:g}")
+        for f in figures:
+            f.result()
         files: dict[str, bytes | Path] = {
             WEIGHTS_FILE: outcome.net.to_bytes(),
             "learning_curve.csv": _curve_csv(outcome),

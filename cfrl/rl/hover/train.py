@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from cfrl.rl.common.policy import Mlp, mlp_from_sb3, sb3_network
+from cfrl.rl.common.side import Side
 from cfrl.rl.common.td3 import make_td3
 from cfrl.rl.hover.config import HoverEnvConfig
 from cfrl.rl.hover.eval import EpisodeResult, rollout
@@ -88,18 +89,34 @@ def _export_diff(model: Any, target: bool, net: Mlp, starts: np.ndarray) -> floa
 
 def _rollout_candidates(nets: dict[str, Mlp], approach: str, env: HoverEnvConfig, starts: np.ndarray,
                         steps: int, arrive_m: float, settle: int,
-                        fly: Callable[..., list[EpisodeResult]] = rollout) -> dict[str, list[EpisodeResult]]:
+                        fly: Callable[..., list[EpisodeResult]] = rollout,
+                        side: Side | None = None) -> dict[str, list[EpisodeResult]]:
     """Evaluate several networks in one batch (a batched step costs about the same for 10
-    drones as for 5), each from every start."""
+    drones as for 5), each from every start; with ``side`` running a second process, the
+    last network flies there in a batch of its own meanwhile (every drone of a batch flies
+    alone: the same episodes, in half the time)."""
     names = list(nets)
     k = len(starts)
+    there = None
+    if side is not None and side.parallel and fly is rollout and len(names) > 1:
+        there = side.submit(fly_network, nets[names[-1]], approach, env, starts, steps, arrive_m, settle)
+        names = names[:-1]
     acts = [actor_of(nets[n], approach) for n in names]
 
     def actor(obs: np.ndarray) -> np.ndarray:
         return np.concatenate([a(obs[i * k:(i + 1) * k]) for i, a in enumerate(acts)])
 
     res = fly(actor, env, np.tile(starts, (len(names), 1)), steps, arrive_m, settle_steps=settle)
-    return {n: res[i * k:(i + 1) * k] for i, n in enumerate(names)}
+    out = {n: res[i * k:(i + 1) * k] for i, n in enumerate(names)}
+    if there is not None:
+        out[list(nets)[-1]] = there.result()
+    return out
+
+
+def fly_network(net: Mlp, approach: str, env: HoverEnvConfig, starts: np.ndarray, steps: int,
+                arrive_m: float, settle: int) -> list[EpisodeResult]:
+    """:func:`rollout` of one exported network's deterministic actions from ``starts``."""
+    return rollout(actor_of(net, approach), env, starts, steps, arrive_m, settle_steps=settle)
 
 
 def actor_of(net: Mlp, approach: str) -> Callable[[np.ndarray], np.ndarray]:
@@ -140,12 +157,14 @@ def make_model(venv: HoverVecEnv, cfg: HoverTrainConfig, seed: int) -> Any:
 
 def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
           progress: Progress | None = None, venv: HoverVecEnv | None = None,
-          eval_rollout: Callable[..., list[EpisodeResult]] = rollout) -> TrainOutcome:
+          eval_rollout: Callable[..., list[EpisodeResult]] = rollout,
+          side: Side | None = None) -> TrainOutcome:
     """Train until converged or out of timesteps; return the model and its curve.
 
     ``venv`` replaces the training envs (``cfg.n_envs`` of them; a population around a
     calibrated model) and ``eval_rollout`` (:func:`rollout`'s signature) the periodic
-    evaluations' flights."""
+    evaluations' flights; ``side`` (:mod:`cfrl.rl.common.side`) flies half of each periodic
+    evaluation on the second core (the same episodes)."""
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -172,7 +191,7 @@ def train(env: HoverEnvConfig, cfg: HoverTrainConfig, seed: int = 0,
         # both candidates for the weights kept; the curve follows the current one
         nets = {"current": mlp_from_sb3(model), "target": mlp_from_sb3(model, target=True)}
         runs = _rollout_candidates(nets, env.approach, env, starts, cfg.eval_steps, cfg.goal_tol_m,
-                                   cfg.eval_settle_steps, eval_rollout)
+                                   cfg.eval_settle_steps, eval_rollout, side)
         res = runs["current"]
         state["last_eval_at"] = timesteps
         finals = np.array([r.final_distance_m for r in res])
