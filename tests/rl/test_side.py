@@ -4,6 +4,7 @@ host has a second core, in this one (when first asked for) when it has not."""
 from __future__ import annotations
 
 import os
+import signal
 
 import pytest
 
@@ -13,6 +14,14 @@ from cfrl.rl.common.side import Side
 
 def _pid_and(x: int) -> tuple[int, int]:
     return os.getpid(), 2 * x
+
+
+def _interrupted() -> tuple[bool, str]:
+    """The worker's SIGINT: blocked from its start, and ignored should it come unblocked."""
+    blocked = signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, [])
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, [signal.SIGINT])
+    os.kill(os.getpid(), signal.SIGINT)
+    return blocked, "still running"
 
 
 def _fail() -> None:
@@ -53,3 +62,10 @@ def test_without_a_second_core_calls_run_here_when_asked_for(monkeypatch: pytest
         p = side.submit(record, 1)
         assert ran == []  # not yet: the job goes on as before until it needs the result
         assert p.result() == 2 and p.result() == 2 and ran == [1]  # once
+
+
+def test_ctrl_c_is_the_job_s_not_the_worker_s(monkeypatch: pytest.MonkeyPatch) -> None:
+    # a terminal's Ctrl-C reaches the whole process group; the job handles it, not the worker
+    monkeypatch.setattr(side_mod, "local_cores", lambda: 2)
+    with Side() as side:
+        assert side.submit(_interrupted).result() == (True, "still running")

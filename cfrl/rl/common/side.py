@@ -11,18 +11,44 @@ random generator), so where it runs changes when it finishes, never what it retu
 
 On a single core (or with ``workers=0``) there is no second process: each call runs in the
 job's process when its result is first asked for, so the job does what it did before.
+
+Ctrl-C belongs to the job: a terminal sends SIGINT to the whole process group, and a worker
+that raised KeyboardInterrupt would print its own traceback under the job's one line.  The
+worker is started with SIGINT blocked (a blocked signal stays blocked through exec, so it
+covers the worker's start-up too) and ignores it; the job ends it on the way out, after the
+call it is running.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import signal
+from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
+from contextlib import contextmanager
 from multiprocessing import get_context
 from typing import Any, Generic, TypeVar
 
 from cfrl.rl.common.runner import local_cores
 
 R = TypeVar("R")
+_SIGINT = {signal.SIGINT}
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """SIGINT blocked in this thread meanwhile: a process started now starts with it blocked."""
+    if not hasattr(signal, "pthread_sigmask"):  # not on Windows: no signal masks there
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGINT)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 class Pending(Generic[R]):
@@ -53,7 +79,8 @@ class Side:
     def __init__(self, workers: int = 1) -> None:
         self._pool: ProcessPoolExecutor | None = None
         if workers > 0 and local_cores() > 1:
-            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"))
+            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"),
+                                             initializer=_ignore_sigint)
 
     @property
     def parallel(self) -> bool:
@@ -64,7 +91,8 @@ class Side:
         """Run ``fn(*args)`` beside the job (``fn`` module-level, the arguments picklable)."""
         if self._pool is None:
             return Pending(None, lambda: fn(*args))
-        return Pending(self._pool.submit(fn, *args))
+        with _sigint_blocked():  # the first call starts the worker
+            return Pending(self._pool.submit(fn, *args))
 
     def close(self) -> None:
         """End the worker (calls not started are dropped)."""
