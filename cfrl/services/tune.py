@@ -30,17 +30,21 @@ from typing import Any
 
 import numpy as np
 
-from cfrl.analysis.metrics import StepMetrics, step_response, tracking
 from cfrl.control.gains import NAMED_SETS, REPORT_GAIN_NAMES, MellingerGains
-from cfrl.control.trajectories import AXES, Helix, Step
 from cfrl.errors import ArtifactError, ConfigError
 from cfrl.rl.common import registry
-from cfrl.rl.tune.config import DEFAULT_CONFIG, EvalConfig, TuneConfig, get_config
+from cfrl.rl.tune.config import DEFAULT_CONFIG, TuneConfig, get_config
 from cfrl.services.inputs import MAX_SEED, MAX_TIMESTEPS, require_at_most
 from cfrl.services.outputs import check_folder
 from cfrl.services.progress import announce_loop
-from cfrl.sim.closed_loop import FlightTrace, fly, fly_named
-from cfrl.sim.models import NamedModel
+from cfrl.services.tune_flights import (  # noqa: F401  (evaluate, helix_test, step_test: the job's API)
+    LABELS,
+    SETTLE_S,
+    SetEvaluation,
+    evaluate,
+    helix_test,
+    step_test,
+)
 
 _log = logging.getLogger(__name__)
 
@@ -49,7 +53,6 @@ ProgressFn = Callable[[str, int, int], None]
 
 SETS = ("tuned", "default", "random")
 """The three gain sets every report compares, in table order."""
-LABELS = {"tuned": "tuned", "default": "default", "random": "random-initial"}
 # The report's step-response table ("Randomly initialized vs Tuned vs Default"), for the
 # side-by-side in report.md.  Its simulator and default set differ from ours (see docs/benchmarks.md).
 PAPER_STEP = {
@@ -57,79 +60,12 @@ PAPER_STEP = {
     "tuned": {"rise_time_s": 0.649, "settling_time_s": 1.199, "overshoot": 0.0373, "peak": 1.000},
     "default": {"rise_time_s": 0.7728, "settling_time_s": 1.4028, "overshoot": 0.1901, "peak": 1.0067},
 }
-SETTLE_S = 3.0
-"""Hover before a test on a calibrated model, s (as :class:`cfrl.sim.population_helix.HelixTest`)."""
-_NAN_STEP = StepMetrics(math.nan, math.nan, math.nan, math.nan)
-
-
-@dataclass
-class SetEvaluation:
-    """One gain set on the two tests."""
-
-    helix: FlightTrace
-    helix_rmse_m: dict[str, float]
-    helix_rmse_3d_m: float
-    step: FlightTrace
-    step_metrics: StepMetrics
-
-
 @dataclass
 class TuneOutcome:
     """What the job did; ``summary`` is the ``--json`` object."""
 
     summary: dict[str, Any]
     path: Path
-
-
-def evaluate(gains: MellingerGains, ev: EvalConfig, named: NamedModel | None = None) -> SetEvaluation:
-    """Fly the report's helix and step tests with ``gains`` on ``ev.backend``, or (``named``)
-    on that calibrated model with its effects (:func:`cfrl.sim.closed_loop.fly_named`, after
-    a settling hover): a set whose feed-forward is trimmed to a model is judged on it."""
-    helix, rmse_m, rmse_3d_m = helix_test(gains, ev, named)
-    step, sm = step_test(gains, ev, named)
-    return SetEvaluation(helix=helix, helix_rmse_m=rmse_m, helix_rmse_3d_m=rmse_3d_m,
-                         step=step, step_metrics=sm)
-
-
-def _fly_it(traj: Any, gains: MellingerGains, ev: EvalConfig, named: NamedModel | None) -> FlightTrace:
-    if named is None:
-        return fly(traj, gains=gains, backend=ev.backend)
-    return fly_named(traj, gains, named, settle_s=SETTLE_S)
-
-
-def helix_test(gains: MellingerGains, ev: EvalConfig,
-               named: NamedModel | None = None) -> tuple[FlightTrace, dict[str, float], float]:
-    """:func:`evaluate`'s helix flight: the trace and its RMSE per axis and in 3D, m (a flight
-    of its own, so it may fly beside the step test)."""
-    if ev.step_axis not in AXES:
-        raise ConfigError(f"step axis must be x, y or z, got {ev.step_axis!r}")
-    helix = _fly_it(Helix(radius=ev.helix_radius, height=ev.helix_height, duration=ev.helix_duration),
-                    gains, ev, named)
-    tm = tracking(helix.pos, helix.ref)
-    return helix, tm.rmse_m, tm.rmse_3d_m
-
-
-def step_test(gains: MellingerGains, ev: EvalConfig,
-              named: NamedModel | None = None) -> tuple[FlightTrace, StepMetrics]:
-    """:func:`evaluate`'s step flight: the trace and its step-response metrics."""
-    if ev.step_axis not in AXES:
-        raise ConfigError(f"step axis must be x, y or z, got {ev.step_axis!r}")
-    a = AXES[ev.step_axis]
-    start = (0.0, 0.0, 0.5)
-    step_traj = Step(start=start, axis=a, size=ev.step_size, t_step=ev.step_settle_s,
-                     duration=ev.step_settle_s + ev.step_duration_s)
-    step = _fly_it(step_traj, gains, ev, named)
-    k = step.t >= ev.step_settle_s
-    y = step.pos[k, a]
-    try:
-        sm = step_response(step.t[k] - ev.step_settle_s, y, start[a], start[a] + ev.step_size)
-    except (IndexError, ValueError):
-        # python-control cannot characterise a response that never rises to 90 % (a random
-        # set may be that bad): report it as unmeasurable rather than fail the job.
-        sm = _NAN_STEP
-    if not np.all(np.isfinite(y)):
-        sm = _NAN_STEP
-    return step, sm
 
 
 def _no_worse(tuned: float, default: float, tol: float = 1e-9) -> bool:

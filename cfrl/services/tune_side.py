@@ -34,10 +34,10 @@ def warm() -> None:
 
 def step_figure(gains: MellingerGains, ev: EvalConfig, named: NamedModel | None,
                 others: dict[str, FlightTrace], path: Path) -> tuple[Any, Path]:
-    """The tuned set's step test (:func:`cfrl.services.tune.step_test`), then the step figure
+    """The tuned set's step test (:func:`cfrl.services.tune_flights.step_test`), then the step figure
     of it beside ``others`` (the default and random-initial sets' step traces)."""
     from cfrl.analysis.plots import plot_tracking
-    from cfrl.services.tune import LABELS, step_test
+    from cfrl.services.tune_flights import LABELS, step_test
 
     trace, metrics = step_test(gains, ev, named)
     traces = {LABELS["tuned"]: trace, **{LABELS[k]: t for k, t in others.items()}}
@@ -49,7 +49,7 @@ def helix_figures(helix: dict[str, FlightTrace], backend: str, folder: Path) -> 
     """The helix figure and the helix's tracking-error figure of the three sets."""
     from cfrl.analysis.error_plots import plot_tracking_error
     from cfrl.analysis.plots import plot_tracking
-    from cfrl.services.tune import LABELS
+    from cfrl.services.tune_flights import LABELS
 
     traces = {LABELS[k]: t for k, t in helix.items()}
     helix_png = plot_tracking(traces, folder / "helix.png",
@@ -64,12 +64,12 @@ def train_and_judge(cfg: TuneConfig, seed: int, base: MellingerGains, named: Nam
                     progress: Callable[[str, int, int], None] | None) -> tuple[Any, dict[str, Any],
                                                                                  tuple[Path, Path, Path]]:
     """Train (:func:`cfrl.rl.tune.train.train`) and judge the tuned, default and random-initial
-    sets (:func:`cfrl.services.tune.evaluate`; ``named`` the model they fly, or None for
+    sets (:func:`cfrl.services.tune_flights.evaluate`; ``named`` the model they fly, or None for
     ``cfg.eval.backend``); the figures go to ``folder``.  Returns the training result, the
-    three :class:`~cfrl.services.tune.SetEvaluation` (tuned, default, random) and the helix,
+    three :class:`~cfrl.services.tune_flights.SetEvaluation` (tuned, default, random) and the helix,
     helix-error and step figures."""
     from cfrl.rl.tune.train import train
-    from cfrl.services.tune import SetEvaluation, evaluate, helix_test
+    from cfrl.services.tune_flights import SetEvaluation, evaluate, helix_test
 
     with Side() as side:
         if side.parallel:
