@@ -30,17 +30,21 @@ from typing import Any
 
 import numpy as np
 
-from cfrl.analysis.metrics import StepMetrics, step_response, tracking
 from cfrl.control.gains import NAMED_SETS, REPORT_GAIN_NAMES, MellingerGains
-from cfrl.control.trajectories import AXES, Helix, Step
 from cfrl.errors import ArtifactError, ConfigError
 from cfrl.rl.common import registry
-from cfrl.rl.tune.config import DEFAULT_CONFIG, EvalConfig, TuneConfig, get_config
+from cfrl.rl.tune.config import DEFAULT_CONFIG, TuneConfig, get_config
 from cfrl.services.inputs import MAX_SEED, MAX_TIMESTEPS, require_at_most
 from cfrl.services.outputs import check_folder
 from cfrl.services.progress import announce_loop
-from cfrl.sim.closed_loop import FlightTrace, fly, fly_named
-from cfrl.sim.models import NamedModel
+from cfrl.services.tune_flights import (  # noqa: F401  (evaluate, helix_test, step_test: the job's API)
+    LABELS,
+    SETTLE_S,
+    SetEvaluation,
+    evaluate,
+    helix_test,
+    step_test,
+)
 
 _log = logging.getLogger(__name__)
 
@@ -49,7 +53,6 @@ ProgressFn = Callable[[str, int, int], None]
 
 SETS = ("tuned", "default", "random")
 """The three gain sets every report compares, in table order."""
-LABELS = {"tuned": "tuned", "default": "default", "random": "random-initial"}
 # The report's step-response table ("Randomly initialized vs Tuned vs Default"), for the
 # side-by-side in report.md.  Its simulator and default set differ from ours (see docs/benchmarks.md).
 PAPER_STEP = {
@@ -57,61 +60,12 @@ PAPER_STEP = {
     "tuned": {"rise_time_s": 0.649, "settling_time_s": 1.199, "overshoot": 0.0373, "peak": 1.000},
     "default": {"rise_time_s": 0.7728, "settling_time_s": 1.4028, "overshoot": 0.1901, "peak": 1.0067},
 }
-SETTLE_S = 3.0
-"""Hover before a test on a calibrated model, s (as :class:`cfrl.sim.population_helix.HelixTest`)."""
-_NAN_STEP = StepMetrics(math.nan, math.nan, math.nan, math.nan)
-
-
-@dataclass
-class SetEvaluation:
-    """One gain set on the two tests."""
-
-    helix: FlightTrace
-    helix_rmse_m: dict[str, float]
-    helix_rmse_3d_m: float
-    step: FlightTrace
-    step_metrics: StepMetrics
-
-
 @dataclass
 class TuneOutcome:
     """What the job did; ``summary`` is the ``--json`` object."""
 
     summary: dict[str, Any]
     path: Path
-
-
-def evaluate(gains: MellingerGains, ev: EvalConfig, named: NamedModel | None = None) -> SetEvaluation:
-    """Fly the report's helix and step tests with ``gains`` on ``ev.backend``, or (``named``)
-    on that calibrated model with its effects (:func:`cfrl.sim.closed_loop.fly_named`, after
-    a settling hover): a set whose feed-forward is trimmed to a model is judged on it."""
-    if ev.step_axis not in AXES:
-        raise ConfigError(f"step axis must be x, y or z, got {ev.step_axis!r}")
-
-    def fly_it(traj: Any) -> FlightTrace:
-        if named is None:
-            return fly(traj, gains=gains, backend=ev.backend)
-        return fly_named(traj, gains, named, settle_s=SETTLE_S)
-
-    helix = fly_it(Helix(radius=ev.helix_radius, height=ev.helix_height, duration=ev.helix_duration))
-    tm = tracking(helix.pos, helix.ref)
-    a = AXES[ev.step_axis]
-    start = (0.0, 0.0, 0.5)
-    step_traj = Step(start=start, axis=a, size=ev.step_size, t_step=ev.step_settle_s,
-                     duration=ev.step_settle_s + ev.step_duration_s)
-    step = fly_it(step_traj)
-    k = step.t >= ev.step_settle_s
-    y = step.pos[k, a]
-    try:
-        sm = step_response(step.t[k] - ev.step_settle_s, y, start[a], start[a] + ev.step_size)
-    except (IndexError, ValueError):
-        # python-control cannot characterise a response that never rises to 90 % (a random
-        # set may be that bad): report it as unmeasurable rather than fail the job.
-        sm = _NAN_STEP
-    if not np.all(np.isfinite(y)):
-        sm = _NAN_STEP
-    return SetEvaluation(helix=helix, helix_rmse_m=tm.rmse_m, helix_rmse_3d_m=tm.rmse_3d_m,
-                         step=step, step_metrics=sm)
 
 
 def _no_worse(tuned: float, default: float, tol: float = 1e-9) -> bool:
@@ -252,41 +206,28 @@ def tune_sim(
 
         ff = feed_forward(named)
     # Heavy imports (torch, SB3, matplotlib) only once the inputs are known to be good.
-    from cfrl.analysis.error_plots import plot_tracking_error
-    from cfrl.analysis.plots import plot_tracking
-    from cfrl.rl.tune.train import train
+    from cfrl.services.tune_side import train_and_judge
 
     t0 = time.perf_counter()
     _log.info("tuning %s (seed %d)", cfg.name, seed)
-    res = train(cfg, seed=seed, progress=announce_loop(
-        None if progress is None else (lambda d, n: progress("train", d, n)), _log, "tuning"))
-    sets = {"tuned": res.tuned, "default": base, "random": res.random_initial}
-    ev: dict[str, SetEvaluation] = {}
-    for i, (name, g) in enumerate(sets.items()):
-        if progress is not None:
-            progress("evaluate", i, len(sets))
-        ev[name] = evaluate(g, cfg.eval, named if trim else None)
-    if progress is not None:
-        progress("evaluate", len(sets), len(sets))
-    checks = _checks(ev)
-    pop_eval = None
-    if model != "cf2x" or randomize:
-        from cfrl.services.population import evaluate as evaluate_population
-
-        if progress is not None:
-            progress("population", 0, 1)
-        pop_eval = evaluate_population(res.tuned, "tuned", model, population, seed)
-        if progress is not None:
-            progress("population", 1, 1)
-    version = registry.next_version("gains", root)
     with tempfile.TemporaryDirectory(prefix="cfrl-tune-") as tmp:
-        helix_png = plot_tracking({LABELS[k]: e.helix for k, e in ev.items()}, Path(tmp) / "helix.png",
-                                  title=f"helix, {cfg.eval.backend}: tuned vs default vs random-initial")
-        error_png = plot_tracking_error({LABELS[k]: e.helix for k, e in ev.items()},
-                                        Path(tmp) / "helix_error.png",
-                                        title="helix tracking error (position − reference)")
-        step_png = plot_tracking({LABELS[k]: e.step for k, e in ev.items()}, Path(tmp) / "step.png",
-                                 title=f"step {cfg.eval.step_size:+g} m along {cfg.eval.step_axis}")
+        # the judging flights and figures run beside the learner where there is a second core
+        res, ev, (helix_png, error_png, step_png) = train_and_judge(
+            cfg, seed, base, named if trim else None, Path(tmp), announce_loop(
+                None if progress is None else (lambda d, n: progress("train", d, n)), _log, "tuning"),
+            progress)
+        sets = {"tuned": res.tuned, "default": base, "random": res.random_initial}
+        checks = _checks(ev)
+        pop_eval = None
+        if model != "cf2x" or randomize:
+            from cfrl.services.population import evaluate as evaluate_population
+
+            if progress is not None:
+                progress("population", 0, 1)
+            pop_eval = evaluate_population(res.tuned, "tuned", model, population, seed)
+            if progress is not None:
+                progress("population", 1, 1)
+        version = registry.next_version("gains", root)
         wall_s = time.perf_counter() - t0
         rep: dict[str, Any] = {
             "version": version, "config": cfg.name, "why": cfg.why, "seed": seed,
