@@ -26,7 +26,7 @@ def _episode(final: float, crashed: bool = False) -> EpisodeResult:
 
 def test_best_actor_and_convergence_rules(monkeypatch: pytest.MonkeyPatch) -> None:
     env = LowLevelEnvConfig(approach="rates")
-    cfg = LowLevelTrainConfig(algo="td3", **{**TINY, "patience": 2, "goal_tol_m": 0.05})
+    cfg = LowLevelTrainConfig(algo="td3", **{**TINY, "patience": 2, "goal_tol_m": 0.05, "stop_tol_m": 0.05})
     run = TrainingRun(env, cfg, 0, LowLevelBatch(env, n=4, seed=0), t0=0.0)
     actor = td3_torch._build(env.obs_dim, env.privileged_dim, (8,), env.act_dim)[0]
     evals = iter([[_episode(0.01), _episode(0.02)],          # partial curriculum: not a result
@@ -56,6 +56,21 @@ def test_best_actor_and_convergence_rules(monkeypatch: pytest.MonkeyPatch) -> No
     assert run.converged_at == 500
     out = run.outcome(actor, 500)
     assert out.best_at == 400 and out.converged and len(out.curve) == 5
+
+
+def test_the_stop_rule_holds_a_margin_below_the_goal(monkeypatch: pytest.MonkeyPatch) -> None:
+    env = LowLevelEnvConfig(approach="rates")
+    cfg = LowLevelTrainConfig(algo="td3", **{**TINY, "patience": 1})
+    assert (cfg.goal_tol_m, cfg.stop_tol_m) == (0.05, 0.04)
+    run = TrainingRun(env, cfg, 0, LowLevelBatch(env, n=4, seed=0), t0=0.0)
+    actor = td3_torch._build(env.obs_dim, env.privileged_dim, (8,), env.act_dim)[0]
+    evals = iter([[_episode(0.01), _episode(0.045)], [_episode(0.01), _episode(0.039)]])
+    monkeypatch.setattr(td3_torch, "rollout", lambda *a, **k: next(evals))
+    run.schedule(cfg.curriculum_steps)
+    run.evaluate(actor, 100)  # inside the 5 cm goal, outside the 4 cm stop bar: go on
+    assert run.converged_at is None and run.best is not None
+    run.evaluate(actor, 200)
+    assert run.converged_at == 200
 
 
 @pytest.mark.timeout(300)

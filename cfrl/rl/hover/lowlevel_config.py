@@ -230,8 +230,12 @@ class LowLevelTrainConfig:
     eval_random_starts: int = 4
     """Evaluation starts besides ``start``: seeded draws from the training start box."""
     goal_tol_m: float = 0.05
+    stop_tol_m: float = 0.04
+    """The stop rule's bar, m, below goal_tol_m: a periodic evaluation ends after 1 s inside
+    goal_tol_m, so a policy still settling towards a fixed point just outside it can pass
+    (pure-rl seed 2 stopped on a 5 cm bar and ended 5.03 cm off in its 15 s evaluation)."""
     patience: int = 1
-    """Stop once every evaluation episode ends within goal_tol_m in this many evaluations in
+    """Stop once every evaluation episode ends within stop_tol_m in this many evaluations in
     a row (and the curriculum is complete).  1 since issue 30 (2 before): the version's own
     15 s evaluation, from the held-out starts too, judges the result, not the stop rule."""
     final_eval_steps: int = 1_500
@@ -265,6 +269,8 @@ class LowLevelTrainConfig:
             raise ConfigError("hidden needs at least one positive layer width")
         if not self.symmetry_weight >= 0:
             raise ConfigError("symmetry_weight must be >= 0")
+        if not 0 < self.stop_tol_m <= self.goal_tol_m:
+            raise ConfigError("stop_tol_m must be positive and at most goal_tol_m")
         if not 0 <= self.curriculum_start <= 1 or self.curriculum_steps < 1:
             raise ConfigError("curriculum_start in [0, 1] and curriculum_steps >= 1 required")
 

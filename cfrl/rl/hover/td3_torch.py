@@ -153,7 +153,7 @@ class TrainingRun:
 
     The best actor is the one with the smallest worst-case final distance and no crash,
     trained under the full curriculum (later ones win ties); the run has converged after
-    ``cfg.patience`` such evaluations in a row within ``cfg.goal_tol_m``.
+    ``cfg.patience`` such evaluations in a row within ``cfg.stop_tol_m``.
     """
 
     def __init__(self, env: LowLevelEnvConfig, cfg: LowLevelTrainConfig, seed: int,
@@ -212,7 +212,7 @@ class TrainingRun:
         full = batch.curriculum >= 1.0
         if full and (self.best is None or score <= self.best[0]):
             self.best = (score, steps_done, net, res)
-        self.streak = self.streak + 1 if (full and score < cfg.goal_tol_m) else 0
+        self.streak = self.streak + 1 if (full and score < cfg.stop_tol_m) else 0
         if self.streak >= cfg.patience and self.converged_at is None:
             self.converged_at = steps_done
         self.prof["eval_s"] += time.perf_counter() - te
