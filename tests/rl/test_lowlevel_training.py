@@ -60,8 +60,7 @@ def test_best_actor_and_convergence_rules(monkeypatch: pytest.MonkeyPatch) -> No
 
 def test_the_stop_rule_holds_a_margin_below_the_goal(monkeypatch: pytest.MonkeyPatch) -> None:
     env = LowLevelEnvConfig(approach="rates")
-    cfg = LowLevelTrainConfig(algo="td3", **{**TINY, "patience": 1})
-    assert (cfg.goal_tol_m, cfg.stop_tol_m) == (0.05, 0.04)
+    cfg = LowLevelTrainConfig(algo="td3", **{**TINY, "patience": 1, "stop_tol_m": 0.04})
     run = TrainingRun(env, cfg, 0, LowLevelBatch(env, n=4, seed=0), t0=0.0)
     actor = td3_torch._build(env.obs_dim, env.privileged_dim, (8,), env.act_dim)[0]
     evals = iter([[_episode(0.01), _episode(0.045)], [_episode(0.01), _episode(0.039)]])

@@ -230,10 +230,13 @@ class LowLevelTrainConfig:
     eval_random_starts: int = 4
     """Evaluation starts besides ``start``: seeded draws from the training start box."""
     goal_tol_m: float = 0.05
-    stop_tol_m: float = 0.04
-    """The stop rule's bar, m, below goal_tol_m: a periodic evaluation ends after 1 s inside
-    goal_tol_m, so a policy still settling towards a fixed point just outside it can pass
-    (pure-rl seed 2 stopped on a 5 cm bar and ended 5.03 cm off in its 15 s evaluation)."""
+    stop_tol_m: float = 0.05
+    """The stop rule's bar, m (at most goal_tol_m).  A bar under goal_tol_m needs the periodic
+    evaluations' arrival radius tightened with it: an evaluation episode ends after 1 s inside
+    goal_tol_m, so its final distances sit just under goal_tol_m (measured: with a 4 cm bar
+    rates never stopped within 280 s, seeds 0 and 1; learning_speed_stop4cm.json).  With the
+    5 cm bar, pure-rl seed 2 stopped on a policy that ended 5.03 cm off in its 15 s
+    evaluation (learning_speed.json)."""
     patience: int = 1
     """Stop once every evaluation episode ends within stop_tol_m in this many evaluations in
     a row (and the curriculum is complete).  1 since issue 30 (2 before): the version's own
