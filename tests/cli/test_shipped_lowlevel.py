@@ -69,7 +69,8 @@ def test_shipped_rates_policy_flies_sim_lighthouse_to_within_10cm(shipped: Path,
 
 @pytest.mark.timeout(900)  # 10 episodes of 1500 low-level actions: ~20 s idle, minutes loaded
 @pytest.mark.parametrize("name,approach", [("v4", "pure-rl"), ("v5", "rates"), ("v6", "pure-rl"),
-                                           ("v7", "pure-rl"), ("v10", "rates")])
+                                           ("v7", "pure-rl"), ("v10", "rates"), ("v11", "pure-rl"),
+                                           ("v13", "rates")])
 def test_shipped_lowlevel_evaluation_reruns_to_1e_6(shipped: Path, name: str, approach: str) -> None:
     """The recorded evaluation (origin, [3, 3, 3], held-out starts) is what the shipped weights
     fly today: deterministic, float64 inference, the same batch (v7, trained with ``--model
