@@ -114,7 +114,10 @@ def hover_quality(summary: dict[str, Any]) -> dict[str, Any]:
     origin, heldout = ev[0], ev[2:]
     crashed = sum(bool(e.get("crashed")) for e in [origin, *heldout])
     worst = max((e["final_distance_m"] for e in heldout), default=math.nan)
-    within = (not crashed and origin["final_distance_m"] < THRESHOLD_M and worst < THRESHOLD_M)
+    # a summary without held-out starts (closed-loop lists the origin and [3, 3, 3] only)
+    # cannot be judged on them: no verdict rather than a failed one
+    within = None if not heldout else bool(
+        not crashed and origin["final_distance_m"] < THRESHOLD_M and worst < THRESHOLD_M)
     return {"final_distance_m": origin["final_distance_m"], "heldout_final_distance_max_m": worst,
             "crashed": crashed, "within_threshold": within,
             "stop_rule_met": summary.get("training_converged"),

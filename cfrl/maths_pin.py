@@ -14,8 +14,10 @@ read):
 - ``ONEDNN_MAX_CPU_ISA=AVX2``: oneDNN;
 - ``NPY_DISABLE_CPU_FEATURES=X86_V4 AVX512_ICL AVX512_SPR``: numpy's AVX-512 paths.
 
-On an AVX2 machine these are the kernels it would run anyway; the bits are unchanged, as
-``tests/test_maths_pin.py`` checks. A variable the user has already set, even to an empty
+On an AVX2 machine these are mostly the kernels it would run anyway, but not all:
+``MKL_CBWR=AVX2`` changes MKL's matrix products for some shapes on this project's AMD host
+(``cfrl tune``'s result moved; ``docs/reproducibility.md``), while the sample
+``tests/test_maths_pin.py`` hashes is unchanged. A variable the user has already set, even to an empty
 value, is left as it is: that is the way out. A CPU without AVX2 and FMA gets no pin, because
 capping above what it has would make no difference. :func:`effective` says what the running
 process actually dispatches; the manifests record it.

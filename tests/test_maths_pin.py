@@ -1,5 +1,6 @@
 """The maths-kernel pins (cfrl.maths_pin): set before numpy and torch load, never over a user's
-setting, and on an AVX2 machine the same bits as the kernels it runs unpinned."""
+setting, and on an AVX2 machine the same bits as unpinned for a sample of kernels (not for
+every shape: MKL_CBWR moves cfrl tune's result on this host, docs/reproducibility.md)."""
 
 from __future__ import annotations
 
@@ -65,7 +66,7 @@ def test_importing_cfrl_first_caps_the_dispatch_at_avx2() -> None:
     assert got["eff"]["MKL_CBWR"] == "AVX2" and got["eff"]["torch_cpu_capability"] == "AVX2"
 
 
-def test_on_an_avx2_machine_the_pinned_bits_are_the_unpinned_ones() -> None:
+def test_on_an_avx2_machine_a_sample_of_kernels_gives_the_unpinned_bits() -> None:
     unpinned = _run("")  # numpy and torch load first: no pin reaches them
     pinned = _run("import cfrl")
     if unpinned["torch"] == "AVX2":
