@@ -25,6 +25,10 @@ process actually dispatches; the manifests record it.
 What stays outside the guarantee: another version of numpy, torch or MKL; another thread
 count (fixed by each learner's config); another CPU architecture (ARM); and a process that
 loaded numpy or torch before cfrl.
+
+``CFRL_MATHS_PIN=0`` turns the pinning off for a process. :func:`as_made` builds the environment
+that gives a recipe the dispatch its maker recorded (``cfrl policies reproduce`` runs recipes in
+it): a version made before the pins existed remakes unpinned, as it was made.
 """
 
 from __future__ import annotations
@@ -42,6 +46,9 @@ PINS: dict[str, str] = {
     "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
 }
 """The environment each library reads once, when it loads."""
+
+OFF_VARIABLE = "CFRL_MATHS_PIN"
+"""Set to ``0`` to leave the dispatch to the libraries (no pin is set)."""
 
 
 def cpu_has_avx2_fma() -> bool:
@@ -64,7 +71,7 @@ def pin(environ: dict[str, str] | None = None) -> dict[str, str]:
     """Set each of :data:`PINS` that is not set yet (in ``environ``, default ``os.environ``)
     when the CPU has AVX2 and FMA; returns the ones this call set."""
     env = os.environ if environ is None else environ
-    if not cpu_has_avx2_fma():
+    if env.get(OFF_VARIABLE) == "0" or not cpu_has_avx2_fma():
         return {}
     done = {}
     for key, value in PINS.items():
@@ -87,3 +94,17 @@ def effective() -> dict[str, Any]:
         features = {}
     out["numpy_avx512"] = bool(features.get("X86_V4") or features.get("AVX512F"))
     return out
+
+
+def as_made(recorded: dict[str, Any] | None, environ: dict[str, str]) -> dict[str, str]:
+    """A copy of ``environ`` in which a fresh cfrl process dispatches as the maker of a version
+    did: each of :data:`PINS` set to the value ``recorded`` (a manifest's ``maths_dispatch``)
+    holds, or unset where it holds none, and the pinning turned off so nothing is added. A
+    manifest written before the pins existed (``recorded`` None) was made unpinned."""
+    env = {k: v for k, v in environ.items() if k not in PINS}
+    for key in PINS:
+        value = (recorded or {}).get(key)
+        if value is not None:
+            env[key] = str(value)
+    env[OFF_VARIABLE] = "0"
+    return env

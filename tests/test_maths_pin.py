@@ -57,6 +57,32 @@ def test_a_cpu_without_avx2_gets_no_pin(monkeypatch) -> None:
     assert maths_pin.pin(env) == {} and env == {}
 
 
+def test_the_off_switch_sets_no_pin(monkeypatch) -> None:
+    monkeypatch.setattr(maths_pin, "cpu_has_avx2_fma", lambda: True)
+    env = {"CFRL_MATHS_PIN": "0"}
+    assert maths_pin.pin(env) == {} and env == {"CFRL_MATHS_PIN": "0"}
+
+
+def test_as_made_gives_the_recorded_dispatch_and_none_for_a_manifest_without_one() -> None:
+    here = {"PATH": "/bin", "MKL_CBWR": "AVX2", "ATEN_CPU_CAPABILITY": "avx2"}
+    recorded = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_CBWR": None, "torch_cpu_capability": "AVX2"}
+    assert maths_pin.as_made(recorded, here) == {"PATH": "/bin", "ATEN_CPU_CAPABILITY": "avx2",
+                                                 "CFRL_MATHS_PIN": "0"}
+    assert maths_pin.as_made(None, here) == {"PATH": "/bin", "CFRL_MATHS_PIN": "0"}
+    assert here["MKL_CBWR"] == "AVX2"  # the caller's environment is not touched
+
+
+def test_a_fresh_process_in_the_as_made_environment_dispatches_as_recorded() -> None:
+    if not maths_pin.cpu_has_avx2_fma():
+        return  # no pin on such a CPU either way (test_a_cpu_without_avx2_gets_no_pin)
+    probe = "import cfrl\nfrom cfrl import maths_pin\nimport json\nprint(json.dumps(maths_pin.effective()))"
+    for recorded, mkl in ((None, None), ({k: v for k, v in maths_pin.PINS.items()}, "AVX2")):
+        env = maths_pin.as_made(recorded, dict(os.environ, **maths_pin.PINS))
+        proc = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True,
+                              timeout=120, check=True)
+        assert json.loads(proc.stdout.strip().splitlines()[-1])["MKL_CBWR"] == mkl
+
+
 def test_importing_cfrl_first_caps_the_dispatch_at_avx2() -> None:
     if not maths_pin.cpu_has_avx2_fma():
         return  # nothing is pinned on such a CPU (the test above holds that)

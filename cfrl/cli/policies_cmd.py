@@ -166,6 +166,10 @@ def _render_reproduce(s: dict, json_out: bool) -> None:
     console.print(t)
     console.print(f"{escape(s['primary'])}: " + ("the same bytes" if s["bytes_equal"] else
                                                   f"differs, first at {escape(s['first_difference'])}"))
+    pins = {k: v for k, v in (s.get("maths_dispatch") or {}).items() if v is not None}
+    console.print("remade with the maths dispatch it was made with: "
+                  + (", ".join(f"{k}={v}" for k, v in pins.items()) if pins else "unpinned"),
+                  highlight=False, markup=False)
     changed = s.get("config_differences") or []
     if changed:
         console.print(f"the recipe's settings changed since it was made ({len(changed)}):")

@@ -19,6 +19,10 @@ The comparison:
 
 Each verdict carries the software differences between the machine that made the version and
 this one (:mod:`cfrl.rl.common.provenance`): the likeliest cause of a byte difference.
+
+The recipe runs with the maths dispatch its maker recorded (:func:`cfrl.maths_pin.as_made`), not
+this process's: the pins of :mod:`cfrl.maths_pin` move some of MKL's products even on an AVX2
+machine, so a version made before them remakes its bytes only unpinned.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cfrl import maths_pin
 from cfrl.errors import ArtifactError, CfrlError, ConfigError, NotReproduced
 from cfrl.rl.common import provenance, registry
 from cfrl.services.outputs import check_folder
@@ -106,10 +111,13 @@ def _scratch_root(kind: str, source: Path) -> Path:
     return root
 
 
-def run_recipe(r: Recipe, root: Path, timeout_s: float | None = None) -> dict[str, Any]:
-    """Run the recipe's CLI in a fresh process on the policies folder ``root``; its ``--json``
-    summary (the training's progress goes to this process's stderr as it would for a user)."""
-    env = dict(os.environ, CFRL_POLICIES=str(root))
+def run_recipe(r: Recipe, root: Path, timeout_s: float | None = None,
+               dispatch: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Run the recipe's CLI in a fresh process on the policies folder ``root``, with the maths
+    dispatch ``dispatch`` (the maker's recorded ``maths_dispatch``; None: made before the pins,
+    so unpinned); its ``--json`` summary (the training's progress goes to this process's stderr
+    as it would for a user)."""
+    env = dict(maths_pin.as_made(dispatch, dict(os.environ)), CFRL_POLICIES=str(root))
     cmd = [sys.executable, "-m", "cfrl.cli.main", *r.args, "--json"]
     try:
         proc = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, text=True, timeout=timeout_s)
@@ -231,7 +239,8 @@ def reproduce(version: str, kind: str = "hover", tolerance_m: float = 0.005, kee
         on_recipe(r)
     scratch = _scratch_root(kind, source)
     try:
-        out = run_recipe(r, scratch, timeout_s)
+        made_with = (stored.manifest.get("software") or {}).get("maths_dispatch")
+        out = run_recipe(r, scratch, timeout_s, made_with)
         new_path = Path(out["path"])
         remade = registry.resolve(kind, new_path.name, scratch)
         diff = first_difference(kind, stored.path, remade.path)
@@ -252,6 +261,7 @@ def reproduce(version: str, kind: str = "hover", tolerance_m: float = 0.005, kee
                                                      remade.manifest.get("config")),
             "software_differences": provenance.differences(stored.manifest.get("software") or {},
                                                            remade.manifest.get("software") or {}),
+            "maths_dispatch": {k: (made_with or {}).get(k) for k in maths_pin.PINS},
             "remade_wall_s": out.get("wall_time_s", out.get("wall_s")),
             "kept": str(keep) if keep is not None else None,
         }

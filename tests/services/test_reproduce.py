@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from cfrl import maths_pin
 from cfrl.errors import ArtifactError, ConfigError
 from cfrl.rl.common import provenance
 from cfrl.services import reproduce as rp
@@ -41,6 +45,28 @@ def test_a_version_remade_at_the_same_commit_has_its_own_bytes(made: Path, tmp_p
     assert s["software_differences"] == []
     # the policies folder it read is left as it was: still one version
     assert sorted(p.name for p in (made / "hover").iterdir()) == ["v1"]
+
+
+def test_a_version_made_unpinned_is_remade_unpinned(tmp_path: Path) -> None:
+    # made as every version before the pins was made: the pinning off, nothing pinned; this test's
+    # own process and environment are pinned (importing cfrl pins them), the remake must not be
+    root = tmp_path / "policies"
+    env = dict(maths_pin.as_made(None, dict(os.environ)), CFRL_POLICIES=str(root))
+    subprocess.run([sys.executable, "-m", "cfrl.cli.main", "train", "hover", "--approach", "closed-loop",
+                    "--config", "fast", "--timesteps", "128", "--seed", "5", "--json"], env=env,
+                   capture_output=True, text=True, timeout=600, check=True)
+    made = json.loads((root / "hover" / "v1" / "manifest.json").read_text(encoding="utf-8"))
+    unpinned = {k: None for k in maths_pin.PINS}
+    assert {k: made["software"]["maths_dispatch"][k] for k in maths_pin.PINS} == unpinned
+    keep = tmp_path / "remade"
+    s = rp.reproduce("v1", root=root, keep=keep, timeout_s=600)
+    assert s["maths_dispatch"] == unpinned
+    remade = json.loads((keep / "manifest.json").read_text(encoding="utf-8"))["software"]["maths_dispatch"]
+    assert {k: remade[k] for k in maths_pin.PINS} == unpinned
+    assert s["verdict"] == "identical" and s["software_differences"] == []
+    if maths_pin.cpu_has_avx2_fma():
+        # this process is pinned: the remake did not just inherit its environment
+        assert os.environ.get("MKL_CBWR") == "AVX2"
 
 
 def test_a_changed_recipe_is_different_and_names_the_tensor(made: Path,
