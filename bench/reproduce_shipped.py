@@ -51,7 +51,7 @@ def remake(kind: str, version: str, timeout_s: float) -> dict[str, Any]:
     if "{" in out:
         d = json.loads(out[out.index("{"):])
         keep = ("verdict", "recipe", "recipe_source", "bytes_equal", "first_difference", "quality",
-                "config_differences", "software_differences", "remade_wall_s")
+                "config_differences", "software_differences", "maths_dispatch", "remade_wall_s")
         return {**{k: d.get(k) for k in keep}, "exit_code": proc.returncode, "wall_s": wall}
     err = proc.stderr.strip().splitlines()
     return {"verdict": "failed", "exit_code": proc.returncode, "error": err[-1] if err else "",
