@@ -10,6 +10,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
+from cfrl.cli.live_opt import DEFAULT_LIVE_PORT, LiveCommand, announce_live
 from cfrl.cli.params_cmd import GAINSET_HELP
 from cfrl.cli.render import console, err_console, print_json
 from cfrl.errors import LinkError
@@ -25,6 +26,12 @@ app.add_typer(fly_app, name="fly")
 
 FLEET_HELP = ("Fleet file: crazyswarm2's crazyflies.yaml as it is (robots: with uri, enabled, "
               "initial_position, type) or cfrl's form (drones: a list of name, uri, initial_position).")
+
+
+FLEET_LIVE_HELP = (f"Stream every drone to Foxglove while the fleet flies: one WebSocket server on "
+                   f"PORT (default {DEFAULT_LIVE_PORT}) with each drone's channels under its prefix "
+                   "(/cf1/pose, /cf1/tf, …) and its own body frame, so one 3D panel shows the whole "
+                   "fleet; in Foxglove, open connection ws://127.0.0.1:PORT.")
 
 
 def _num(v: object, fmt: str) -> str:
@@ -125,7 +132,7 @@ def _log_help(what: str) -> str:
             "A B --drone NAME.")
 
 
-@fly_app.command("helix")
+@fly_app.command("helix", cls=LiveCommand)
 def fly_helix(
     fleet: Path = typer.Option(..., "--fleet", help=FLEET_HELP),
     deck: str = typer.Option("lighthouse", "--deck", help=DECK_HELP),
@@ -146,6 +153,8 @@ def fly_helix(
     max_rmse: float = typer.Option(HELIX_MAX_RMSE_M, "--max-rmse", help="Verdict per drone: it fails "
                                    "when its tracking RMSE on any axis is above this, m (exit 7; "
                                    "default: a third of the 0.3 m radius, as cfrl fly helix)."),
+    live_port: int | None = typer.Option(None, "--live", help=FLEET_LIVE_HELP, metavar="[PORT]",
+                                         show_default=False, min=1, max=65535),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Every enabled drone flies the helix where it stands, all started together.
@@ -166,12 +175,13 @@ def fly_helix(
     from cfrl.services.fleet_flight import fleet_fly_helix, raise_if_fleet_failed
 
     spec = log_spec(log, log_path, overwrite)
+    announce_live(live_port, json_out)
     with live(not json_out) as progress:
         s = fleet_fly_helix(fleet, deck=deck, height=height, radius=radius, turns=turns, speed=speed,
                             duration=duration, z0=z0, gains=gains,
                             log=spec,
                             min_separation=min_separation, on_abort=on_abort, setpoints=setpoints,
-                            max_rmse=max_rmse, progress=progress)
+                            max_rmse=max_rmse, progress=progress, live=live_port)
     if json_out:
         print_json(s)
     else:
@@ -180,7 +190,7 @@ def fly_helix(
     raise_if_fleet_failed(s)
 
 
-@fly_app.command("step")
+@fly_app.command("step", cls=LiveCommand)
 def fly_step(
     fleet: Path = typer.Option(..., "--fleet", help=FLEET_HELP),
     axis: str = typer.Option("z", help="Axis of the step: x, y or z (the same for every drone)."),
@@ -199,6 +209,8 @@ def fly_step(
     max_rmse: float | None = typer.Option(None, "--max-rmse", help="Verdict per drone: it fails when "
                                           "its RMSE against its step reference on any axis is above "
                                           "this, m (exit 7; default: no verdict, as cfrl fly step)."),
+    live_port: int | None = typer.Option(None, "--live", help=FLEET_LIVE_HELP, metavar="[PORT]",
+                                         show_default=False, min=1, max=65535),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Every enabled drone flies the report's step test where it stands, all stepping together.
@@ -216,11 +228,12 @@ def fly_step(
     from cfrl.services.fleet_flight import fleet_fly_step, raise_if_fleet_failed
 
     spec = log_spec(log, log_path, overwrite)
+    announce_live(live_port, json_out)
     with live(not json_out) as progress:
         s = fleet_fly_step(fleet, axis=axis, size=size, deck=deck, z0=z0, settle_s=settle,
                            duration=duration, gains=gains, log=spec, min_separation=min_separation,
                            on_abort=on_abort, setpoints=setpoints, max_rmse=max_rmse,
-                           progress=progress)
+                           progress=progress, live=live_port)
     if json_out:
         print_json(s)
     else:
@@ -232,7 +245,7 @@ def fly_step(
     raise_if_fleet_failed(s)
 
 
-@app.command("hover")
+@app.command("hover", cls=LiveCommand)
 def hover(
     fleet: Path = typer.Option(..., "--fleet", help=FLEET_HELP),
     policy: str = typer.Option(..., "--policy", help="Hover policy: vN, latest, its id (sha256:…) or a "
@@ -255,6 +268,8 @@ def hover(
                                "than the ones it was trained on."),
     tolerance: float = typer.Option(0.05, "--tolerance", help="Verdict per drone: it fails (exit 7) "
                                     "when it ends farther than this from its target, m."),
+    live_port: int | None = typer.Option(None, "--live", help=FLEET_LIVE_HELP, metavar="[PORT]",
+                                         show_default=False, min=1, max=65535),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Every enabled drone flies a stored hover policy to its target, all started together.
@@ -272,10 +287,11 @@ def hover(
     from cfrl.services.fleet_hover import fleet_hover
 
     spec = log_spec(log, log_path, overwrite)
+    announce_live(live_port, json_out)
     with live(not json_out) as progress:
         s = fleet_hover(fleet, policy=policy, target=target, duration=duration, deck=deck, gains=gains,
                         log=spec, min_separation=min_separation, on_abort=on_abort,
-                        tolerance=tolerance, force=force, progress=progress)
+                        tolerance=tolerance, force=force, progress=progress, live=live_port)
     if json_out:
         print_json(s)
     else:

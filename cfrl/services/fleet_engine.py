@@ -28,7 +28,9 @@ flown unshifted (about its take-off point in the world), and the guard adds the 
 
 Logs: one MCAP for the whole fleet flight (:class:`~cfrl.telemetry.fleet_log.FleetLogWriter`),
 each drone's channels under its own prefix (``/cf1/pose`` …), its provenance and result as
-``cfrl.flight/<drone>`` and ``cfrl.result/<drone>``, the fleet file attached.  SI units: m, s.
+``cfrl.flight/<drone>`` and ``cfrl.result/<drone>``, the fleet file attached.  ``live`` (a
+port) streams that same layout to Foxglove while the fleet flies, with or without a file: one
+scene, each drone its own body frame and reference path under its prefix.  SI units: m, s.
 """
 
 from __future__ import annotations
@@ -69,6 +71,7 @@ from cfrl.flight.session import LANDED_Z_M, SETPOINT_MODES
 from cfrl.flight.trajectory import fly
 from cfrl.model import CF2X, DEFAULT_MODEL
 from cfrl.services.flight_run import FlightContext, check_inside, run_flight, target_uri
+from cfrl.services.live_view import open_live
 from cfrl.services.verdict import rmse_verdict
 from cfrl.telemetry.fleet_log import drone_token
 
@@ -259,6 +262,8 @@ class FleetRun:
     planned_closest_m: float | None = None
     flight_kw: dict[str, Any] = field(default_factory=dict)
     """More of :func:`~cfrl.services.flight_run.run_flight`'s arguments (a policy's provenance)."""
+    live: int | None = None
+    """A port for the Foxglove live view of the whole fleet (None: no live view)."""
 
 
 def fly_fleet(run: FleetRun, progress: Callable[[str, float | None], None] | None = None
@@ -273,16 +278,24 @@ def fly_fleet(run: FleetRun, progress: Callable[[str, float | None], None] | Non
     flights: dict[str, Any] = {}
     say = progress or (lambda text, frac: None)
     writer: Any = None
-    if run.log is not None:
+    # before any link: a port that is taken is refused before anything flies
+    view = open_live(run.live)
+    live_url = view.url if view is not None else None  # the server's port reads 0 once stopped
+    if run.log is not None or view is not None:
         from cfrl.telemetry.fleet_log import FleetLogWriter
 
         src = "sim" if all(p.uri.startswith("sim://") for p in plans) else "mixed" if any(
             p.uri.startswith("sim://") for p in plans) else plans[0].uri.split(":", 1)[0]
-        writer = FleetLogWriter(run.log, {"command": run.line, "fleet": run.fleet.source, "deck": deck,
-                                          "trajectory": spec.trajectory, "source": src,
-                                          "setpoints": setpoints},
-                                {Path(run.fleet.source).name: run.fleet_bytes or b""},
-                                drones=[p.drone.name for p in plans])
+        try:
+            writer = FleetLogWriter(run.log, {"command": run.line, "fleet": run.fleet.source, "deck": deck,
+                                              "trajectory": spec.trajectory, "source": src,
+                                              "setpoints": setpoints},
+                                    {Path(run.fleet.source).name: run.fleet_bytes or b""},
+                                    drones=[p.drone.name for p in plans], live=view)
+        except BaseException:
+            if view is not None:
+                view.close()
+            raise
 
     def one(plan: DronePlan) -> dict[str, Any]:
         name = plan.drone.name
@@ -352,8 +365,11 @@ def fly_fleet(run: FleetRun, progress: Callable[[str, float | None], None] | Non
     finally:
         guard.stop()
         log_error = _close_log(writer)
+        if view is not None:
+            view.close()
     out = fleet_summary(run, results, guard, signal, flights)
     out["log_error"] = log_error
+    out["live"] = live_url
     return out
 
 

@@ -72,7 +72,7 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
                     log: LogSpec = None, min_separation: float | None = None,
                     on_abort: str = "land", setpoints: str = "shaped", rate_hz: float = 50.0,
                     max_rmse: float | None = None, limits: FlightLimits | None = None,
-                    progress: Progress | None = None) -> dict[str, Any]:
+                    progress: Progress | None = None, live: int | None = None) -> dict[str, Any]:
     """Every enabled drone flies the helix (see :mod:`cfrl.services.fleet_engine`), all started
     together; each judged as ``cfrl fly helix`` judges one (tracking RMSE per axis).
 
@@ -83,7 +83,9 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
     flying their helices closer than ``min_separation`` (PreflightError).  The summary has a row
     per drone (RMSE, verdict, its start's offset from the first drone's, its outcome) and, when
     any drone failed, ``failure`` (``exit_code`` and one ``message``), which
-    :func:`raise_if_fleet_failed` raises; ``log_error``: the fleet log's write failure, if any."""
+    :func:`raise_if_fleet_failed` raises; ``log_error``: the fleet log's write failure, if any.
+    ``live``: a port for the Foxglove live view of every drone in one scene (``live`` in the
+    summary: its URL)."""
     lim = flight_limits(limits)
     sep = check_options(deck, on_abort, min_separation, setpoints, lim)
     check_threshold(max_rmse, "--max-rmse")
@@ -103,6 +105,7 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
                    {"height": height, "radius": radius, "turns": turns, "speed": speed,
                     "duration": duration}, spec, deck=deck, gains=gains, log=log, sep=sep,
                    on_abort=on_abort, setpoints=setpoints, rate_hz=rate_hz, lim=lim, max_rmse=max_rmse)
+    run.live = live
     return fly_fleet(run, progress)
 
 
@@ -115,15 +118,15 @@ def fleet_fly_step(fleet_file: str | Path, *, axis: str = "z", size: float = 0.5
                    duration: float = 4.0, gains: str | None = None, log: LogSpec = None,
                    min_separation: float | None = None, on_abort: str = "land",
                    setpoints: str = "shaped", rate_hz: float = 50.0, max_rmse: float | None = None,
-                   limits: FlightLimits | None = None, progress: Progress | None = None
-                   ) -> dict[str, Any]:
+                   limits: FlightLimits | None = None, progress: Progress | None = None,
+                   live: int | None = None) -> dict[str, Any]:
     """Every enabled drone flies the report's step test (``cfrl fly step``'s: hover at z0,
     step ``size`` m along ``axis`` after ``settle_s`` s, judged ``duration`` s after it) moved
     to where it stands, all started together through the start line, so every drone steps at
     the same instant.  Each drone is judged on its own clock as ``cfrl fly step`` judges one:
     rise time, settling time, overshoot and peak (python-control's step_info) along the axis,
     and the tracking RMSE against its step reference (``max_rmse`` m: its verdict).  Refusals,
-    the abort, the guard and the summary are :func:`fleet_fly_helix`'s."""
+    the abort, the guard, ``live`` and the summary are :func:`fleet_fly_helix`'s."""
     lim = flight_limits(limits)
     sep = check_options(deck, on_abort, min_separation, setpoints, lim)
     check_threshold(max_rmse, "--max-rmse")
@@ -145,6 +148,7 @@ def fleet_fly_step(fleet_file: str | Path, *, axis: str = "z", size: float = 0.5
                    {"axis": axis, "size": size, "z0": z0, "settle": settle_s, "duration": duration},
                    spec, deck=deck, gains=gains, log=log, sep=sep, on_abort=on_abort,
                    setpoints=setpoints, rate_hz=rate_hz, lim=lim, max_rmse=max_rmse)
+    run.live = live
     return fly_fleet(run, progress)
 
 

@@ -45,14 +45,16 @@ def fleet_hover(fleet_file: str | Path, *, policy: str, target: tuple[float, flo
                 log: LogSpec = None, min_separation: float | None = None, on_abort: str = "land",
                 tolerance: float = TOLERANCE_M, hold_s: float = 2.0, force: bool = False,
                 limits: FlightLimits | None = None,
-                progress: Callable[[str, float | None], None] | None = None) -> dict[str, Any]:
+                progress: Callable[[str, float | None], None] | None = None,
+                live: int | None = None) -> dict[str, Any]:
     """Every enabled drone flies ``policy`` toward ``target`` (default: the policy's own) moved
     by its ``initial_position`` (Lighthouse: world frame; Flow: unshifted, about its take-off
     point) for ``duration`` s, then lands; each drone's row as ``cfrl hover``'s summary (final
     distance, time to reach, RMSE over the last ``hold_s`` s, on its own clock) with its
     verdict (``tolerance`` m).  Refusals as :func:`~cfrl.services.fleet_flight.fleet_fly_helix`'s,
     plus the policy's (unverified, low-level, trained on another airframe or gain set unless
-    ``force``) and a target under 0.2 m."""
+    ``force``) and a target under 0.2 m.  ``live``: a port for the Foxglove live view of every
+    drone (each drone's target drawn beside it)."""
     require_finite(target=target, duration=duration, tolerance=tolerance)
     check_threshold(tolerance, "--tolerance")
     if not MIN_DURATION_S <= duration <= MAX_DURATION_S:
@@ -101,6 +103,7 @@ def fleet_hover(fleet_file: str | Path, *, policy: str, target: tuple[float, flo
     run.flight_kw = {"policy": (f"hover/{pol.name}", pol.weights_sha256, pol.version_id),
                      "extra_attachments": {"policy_manifest.json": json.dumps(
                          pol.manifest, indent=2, sort_keys=True).encode()}}
+    run.live = live
     out = fly_fleet(run, progress)
     out.update(policy=f"hover/{pol.name}", policy_version_id=pol.version_id, approach=pol.approach,
                tolerance_m=tolerance, warnings=warnings)

@@ -196,6 +196,8 @@ CASES: list[tuple[list[str], int, str]] = [
     (["fleet", "fly", "helix", "--fleet", "missing.yaml"], 2, "missing.yaml does not exist"),
     (["fleet", "fly", "helix", "--fleet", "missing.yaml", "--min-separation", "-1"], 2, "--min-separation"),
     (["fleet", "fly", "step", "--fleet", "missing.yaml"], 2, "missing.yaml does not exist"),
+    (["fleet", "fly", "step", "--fleet", "missing.yaml", "--live", "70000"], 2, "--live"),
+    (["fleet", "hover", "--fleet", "missing.yaml", "--policy", "v1", "--live", "0"], 2, "--live"),
     (["fleet", "fly", "step", "--fleet", "missing.yaml", "--axis", "w"], 2, "axis must be x, y or z"),
     (["fleet", "fly", "step", "--fleet", "missing.yaml", "--settle", "0.1"], 2, "--settle"),
     (["fleet", "hover", "--fleet", "missing.yaml", "--policy", "v1"], 2, "missing.yaml does not exist"),

@@ -21,6 +21,9 @@ COMMANDS = [
     (["fly", "step"], [], ["--log"], ("log", True)),
     (["hover"], ["--policy", "v1"], ["--log"], ("log", True)),
     (["sim", "serve"], [], ["--deck", "lighthouse"], ("deck", "lighthouse")),
+    (["fleet", "fly", "helix"], ["--fleet", "crazyflies.yaml"], ["--log"], ("log", True)),
+    (["fleet", "fly", "step"], ["--fleet", "crazyflies.yaml"], ["--json"], ("json_out", True)),
+    (["fleet", "hover"], ["--fleet", "crazyflies.yaml", "--policy", "v1"], ["--log"], ("log", True)),
 ]
 IDS = [" ".join(c[0]) for c in COMMANDS]
 

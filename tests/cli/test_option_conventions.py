@@ -60,6 +60,18 @@ def test_log_is_a_flag_with_an_optional_path_except_in_replay() -> None:
         assert [a.name for a in args] == ["log_path"] and not args[0].required, c
 
 
+def test_live_takes_an_optional_port_wherever_a_flight_streams() -> None:
+    from cfrl.cli.live_opt import LiveCommand
+
+    found = _with("--live")
+    assert set(found) == {"fly helix", "fly step", "hover", "fleet fly helix", "fleet fly step",
+                          "fleet hover", "sim serve"}
+    for c, o in found.items():
+        # a bare --live means the default port only where the command fills it in (LiveCommand)
+        assert isinstance(COMMANDS[c], LiveCommand), c
+        assert not o.is_flag and _kind(o) == "int" and o.default is None, c
+
+
 def test_gains_takes_a_set_and_positional_sets_are_the_commands_object() -> None:
     for c, o in _with("--gains").items():
         assert not o.is_flag and _kind(o) == "str", c
