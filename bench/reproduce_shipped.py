@@ -9,6 +9,7 @@ figures stored and remade, the software differences, and the wall time of the re
     .venv/bin/python bench/reproduce_shipped.py              # the versions that train in minutes
     .venv/bin/python bench/reproduce_shipped.py --all
     .venv/bin/python bench/reproduce_shipped.py --only gains/v1 hover/v9
+    .venv/bin/python bench/reproduce_shipped.py --only hover/v2 --keep-into /tmp/remade
 """
 
 from __future__ import annotations
@@ -38,11 +39,12 @@ def shipped() -> list[tuple[str, str, float | None]]:
     return out
 
 
-def remake(kind: str, version: str, timeout_s: float) -> dict[str, Any]:
+def remake(kind: str, version: str, timeout_s: float, keep: Path | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
+    extra = ["--keep", str(keep)] if keep is not None else []
     try:
         proc = subprocess.run([str(ROOT / ".venv" / "bin" / "cfrl"), "policies", "reproduce", version,
-                               "--kind", kind, "--json"], cwd=ROOT, capture_output=True, text=True,
+                               "--kind", kind, "--json", *extra], cwd=ROOT, capture_output=True, text=True,
                               timeout=timeout_s)
     except subprocess.TimeoutExpired:
         return {"verdict": "failed", "error": f"ran past {timeout_s:g} s", "wall_s": timeout_s}
@@ -65,6 +67,8 @@ def main() -> None:
                     help="remake the versions whose recorded training took less (default 200 s)")
     ap.add_argument("--only", nargs="*", default=None, help="KIND/VERSION, e.g. gains/v1 hover/v9")
     ap.add_argument("--timeout-s", type=float, default=3600.0)
+    ap.add_argument("--keep-into", type=Path, default=None,
+                    help="keep each remade version folder as DIR/KIND-VERSION (to ship a successor)")
     ap.add_argument("--update", action="store_true",
                     help="keep the other versions' entries of the existing reproduce.json")
     args = ap.parse_args()
@@ -81,7 +85,10 @@ def main() -> None:
     if args.update and old.is_file():
         results = json.loads(old.read_text(encoding="utf-8"))["versions"]
     for kind, version, wall in chosen:
-        r = remake(kind, version, args.timeout_s)
+        keep = args.keep_into / f"{kind}-{version}" if args.keep_into is not None else None
+        r = remake(kind, version, args.timeout_s, keep)
+        if keep is not None:
+            r["kept"] = str(keep)
         r["recorded_train_wall_s"] = wall
         r["remade_at"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
         results[f"{kind}/{version}"] = r
