@@ -46,7 +46,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from results_io import write_result  # noqa: E402
+from results_io import commit, write_result  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 THRESHOLD_M = 0.05
@@ -60,13 +60,6 @@ JOBS: dict[str, list[str]] = {
     "tune": ["tune", "--sim", "--config", "report"],
 }
 TIMEOUT_S = 1800.0
-
-
-def _commit() -> str:
-    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True)
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "cfrl"], cwd=REPO,
-                           capture_output=True, text=True).stdout.strip()
-    return out.stdout.strip() + ("+dirty" if dirty else "")
 
 
 def unpack(commit: str, into: Path) -> Path:
@@ -230,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
         for job in args.jobs:
             cur: list[dict[str, Any]] = []
             old: list[dict[str, Any]] = []
-            entry: dict[str, Any] = {"measured": {"commit": _commit(), "date": time.strftime(
+            entry: dict[str, Any] = {"measured": {"commit": commit("cfrl"), "date": time.strftime(
                 "%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "loadavg_before": list(os.getloadavg())},
                 "seeds": cur}
             if base is not None:

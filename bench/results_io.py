@@ -26,7 +26,9 @@ from typing import Any
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
-def _commit() -> str:
+def commit(*paths: str) -> str:
+    """The short commit of HEAD, ``+dirty`` when a tracked file (under ``paths``, default any)
+    differs from it; ``unknown`` outside a git checkout."""
     try:
         out = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"],
@@ -39,7 +41,7 @@ def _commit() -> str:
         return "unknown"
     sha = out.stdout.strip() or "unknown"
     dirty = subprocess.run(
-        ["git", "status", "--porcelain", "--untracked-files=no"],
+        ["git", "status", "--porcelain", "--untracked-files=no", "--", *paths],
         cwd=RESULTS.parent,
         capture_output=True,
         text=True,
@@ -51,7 +53,7 @@ def _commit() -> str:
 def run_meta(load_before: tuple[float, float, float] | None = None) -> dict[str, Any]:
     """Where and when a measurement ran: commit, UTC date, host load (1/5/15 min), cores."""
     return {
-        "commit": _commit(),
+        "commit": commit(),
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "loadavg_before": list(load_before) if load_before else None,
         "loadavg_after": list(os.getloadavg()),
