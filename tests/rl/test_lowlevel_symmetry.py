@@ -13,7 +13,6 @@ from cfrl.rl.hover.lowlevel_symmetry import (
     AXIS_SIGN,
     action_mirror,
     observation_mirror,
-    privileged_mirror,
 )
 
 
@@ -43,14 +42,13 @@ def test_a_mirrored_flight_stays_the_mirror_image(approach: str, mirror: str) ->
     s.omega[0] = [0.4, -0.7, 0.2]
     s.quat[0] = np.array([0.05, -0.08, 0.03, 1.0]) / np.linalg.norm([0.05, -0.08, 0.03, 1.0])
     _mirror_state(b, mirror)
-    om, am, pm = observation_mirror(cfg, mirror), action_mirror(cfg, mirror), privileged_mirror(mirror)
+    om, am = observation_mirror(cfg, mirror), action_mirror(cfg, mirror)
     rng = np.random.default_rng(0)
     obs = b.observe()
     for _ in range(40):
         a0 = rng.uniform(-0.3, 0.3, 4)
         obs, *_ = b.step(np.vstack([a0, am(a0[None])[0]]))
         np.testing.assert_allclose(obs[1], om(obs[:1])[0], atol=2e-5)
-        np.testing.assert_allclose(b.privileged()[1], pm(b.privileged()[:1])[0], atol=1e-6)
     # the flight moved: the maps were held on a state far from where it started
     assert np.linalg.norm(b.phys.state().pos[0] - start[0]) > 0.05
 

@@ -1,5 +1,5 @@
 """The mirror symmetries of the low-level hover task, as signed permutations of the actor's
-observation, the critic's privileged input and the action.
+observation and the action (the actor's symmetry loss; the critic is not symmetrised).
 
 A Crazyflie in X configuration is mirror-symmetric about its body x–z and y–z planes. The
 motors sit at M1 front-right, M2 rear-right, M3 rear-left and M4 front-left, with M1 and M3
@@ -83,10 +83,3 @@ def action_mirror(cfg: LowLevelEnvConfig, mirror: str) -> SignedPermutation:
     """The mirror map of an action."""
     idx, sign = _action(cfg, mirror, 0)
     return SignedPermutation(np.asarray(idx), np.asarray(sign, dtype=np.float32))
-
-
-def privileged_mirror(mirror: str) -> SignedPermutation:
-    """The mirror map of :meth:`LowLevelBatch.privileged`: the 3 randomised parameters stay,
-    the 4 lagged motor commands are permuted."""
-    return SignedPermutation(np.asarray([0, 1, 2, *(3 + i for i in MOTOR_MIRROR[mirror])]),
-                             np.ones(7, dtype=np.float32))
