@@ -27,8 +27,9 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def commit(*paths: str) -> str:
-    """The short commit of HEAD, ``+dirty`` when a tracked file (under ``paths``, default any)
-    differs from it; ``unknown`` outside a git checkout."""
+    """The short commit of HEAD, ``+dirty`` when a tracked file (under ``paths``, default any
+    but the results themselves, which a bench run rewrites) differs from it; ``unknown``
+    outside a git checkout."""
     try:
         out = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"],
@@ -40,8 +41,9 @@ def commit(*paths: str) -> str:
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     sha = out.stdout.strip() or "unknown"
+    where = paths or (".", ":(exclude)bench/results")
     dirty = subprocess.run(
-        ["git", "status", "--porcelain", "--untracked-files=no", "--", *paths],
+        ["git", "status", "--porcelain", "--untracked-files=no", "--", *where],
         cwd=RESULTS.parent,
         capture_output=True,
         text=True,

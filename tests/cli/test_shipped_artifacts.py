@@ -73,7 +73,7 @@ def _close(got: float | None, want: float | None, tol: float = 1e-6) -> bool:
 
 
 @pytest.mark.timeout(600)  # 2 × 120 closed-loop actions: ~15 s idle, minutes on a loaded host
-@pytest.mark.parametrize("version", ["v1", "v2", "v3", "v8", "v9", "v12"])
+@pytest.mark.parametrize("version", ["v1", "v2", "v3", "v8", "v9", "v12", "v14"])
 def test_shipped_hover_evaluation_reruns_to_1e_6(shipped: Path, version: str) -> None:
     """The manifest's recorded evaluation is what the shipped weights fly today (1e-6)."""
     from cfrl.services.hover import rerun_recorded_evaluation
