@@ -101,7 +101,7 @@ def serve(
     """Serve one simulated Crazyflie over UDP until Ctrl-C (it stays powered across client
     connections); any cflib program reaches it at udp://HOST:PORT.  With --drones N, N of
     them at udp://HOST:PORT ... PORT+N-1, each its own EEPROM file, on a floor grid --spacing
-    apart (--live streams the first).
+    apart (--live streams them all, each under its prefix /cf1/…, /cf2/…).
 
     Example: cfrl sim serve --deck lighthouse   then   CFLIB_URI=udp://127.0.0.1:19850 python basicparam.py
 

@@ -86,16 +86,21 @@ def closing_live(view: Any) -> Iterator[Any]:
             view.close()
 
 
-class SimStateStreamer:
-    """Streams the served simulated drone's state to a live view until :meth:`stop`."""
+SERVE_META = {"command": "cfrl sim serve --live", "source": "sim"}
 
-    def __init__(self, board: Any, view: Any, rate_hz: float = SERVE_RATE_HZ) -> None:
+
+class SimStateStreamer:
+    """Streams the served simulated drone's state to a live view until :meth:`stop`: through
+    ``recorder`` (a fleet's drone under its prefix) or a recorder of its own on ``view``."""
+
+    def __init__(self, board: Any, view: Any, rate_hz: float = SERVE_RATE_HZ,
+                 recorder: Any = None) -> None:
         from cfrl.telemetry.recorder import FlightRecorder
 
         if not 0 < rate_hz <= 200:
             raise ConfigError(f"live rate must be in (0, 200] Hz, got {rate_hz}")
         self._board, self._period = board, 1.0 / rate_hz
-        self._rec = FlightRecorder(None, {"command": "cfrl sim serve --live", "source": "sim"}, live=view)
+        self._rec = recorder if recorder is not None else FlightRecorder(None, SERVE_META, live=view)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="cfrl-live-serve", daemon=True)
         self.samples = 0
@@ -126,18 +131,34 @@ class SimStateStreamer:
 @contextmanager
 def sim_live(port: int | None) -> Iterator[Any]:
     """For ``cfrl sim serve --live``: yields ``attach(server)``, which starts streaming the served
-    drone once the server is up; everything stops when the block ends."""
+    drone once the server is up (a fleet served from this process: every drone, each under its
+    own prefix and body frame, the fleet log's layout, :mod:`cfrl.telemetry.fleet_log`);
+    everything stops when the block ends."""
     view = open_live(port)
     streamers: list[SimStateStreamer] = []
+    fleet: list[Any] = []
 
     def attach(server: Any) -> None:
-        if view is not None:
+        if view is None:
+            return
+        servers = getattr(server, "servers", None)
+        if not servers:
             streamers.append(SimStateStreamer(server.board, view).start())
+            return
+        from cfrl.telemetry.fleet_log import FleetLogWriter
+
+        names = [d.name for d in server.drones]
+        log = FleetLogWriter(None, SERVE_META, drones=names, live=view)
+        fleet.append(log)
+        for name, served in zip(names, servers, strict=True):
+            streamers.append(SimStateStreamer(served.board, view, recorder=log.drone(name)).start())
 
     try:
         yield attach
     finally:
         for s in streamers:
             s.stop()
+        for log in fleet:
+            log.close()
         if view is not None:
             view.close()

@@ -121,3 +121,53 @@ def test_sim_serve_live_streams_the_served_drone(tmp_path: Path) -> None:
     assert f"live view: ws://127.0.0.1:{port}" in out
     # The served drone sits on the floor, level, until a client flies it.
     assert all(abs(p["pose"]["position"]["z"]) < 0.05 for p in poses)
+
+
+@pytest.mark.timeout(120)
+def test_sim_serve_live_streams_every_drone_of_a_served_fleet(tmp_path: Path) -> None:
+    # two drones served from one process, on the default 1 m grid: one viewer, both drones, each
+    # under its own prefix and in its own body frame (the fleet log's layout); Lighthouse, so
+    # each estimate is in the world frame (a Flow deck's starts at 0, 0 where the drone stands)
+    import os
+    import subprocess
+    import sys
+
+    port, udp = _free_port(), 19880 + os.getpid() % 9
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]),
+           "CFRL_SIM_EEPROM": str(tmp_path / "eeprom.json"), "CFRL_CONFIG": str(tmp_path / "none.toml")}
+    (tmp_path / "none.toml").write_text("")
+    topics = {"/cf1/pose", "/cf2/pose", "/cf1/tf", "/cf2/tf"}
+    proc = subprocess.Popen([sys.executable, "-m", "cfrl.cli.main", "sim", "serve", "--drones", "2",
+                             "--deck", "lighthouse", "--live", str(port), "--port", str(udp),
+                             "--duration", "25"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        client = None
+        for _ in range(300):
+            try:
+                client = LiveClient(f"ws://127.0.0.1:{port}", topics).__enter__()
+                break
+            except (AssertionError, OSError):
+                time.sleep(0.05)
+        assert client is not None, "sim serve --drones 2 --live never came up"
+        try:
+            poses = {t: client.wait_for(t, 20, 40.0) for t in ("/cf1/pose", "/cf2/pose")}
+            frames = {t: client.wait_for(t, 5, 20.0) for t in ("/cf1/tf", "/cf2/tf")}
+        finally:
+            client.__exit__(None, None, None)
+    finally:
+        proc.terminate()
+        out = proc.communicate(timeout=30)[0]
+    assert not {t for t, _, _ in client.messages} - topics, "only the subscribed drone channels came"
+    for topic, got in poses.items():
+        assert len(got) >= 20, (topic, out)
+        # each sits on the floor where the grid put it
+        assert all(abs(p["pose"]["position"]["z"]) < 0.05 for p in got)
+    assert {m["child_frame_id"] for m in frames["/cf1/tf"]} == {"cf1"}
+    assert {m["child_frame_id"] for m in frames["/cf2/tf"]} == {"cf2"}
+    # two places on the grid, a metre apart: the viewer does not see one drone twice
+    import numpy as np
+
+    a, b = (np.array([[p["pose"]["position"][k] for k in "xy"] for p in poses[t]]).mean(axis=0)
+            for t in ("/cf1/pose", "/cf2/pose"))
+    assert abs(np.linalg.norm(a - b) - 1.0) < 0.05, (a, b)
