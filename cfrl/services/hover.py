@@ -353,7 +353,7 @@ def _manifest(outcome: TrainOutcome, evaluation: dict[str, Any], started: str, c
         "resume_zip": ("sb3_model.zip: the last model, for resuming training only, never loaded to fly"
                        if keep_zip else None),
         "created_utc": started,
-        "software": provenance.software(),
+        "software": provenance.software(torch_threads=outcome.train.torch_threads),
         "reproduce": f"cfrl train hover --approach {outcome.env.approach} --config {outcome.train.name} "
                      f"--timesteps {outcome.train.timesteps} --seed {outcome.seed}"
                      + (f" {wind.cli_flags()}" if wind else ""),

@@ -181,7 +181,7 @@ def train_lowlevel_job(approach: str, timesteps: int | None = None, seed: int = 
             "policy": lowlevel_manifest(env, outcome.net, outcome.hover_pwm,
                                         hover_from_takeoff=named is not None),
             "created_utc": started,
-            "software": provenance.software(),
+            "software": provenance.software(torch_threads=cfg.torch_threads),
             "reproduce": f"cfrl train hover --approach {approach} --config fast --seed {seed}"
                          + (f" --timesteps {timesteps}" if timesteps is not None else "")
                          + (f" --max-wall-s {max_wall_s:g}" if max_wall_s is not None else ""),

@@ -156,8 +156,9 @@ def _trim_line(rep: dict[str, Any]) -> str:
 
 def _versions() -> dict[str, Any]:
     from cfrl.rl.common import provenance
+    from cfrl.rl.tune.train import TRAIN_THREADS
 
-    return provenance.software()
+    return provenance.software(torch_threads=TRAIN_THREADS)
 
 
 def tune_sim(

@@ -158,6 +158,21 @@ def test_bad_inputs_are_refused_before_any_training(made: Path, tmp_path: Path) 
         rp.reproduce("v99", root=made)
 
 
+def test_a_version_records_the_threads_its_learner_trained_with(made: Path) -> None:
+    import torch
+
+    m = json.loads((made / "hover" / "v1" / "manifest.json").read_text(encoding="utf-8"))
+    # the learner's own count (its config's), whatever the process's was around it
+    assert m["software"]["torch_threads"] == m["config"]["train"]["torch_threads"] == 1
+    old = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        assert provenance.software(torch_threads=1)["torch_threads"] == 1
+        assert provenance.software()["torch_threads"] == 2
+    finally:
+        torch.set_num_threads(old)
+
+
 def test_software_record_names_commit_cpu_and_threads_and_its_differences() -> None:
     s = provenance.software()
     assert {"cfrl", "torch", "numpy", "commit", "cpu", "torch_threads"} <= set(s)

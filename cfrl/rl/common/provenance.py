@@ -55,10 +55,11 @@ def cpu() -> dict[str, Any]:
     return {"model": model, "machine": platform.machine(), "flags": [f for f in CPU_FLAGS if f in flags]}
 
 
-def software() -> dict[str, Any]:
+def software(torch_threads: int | None = None) -> dict[str, Any]:
     """The ``software`` block of a new manifest: package versions, the source commit, the CPU
-    the thread counts torch trains with, and the maths kernels the process dispatches
-    (:mod:`cfrl.maths_pin`)."""
+    the thread counts torch trains with (``torch_threads``: the learner's own, which it sets
+    while it trains; by default the process's, which depends on the cores it may use), and the
+    maths kernels the process dispatches (:mod:`cfrl.maths_pin`)."""
     import gymnasium
     import numpy as np
     import stable_baselines3
@@ -67,7 +68,7 @@ def software() -> dict[str, Any]:
     return {"cfrl": __version__, "python": platform.python_version(), "numpy": np.__version__,
             "torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
             "gymnasium": gymnasium.__version__, "commit": source_commit(), "cpu": cpu(),
-            "torch_threads": torch.get_num_threads(),
+            "torch_threads": torch.get_num_threads() if torch_threads is None else int(torch_threads),
             "torch_interop_threads": torch.get_num_interop_threads(),
             "maths_dispatch": maths_pin.effective()}
 

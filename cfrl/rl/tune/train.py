@@ -22,6 +22,9 @@ from cfrl.rl.common.td3 import make_td3
 from cfrl.rl.tune.config import TuneConfig
 from cfrl.rl.tune.env import GainMap, GainTuneVecEnv
 
+TRAIN_THREADS = 1
+"""torch's intra-op threads while tune trains (what its manifests record)."""
+
 Progress = Callable[[int, int], None]
 """Called as ``progress(timesteps_done, timesteps_total)`` while training."""
 RandomInitial = Callable[[MellingerGains], None]
@@ -85,7 +88,7 @@ def train(config: TuneConfig, seed: int = 0, progress: Progress | None = None,
     threads = torch.get_num_threads()
     # Networks of 50 units gain nothing from intra-op threads on a shared 2-core machine,
     # and one thread keeps runs bit-for-bit repeatable.
-    torch.set_num_threads(1)
+    torch.set_num_threads(TRAIN_THREADS)
     t0 = time.perf_counter()
     try:
         env = GainTuneVecEnv(config.env, n=td3.n_envs, seed=seed)
