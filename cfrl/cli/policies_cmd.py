@@ -166,6 +166,10 @@ def _render_reproduce(s: dict, json_out: bool) -> None:
     console.print(t)
     console.print(f"{escape(s['primary'])}: " + ("the same bytes" if s["bytes_equal"] else
                                                   f"differs, first at {escape(s['first_difference'])}"))
+    if s.get("wall_cap_s") is not None:
+        console.print(f"the recipe stops at --max-wall-s {s['wall_cap_s']:g}: where it stops depends on "
+                      "the host's speed, so its bytes remake only on a host as fast as the maker's",
+                      highlight=False, markup=False)
     pins = {k: v for k, v in (s.get("maths_dispatch") or {}).items() if v is not None}
     console.print("remade with the maths dispatch it was made with: "
                   + (", ".join(f"{k}={v}" for k, v in pins.items()) if pins else "unpinned"),

@@ -63,6 +63,20 @@ class Recipe:
     def line(self) -> str:
         return shlex.join(["cfrl", *self.args])
 
+    @property
+    def wall_cap_s(self) -> float | None:
+        """The ``--max-wall-s`` the recipe stops at, s (None without one): where such a training
+        stops depends on how fast the host is, so it remakes its bytes only on a host as fast."""
+        for i, word in enumerate(self.args):
+            value = word.partition("=")[2] if word.startswith("--max-wall-s=") else (
+                self.args[i + 1] if word == "--max-wall-s" and i + 1 < len(self.args) else None)
+            if value is not None:
+                try:
+                    return float(value)
+                except ValueError:
+                    return None
+        return None
+
 
 def recipe(kind: str, manifest: dict[str, Any]) -> Recipe:
     """The recipe of a stored version (ArtifactError when the manifest does not say enough)."""
@@ -262,6 +276,7 @@ def reproduce(version: str, kind: str = "hover", tolerance_m: float = 0.005, kee
             "software_differences": provenance.differences(stored.manifest.get("software") or {},
                                                            remade.manifest.get("software") or {}),
             "maths_dispatch": {k: (made_with or {}).get(k) for k in maths_pin.PINS},
+            "wall_cap_s": r.wall_cap_s,
             "remade_wall_s": out.get("wall_time_s", out.get("wall_s")),
             "kept": str(keep) if keep is not None else None,
         }

@@ -42,7 +42,7 @@ def test_a_version_remade_at_the_same_commit_has_its_own_bytes(made: Path, tmp_p
     stored = made / "hover" / "v1" / "actor.safetensors"
     assert (keep / "actor.safetensors").read_bytes() == stored.read_bytes()
     # made and remade by this same code on this machine: nothing differs in the software
-    assert s["software_differences"] == []
+    assert s["software_differences"] == [] and s["wall_cap_s"] is None
     # the policies folder it read is left as it was: still one version
     assert sorted(p.name for p in (made / "hover").iterdir()) == ["v1"]
 
@@ -136,6 +136,15 @@ def test_a_tune_manifest_without_a_line_gets_its_recipe_from_its_fields() -> Non
     # a trimmed set has its own line
     m4 = json.loads((ROOT / "policies" / "gains" / "v4" / "manifest.json").read_text())
     assert rp.recipe("gains", m4).line == "cfrl gains trim --model nanobench-cf21-fwcal --gains firmware"
+
+
+def test_a_recipe_that_stops_on_wall_time_says_so() -> None:
+    # hover v10's line: where it stops depends on the host's speed
+    m = {"reproduce": "cfrl train hover --approach rates --config fast --seed 0 --timesteps 4500000 "
+                      "--max-wall-s 1500 --gains v5 --model nanobench-cf21-fwcal --randomize --members 20"}
+    assert rp.recipe("hover", m).wall_cap_s == 1500.0
+    assert rp.Recipe(["train", "hover", "--max-wall-s=90.5"], "manifest").wall_cap_s == 90.5
+    assert rp.recipe("hover", {"reproduce": "cfrl train hover --approach rates --seed 0"}).wall_cap_s is None
 
 
 def test_a_version_trained_with_overrides_has_no_recipe() -> None:
