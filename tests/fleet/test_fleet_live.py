@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import socket
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
@@ -27,31 +26,16 @@ from tests.fleet.test_fleet_fly import SHORT, Place, env, fleet_file  # noqa: F4
 pytest.importorskip("foxglove")
 pytest.importorskip("websockets")
 
-from tests.telemetry.live_client import LiveClient  # noqa: E402
+from tests.telemetry.live_client import connect_when_up, free_port  # noqa: E402
 
 DRONES = ("cf1", "cf2")
 TOPICS = {f"/{d}/{t}" for d in DRONES for t in ("pose", "tf")}
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _connect(port: int) -> LiveClient:
-    for _ in range(300):  # the server starts before the first drone connects
-        try:
-            return LiveClient(f"ws://127.0.0.1:{port}", TOPICS).__enter__()
-        except (AssertionError, OSError):
-            time.sleep(0.05)
-    raise AssertionError("the fleet's live view never came up")
-
-
 @pytest.mark.timeout(300)
 def test_one_viewer_sees_every_drone_of_the_fleet_as_it_is_logged(env: Path) -> None:  # noqa: F811
     path, world = fleet_file(env, [Place("cf1", (0.0, 0.0)), Place("cf2", (1.0, 0.0))])
-    port, log = _free_port(), env / "live-fleet.mcap"
+    port, log = free_port(), env / "live-fleet.mcap"
     out: dict[str, Any] = {}
 
     def flight() -> None:
@@ -63,7 +47,8 @@ def test_one_viewer_sees_every_drone_of_the_fleet_as_it_is_logged(env: Path) -> 
     th = threading.Thread(target=flight, daemon=True)
     th.start()
     try:
-        client = _connect(port)
+        # the server starts before the first drone connects
+        client = connect_when_up(port, TOPICS, "the fleet's live view")
         try:
             th.join(240)
             assert not th.is_alive()

@@ -100,3 +100,23 @@ class LiveClient:
                 elif frame[0] == 0x01:
                     sid, log_time = struct.unpack_from("<IQ", frame, 1)
                     self.messages.append((subs[sid], log_time, json.loads(frame[13:])))
+
+
+def free_port() -> int:
+    """A TCP port nothing on this host listens on now."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def connect_when_up(port: int, topics: set[str], what: str, tries: int = 300) -> LiveClient:
+    """A connected client on ``127.0.0.1:port``, retried every 50 ms while the server starts
+    (AssertionError naming ``what`` when it never comes up); the caller exits it."""
+    for _ in range(tries):
+        try:
+            return LiveClient(f"ws://127.0.0.1:{port}", topics).__enter__()
+        except (AssertionError, OSError):
+            time.sleep(0.05)
+    raise AssertionError(f"{what} never came up")

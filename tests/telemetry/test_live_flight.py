@@ -8,12 +8,16 @@ same values): the viewer sees exactly what is recorded.
 from __future__ import annotations
 
 import json
-import socket
+import os
+import subprocess
+import sys
 import threading
-import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import jsonschema
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 
@@ -23,15 +27,9 @@ from cfrl.telemetry import schemas as S
 pytest.importorskip("foxglove")
 pytest.importorskip("websockets")
 
-from live_client import LiveClient  # noqa: E402
+from live_client import connect_when_up, free_port  # noqa: E402
 
 from cfrl.services.fly import fly_step  # noqa: E402
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @pytest.mark.timeout(150)
@@ -41,7 +39,7 @@ def test_a_viewer_watches_a_sim_flight_as_it_is_logged(tmp_path: Path,
     monkeypatch.delenv("CFRL_URI", raising=False)
     monkeypatch.setenv("CFRL_CONFIG", str(tmp_path / "none.toml"))
     (tmp_path / "none.toml").write_text("")
-    port, log = _free_port(), tmp_path / "f.mcap"
+    port, log = free_port(), tmp_path / "f.mcap"
     out: dict = {}
 
     def flight() -> None:
@@ -56,14 +54,8 @@ def test_a_viewer_watches_a_sim_flight_as_it_is_logged(tmp_path: Path,
 
     th = threading.Thread(target=flight, daemon=True)
     th.start()
-    client = None
-    for _ in range(200):  # the server starts before the drone connects
-        try:
-            client = LiveClient(f"ws://127.0.0.1:{port}", {S.TOPIC_POSE}).__enter__()
-            break
-        except (AssertionError, OSError):
-            time.sleep(0.05)
-    assert client is not None, "the live view never came up"
+    # the server starts before the drone connects
+    client = connect_when_up(port, {S.TOPIC_POSE}, "the live view", tries=200)
     try:
         th.join(120)
         assert not th.is_alive()
@@ -88,37 +80,36 @@ def test_a_viewer_watches_a_sim_flight_as_it_is_logged(tmp_path: Path,
     assert max(zs) - min(zs) > 0.3
 
 
-@pytest.mark.timeout(90)
-def test_sim_serve_live_streams_the_served_drone(tmp_path: Path) -> None:
-    import os
-    import subprocess
-    import sys
-
-    port, udp = _free_port(), 19870 + os.getpid() % 9
+@contextmanager
+def _served_live(tmp_path: Path, args: list[str], topics: set[str], udp: int) -> Iterator[dict]:
+    """``cfrl sim serve --live PORT ARGS`` in a subprocess and a viewer subscribed to ``topics``:
+    yields ``{"client": …}``; on the way out the server is stopped and its output is ``out``."""
+    port = free_port()
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]),
            "CFRL_SIM_EEPROM": str(tmp_path / "eeprom.json"), "CFRL_CONFIG": str(tmp_path / "none.toml")}
     (tmp_path / "none.toml").write_text("")
     proc = subprocess.Popen([sys.executable, "-m", "cfrl.cli.main", "sim", "serve", "--live", str(port),
-                             "--port", str(udp), "--duration", "20"], env=env,
+                             "--port", str(udp), *args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    run: dict = {"port": port}
     try:
-        client = None
-        for _ in range(300):
-            try:
-                client = LiveClient(f"ws://127.0.0.1:{port}", {S.TOPIC_POSE}).__enter__()
-                break
-            except (AssertionError, OSError):
-                time.sleep(0.05)
-        assert client is not None, "sim serve --live never came up"
+        run["client"] = connect_when_up(port, topics, "sim serve --live")
         try:
-            poses = client.wait_for(S.TOPIC_POSE, 20, 30.0)
+            yield run
         finally:
-            client.__exit__(None, None, None)
+            run["client"].__exit__(None, None, None)
     finally:
         proc.terminate()
-        out = proc.communicate(timeout=30)[0]
+        run["out"] = proc.communicate(timeout=30)[0]
+
+
+@pytest.mark.timeout(90)
+def test_sim_serve_live_streams_the_served_drone(tmp_path: Path) -> None:
+    with _served_live(tmp_path, ["--duration", "20"], {S.TOPIC_POSE}, 19870 + os.getpid() % 9) as run:
+        poses = run["client"].wait_for(S.TOPIC_POSE, 20, 30.0)
+    out = run["out"]
     assert len(poses) >= 20, out
-    assert f"live view: ws://127.0.0.1:{port}" in out
+    assert f"live view: ws://127.0.0.1:{run['port']}" in out
     # The served drone sits on the floor, level, until a client flies it.
     assert all(abs(p["pose"]["position"]["z"]) < 0.05 for p in poses)
 
@@ -128,36 +119,13 @@ def test_sim_serve_live_streams_every_drone_of_a_served_fleet(tmp_path: Path) ->
     # two drones served from one process, on the default 1 m grid: one viewer, both drones, each
     # under its own prefix and in its own body frame (the fleet log's layout); Lighthouse, so
     # each estimate is in the world frame (a Flow deck's starts at 0, 0 where the drone stands)
-    import os
-    import subprocess
-    import sys
-
-    port, udp = _free_port(), 19880 + os.getpid() % 9
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]),
-           "CFRL_SIM_EEPROM": str(tmp_path / "eeprom.json"), "CFRL_CONFIG": str(tmp_path / "none.toml")}
-    (tmp_path / "none.toml").write_text("")
     topics = {"/cf1/pose", "/cf2/pose", "/cf1/tf", "/cf2/tf"}
-    proc = subprocess.Popen([sys.executable, "-m", "cfrl.cli.main", "sim", "serve", "--drones", "2",
-                             "--deck", "lighthouse", "--live", str(port), "--port", str(udp),
-                             "--duration", "25"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        client = None
-        for _ in range(300):
-            try:
-                client = LiveClient(f"ws://127.0.0.1:{port}", topics).__enter__()
-                break
-            except (AssertionError, OSError):
-                time.sleep(0.05)
-        assert client is not None, "sim serve --drones 2 --live never came up"
-        try:
-            poses = {t: client.wait_for(t, 20, 40.0) for t in ("/cf1/pose", "/cf2/pose")}
-            frames = {t: client.wait_for(t, 5, 20.0) for t in ("/cf1/tf", "/cf2/tf")}
-        finally:
-            client.__exit__(None, None, None)
-    finally:
-        proc.terminate()
-        out = proc.communicate(timeout=30)[0]
+    args = ["--drones", "2", "--deck", "lighthouse", "--duration", "25"]
+    with _served_live(tmp_path, args, topics, 19880 + os.getpid() % 9) as run:
+        client = run["client"]
+        poses = {t: client.wait_for(t, 20, 40.0) for t in ("/cf1/pose", "/cf2/pose")}
+        frames = {t: client.wait_for(t, 5, 20.0) for t in ("/cf1/tf", "/cf2/tf")}
+    out = run["out"]
     assert not {t for t, _, _ in client.messages} - topics, "only the subscribed drone channels came"
     for topic, got in poses.items():
         assert len(got) >= 20, (topic, out)
@@ -166,8 +134,6 @@ def test_sim_serve_live_streams_every_drone_of_a_served_fleet(tmp_path: Path) ->
     assert {m["child_frame_id"] for m in frames["/cf1/tf"]} == {"cf1"}
     assert {m["child_frame_id"] for m in frames["/cf2/tf"]} == {"cf2"}
     # two places on the grid, a metre apart: the viewer does not see one drone twice
-    import numpy as np
-
     a, b = (np.array([[p["pose"]["position"][k] for k in "xy"] for p in poses[t]]).mean(axis=0)
             for t in ("/cf1/pose", "/cf2/pose"))
     assert abs(np.linalg.norm(a - b) - 1.0) < 0.05, (a, b)
