@@ -41,11 +41,13 @@ HOLD_END_S = 0.5
 
 @dataclass
 class Judged:
-    """Samples inside a trajectory: ``t`` s since its start, ``pos`` and ``ref`` (N, 3) m."""
+    """Samples inside a trajectory: ``t`` s since its start, ``pos`` and ``ref`` (N, 3) m;
+    ``onboard_s``: each sample's onboard timestamp, s (unwrapped, from the drone's boot)."""
 
     t: np.ndarray
     pos: np.ndarray
     ref: np.ndarray
+    onboard_s: np.ndarray
 
     def __len__(self) -> int:
         return len(self.t)
@@ -56,13 +58,24 @@ class TrajectoryFlight:
     """What a trajectory flight measured (estimate and, when offered, ground truth).
 
     ``clock``: ``"drone"`` when the samples were dated by the setpoints the drone received on
-    its own clock (:func:`drone_clock`), ``"host"`` when by the host's."""
+    its own clock (:func:`drone_clock`), ``"host"`` when by the host's; ``taken``: then the
+    (onboard ms, trajectory time s) of each setpoint the drone took, else None."""
 
     t0_host: float
     duration_s: float
     estimate: Judged
     truth: Judged | None
     clock: str = "host"
+    taken: tuple[np.ndarray, np.ndarray] | None = None
+
+    def onboard_at(self, t: float) -> float | None:
+        """The onboard time (s) the drone took its first setpoint from trajectory time ``t``
+        s on: when a step reached it, on its own clock.  None on the host's clock."""
+        if self.taken is None:
+            return None
+        ms, tt = self.taken
+        after = np.flatnonzero(tt >= t - 1e-9)
+        return float(ms[after[0]]) / 1000.0 if len(after) else None
 
 
 MATCH_M = 1e-6
@@ -141,9 +154,10 @@ def judge(streams: DroneStreams, which: str, traj, t0_host: float, duration_s: f
     clock from ``t0_host``, the host time the trajectory started."""
     host, onboard, vals = streams.snapshot(which)
     if len(host) == 0:
-        return Judged(np.empty(0), np.empty((0, 3)), np.empty((0, 3)))
+        return Judged(np.empty(0), np.empty((0, 3)), np.empty((0, 3)), np.empty(0))
+    onboard_ms = units.unwrap_onboard_ms(onboard)
     if clock is not None:
-        t = _trajectory_times(units.unwrap_onboard_ms(onboard), clock)
+        t = _trajectory_times(onboard_ms, clock)
     else:
         # The onboard clock, mapped onto host time once over the whole series, dates each
         # sample when it was measured rather than when it arrived.
@@ -151,7 +165,8 @@ def judge(streams: DroneStreams, which: str, traj, t0_host: float, duration_s: f
     k = (t >= 0.0) & (t <= duration_s)
     pos = vals[k, :3]
     ref = traj.sample(t[k])[0] if k.any() else np.empty((0, 3))
-    return Judged(t[k], pos, np.asarray(ref, dtype=float).reshape(-1, 3))
+    return Judged(t[k], pos, np.asarray(ref, dtype=float).reshape(-1, 3),
+                  np.asarray(onboard_ms, dtype=float)[k] / 1000.0)
 
 
 def _climb(session: FlightSession, start: np.ndarray) -> None:
@@ -198,4 +213,4 @@ def fly(session: FlightSession, traj: Helix | Step, duration_s: float, label: st
         raise FlightError(f"only {len(est)} state samples during the {duration_s:g} s trajectory; "
                           "telemetry too sparse to judge it")
     return TrajectoryFlight(t0_host=t0, duration_s=duration_s, estimate=est, truth=truth,
-                            clock="drone" if clock is not None else "host")
+                            clock="drone" if clock is not None else "host", taken=clock)

@@ -38,14 +38,22 @@ def helix_metrics(flight: TrajectoryFlight) -> tuple[TrackingMetrics, TrackingMe
 
 
 def step_metrics(flight: TrajectoryFlight, step: Step) -> tuple[StepMetrics, StepMetrics | None]:
-    """python-control step_info of the estimate (and truth) along the step's axis after it."""
+    """python-control step_info of the estimate (and truth) along the step's axis after it.
+
+    Timed on the drone's own clock from the tick it took the step, where the drone says when
+    (:meth:`TrajectoryFlight.onboard_at`): once the step has arrived the reference stands
+    still, so trajectory time (the host's intent, mapped through the setpoints the drone took)
+    no longer dates anything, and a drone that fell behind the wall clock and caught up would
+    otherwise have its response squeezed or stretched by the host's pace."""
+    at = flight.onboard_at(step.t_step)
 
     def one(j: Judged) -> StepMetrics:
-        k = j.t >= step.t_step
+        t = j.t - step.t_step if at is None else j.onboard_s - at
+        k = t >= 0.0
         if k.sum() < 10:
             raise FlightError("too few samples after the step to judge it")
         y0 = step.start[step.axis]
-        return step_response(j.t[k] - step.t_step, j.pos[k, step.axis], y0, y0 + step.size)
+        return step_response(t[k], j.pos[k, step.axis], y0, y0 + step.size)
 
     tru = one(flight.truth) if flight.truth is not None and len(flight.truth) else None
     return one(flight.estimate), tru

@@ -119,8 +119,9 @@ def test_z_step_flown_on_the_lee(sim_env: Path):
     # and estimate, host load 2) and 0.90 s on the twin stepped without a wall clock: 1-4 %
     # quicker than the model, within the timing of the step (taken from the first 50 Hz
     # setpoint the drone got) and of the 100 Hz state log, less any rest the model lacks (not
-    # traced).  Above: the streamed setpoints, the Lighthouse estimate's noise in the D term,
-    # a host falling behind only slow it (a host at load 4 gave 1.6 s: rerun when it is idle).
+    # traced).  Above: the streamed setpoints and the Lighthouse estimate's noise in the D term
+    # only slow it.  The rise is timed on the drone's clock from the tick it took the step, so
+    # a host that starves the drone does not move it (tests/services/test_flight_starved.py).
     # Under 8 % overshoot: the model's 0.1 % and the Mellinger step test's allowance.
     for key in ("", "truth"):
         m = s[key] if key else s
