@@ -54,6 +54,13 @@ class StepMetrics:
         return asdict(self)
 
 
+def load_step_analysis() -> None:
+    """Import python-control now (2–3 s on a slow host), before a step flight takes off:
+    imported while the drone hovers it holds the interpreter, which an in-process simulated
+    drone shares, and keeps the drone in the air that much longer."""
+    import control  # noqa: F401
+
+
 def step_response(t: np.ndarray, y: np.ndarray, y0: float, y1: float) -> StepMetrics:
     """Metrics of response ``y`` (m) at times ``t`` (s, from the step) for a step y0 → y1."""
     import control

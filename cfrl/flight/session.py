@@ -23,6 +23,7 @@ from cfrl.config import FlightLimits
 from cfrl.errors import CfrlError, ConfigError, FlightError, LinkError
 from cfrl.flight import units
 from cfrl.flight.connection import Drone
+from cfrl.flight.keeper import SetpointKeeper
 from cfrl.flight.safety import InterruptGuard, OperatorInterrupt, SafetyMonitor, TiltAbort
 from cfrl.flight.shaping import SetpointShaper
 from cfrl.flight.streams import DroneStreams, StateSample
@@ -102,6 +103,10 @@ class FlightSession:
         self.streamed: list[tuple[float, np.ndarray]] = []
         """(trajectory time s, position the drone decodes) of each setpoint of the last
         :meth:`stream`, in the order sent."""
+        self._resend: Callable[[], None] | None = None
+        self._keeper: SetpointKeeper | None = None
+        self.kept = 0
+        """Setpoints the keeper resent after the last :meth:`stream` (see :meth:`keep`)."""
         self.armed_by_us = False
         self.outcome = ""
         self.ground_state = "the drone was on the ground"
@@ -206,6 +211,7 @@ class FlightSession:
     def send(self, pos: np.ndarray, vel: np.ndarray | None = None, acc: np.ndarray | None = None,
              yaw: float = 0.0) -> float:
         """Stream one setpoint (SI: m, m/s, m/s², rad); return the host time it was sent."""
+        self.unkeep()
         vel = np.zeros(3) if vel is None else vel
         acc = np.zeros(3) if acc is None else acc
         t = time.time()
@@ -213,18 +219,31 @@ class FlightSession:
             pos = self.shaper.shape(pos, vel, acc)  # type: ignore[union-attr]
         if self.setpoints == "full_state":
             q = (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
-            self.cf.commander.send_full_state_setpoint(list(pos), list(vel), list(acc), q, 0.0, 0.0, 0.0)
+            args = (list(pos), list(vel), list(acc), q, 0.0, 0.0, 0.0)
+            kind, values = "full_state", {
+                "x": pos[0], "y": pos[1], "z": pos[2], "vx": vel[0], "vy": vel[1], "vz": vel[2],
+                "ax": acc[0], "ay": acc[1], "az": acc[2], "yaw": yaw}
+            self.cf.commander.send_full_state_setpoint(*args)
             # cflib packs the position as int(x * 1000) mm (truncated), the firmware reads mm
             self.received = np.trunc(np.asarray(pos, dtype=float) * 1000.0) / 1000.0
-            self.record("setpoint", "full_state", {
-                "x": pos[0], "y": pos[1], "z": pos[2], "vx": vel[0], "vy": vel[1], "vz": vel[2],
-                "ax": acc[0], "ay": acc[1], "az": acc[2], "yaw": yaw}, host_t=t)
+
+            def resend() -> None:
+                self.cf.commander.send_full_state_setpoint(*args)
         else:
-            self.cf.commander.send_position_setpoint(float(pos[0]), float(pos[1]), float(pos[2]),
-                                                     units.yaw_to_firmware(yaw))
+            wire = (float(pos[0]), float(pos[1]), float(pos[2]), units.yaw_to_firmware(yaw))
+            kind, values = "position", {"x": pos[0], "y": pos[1], "z": pos[2], "yaw": yaw}
+            self.cf.commander.send_position_setpoint(*wire)
             self.received = np.asarray(pos, dtype=np.float32).astype(float)  # as packed: float32
-            self.record("setpoint", "position", {"x": pos[0], "y": pos[1], "z": pos[2], "yaw": yaw},
-                      host_t=t)
+
+            def resend() -> None:
+                self.cf.commander.send_position_setpoint(*wire)
+        self.record("setpoint", kind, values, host_t=t)
+
+        def resend_recorded() -> None:
+            resend()
+            self.record("setpoint", kind, values, host_t=time.time())
+
+        self._resend = resend_recorded
         self.streaming = True
         return t
 
@@ -264,10 +283,41 @@ class FlightSession:
             if tt - last_say >= 0.25:
                 self.say(f"{label} {tt:4.1f}/{duration_s:g} s", tt / duration_s if duration_s else 1.0)
                 last_say = tt
+        self.keep()
         return t_host0
+
+    def keep(self) -> None:
+        """Hold the drone on its last streamed setpoint until the flight's next command
+        (:mod:`cfrl.flight.keeper`): every streamed phase ends in it, so whatever the host
+        does before the next one, the drone's watchdog is fed."""
+        if not self.streaming or self._resend is None or self._keeper is not None:
+            return
+        self.kept = 0
+        self._keeper = SetpointKeeper(self._resend, self._keeper_lands)
+        self._keeper.start()
+
+    def unkeep(self) -> None:
+        """Stop holding (before any other command goes to the drone)."""
+        k, self._keeper = self._keeper, None
+        if k is not None:
+            k.stop()
+            self.kept = k.sent
+
+    def kept_so_far(self) -> int:
+        """Setpoints resent since the last stream ended, counted before they were sent."""
+        k = self._keeper
+        return k.sent if k is not None else self.kept
+
+    def _keeper_lands(self) -> None:
+        # the keeper's own thread: no recorder, no waits, only the commands a landing needs
+        z = self._z()
+        self.cf.commander.send_notify_setpoint_stop()
+        self.cf.high_level_commander.land(0.0, max(1.0, (z if math.isfinite(z) else 1.0) / LAND_SPEED_M_S),
+                                          yaw=0.0)
 
     def handover(self) -> None:
         """Hand control back to the high-level commander after streamed setpoints."""
+        self.unkeep()
         self.cf.commander.send_notify_setpoint_stop()
         self.streaming = False
 
@@ -319,6 +369,7 @@ class FlightSession:
             return
 
     def _motors_off(self) -> None:
+        self.unkeep()
         self.cf.high_level_commander.stop()
         self.cf.commander.send_stop_setpoint()
         self.record("hl_command", "stop", {})
@@ -394,6 +445,7 @@ class FlightSession:
             return f"motors stopped after a failed landing ({again})"
 
     def _disarm(self) -> None:
+        self.unkeep()
         if self.armed_by_us and not self.drone.lost.is_set():
             try:
                 self.cf.supervisor.send_arming_request(False)

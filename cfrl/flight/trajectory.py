@@ -205,7 +205,9 @@ def fly(session: FlightSession, traj: Helix | Step, duration_s: float, label: st
     end = np.asarray(traj.sample(duration_s)[0], dtype=float)
     session.stream(lambda t: (end, np.zeros(3), np.zeros(3)), HOLD_END_S, "holding",
                    record_reference=False)
-    clock = drone_clock(streamed, session.drone.received_setpoints(), len(session.streamed))
+    # the hold's setpoints and any the keeper resent since went out after the stream
+    after = len(session.streamed) + session.kept_so_far()
+    clock = drone_clock(streamed, session.drone.received_setpoints(), after)
     est = judge(session.streams, "state", traj, t0, duration_s, clock)
     truth = (judge(session.streams, "truth", traj, t0, duration_s, clock)
              if session.streams.has_truth else None)

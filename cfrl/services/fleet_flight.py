@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from cfrl.analysis.metrics import tracking
+from cfrl.analysis.metrics import load_step_analysis, tracking
 from cfrl.config import FlightLimits
 from cfrl.control.trajectories import Helix, Step
 from cfrl.fleet.fleetfile import load_fleet
@@ -129,6 +129,7 @@ def fleet_fly_step(fleet_file: str | Path, *, axis: str = "z", size: float = 0.5
     the abort, the guard, ``live`` and the summary are :func:`fleet_fly_helix`'s."""
     lim = flight_limits(limits)
     sep = check_options(deck, on_abort, min_separation, setpoints, lim)
+    load_step_analysis()
     check_threshold(max_rmse, "--max-rmse")
     step = plan_step(axis=axis, size=size, z0=z0, settle_s=settle_s, duration=duration)
 

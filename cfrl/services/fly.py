@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from cfrl.analysis.metrics import StepMetrics, TrackingMetrics, step_response, tracking
+from cfrl.analysis.metrics import StepMetrics, TrackingMetrics, load_step_analysis, step_response, tracking
 from cfrl.config import FlightLimits
 from cfrl.control.gains import MellingerGains
 from cfrl.control.trajectories import AXES, Step
@@ -157,6 +157,7 @@ def fly_step(*, axis: str = "z", size: float = 0.5, deck: str = "flow", z0: floa
     end[step.axis] += size
     shape = f"--axis {axis}, --size {size:g} m, --z0 {z0:g} m"
     check_inside(np.stack([np.array(step.start), end]), lim, "step", shape)
+    load_step_analysis()
     line = command_line(["fly", "step"], {"axis": axis, "size": size, "deck": deck,
                                            "gains": gains if isinstance(gains, str) else None,
                                            "uri": uri, "setpoints": setpoints, "log": bool(log)})
