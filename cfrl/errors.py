@@ -84,6 +84,13 @@ class NotReproduced(CfrlError):
     summary: dict | None = None
 
 
+class NotConverged(CfrlError):
+    """A training that ran to its end and wrote its version, whose final evaluation missed
+    the convergence bar: a script chaining training to a flight stops here."""
+
+    exit_code = 9
+
+
 class OutputError(ConfigError):
     """An output path (``--out``, ``--plot``, ``--log``) that cannot be written: a folder, a
     device, a read-only place, a full disk.  Checked before any flight or training starts."""

@@ -58,8 +58,9 @@ done
 
 # run STEP-NAME cfrl-args...: time one cfrl command (--json), keep its output under
 # $CFRL_POLICIES and print its figure (scripts/lab_figure.py).  A flight whose verdict failed
-# (exit 7: it flew and landed, but missed its bar) is reported and the workflow goes on, ending
-# non-zero; any other failure stops it.
+# (exit 7: it flew and landed, but missed its bar) or a training that did not converge (exit 9:
+# its version is written) is reported and the workflow goes on, ending non-zero; any other
+# failure stops it.
 MISSED=()
 run() {
   local name=$1; shift
@@ -67,11 +68,11 @@ run() {
   t0=$(date +%s%N)
   "$CFRL" "$@" --json > "$out" || rc=$?
   t1=$(date +%s%N)
-  if [ "$rc" -ne 0 ] && [ "$rc" -ne 7 ]; then
+  if [ "$rc" -ne 0 ] && [ "$rc" -ne 7 ] && [ "$rc" -ne 9 ]; then
     echo "step $name failed (exit $rc)" >&2
     exit "$rc"
   fi
-  [ "$rc" -eq 7 ] && MISSED+=("$name")
+  if [ "$rc" -eq 7 ] || [ "$rc" -eq 9 ]; then MISSED+=("$name"); fi
   awk -v n="$name" -v a="$t0" -v b="$t1" 'BEGIN { printf "step %s %.1f s\n", n, (b - a) / 1e9 }'
   "$PY" scripts/lab_figure.py "$name" "$out"
 }

@@ -91,7 +91,8 @@ def hover(
 
     Example: cfrl train hover --approach rates --config fast --model nanobench-cf21-id --randomize
     """
-    from cfrl.services.hover import train_hover_job, training_wind
+    from cfrl.errors import NotConverged
+    from cfrl.services.hover import not_converged_line, train_hover_job, training_wind
 
     wind = None
     if disturbance is not None:
@@ -110,8 +111,11 @@ def hover(
         s = train_hover_job(approach=approach, config=config, timesteps=timesteps, seed=seed,
                             progress=progress, keep_zip=keep_zip, disturbance=wind, model=model,
                             randomize=randomize, members=members, gains=gains, max_wall_s=max_wall_s)
+    missed = not_converged_line(s)
     if json_out:
         print_json(s)
+        if missed:
+            raise NotConverged(missed)
         return
     state = "converged" if s["converged"] else "not converged"
     console.print(f"[bold]{s['version']}[/] {s['approach']} ({s['config']}): {state}, "
@@ -127,3 +131,5 @@ def hover(
         if ev.get("cannot_hover_fraction") is not None:
             console.print(f"members its approach cannot hold in the air at all: "
                           f"{100 * ev['cannot_hover_fraction']:.0f} %", highlight=False)
+    if missed:
+        raise NotConverged(missed)

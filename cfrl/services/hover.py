@@ -87,6 +87,21 @@ def evaluate_final(actor: Callable[[np.ndarray], np.ndarray], env: HoverEnvConfi
     return ev, res
 
 
+def not_converged_line(summary: dict[str, Any]) -> str | None:
+    """One line saying how a trained version missed the convergence bar, or None when it met
+    it (``summary``: :func:`train_hover_job`'s)."""
+    if summary["converged"]:
+        return None
+    bars = (ORIGIN_TOL_M, UNSEEN_TOL_M)
+    parts = []
+    for ep, bar, what in zip(summary["evaluation"], bars, ("its start", "the unseen start"), strict=False):
+        d = ep["final_distance_m"]
+        fate = "crashed" if ep.get("crashed") else f"ended {100 * d:.1f} cm from the target"
+        parts.append(f"from {what} it {fate} (bar {100 * bar:.0f} cm)")
+    return (f"{summary['version']} was written but did not converge: {'; '.join(parts)}; "
+            "train longer (--timesteps) or with another --seed before flying it")
+
+
 def final_evaluation(outcome: TrainOutcome, fly: Callable[..., list[EpisodeResult]] = rollout,
                      side: Side | None = None) -> tuple[dict[str, Any], list[EpisodeResult]]:
     """The origin-style start and the unseen start [3, 3, 3], full-length episodes, flown by

@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from cfrl import maths_pin
-from cfrl.errors import ArtifactError, CfrlError, ConfigError, NotReproduced
+from cfrl.errors import ArtifactError, CfrlError, ConfigError, NotConverged, NotReproduced
 from cfrl.rl.common import provenance, registry
 from cfrl.services.outputs import check_folder
 
@@ -138,7 +138,8 @@ def run_recipe(r: Recipe, root: Path, timeout_s: float | None = None,
     except subprocess.TimeoutExpired:
         raise CfrlError(f"the recipe ran past {timeout_s:g} s: {r.line}") from None
     out = proc.stdout
-    if proc.returncode != 0 or "{" not in out:
+    # a recipe whose training did not converge still wrote its version: that is what is compared
+    if proc.returncode not in (0, NotConverged.exit_code) or "{" not in out:
         raise CfrlError(f"the recipe failed (exit {proc.returncode}): {r.line}")
     return json.loads(out[out.index("{"):])
 

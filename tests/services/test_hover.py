@@ -173,3 +173,14 @@ def test_train_cli_refuses_unknown_names(capsys: pytest.CaptureFixture) -> None:
     assert "unknown approach" in capsys.readouterr().err
     assert run(["train", "hover", "--config", "slow"]) == 2
     assert "unknown config" in capsys.readouterr().err
+
+
+def test_a_version_that_missed_the_bar_is_named_with_how_far() -> None:
+    from cfrl.services.hover import not_converged_line
+
+    eps = [{"final_distance_m": 0.062, "crashed": False}, {"final_distance_m": 0.031, "crashed": True}]
+    line = not_converged_line({"version": "v7", "converged": False, "evaluation": eps})
+    assert line == ("v7 was written but did not converge: from its start it ended 6.2 cm from the target "
+                    "(bar 5 cm); from the unseen start it crashed (bar 10 cm); train longer (--timesteps) "
+                    "or with another --seed before flying it")
+    assert not_converged_line({"version": "v8", "converged": True, "evaluation": eps}) is None

@@ -118,9 +118,17 @@ def test_the_train_command_trains_on_the_model(tmp_path: Path, monkeypatch: pyte
     monkeypatch.setattr(hover_service, "preset", tiny)
     monkeypatch.setenv("CFRL_POLICIES", str(tmp_path))
     capsys.readouterr()
-    assert run(["train", "hover", "--model", MODEL, "--randomize", "--members", "2", "--timesteps", "128",
-                "--seed", "1"]) == 0
-    out = capsys.readouterr().out
+    code = run(["train", "hover", "--model", MODEL, "--randomize", "--members", "2", "--timesteps", "128",
+                "--seed", "1"])
+    cap = capsys.readouterr()
+    out = cap.out
+    # written either way; a version that missed the convergence bar exits 9 with one line
+    made = json.loads((tmp_path / "hover" / "v1" / "manifest.json").read_text())
+    converged = made["evaluation"]["converged"]
+    assert code == (0 if converged else 9), (code, cap.err)
+    last = cap.err.strip().splitlines()[-1] if cap.err.strip() else ""
+    missed = "error: v1 was written but did not converge: from its start it"
+    assert converged or last.startswith(missed), cap.err
     assert "v1 closed-loop" in out and f"across the population around {MODEL}" in out
     assert "2 randomised members" in out
     m = json.loads((tmp_path / "hover" / "v1" / "manifest.json").read_text())

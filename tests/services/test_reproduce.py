@@ -52,10 +52,13 @@ def test_a_version_made_unpinned_is_remade_unpinned(tmp_path: Path) -> None:
     # own process and environment are pinned (importing cfrl pins them), the remake must not be
     root = tmp_path / "policies"
     env = dict(maths_pin.as_made(None, dict(os.environ)), CFRL_POLICIES=str(root))
-    subprocess.run([sys.executable, "-m", "cfrl.cli.main", "train", "hover", "--approach", "closed-loop",
-                    "--config", "fast", "--timesteps", "128", "--seed", "5", "--json"], env=env,
-                   capture_output=True, text=True, timeout=600, check=True)
+    argv = ["train", "hover", "--approach", "closed-loop", "--config", "fast", "--timesteps", "128",
+            "--seed", "5", "--json"]
+    proc = subprocess.run([sys.executable, "-m", "cfrl.cli.main", *argv], env=env,
+                          capture_output=True, text=True, timeout=600)
     made = json.loads((root / "hover" / "v1" / "manifest.json").read_text(encoding="utf-8"))
+    # 128 timesteps: written, and exit 9 unless it converged
+    assert proc.returncode == (0 if made["evaluation"]["converged"] else 9), proc.stderr
     unpinned = {k: None for k in maths_pin.PINS}
     assert {k: made["software"]["maths_dispatch"][k] for k in maths_pin.PINS} == unpinned
     keep = tmp_path / "remade"
