@@ -88,6 +88,7 @@ class RealtimeLoop(threading.Thread):
     def run(self) -> None:
         fw = self.firmware
         t0 = time.monotonic() - fw.now_ms / 1000.0
+        fw.wall_t0 = t0
         while not self._stop_event.is_set():
             self._wake.clear()
             due = int((time.monotonic() - t0) * 1000.0)
@@ -95,6 +96,7 @@ class RealtimeLoop(threading.Thread):
             if behind > self.max_lag_ms:
                 self.skipped_ms += behind
                 t0 += behind / 1000.0
+                fw.wall_t0 = t0
                 fw.record_error(f"tick {fw.now_ms}: {behind} ms behind the wall clock, skipped")
                 behind = 0
             self.late_ms_max = max(self.late_ms_max, behind)
@@ -120,3 +122,4 @@ class RealtimeLoop(threading.Thread):
             delay = next_tick - time.monotonic()
             if delay > 0:
                 self._wake.wait(delay)
+        fw.wall_t0 = None  # stopped: a packet no longer waits for this clock

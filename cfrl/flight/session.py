@@ -107,6 +107,8 @@ class FlightSession:
         self._keeper: SetpointKeeper | None = None
         self.kept = 0
         """Setpoints the keeper resent after the last :meth:`stream` (see :meth:`keep`)."""
+        self._sent = 0
+        self._kept_total = 0
         self.armed_by_us = False
         self.outcome = ""
         self.ground_state = "the drone was on the ground"
@@ -215,6 +217,7 @@ class FlightSession:
         vel = np.zeros(3) if vel is None else vel
         acc = np.zeros(3) if acc is None else acc
         t = time.time()
+        self._sent += 1
         if self.setpoints == "shaped":
             pos = self.shaper.shape(pos, vel, acc)  # type: ignore[union-attr]
         if self.setpoints == "full_state":
@@ -302,11 +305,19 @@ class FlightSession:
         if k is not None:
             k.stop()
             self.kept = k.sent
+            self._kept_total += k.sent
 
     def kept_so_far(self) -> int:
         """Setpoints resent since the last stream ended, counted before they were sent."""
         k = self._keeper
         return k.sent if k is not None else self.kept
+
+    def setpoints_sent(self) -> int:
+        """Streamed setpoints sent so far in this session, the keeper's resends included (each
+        counted before it goes out): the difference of two readings is how many went out
+        between them."""
+        k = self._keeper
+        return self._sent + self._kept_total + (k.sent if k is not None else 0)
 
     def _keeper_lands(self) -> None:
         # the keeper's own thread: no recorder, no waits, only the commands a landing needs

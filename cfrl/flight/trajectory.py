@@ -200,13 +200,14 @@ def fly(session: FlightSession, traj: Helix | Step, duration_s: float, label: st
         session.record("reference_path", path)
     session.event("trajectory_start", label)
     t0 = session.stream(traj.sample, duration_s, label)
-    streamed = session.streamed
+    streamed, mark = session.streamed, session.setpoints_sent()
     session.event("trajectory_end", label)
     end = np.asarray(traj.sample(duration_s)[0], dtype=float)
     session.stream(lambda t: (end, np.zeros(3), np.zeros(3)), HOLD_END_S, "holding",
                    record_reference=False)
-    # the hold's setpoints and any the keeper resent since went out after the stream
-    after = len(session.streamed) + session.kept_so_far()
+    # what went out after the stream: the keeper's resends (before and after the hold, when
+    # the host was slow to start it) and the hold's own setpoints
+    after = session.setpoints_sent() - mark
     clock = drone_clock(streamed, session.drone.received_setpoints(), after)
     est = judge(session.streams, "state", traj, t0, duration_s, clock)
     truth = (judge(session.streams, "truth", traj, t0, duration_s, clock)

@@ -75,6 +75,31 @@ def test_a_flight_that_pauses_before_landing_holds_the_drone_where_it_was(sim_en
     assert summary["sim_realtime"]["errors"] == 0, summary["sim_realtime"]
 
 
+@pytest.mark.timeout(120)
+def test_resends_before_a_late_hold_still_leave_the_flight_judged_on_the_drones_clock(
+        sim_env: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # A host slow to start the hold after the trajectory (here 2.5 s, a long stall of a loaded
+    # machine): the keeper resends in between, and the stream must still be found in the
+    # drone's record, every setpoint sent after it counted (uncounted, 25 resends put the
+    # search past the stream's end and the flight fell back to the host's clock).
+    from cfrl.flight.session import FlightSession
+    from cfrl.services.fly import fly_step
+
+    stream = FlightSession.stream
+    kept_before_hold: list[int] = []
+
+    def late_hold(self, sample, duration_s, label, record_reference=True):  # noqa: ANN001
+        if label == "holding":
+            time.sleep(2.5)
+            kept_before_hold.append(self.kept_so_far())
+        return stream(self, sample, duration_s, label, record_reference)
+
+    monkeypatch.setattr(FlightSession, "stream", late_hold)
+    s = fly_step(axis="z", size=0.3, deck="lighthouse", settle_s=0.5, duration=1.5).summary
+    assert kept_before_hold and kept_before_hold[0] >= 15, kept_before_hold
+    assert s["clock"] == "drone", s
+
+
 class FakeCommander:
     def __init__(self, fail_after: int | None = None) -> None:
         self.sent = 0

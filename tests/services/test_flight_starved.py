@@ -21,13 +21,15 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cfrl.control.gains import FIRMWARE_DEFAULTS as G
 from cfrl.firmware.firmware import Firmware
+from cfrl.flight import trajectory
 from cfrl.flight.session import FlightSession
 from cfrl.model import DEFAULT_MODEL
-from cfrl.services.fly import fly_step
+from cfrl.services.fly import fly_helix, fly_step
 
 AFTER_S = 1.3
 FOR_S = 0.7
@@ -96,3 +98,32 @@ def test_a_step_flown_while_the_drone_is_starved_is_judged_as_on_an_idle_host(st
         m = s[key] if key else s
         assert lin["rise_time_s"] - 0.02 <= m["rise_time_s"] <= 1.3 * lin["rise_time_s"], (key, m, clock)
         assert m["overshoot"] < 0.08 and m["peak"] == pytest.approx(1.0, abs=0.08), (key, m, clock)
+
+
+@pytest.mark.timeout(150)
+def test_a_starved_drone_takes_each_setpoint_at_the_tick_it_arrived(starving: Starving,
+                                                                    monkeypatch: pytest.MonkeyPatch):
+    # The same starving on a helix: the host streams at 50 Hz on time, so a drone in real time
+    # takes a setpoint every 20 ms of its clock.  Starved, it must still take each at the tick
+    # it arrived (its thread catching up later), not all at once when it gets to them with
+    # the setpoints before them held meanwhile; and it tracks as the quiet helix test asks
+    # (tests/services/test_flight.py: under 3 cm per axis on Lighthouse).
+    taken: list = []
+    clock = trajectory.drone_clock
+
+    def keep(*a, **k):  # noqa: ANN002, ANN003
+        c = clock(*a, **k)
+        taken.append(c)
+        return c
+
+    monkeypatch.setattr(trajectory, "drone_clock", keep)
+    s = fly_helix(deck="lighthouse", duration=4.0).summary
+    rt = s["sim_realtime"]
+    assert starving.slowed >= 150 and rt["late_ms_max"] >= 250, (starving.slowed, rt)
+    assert s["clock"] == "drone" and taken and taken[-1] is not None
+    ms, tt = taken[-1]
+    gaps = np.diff(ms)
+    # every setpoint its own tick (a 50 Hz stream, a loaded host's jitter): none held 60 ms
+    assert gaps.max() <= 60.0, (gaps.max(), rt)
+    assert len(ms) >= 0.9 * len(tt), len(ms)
+    assert all(v < 0.03 for v in s["rmse_m"].values()), (s["rmse_m"], rt)
