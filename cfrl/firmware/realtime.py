@@ -5,7 +5,10 @@ packet queue and runs the ticks that are due since the loop started, so onboard 
 wall time and never runs ahead of it.  When the host was busy it catches up, two ticks at a
 time (releasing the firmware lock and the interpreter in between).  Links never wait on this
 thread (:meth:`Firmware.post <cfrl.firmware.firmware.Firmware.post>`), so a slow tick holds up
-only the simulated drone, never the link.
+only the simulated drone, never the link.  While it catches up, a streamed setpoint or external
+pose waits for the tick it arrived at (:attr:`Firmware.wall_t0
+<cfrl.firmware.firmware.Firmware.wall_t0>` maps the host's clock onto the drone's), so the drone
+flies what a drone in real time would have flown.
 
 Degrading honestly when the host is starved of CPU, the loop counts:
 
