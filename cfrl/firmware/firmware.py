@@ -134,8 +134,10 @@ class Firmware(Body, ParamBindings, CrtpPorts):
         self._inbox: collections.deque[tuple[Packet, Any, float]] = collections.deque()
         self.inbox_dropped = 0
         self.wall_t0: float | None = None
-        """The host's monotonic time (s) of onboard 0 ms while a real-time loop runs the
-        firmware, else None (see :meth:`_work_inbox <cfrl.firmware.fw_ports.CrtpPorts._work_inbox>`)."""
+        """The host's time (s, on :attr:`wall_now`) of onboard 0 ms while a real-time loop runs
+        the firmware, else None (see :meth:`_work_inbox <cfrl.firmware.fw_ports.CrtpPorts._work_inbox>`)."""
+        self.wall_now: Callable[[], float] | None = None
+        """The clock that loop runs on (``time.monotonic``), set with :attr:`wall_t0`."""
         """Packets dropped because :data:`INBOX_MAX` were already waiting."""
         self.wake: Callable[[], None] | None = None
         """Called after :meth:`post` queues a packet (the realtime loop's wake-up)."""

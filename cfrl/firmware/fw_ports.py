@@ -11,7 +11,6 @@ from __future__ import annotations
 import logging
 import math
 import struct
-import time
 from typing import Any
 
 import numpy as np
@@ -62,6 +61,7 @@ class CrtpPorts:
     halted_until_ms: int | None
     inbox_dropped: int
     wall_t0: float | None
+    wall_now: Any
     rx_count: int
     last_client: Any
     last_rx_ms: int
@@ -98,7 +98,8 @@ class CrtpPorts:
             for r in answers:
                 self._send(r, client)
             return
-        arrived = time.monotonic()
+        now = self.wall_now
+        arrived = now() if now is not None else 0.0
         if self.lock.acquire(blocking=False):
             # no tick running: handled here and now (after what was queued before it), so a
             # starved firmware thread does not delay requests that find the firmware idle;
@@ -123,7 +124,8 @@ class CrtpPorts:
             self.wake()
 
     def _early(self, arrived: float) -> bool:
-        """Whether a packet that reached the drone at host time ``arrived`` (monotonic s) is
+        """Whether a packet that reached the drone at host time ``arrived`` (s, on the clock
+        of the loop running the firmware, :attr:`wall_now`) is
         ahead of the drone's clock: a simulated drone whose thread fell behind the wall clock
         takes a streamed packet at the tick it arrived, as a drone in real time would have,
         not when its thread gets to it (see :meth:`_work_inbox`)."""

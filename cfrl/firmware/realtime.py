@@ -91,7 +91,7 @@ class RealtimeLoop(threading.Thread):
     def run(self) -> None:
         fw = self.firmware
         t0 = time.monotonic() - fw.now_ms / 1000.0
-        fw.wall_t0 = t0
+        fw.wall_now, fw.wall_t0 = time.monotonic, t0
         while not self._stop_event.is_set():
             self._wake.clear()
             due = int((time.monotonic() - t0) * 1000.0)

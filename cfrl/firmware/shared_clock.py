@@ -48,7 +48,7 @@ class ClockedFirmware:
         if self.running or self._stopped:
             return
         self.t0 = time.monotonic() - self.firmware.now_ms / 1000.0
-        self.firmware.wall_t0 = self.t0
+        self.firmware.wall_now, self.firmware.wall_t0 = time.monotonic, self.t0
         self.running = True
         self.clock.add(self)
 
