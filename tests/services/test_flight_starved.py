@@ -1,18 +1,22 @@
-"""The step test flown through cflib on ``sim://`` while the simulated drone is starved of CPU.
+"""The step test and the helix flown through cflib on ``sim://`` while the simulated drone is
+starved of CPU.
 
 From 1.3 s into the trajectory (0.3 s after the step, while the drone climbs) the simulated
 firmware's ticks are slowed for 0.7 s of wall time, each taking at least 2 ms, so its clock
 runs at half the wall clock's pace or less and falls about 0.35 s behind, then catches up: as
-a loaded machine starves the drone's thread.  The host streams on time all along, so the
-setpoints reach the drone in bursts and the host's intent (trajectory time) runs ahead of the
-drone's clock while it climbs.  Tick by tick the physics is the same however fast the host
-runs them, so the step must be judged as on an idle host: the firmware Mellinger's altitude
-loop worked by hand (tests/physics_kit.py), with tests/services/test_flight.py's bounds.  The
-test first checks the starving took hold (the drone's clock fell at least 250 ms behind) and
-that no onboard time was skipped during the trajectory (a stall of over a second, which the
-drone's clock jumps rather than catching up, would freeze its physics inside the judged
-window; on a loaded host one may come after it, when the first flight of a process imports
-its analysis, and does not touch the step).
+a loaded machine starves the drone's thread.  The host streams on time all along.  Tick by
+tick the physics is the same however fast the host runs them, the drone takes each setpoint
+at the tick it arrived (``cfrl/firmware/fw_ports.py``), and a step is timed on the drone's
+clock (``services/fly.step_metrics``): so the flights must be judged as on an idle host, the
+step against the firmware Mellinger's altitude loop worked by hand (tests/physics_kit.py)
+with tests/services/test_flight.py's bounds.  Each test first checks the starving took hold
+(the drone's clock fell at least 250 ms behind) and, for the step, that no onboard time was
+skipped during the trajectory (a stall of over a second, which the drone's clock jumps rather
+than catching up, would freeze its physics inside the judged window; on a loaded host one may
+come after it, when the first flight of a process imports its analysis, and does not touch
+the step).  Either fix alone keeps the step's rise; the helix needs the arrival rule (5.9 cm
+without it, ``bench/results/flight_clock.json``); tests/services/test_step_clock.py holds
+the step's timing to the drone's clock by itself.
 """
 
 from __future__ import annotations
