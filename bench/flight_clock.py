@@ -7,10 +7,9 @@
    machine).  For each flight: the rise time the command reports (timed on the onboard clock
    from the tick the drone took the step) and, from the same samples, the rise timed on
    trajectory time (the host's intent mapped through the setpoints the drone took, the way
-   ``fly step`` timed it before), with the drone's lateness; the starved flights again with
-   the simulated drone's arrival rule switched off in this process (the baseline: a streamed
-   setpoint is taken when the starved drone's thread gets to it, not at the tick it arrived);
-   and a 4 s helix quiet, starved, and starved without the rule (RMSE).
+   ``fly step`` timed it before: the baseline), with the drone's lateness; and a 4 s helix
+   quiet and starved (RMSE: a starved drone takes the setpoints that came while its thread
+   was behind when it gets to them, so it holds stale ones and then jumps).
 2. **The drone held between streamed phases.**  A short step flown through the flight job,
    whose body then keeps the host busy ``--pause-s`` s before the landing (as a flight judging
    its result does): the simulator's true altitude over the pause, with the session's
@@ -48,17 +47,6 @@ def _env(root: Path) -> None:
     os.environ["CFRL_CONFIG"] = str(root / "no-config.toml")
 
 
-def arrival_rule(on: bool) -> None:
-    """The simulated drone's arrival rule (``cfrl/firmware/fw_ports.py``: a streamed packet
-    waits for the tick it arrived at) on, or off in this process (the baseline: taken when the
-    starved drone's thread gets to it)."""
-    from cfrl.firmware import fw_ports
-
-    if not hasattr(fw_ports, "_bench_streamed"):
-        fw_ports._bench_streamed = fw_ports.streamed  # type: ignore[attr-defined]
-    fw_ports.streamed = fw_ports._bench_streamed if on else (lambda pk: False)  # type: ignore[attr-defined]
-
-
 def step_flights(repeats: int, starve_s: float, kinds: tuple[str, ...]) -> list[dict]:
     from cfrl.analysis.metrics import step_response
     from cfrl.firmware.firmware import Firmware
@@ -86,15 +74,13 @@ def step_flights(repeats: int, starve_s: float, kinds: tuple[str, ...]) -> list[
     FlightSession.event, Firmware.advance = starting, slow
     fly_service.step_metrics = keep_flight
     rows = []
-    plan = [("quiet", True, "step")] + [("starved", True, "step")] * repeats \
-        + [("starved", False, "step")] * repeats
+    plan = [("quiet", "step")] + [("starved", "step")] * repeats
     if "helix" in kinds:
-        plan += [("quiet", True, "helix"), ("starved", True, "helix"), ("starved", False, "helix")]
+        plan += [("quiet", "helix"), ("starved", "helix")]
     try:
-        for how, rule, kind in plan:
+        for how, kind in plan:
             state.update(start=None, starve=how == "starved")
-            arrival_rule(rule)
-            row = {"kind": kind, "starved": how == "starved", "arrival_rule": rule}
+            row = {"kind": kind, "starved": how == "starved"}
             if kind == "helix":
                 s = fly_service.fly_helix(deck="lighthouse", duration=4.0).summary
                 row.update(rmse_m=s["rmse_m"], truth_rmse_m=s["truth_rmse_m"], clock=s["clock"],
@@ -113,7 +99,6 @@ def step_flights(repeats: int, starve_s: float, kinds: tuple[str, ...]) -> list[
     finally:
         FlightSession.event, Firmware.advance = event, advance
         fly_service.step_metrics = metrics
-        arrival_rule(True)
     return rows
 
 
@@ -171,23 +156,19 @@ def main() -> None:
     steps = [r for r in flights if r["kind"] == "step"]
     helices = [r for r in flights if r["kind"] == "helix"]
 
-    def pick(rule: bool, key: str) -> list:
-        return [r[key] for r in steps if r["starved"] and r["arrival_rule"] is rule]
+    def pick(key: str) -> list:
+        return [r[key] for r in steps if r["starved"]]
 
     out = {
         "step": {"settle_s": 1.0, "size_m": 0.5, "starve_after_s": STEP_AFTER_S, "starve_s": a.starve_s,
                  "tick_s": TICK_S, "flights": steps,
                  "quiet_rise_s": steps[0]["rise_s"],
-                 "starved_rise_s": pick(True, "rise_s"),
-                 "starved_rise_on_trajectory_time_s": pick(True, "rise_on_trajectory_time_s"),
-                 "starved_no_arrival_rule_rise_s": pick(False, "rise_s"),
-                 "starved_no_arrival_rule_rise_on_trajectory_time_s":
-                     pick(False, "rise_on_trajectory_time_s"),
+                 "starved_rise_s": pick("rise_s"),
+                 "starved_rise_on_trajectory_time_s": pick("rise_on_trajectory_time_s"),
                  "starved_late_ms_max": [r["sim_realtime"]["late_ms_max"] for r in steps if r["starved"]]},
         "helix": {"duration_s": 4.0, "flights": helices,
                   "quiet_rmse_max_m": helices[0]["rmse_max_m"],
-                  "starved_rmse_max_m": helices[1]["rmse_max_m"],
-                  "starved_no_arrival_rule_rmse_max_m": helices[2]["rmse_max_m"]},
+                  "starved_rmse_max_m": helices[1]["rmse_max_m"]},
         "hold": {"with_keeper": held[0], "without_keeper": held[1]},
     }
     print(write_result("flight_clock", out, load))

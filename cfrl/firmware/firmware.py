@@ -131,13 +131,8 @@ class Firmware(Body, ParamBindings, CrtpPorts):
         self.setpoints_refused = 0
         """Streamed setpoint packets dropped for a NaN or infinite value (see
         :mod:`cfrl.firmware.commander`): not errors of the firmware, the sender's."""
-        self._inbox: collections.deque[tuple[Packet, Any, float]] = collections.deque()
+        self._inbox: collections.deque[tuple[Packet, Any]] = collections.deque()
         self.inbox_dropped = 0
-        self.wall_t0: float | None = None
-        """The host's time (s, on :attr:`wall_now`) of onboard 0 ms while a real-time loop runs
-        the firmware, else None (see :meth:`_work_inbox <cfrl.firmware.fw_ports.CrtpPorts._work_inbox>`)."""
-        self.wall_now: Callable[[], float] | None = None
-        """The clock that loop runs on (``time.monotonic``), set with :attr:`wall_t0`."""
         """Packets dropped because :data:`INBOX_MAX` were already waiting."""
         self.wake: Callable[[], None] | None = None
         """Called after :meth:`post` queues a packet (the realtime loop's wake-up)."""
@@ -255,13 +250,10 @@ class Firmware(Body, ParamBindings, CrtpPorts):
             self._tick()
 
     def advance(self, n: int) -> None:
-        """Handle the queued packets that are due, then run ``n`` ticks (0: only the packets),
-        each after the packets due by it."""
+        """Handle the queued packets, then run ``n`` ticks (0: only the packets)."""
         with self.lock:
             self._work_inbox()
-            for i in range(n):
-                if i:
-                    self._work_inbox()
+            for _ in range(n):
                 self._tick()
 
     def _assert_fail(self, exc: FirmwareAssert) -> None:

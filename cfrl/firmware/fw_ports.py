@@ -28,15 +28,6 @@ DEVICE_TYPE = "Crazyflie 2.1"
 INBOX_MAX = 1024
 """Packets queued for the firmware's thread at most (a flood beyond it drops the oldest)."""
 
-
-def streamed(pk: Packet) -> bool:
-    """A packet of the streams whose arrival time a flight's physics depends on: setpoints
-    (ports 3 and 7 channel 0) and external position or pose (port 6 channel 0, and channel 1
-    types 8 and 9)."""
-    if pk.port == 3 or (pk.port == 7 and pk.channel == 0) or (pk.port == 6 and pk.channel == 0):
-        return True
-    return pk.port == 6 and pk.channel == 1 and len(pk.data) > 0 and pk.data[0] in (8, 9)
-
 log = logging.getLogger("cfrl.sim")
 
 
@@ -60,8 +51,6 @@ class CrtpPorts:
     wake: Any
     halted_until_ms: int | None
     inbox_dropped: int
-    wall_t0: float | None
-    wall_now: Any
     rx_count: int
     last_client: Any
     last_rx_ms: int
@@ -98,39 +87,21 @@ class CrtpPorts:
             for r in answers:
                 self._send(r, client)
             return
-        now = self.wall_now
-        arrived = now() if now is not None else 0.0
         if self.lock.acquire(blocking=False):
             # no tick running: handled here and now (after what was queued before it), so a
-            # starved firmware thread does not delay requests that find the firmware idle;
-            # a streamed packet only once the drone's clock has reached its arrival
+            # starved firmware thread does not delay requests that find the firmware idle
             try:
                 self._work_inbox()
-                if not self._inbox and not (streamed(pk) and self._early(arrived)):
-                    self._handle(pk, client)
-                    return
-                self._queue(pk, client, arrived)
+                self._handle(pk, client)
             finally:
                 self.lock.release()
             return
-        self._queue(pk, client, arrived)
-
-    def _queue(self, pk: Packet, client: Any, arrived: float) -> None:
         if len(self._inbox) >= INBOX_MAX:
             self._inbox.popleft()
             self.inbox_dropped += 1
-        self._inbox.append((pk, client, arrived))
+        self._inbox.append((pk, client))
         if self.wake is not None:
             self.wake()
-
-    def _early(self, arrived: float) -> bool:
-        """Whether a packet that reached the drone at host time ``arrived`` (s, on the clock
-        of the loop running the firmware, :attr:`wall_now`) is
-        ahead of the drone's clock: a simulated drone whose thread fell behind the wall clock
-        takes a streamed packet at the tick it arrived, as a drone in real time would have,
-        not when its thread gets to it (see :meth:`_work_inbox`)."""
-        t0 = self.wall_t0
-        return t0 is not None and (arrived - t0) * 1000.0 > self.now_ms + 1
 
     def _seen(self, client: Any) -> None:
         # plain assignments (atomic under the GIL): the link is up, the console goes there
@@ -139,17 +110,10 @@ class CrtpPorts:
         self.last_rx_ms = self.now_ms
 
     def _work_inbox(self) -> None:
-        """Handle the queued packets that are due (on the firmware's thread, under
-        :attr:`lock`), in the order they came: a streamed one not before the tick it arrived
-        at, and what came after it waits behind it.  A drone catching up after its thread was
-        starved then flies each setpoint from the tick a real-time drone would have taken it,
-        so how late the host ran its ticks does not change what it flew."""
+        """Handle the queued packets (on the firmware's thread, under :attr:`lock`)."""
         inbox = self._inbox
         while inbox:
-            pk, client, arrived = inbox[0]
-            if streamed(pk) and self._early(arrived):
-                return
-            inbox.popleft()
+            pk, client = inbox.popleft()
             self._handle(pk, client)
 
     def _handle(self, pk: Packet, client: Any) -> None:

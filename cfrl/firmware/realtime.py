@@ -5,10 +5,7 @@ packet queue and runs the ticks that are due since the loop started, so onboard 
 wall time and never runs ahead of it.  When the host was busy it catches up, two ticks at a
 time (releasing the firmware lock and the interpreter in between).  Links never wait on this
 thread (:meth:`Firmware.post <cfrl.firmware.firmware.Firmware.post>`), so a slow tick holds up
-only the simulated drone, never the link.  While it catches up, a streamed setpoint or external
-pose waits for the tick it arrived at (:attr:`Firmware.wall_t0
-<cfrl.firmware.firmware.Firmware.wall_t0>` maps the host's clock onto the drone's), so the drone
-flies what a drone in real time would have flown.
+only the simulated drone, never the link.
 
 Degrading honestly when the host is starved of CPU, the loop counts:
 
@@ -91,7 +88,6 @@ class RealtimeLoop(threading.Thread):
     def run(self) -> None:
         fw = self.firmware
         t0 = time.monotonic() - fw.now_ms / 1000.0
-        fw.wall_now, fw.wall_t0 = time.monotonic, t0
         while not self._stop_event.is_set():
             self._wake.clear()
             due = int((time.monotonic() - t0) * 1000.0)
@@ -99,7 +95,6 @@ class RealtimeLoop(threading.Thread):
             if behind > self.max_lag_ms:
                 self.skipped_ms += behind
                 t0 += behind / 1000.0
-                fw.wall_t0 = t0
                 fw.record_error(f"tick {fw.now_ms}: {behind} ms behind the wall clock, skipped")
                 behind = 0
             self.late_ms_max = max(self.late_ms_max, behind)
@@ -125,4 +120,3 @@ class RealtimeLoop(threading.Thread):
             delay = next_tick - time.monotonic()
             if delay > 0:
                 self._wake.wait(delay)
-        fw.wall_t0 = None  # stopped: a packet no longer waits for this clock

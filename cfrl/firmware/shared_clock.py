@@ -48,7 +48,6 @@ class ClockedFirmware:
         if self.running or self._stopped:
             return
         self.t0 = time.monotonic() - self.firmware.now_ms / 1000.0
-        self.firmware.wall_now, self.firmware.wall_t0 = time.monotonic, self.t0
         self.running = True
         self.clock.add(self)
 
@@ -62,7 +61,6 @@ class ClockedFirmware:
         self.running = False
         self.clock.remove(self)
         fw = self.firmware
-        fw.wall_t0 = None
         if threading.current_thread() is self.clock.thread:
             return True
         if not fw.lock.acquire(timeout=timeout):
@@ -86,7 +84,6 @@ class ClockedFirmware:
             if behind > self.max_lag_ms:
                 self.skipped_ms += behind
                 self.t0 += behind / 1000.0
-                fw.wall_t0 = self.t0
                 fw.record_error(f"tick {fw.now_ms}: {behind} ms behind the wall clock, skipped")
                 behind = 0
             self.late_ms_max = max(self.late_ms_max, behind)

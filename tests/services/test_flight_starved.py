@@ -1,22 +1,18 @@
-"""The step test and the helix flown through cflib on ``sim://`` while the simulated drone is
-starved of CPU.
+"""The step test flown through cflib on ``sim://`` while the simulated drone is starved of CPU.
 
 From 1.3 s into the trajectory (0.3 s after the step, while the drone climbs) the simulated
 firmware's ticks are slowed for 0.7 s of wall time, each taking at least 2 ms, so its clock
 runs at half the wall clock's pace or less and falls about 0.35 s behind, then catches up: as
-a loaded machine starves the drone's thread.  The host streams on time all along.  Tick by
-tick the physics is the same however fast the host runs them, the drone takes each setpoint
-at the tick it arrived (``cfrl/firmware/fw_ports.py``), and a step is timed on the drone's
-clock (``services/fly.step_metrics``): so the flights must be judged as on an idle host, the
-step against the firmware Mellinger's altitude loop worked by hand (tests/physics_kit.py)
-with tests/services/test_flight.py's bounds.  Each test first checks the starving took hold
-(the drone's clock fell at least 250 ms behind) and, for the step, that no onboard time was
-skipped during the trajectory (a stall of over a second, which the drone's clock jumps rather
-than catching up, would freeze its physics inside the judged window; on a loaded host one may
-come after it, when the first flight of a process imports its analysis, and does not touch
-the step).  Either fix alone keeps the step's rise; the helix needs the arrival rule (5.9 cm
-without it, ``bench/results/flight_clock.json``); tests/services/test_step_clock.py holds
-the step's timing to the drone's clock by itself.
+a loaded machine starves the drone's thread.  The host streams on time all along, so the
+setpoints reach the drone in bursts and the host's intent (trajectory time) runs ahead of the
+drone's clock while it climbs.  Tick by tick the physics is the same however fast the host
+runs them, so the step must be judged as on an idle host: the firmware Mellinger's altitude
+loop worked by hand (tests/physics_kit.py), with tests/services/test_flight.py's bounds.  The
+test first checks the starving took hold (the drone's clock fell at least 250 ms behind) and
+that no onboard time was skipped during the trajectory (a stall of over a second, which the
+drone's clock jumps rather than catching up, would freeze its physics inside the judged
+window; on a loaded host one may come after it, when the first flight of a process imports
+its analysis, and does not touch the step).
 """
 
 from __future__ import annotations
@@ -25,15 +21,13 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from cfrl.control.gains import FIRMWARE_DEFAULTS as G
 from cfrl.firmware.firmware import Firmware
-from cfrl.flight import trajectory
 from cfrl.flight.session import FlightSession
 from cfrl.model import DEFAULT_MODEL
-from cfrl.services.fly import fly_helix, fly_step
+from cfrl.services.fly import fly_step
 
 AFTER_S = 1.3
 FOR_S = 0.7
@@ -102,32 +96,3 @@ def test_a_step_flown_while_the_drone_is_starved_is_judged_as_on_an_idle_host(st
         m = s[key] if key else s
         assert lin["rise_time_s"] - 0.02 <= m["rise_time_s"] <= 1.3 * lin["rise_time_s"], (key, m, clock)
         assert m["overshoot"] < 0.08 and m["peak"] == pytest.approx(1.0, abs=0.08), (key, m, clock)
-
-
-@pytest.mark.timeout(150)
-def test_a_starved_drone_takes_each_setpoint_at_the_tick_it_arrived(starving: Starving,
-                                                                    monkeypatch: pytest.MonkeyPatch):
-    # The same starving on a helix: the host streams at 50 Hz on time, so a drone in real time
-    # takes a setpoint every 20 ms of its clock.  Starved, it must still take each at the tick
-    # it arrived (its thread catching up later), not all at once when it gets to them with
-    # the setpoints before them held meanwhile; and it tracks as the quiet helix test asks
-    # (tests/services/test_flight.py: under 3 cm per axis on Lighthouse).
-    taken: list = []
-    clock = trajectory.drone_clock
-
-    def keep(*a, **k):  # noqa: ANN002, ANN003
-        c = clock(*a, **k)
-        taken.append(c)
-        return c
-
-    monkeypatch.setattr(trajectory, "drone_clock", keep)
-    s = fly_helix(deck="lighthouse", duration=4.0).summary
-    rt = s["sim_realtime"]
-    assert starving.slowed >= 150 and rt["late_ms_max"] >= 250, (starving.slowed, rt)
-    assert s["clock"] == "drone" and taken and taken[-1] is not None
-    ms, tt = taken[-1]
-    gaps = np.diff(ms)
-    # every setpoint its own tick (a 50 Hz stream, a loaded host's jitter): none held 60 ms
-    assert gaps.max() <= 60.0, (gaps.max(), rt)
-    assert len(ms) >= 0.9 * len(tt), len(ms)
-    assert all(v < 0.03 for v in s["rmse_m"].values()), (s["rmse_m"], rt)
