@@ -47,7 +47,7 @@ def _env(root: Path) -> None:
     os.environ["CFRL_CONFIG"] = str(root / "no-config.toml")
 
 
-def step_flights(repeats: int, starve_s: float, kinds: tuple[str, ...]) -> list[dict]:
+def flights(repeats: int, starve_s: float) -> list[dict]:
     from cfrl.analysis.metrics import step_response
     from cfrl.firmware.firmware import Firmware
     from cfrl.flight.session import FlightSession
@@ -74,9 +74,7 @@ def step_flights(repeats: int, starve_s: float, kinds: tuple[str, ...]) -> list[
     FlightSession.event, Firmware.advance = starting, slow
     fly_service.step_metrics = keep_flight
     rows = []
-    plan = [("quiet", "step")] + [("starved", "step")] * repeats
-    if "helix" in kinds:
-        plan += [("quiet", "helix"), ("starved", "helix")]
+    plan = [("quiet", "step")] + [("starved", "step")] * repeats + [("quiet", "helix"), ("starved", "helix")]
     try:
         for how, kind in plan:
             state.update(start=None, starve=how == "starved")
@@ -151,10 +149,10 @@ def main() -> None:
     load = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         _env(Path(tmp))
-        flights = step_flights(a.repeats, a.starve_s, ("step", "helix"))
+        flown = flights(a.repeats, a.starve_s)
         held = [paused_flight(Path(tmp), a.pause_s, keeper) for keeper in (True, False)]
-    steps = [r for r in flights if r["kind"] == "step"]
-    helices = [r for r in flights if r["kind"] == "helix"]
+    steps = [r for r in flown if r["kind"] == "step"]
+    helices = [r for r in flown if r["kind"] == "helix"]
 
     def pick(key: str) -> list:
         return [r[key] for r in steps if r["starved"]]

@@ -105,8 +105,6 @@ class FlightSession:
         :meth:`stream`, in the order sent."""
         self._resend: Callable[[], None] | None = None
         self._keeper: SetpointKeeper | None = None
-        self.kept = 0
-        """Setpoints the keeper resent after the last :meth:`stream` (see :meth:`keep`)."""
         self._sent = 0
         self._kept_total = 0
         self.armed_by_us = False
@@ -295,7 +293,6 @@ class FlightSession:
         does before the next one, the drone's watchdog is fed."""
         if not self.streaming or self._resend is None or self._keeper is not None:
             return
-        self.kept = 0
         self._keeper = SetpointKeeper(self._resend, self._keeper_lands)
         self._keeper.start()
 
@@ -304,13 +301,13 @@ class FlightSession:
         k, self._keeper = self._keeper, None
         if k is not None:
             k.stop()
-            self.kept = k.sent
             self._kept_total += k.sent
 
     def kept_so_far(self) -> int:
-        """Setpoints resent since the last stream ended, counted before they were sent."""
+        """Setpoints the running keeper has resent since the last stream ended (counted before
+        they were sent); 0 when none is holding."""
         k = self._keeper
-        return k.sent if k is not None else self.kept
+        return k.sent if k is not None else 0
 
     def setpoints_sent(self) -> int:
         """Streamed setpoints sent so far in this session, the keeper's resends included (each

@@ -129,8 +129,8 @@ def fleet_fly_step(fleet_file: str | Path, *, axis: str = "z", size: float = 0.5
     the abort, the guard, ``live`` and the summary are :func:`fleet_fly_helix`'s."""
     lim = flight_limits(limits)
     sep = check_options(deck, on_abort, min_separation, setpoints, lim)
-    load_step_analysis()
     check_threshold(max_rmse, "--max-rmse")
+    load_step_analysis()
     step = plan_step(axis=axis, size=size, z0=z0, settle_s=settle_s, duration=duration)
 
     def judge(ctx: Any, flight: TrajectoryFlight, plan: DronePlan) -> dict[str, Any]:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from training_kit import assert_written_and_judged
 
 from cfrl.cli.main import run
 from cfrl.control.gains import FIRMWARE_DEFAULTS
@@ -122,13 +123,7 @@ def test_the_train_command_trains_on_the_model(tmp_path: Path, monkeypatch: pyte
                 "--seed", "1"])
     cap = capsys.readouterr()
     out = cap.out
-    # written either way; a version that missed the convergence bar exits 9 with one line
-    made = json.loads((tmp_path / "hover" / "v1" / "manifest.json").read_text())
-    converged = made["evaluation"]["converged"]
-    assert code == (0 if converged else 9), (code, cap.err)
-    last = cap.err.strip().splitlines()[-1] if cap.err.strip() else ""
-    missed = "error: v1 was written but did not converge: from its start it"
-    assert converged or last.startswith(missed), cap.err
+    assert_written_and_judged(code, cap.err, tmp_path)
     assert "v1 closed-loop" in out and f"across the population around {MODEL}" in out
     assert "2 randomised members" in out
     m = json.loads((tmp_path / "hover" / "v1" / "manifest.json").read_text())

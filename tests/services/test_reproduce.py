@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from training_kit import assert_written_and_judged
 
 from cfrl import maths_pin
 from cfrl.errors import ArtifactError, ConfigError
@@ -56,9 +57,8 @@ def test_a_version_made_unpinned_is_remade_unpinned(tmp_path: Path) -> None:
             "--seed", "5", "--json"]
     proc = subprocess.run([sys.executable, "-m", "cfrl.cli.main", *argv], env=env,
                           capture_output=True, text=True, timeout=600)
-    made = json.loads((root / "hover" / "v1" / "manifest.json").read_text(encoding="utf-8"))
     # 128 timesteps: written, and exit 9 unless it converged
-    assert proc.returncode == (0 if made["evaluation"]["converged"] else 9), proc.stderr
+    made = assert_written_and_judged(proc.returncode, proc.stderr, root)
     unpinned = {k: None for k in maths_pin.PINS}
     assert {k: made["software"]["maths_dispatch"][k] for k in maths_pin.PINS} == unpinned
     keep = tmp_path / "remade"
