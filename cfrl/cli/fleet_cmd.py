@@ -206,9 +206,9 @@ def fly_step(
     log_path: Path | None = typer.Argument(None, help=LOG_PATH_HELP, show_default=False),
     overwrite: bool = typer.Option(False, "--overwrite", help=OVERWRITE_HELP),
     setpoints: str = typer.Option("shaped", "--setpoints", help=SETPOINTS_HELP),
-    max_rmse: float | None = typer.Option(None, "--max-rmse", help="Verdict per drone: it fails when "
-                                          "its RMSE against its step reference on any axis is above "
-                                          "this, m (exit 7; default: no verdict, as cfrl fly step)."),
+    max_rmse: float | None = typer.Option(None, "--max-rmse", help="Verdict per drone: it also fails "
+                                          "when its RMSE against its step reference on any axis is "
+                                          "above this, m (exit 7)."),
     live_port: int | None = typer.Option(None, "--live", help=FLEET_LIVE_HELP, metavar="[PORT]",
                                          show_default=False, min=1, max=65535),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -219,8 +219,9 @@ def fly_step(
     --size m along --axis. The drones take off on their own links, hold the step's start until
     every drone is there, and start together (so they step at one instant; the start skew is
     reported). Each drone is judged on its own clock: rise time, settling time, overshoot, peak,
-    and the RMSE against its step reference. Separation, --on-abort, the guard, --log and the
-    exit codes are cfrl fleet fly helix's.
+    and the RMSE against its step reference; it fails (exit 7) as cfrl fly step does, when it
+    never reached 90 % of its step or ended more than 10 % of it (at least 2 cm) away. Separation, --on-abort,
+    the guard, --log and the other exit codes are cfrl fleet fly helix's.
 
     Example: cfrl fleet fly step --fleet crazyflies.yaml --axis z --size 0.3 --log
     """
@@ -241,6 +242,7 @@ def fly_step(
             ("rise [s]", lambda r: _num(r["rise_time_s"], ".3f")),
             ("settling [s]", lambda r: _num(r["settling_time_s"], ".3f")),
             ("overshoot [%]", lambda r: _num(100 * r["overshoot"], ".1f")),
+            ("final error [cm]", lambda r: _num(100 * r["final_error_m"], "+.1f")),
             ("RMSE x/y/z [m]", lambda r: "/".join(f"{r['rmse_m'][a]:.4f}" for a in "xyz"))))
     raise_if_fleet_failed(s)
 

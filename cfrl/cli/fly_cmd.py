@@ -163,11 +163,14 @@ def step(
     live_port: int | None = live_option(),
     log_config: list[Path] | None = log_config_option(),
     max_rmse: float | None = typer.Option(None, "--max-rmse", help="Verdict: exit 7 after the flight "
-                                          "when the RMSE against the step reference on any axis is "
-                                          "above this, m."),
+                                          "also when the RMSE against the step reference on any "
+                                          "axis is above this, m."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """The report's step test flown: rise time, settling time, overshoot, peak.
+
+    Verdict (exit 7 after the results, with one line): the drone must reach 90 % of the step
+    and end within 10 % of it, at least 2 cm ("final error"); --max-rmse adds a bar.
 
     Example: cfrl fly step --axis z --size 0.5 --deck lighthouse --json
     """
@@ -182,4 +185,5 @@ def step(
         live_port=live_port, json_out=json_out,
         render=lambda s: console.print(kv_table(f"step {size:+g} m along {axis} ({s['deck']} deck)", {
             "rise time [s]": s["rise_time_s"], "settling time [s]": s["settling_time_s"],
-            "overshoot [%]": 100 * s["overshoot"], "peak [m]": s["peak"]})))
+            "overshoot [%]": 100 * s["overshoot"], "peak [× step]": s["peak"],
+            "final error [cm]": 100 * s["final_error_m"]})))

@@ -89,7 +89,7 @@ def step(
         return
     console.print(kv_table(f"step {size:+g} m along {axis} ({s['gains']})", {
         "rise time [s]": s["rise_time_s"], "settling time [s]": s["settling_time_s"],
-        "overshoot [%]": 100 * s["overshoot"], "peak [m]": s["peak"]}))
+        "overshoot [%]": 100 * s["overshoot"], "peak [× step]": s["peak"]}))
 
 
 # The CRTP simulator server registers itself here (cfrl.cli.sim_serve_cmd).

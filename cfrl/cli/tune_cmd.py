@@ -38,7 +38,7 @@ def _result_tables(s: dict[str, Any]) -> list[Table]:
         step.add_column(label, justify="right")
     for key, name, scale in (("rise_time_s", "rise time [s]", 1.0),
                              ("settling_time_s", "settling time [s]", 1.0),
-                             ("overshoot", "overshoot [%]", 100.0), ("peak", "peak [m]", 1.0)):
+                             ("overshoot", "overshoot [%]", 100.0), ("peak", "peak [× step]", 1.0)):
         step.add_row(escape(name), *(_num(s["step"][k][key], scale) for k, _ in _SETS))
     return [helix, step]
 

@@ -39,9 +39,9 @@ from cfrl.services.fleet_engine import (
     raise_if_fleet_failed,
 )
 from cfrl.services.flight_run import LogSpec, check_log, command_line, flight_limits, gains_ref
-from cfrl.services.fly import plan_step, step_metrics, tracking_summary
+from cfrl.services.fly import plan_step, step_final_error, step_metrics, tracking_summary
 from cfrl.services.inputs import plan_helix
-from cfrl.services.verdict import check_threshold
+from cfrl.services.verdict import check_threshold, step_verdict
 
 Progress = Callable[[str, float | None], None]
 
@@ -110,7 +110,7 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
 
 
 STEP_KEYS = ("rise_time_s", "settling_time_s", "overshoot", "peak", "axis", "size_m", "samples",
-             "truth")
+             "final_error_m", "truth")
 
 
 def fleet_fly_step(fleet_file: str | Path, *, axis: str = "z", size: float = 0.5,
@@ -138,12 +138,13 @@ def fleet_fly_step(fleet_file: str | Path, *, axis: str = "z", size: float = 0.5
         est, tru = step_metrics(flight, traj)  # about its own start, on its own clock
         track = tracking(flight.estimate.pos, flight.estimate.ref)
         return {**est.to_dict(), "axis": axis, "size_m": size, "clock": flight.clock,
-                "samples": len(flight.estimate), "rmse_m": track.rmse_m,
+                "samples": len(flight.estimate), "final_error_m": step_final_error(flight, traj),
+                "rmse_m": track.rmse_m,
                 "max_error_m": track.max_error_m, "truth": tru.to_dict() if tru is not None else None}
 
     spec = FleetSpec("fleet fly step", "step", f"step {size:+g} m along {axis}", judge,
                      lambda p: {"step_start": list(p.traj.start)},  # type: ignore[union-attr]
-                     STEP_KEYS)
+                     STEP_KEYS, verdict=lambda r: step_verdict(r, max_rmse))
     run = _prepare(fleet_file, step, "step", f"--axis {axis}, --size {size:g} m, --z0 {z0:g} m",
                    ["fleet", "fly", "step"],
                    {"axis": axis, "size": size, "z0": z0, "settle": settle_s, "duration": duration},

@@ -25,7 +25,7 @@ from cfrl.services.flight_run import (
 )
 from cfrl.services.inputs import MAX_FLIGHT_S, plan_helix, require_finite
 from cfrl.services.outputs import write_with
-from cfrl.services.verdict import check_threshold, rmse_verdict
+from cfrl.services.verdict import check_threshold, rmse_verdict, step_verdict
 
 
 def helix_metrics(flight: TrajectoryFlight) -> tuple[TrackingMetrics, TrackingMetrics | None]:
@@ -48,15 +48,36 @@ def step_metrics(flight: TrajectoryFlight, step: Step) -> tuple[StepMetrics, Ste
     at = flight.onboard_at(step.t_step)
 
     def one(j: Judged) -> StepMetrics:
-        t = j.t - step.t_step if at is None else j.onboard_s - at
-        k = t >= 0.0
-        if k.sum() < 10:
-            raise FlightError("too few samples after the step to judge it")
+        t, y = _after_step(j, step, at)
         y0 = step.start[step.axis]
-        return step_response(t[k], j.pos[k, step.axis], y0, y0 + step.size)
+        return step_response(t, y, y0, y0 + step.size)
 
     tru = one(flight.truth) if flight.truth is not None and len(flight.truth) else None
     return one(flight.estimate), tru
+
+
+STEP_END_WINDOW_S = 0.5
+"""The end of a step response averaged for where it ended, s (25 Lighthouse samples at 50 Hz:
+its 1.5 mm noise averages out, a drift or a sag of centimetres does not)."""
+
+
+def step_final_error(flight: TrajectoryFlight, step: Step) -> float:
+    """Where the estimate ended along the step's axis against the step's target, m (signed:
+    below a z step's target is negative): its mean over the last
+    :data:`STEP_END_WINDOW_S` of the judged time, on the clock :func:`step_metrics` uses."""
+    t, y = _after_step(flight.estimate, step, flight.onboard_at(step.t_step))
+    end = t >= t[-1] - STEP_END_WINDOW_S
+    return float(np.mean(y[end]) - (step.start[step.axis] + step.size))
+
+
+def _after_step(j: Judged, step: Step, at: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Times from the step (s; onboard from tick ``at`` where known) and the position along its
+    axis (m) of the samples after it; FlightError with fewer than ten."""
+    t = j.t - step.t_step if at is None else j.onboard_s - at
+    k = t >= 0.0
+    if k.sum() < 10:
+        raise FlightError("too few samples after the step to judge it")
+    return t[k], j.pos[k, step.axis]
 
 
 def tracking_summary(flight: TrajectoryFlight) -> dict[str, Any]:
@@ -169,6 +190,7 @@ def fly_step(*, axis: str = "z", size: float = 0.5, deck: str = "flow", z0: floa
         est, tru = step_metrics(flight, step)
         track = tracking(flight.estimate.pos, flight.estimate.ref)
         out: dict[str, Any] = {**est.to_dict(), "axis": axis, "size_m": size, "clock": flight.clock,
+                               "final_error_m": step_final_error(flight, step),
                                "rmse_m": track.rmse_m, "max_error_m": track.max_error_m}
         if tru is not None:
             out["truth"] = tru.to_dict()
@@ -177,7 +199,7 @@ def fly_step(*, axis: str = "z", size: float = 0.5, deck: str = "flow", z0: floa
     summary = run_flight(command="fly step", command_line=line, uri=uri, deck=deck, gains=gains,
                          log=log, limits=lim, progress=progress, setpoints=setpoints, rate_hz=rate_hz,
                          body=body, trajectory="step", live=live, log_configs=log_configs)
-    summary["verdict"] = rmse_verdict(summary["rmse_m"], max_rmse)
+    summary["verdict"] = step_verdict(summary, max_rmse)
     return FlightResult(summary=summary, flight=holder.get("flight"))
 
 

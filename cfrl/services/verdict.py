@@ -50,6 +50,43 @@ def rmse_verdict(rmse_m: dict[str, float], max_rmse_m: float | None) -> dict[str
     return {"passed": not over, "reason": reason, "max_rmse_m": max_rmse_m}
 
 
+STEP_HOLD_FRACTION = 0.10
+"""How far from its target a step may end, as a fraction of the step: a step that ends more
+than a tenth of its size away (5 cm of the report's 0.5 m step) was not held."""
+
+STEP_HOLD_FLOOR_M = 0.02
+"""The least end tolerance, m, for small steps: the Mellinger's slow position integral leaves
+a drone centimetres off its target a few seconds after any step (the CF2X on its current gains
+ended 0.7–1.6 cm off 4 s after z steps of 0.05–0.5 m, the calibrated CF2.1 on v5 0.2–0.8 cm),
+which is the gains' steady state, not a step that was not flown."""
+
+
+def step_verdict(result: dict[str, Any], max_rmse_m: float | None) -> dict[str, Any]:
+    """A step test's verdict, always given: the response must reach the step (python-control
+    has a rise time, 10 % to 90 %, only for a response that gets to 90 % of it) and end within
+    :data:`STEP_HOLD_FRACTION` of it, at least :data:`STEP_HOLD_FLOOR_M` (``final_error_m``, m,
+    signed; ``hold_m`` in the verdict); with ``max_rmse_m`` also
+    every axis's RMSE (m) against the step reference, as :func:`rmse_verdict`.  ``result``:
+    the step's summary (``rise_time_s``, ``peak``, ``axis``, ``size_m``, ``final_error_m``,
+    ``rmse_m``)."""
+    size = abs(float(result["size_m"]))
+    off = float(result["final_error_m"])
+    hold = max(STEP_HOLD_FRACTION * size, STEP_HOLD_FLOOR_M)
+    missed = []
+    if not math.isfinite(float(result["rise_time_s"])):
+        missed.append(f"never reached 90 % of it (its peak was {100 * float(result['peak']):.0f} %)")
+    if not (math.isfinite(off) and abs(off) <= hold):
+        missed.append(f"ended {100 * off:+.1f} cm from its target, more than the {100 * hold:.3g} cm "
+                      "it may end off")
+    reasons = [f"the {result['size_m']:+g} m step along {result['axis']} " + " and ".join(missed)] \
+        if missed else []
+    bar = rmse_verdict(result["rmse_m"], max_rmse_m)
+    if bar is not None and not bar["passed"]:
+        reasons.append(bar["reason"])
+    return {"passed": not reasons, "reason": "; ".join(reasons), "max_rmse_m": max_rmse_m,
+            "hold_m": hold}
+
+
 def raise_if_failed(summary: dict[str, Any]) -> None:
     """FlightError (exit 7) with the verdict's reason when the flight missed."""
     v = summary.get("verdict")

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from cfrl.cli.main import run
-from cfrl.services.verdict import hover_verdict, rmse_verdict
+from cfrl.services.verdict import hover_verdict, rmse_verdict, step_verdict
 
 FWCAL_URI = "sim://?deck=lighthouse&model=nanobench-cf21-fwcal"
 
@@ -21,6 +21,53 @@ def test_the_verdicts_judge_their_bars() -> None:
     assert not v["passed"] and "y 12.0 mm" in v["reason"] and "x" not in v["reason"].split(":")[1]
     assert rmse_verdict({"x": 0.004, "y": 0.009, "z": 0.001}, 0.01)["passed"]
     assert rmse_verdict({"x": 1.0}, None) is None
+
+
+def _step(rise: float, final_error: float, size: float = 0.5, peak: float = 1.0,
+          rmse: float = 0.05) -> dict:
+    return {"rise_time_s": rise, "peak": peak, "axis": "z", "size_m": size,
+            "final_error_m": final_error, "rmse_m": {"x": 0.001, "y": 0.001, "z": rmse}}
+
+
+def test_a_step_must_reach_ninety_percent_and_end_near_its_target() -> None:
+    # python-control's 10-90 % rise time is NaN for a response that never got to 90 %
+    v = step_verdict(_step(float("nan"), -0.30, peak=0.41), None)
+    assert not v["passed"] and v["reason"] == ("the +0.5 m step along z never reached 90 % of it "
+                                               "(its peak was 41 %) and ended -30.0 cm from its "
+                                               "target, more than the 5 cm it may end off")
+    # a tenth of a 0.5 m step is 5 cm; a 5 cm step may still end 2 cm off (the floor)
+    assert step_verdict(_step(0.6, 0.049), None)["passed"]
+    assert not step_verdict(_step(0.6, -0.051), None)["passed"]
+    assert step_verdict(_step(0.6, 0.019, size=0.05), None)["hold_m"] == pytest.approx(0.02)
+    assert step_verdict(_step(0.6, 0.019, size=-0.05), None)["passed"]
+    assert not step_verdict(_step(0.6, 0.021, size=0.05), None)["passed"]
+    assert not step_verdict(_step(0.6, float("nan")), None)["passed"]
+    # --max-rmse adds its bar to the two
+    v = step_verdict(_step(0.6, 0.0, rmse=0.12), 0.1)
+    assert not v["passed"] and v["reason"].startswith("tracking RMSE above the --max-rmse bar")
+    assert step_verdict(_step(0.6, 0.0, rmse=0.09), 0.1)["passed"]
+
+
+@pytest.mark.timeout(240)
+def test_a_step_that_never_arrives_exits_7_after_its_results(
+        shipped: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    # x-y position gains a two-hundredth of the firmware's (kp_xy 0.4 → 0.002 N/m, kd_xy
+    # 0.2 → 0.002 N s/m, no integral): 50 cm of error asks for 1 mN, 0.04 m/s² on the 27 g
+    # CF2X, so in 3 s it covers at most 0.17 m of a 0.5 m sideways step; z keeps its gains,
+    # so it takes off and lands as usual.
+    weak = tmp_path / "weak.json"
+    weak.write_text(json.dumps({"kp_xy": 0.002, "kd_xy": 0.002, "ki_xy": 0.0}))
+    code = run(["fly", "step", "--axis", "x", "--size", "0.5", "--deck", "lighthouse",
+                "--uri", "sim://?deck=lighthouse", "--gains", str(weak), "--settle", "1",
+                "--duration", "3", "--json"])
+    cap = capsys.readouterr()
+    out = json.loads(cap.out[cap.out.index("{"):])
+    assert code == 7, cap.err
+    # JSON has no NaN: the rise time python-control could not give is null
+    assert out["verdict"]["passed"] is False and out["rise_time_s"] is None
+    assert out["peak"] < 0.17 / 0.5 and out["final_error_m"] < -0.5 + 0.17
+    err = cap.err.strip().splitlines()
+    assert len(err) == 1 and "the +0.5 m step along x never reached 90 % of it" in err[0]
 
 
 @pytest.mark.timeout(240)

@@ -56,7 +56,10 @@ def test_a_one_drone_fleet_flies_the_step_where_it_stands(env: Path, capsys: pyt
         lin = _bounds()
         _judged_as_fly_step(row, lin, "estimate")
         _judged_as_fly_step(row["truth"], lin, "truth")
-        assert set(row["rmse_m"]) == {"x", "y", "z"} and row["verdict"] is None
+        assert set(row["rmse_m"]) == {"x", "y", "z"}
+        # cfrl fly step's verdict: it reached its 0.5 m step and ended within 5 cm of it
+        assert row["verdict"]["passed"] and row["verdict"]["hold_m"] == pytest.approx(0.05)
+        assert abs(row["final_error_m"]) < 0.05
         # the truth: it landed where it took off, in the world
         pos = next(iter(truth(world).values()))
         assert np.hypot(pos[0] - 0.5, pos[1] - 0.3) < 0.05 and pos[2] < 0.05, pos
