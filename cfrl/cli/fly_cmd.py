@@ -127,9 +127,16 @@ def helix(
                                    "flight when the tracking RMSE on any axis is above this, m "
                                    "(default: a third of the 0.3 m radius; a drone that missed by "
                                    "that much did not fly the helix)."),
+    uploaded: bool = typer.Option(False, "--uploaded", help="Upload the helix to the drone's "
+                                  "trajectory memory and let its high-level commander fly it on "
+                                  "its own clock (nothing streamed, so a busy host or a slow link "
+                                  "cannot make it stale; --setpoints does not apply)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Preflight, take off, fly the report's helix at constant speed, land; per-axis tracking.
+
+    Streamed by default (setpoints at 50 Hz); with --uploaded the drone flies it from its
+    trajectory memory (fitted as polynomial pieces within 1 mm).
 
     Example: cfrl fly helix --deck lighthouse --gains report-tuned --log
     """
@@ -140,7 +147,8 @@ def helix(
                                    duration=duration, z0=z0, gains=gains,
                                    log=log_spec(log, log_path, overwrite),
                                    uri=uri, setpoints=setpoints, plot=plot, progress=progress,
-                                   live=live_port, log_configs=log_config, max_rmse=max_rmse),
+                                   live=live_port, log_configs=log_config, max_rmse=max_rmse,
+                                   uploaded=uploaded),
         live_port=live_port, json_out=json_out, files=("log", "plot"),
         render=lambda s: render_tracking(s, f"helix tracking, {s['deck']} deck, {s['speed_m_s']:.3f} m/s "
                                             f"({s['gains'] or 'current gains'})"))

@@ -175,6 +175,11 @@ class Firmware(Body, ParamBindings, CrtpPorts):
         """(onboard ms, position m) of every setpoint the CRTP commander accepted since this
         boot, in order: when the drone got what, on its own clock (a flight is judged against
         it, not the host's clock; a simulation aid, the STM32 keeps no such record)."""
+        self.hl_journal: collections.deque[tuple[int, int, int]] = \
+            collections.deque(maxlen=SETPOINT_JOURNAL_MAX)
+        """(onboard ms, command byte, result errno) of every high-level command run since this
+        boot, in order: the tick an uploaded trajectory started, on the drone's own clock (the
+        same simulation aid)."""
         self.ext_pos = [0.0, 0.0, 0.0]
         self.ext_quat = [0.0, 0.0, 0.0, 1.0]
         self.last_rx_ms: int | None = None

@@ -43,6 +43,7 @@ class CrtpPorts:
     supervisor: Any
     estimator: Any
     setpoint_journal: Any
+    hl_journal: Any
     setpoints_refused: int
     ext_pos: Any
     ext_quat: Any
@@ -177,6 +178,8 @@ class CrtpPorts:
             return []
         if port == crtp.PORT_SETPOINT_HL:
             r = self.hlc.handle(pk, self.now_ms / 1000.0)
+            if r is not None:
+                self.hl_journal.append((self.uptime_ms, pk.data[0], r.data[3]))
             return [r] if r is not None else []
         if port == crtp.PORT_SUPERVISOR:
             return self._supervisor_port(pk)

@@ -108,6 +108,13 @@ class Drone:
 
         return sim_link.sim_setpoint_journal(self.cf)
 
+    def received_hl_commands(self) -> list[tuple[int, int, int]] | None:
+        """On ``sim://``: (onboard ms, command byte, errno) of each high-level command the drone
+        ran, in order, on its own clock; None on other links."""
+        import cfrl.link as sim_link
+
+        return sim_link.sim_hl_journal(self.cf)
+
     def check_link(self) -> None:
         """Raise :class:`LinkError` if cflib reported the link lost."""
         if self.lost.is_set():

@@ -36,10 +36,17 @@ def sim_setpoint_journal(cf: object) -> list[tuple[int, tuple[float, ...]]] | No
     return link.setpoint_journal() if isinstance(link, SimDriver) else None
 
 
+def sim_hl_journal(cf: object) -> list[tuple[int, int, int]] | None:
+    """For a Crazyflie connected over ``sim://``: (tick ms, command byte, errno) of every
+    high-level command the simulated drone ran, in order, on its own clock; None elsewhere."""
+    link = getattr(cf, "link", None)
+    return link.hl_journal() if isinstance(link, SimDriver) else None
+
+
 def register() -> None:
     """Put the ``sim://`` driver into cflib's driver list (once)."""
     if SimDriver not in cflib.crtp.CLASSES:
         cflib.crtp.CLASSES.append(SimDriver)
 
 
-__all__ = ["SimDriver", "register", "sim_lateness", "sim_setpoint_journal"]
+__all__ = ["SimDriver", "register", "sim_hl_journal", "sim_lateness", "sim_setpoint_journal"]

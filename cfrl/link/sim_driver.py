@@ -116,6 +116,18 @@ class SimDriver(CRTPDriver):
         finally:
             fw.lock.release()
 
+    def hl_journal(self, timeout_s: float = 1.0) -> list[tuple[int, int, int]] | None:
+        """The powered-on firmware's (tick ms, command, errno) of each high-level command it
+        ran (:attr:`Firmware.hl_journal`); None as :meth:`setpoint_journal`."""
+        board = self.board
+        fw = board.firmware if board is not None else None
+        if fw is None or not fw.lock.acquire(timeout=timeout_s):
+            return None
+        try:
+            return list(fw.hl_journal)
+        finally:
+            fw.lock.release()
+
     def get_status(self) -> str:
         return "simulated Crazyflie (cfrl)"
 

@@ -10,10 +10,12 @@ import numpy as np
 from cfrl.analysis.metrics import StepMetrics, TrackingMetrics, load_step_analysis, step_response, tracking
 from cfrl.config import FlightLimits
 from cfrl.control.gains import MellingerGains
+from cfrl.control.poly_pieces import fit_pieces
 from cfrl.control.trajectories import AXES, Step
 from cfrl.errors import ConfigError, FlightError
 from cfrl.flight.session import Progress
 from cfrl.flight.trajectory import Judged, TrajectoryFlight, fly
+from cfrl.flight.uploaded import fly_uploaded
 from cfrl.services.flight_run import (
     FlightContext,
     FlightResult,
@@ -104,29 +106,39 @@ def fly_helix(*, deck: str = "flow", height: float = 0.5, radius: float = 0.3, t
               setpoints: str = "shaped", rate_hz: float = 50.0, limits: FlightLimits | None = None,
               plot: Path | None = None, progress: Progress | None = None,
               live: int | None = None, log_configs: list[Path] | None = None,
-              max_rmse: float | None = None) -> FlightResult:
+              max_rmse: float | None = None, uploaded: bool = False) -> FlightResult:
     """Preflight, take off, fly the helix at constant speed, land; tracking error per axis
     from the drone's state estimate (and from ``simTruth`` when the drone offers it).
 
     ``speed`` m/s sets the duration from the path length; otherwise ``duration`` s (default 10,
     as ``cfrl sim fly helix``).  ``max_rmse`` m: the summary's ``verdict`` fails when the
-    estimate's RMSE on any axis is above it."""
+    estimate's RMSE on any axis is above it.  ``uploaded``: the helix is written to the drone's
+    trajectory memory and flown by its high-level commander (:mod:`cfrl.flight.uploaded`)
+    instead of streamed; ``setpoints`` then does not apply, and a helix that does not fit the
+    memory within 1 mm is refused before connecting."""
     check_threshold(max_rmse, "--max-rmse")
     lim = flight_limits(limits)
     helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0,
                        limits=lim)
     check_inside(np.asarray(helix.sample(np.linspace(0, helix.duration, 100))[0]), lim, "helix",
                  f"--radius {radius:g} m, --height {height:g} m, --z0 {z0:g} m")
+    pieces, fit_m = fit_pieces(helix.sample, helix.duration, "the helix") if uploaded else ([], 0.0)
     line = command_line(["fly", "helix"], {"deck": deck, "height": height, "radius": radius,
                                             "turns": turns, "speed": speed, "duration": duration,
                                             "gains": gains if isinstance(gains, str) else None,
-                                            "uri": uri, "setpoints": setpoints, "log": bool(log)})
+                                            "uri": uri, "setpoints": setpoints, "log": bool(log),
+                                            "uploaded": uploaded})
     holder: dict[str, TrajectoryFlight] = {}
 
     def body(ctx: FlightContext) -> dict[str, Any]:
-        flight = fly(ctx.session, helix, helix.duration, "helix")
+        if uploaded:
+            flight = fly_uploaded(ctx.session, helix, pieces, "helix")
+        else:
+            flight = fly(ctx.session, helix, helix.duration, "helix")
         holder["flight"] = flight
-        return {**tracking_summary(flight), "duration_s": helix.duration, "speed_m_s": helix.speed}
+        out = {**tracking_summary(flight), "duration_s": helix.duration, "speed_m_s": helix.speed}
+        out["uploaded"] = {"pieces": len(pieces), "fit_error_m": fit_m} if uploaded else None
+        return out
 
     summary = run_flight(command="fly helix", command_line=line, uri=uri, deck=deck, gains=gains,
                          log=log, limits=lim, progress=progress, setpoints=setpoints, rate_hz=rate_hz,

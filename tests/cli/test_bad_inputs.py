@@ -175,6 +175,8 @@ CASES: list[tuple[list[str], int, str]] = [
     (["fly", "helix", "--deck", "banana"], 2, "deck must be one of"),
     (["fly", "helix", "--setpoints", "weird"], 2, "setpoints must be one of"),
     (["fly", "helix", "f.mcap"], 2, "needs --log"),
+    (["fly", "helix", "--uploaded", "--radius", "0.5", "--turns", "20", "--duration", "60"], 2,
+     "does not fit the drone's trajectory memory"),
     (["fly", "step", "--axis", "w"], 2, "axis must be x, y or z"),
     (["fly", "step", "--size", "3"], 2, "at most 1 m"),
     (["hover", "--policy", "v1", "--target", "0", "0", "0.1"], 2, "at least 0.2 m"),

@@ -27,7 +27,8 @@ from cfrl.control.gains import FIRMWARE_DEFAULTS as G
 from cfrl.firmware.firmware import Firmware
 from cfrl.flight.session import FlightSession
 from cfrl.model import DEFAULT_MODEL
-from cfrl.services.fly import fly_step
+from cfrl.services.fly import fly_helix, fly_step
+from cfrl.telemetry.reader import read_flight
 
 AFTER_S = 1.3
 FOR_S = 0.7
@@ -39,6 +40,8 @@ class Starving:
 
     def __init__(self) -> None:
         self.start: float | None = None
+        self.armed = True
+        """Whether the next trajectory is starved."""
         self.slowed = 0
         self.skips: list[str] = []
         self.skips_at: dict[str, int] = {}
@@ -57,7 +60,7 @@ def starving(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Starvi
     event, advance, record_error = FlightSession.event, Firmware.advance, Firmware.record_error
 
     def starting(self: FlightSession, phase: str, detail: str = "") -> None:
-        if phase == "trajectory_start":
+        if phase == "trajectory_start" and st.armed:
             st.start = time.monotonic() + AFTER_S
         st.skips_at[phase] = len(st.skips)
         event(self, phase, detail)
@@ -96,3 +99,35 @@ def test_a_step_flown_while_the_drone_is_starved_is_judged_as_on_an_idle_host(st
         m = s[key] if key else s
         assert lin["rise_time_s"] - 0.02 <= m["rise_time_s"] <= 1.3 * lin["rise_time_s"], (key, m, clock)
         assert m["overshoot"] < 0.08 and m["peak"] == pytest.approx(1.0, abs=0.08), (key, m, clock)
+
+
+def _worst(s: dict) -> float:
+    return max(s["rmse_m"].values())
+
+
+@pytest.mark.timeout(200)
+def test_an_uploaded_helix_flown_while_the_drone_is_starved_tracks_as_on_an_idle_host(
+        starving: Starving, tmp_path: Path):
+    # Uploaded, the drone's planner evaluates the helix on the drone's own clock: a drone whose
+    # ticks were slowed and then caught up flies the same ticks as one on an idle host, so
+    # tracks the same helix as well (streamed, the same starving leaves it on stale setpoints
+    # and then jumps it: bench/flight_clock.py).
+    starving.armed = False
+    quiet = fly_helix(deck="lighthouse", duration=4.0, uploaded=True).summary
+    assert starving.slowed == 0
+    starving.armed = True
+    starved = fly_helix(deck="lighthouse", duration=4.0, uploaded=True, log=tmp_path / "up.mcap").summary
+    clock = starved["sim_realtime"]
+    assert starving.slowed >= 150, starving.slowed
+    assert clock["late_ms_max"] >= 250, clock
+    during = starving.skips[starving.skips_at["trajectory_start"]:starving.skips_at["trajectory_end"]]
+    assert not during, (during, clock)
+    assert quiet["clock"] == starved["clock"] == "drone"
+    assert _worst(starved) <= _worst(quiet) + 0.002, (quiet["rmse_m"], starved["rmse_m"], clock)
+    assert starved["uploaded"]["pieces"] == 8 and starved["uploaded"]["fit_error_m"] < 1e-5
+    # nothing streamed while it flew; the reference recorded where the drone was on its clock
+    log = read_flight(tmp_path / "up.mcap")
+    at = {e.phase: e.t for e in log.events}
+    assert not [sp for sp in log.setpoints if at["trajectory_start"] <= sp.t <= at["trajectory_end"]]
+    assert [c.kind for c in log.hl_commands].count("start_trajectory") == 1
+    assert log.reference.traj_t.max() == pytest.approx(4.0) and len(log.reference.t) > 100

@@ -1,0 +1,171 @@
+"""A trajectory flown by the drone itself: uploaded to its trajectory memory and started with
+the high-level commander, so no setpoint is streamed while it flies.
+
+A streamed trajectory is only as smooth as the host's pace: a host that stalls (a busy
+laptop, a slow radio, a simulated drone sharing two cores with the suite) leaves the drone on
+a stale setpoint and then jumps it forward.  Uploaded, the pieces (:mod:`cfrl.control.
+poly_pieces`) are evaluated by the drone's planner on its own clock, as crazyswarm and
+Bitcraze's ``autonomous_sequence_high_level.py`` fly, and the host only watches: the safety
+rules run on every telemetry sample, and the reference is recorded at the trajectory time the
+drone is at.  The flight is judged on the drone's clock from the tick its planner took the
+start (``sim://`` journals it); elsewhere from the host's clock mapped onto the drone's.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+from cflib.crazyflie.mem import MemoryElement
+from cflib.crazyflie.mem.trajectory_memory import Poly4D
+
+from cfrl.control.poly_pieces import PIECE_BYTES, Piece
+from cfrl.control.trajectories import Helix
+from cfrl.errors import FlightError, LinkError, PreflightError
+from cfrl.flight.session import FlightSession
+from cfrl.flight.trajectory import (
+    APPROACH_SPEED_M_S,
+    HOLD_END_S,
+    SETTLE_S,
+    TAKEOFF_SPEED_M_S,
+    TrajectoryFlight,
+    judge,
+)
+
+TRAJECTORY_ID = 1
+"""The definition id the upload is flown under (the firmware keeps 0…30)."""
+START_COMMANDS = (5, 13)
+"""``COMMAND_START_TRAJECTORY`` and its version 2 (``crtp_commander_high_level.c``)."""
+UPLOAD_TIMEOUT_S = 5.0
+"""A 31-piece upload is 4 092 bytes, about 170 memory-write packets: a second on a radio."""
+SLOW_CLOCK_FACTOR = 3.0
+"""The host waits this many times the trajectory's length (drone time) before giving up: a
+simulated drone on a busy host runs its clock at a fraction of the wall clock's pace."""
+REFERENCE_PERIOD_S = 0.02
+
+
+def upload(session: FlightSession, pieces: list[Piece]) -> None:
+    """Write ``pieces`` to the drone's trajectory memory at address 0 and define them as
+    :data:`TRAJECTORY_ID`; PreflightError when the drone has no (or too small a) trajectory
+    memory, LinkError when the write fails or does not finish in :data:`UPLOAD_TIMEOUT_S`."""
+    mems = session.cf.mem.get_mems(MemoryElement.TYPE_TRAJ)
+    if not mems:
+        raise PreflightError("the drone has no trajectory memory to upload to (its firmware's "
+                             "high-level commander takes no uploads): fly without --uploaded")
+    mem = mems[0]
+    need = PIECE_BYTES * len(pieces)
+    if need > mem.size:
+        raise PreflightError(f"the trajectory needs {need} bytes; the drone's trajectory memory "
+                             f"holds {mem.size}")
+    mem.trajectory = [Poly4D(p.duration_s, *(Poly4D.Poly([float(v) for v in p.coeffs[i]])
+                                             for i in range(4))) for p in pieces]
+    done = threading.Event()
+    ok: list[bool] = []
+
+    def finished(*_: object) -> None:
+        ok.append(True)
+        done.set()
+
+    session.event("upload", f"{len(pieces)} pieces, {need} bytes")
+    mem.write_data(finished, write_failed_cb=lambda *_: done.set())
+    if not done.wait(UPLOAD_TIMEOUT_S) or not ok:
+        raise LinkError("uploading the trajectory to the drone's memory "
+                        + ("failed" if done.is_set() else f"did not finish in {UPLOAD_TIMEOUT_S:g} s"))
+    session.drone.check_link()
+    session.record("hl_command", "define_trajectory", {"id": TRAJECTORY_ID, "offset": 0,
+                                                       "pieces": len(pieces)})
+    session.cf.high_level_commander.define_trajectory(TRAJECTORY_ID, 0, len(pieces))
+
+
+def _climb(session: FlightSession, start: np.ndarray) -> None:
+    z0 = float(start[2])
+    session.takeoff(z0, max(1.5, z0 / TAKEOFF_SPEED_M_S))
+    here = session.streams.latest()
+    dist = float(np.linalg.norm(start - here.pos)) if here is not None else 0.0
+    if dist > 0.03:
+        session.go_to(start, max(1.0, dist / APPROACH_SPEED_M_S))
+    session.event("hover", f"at the start ({start[0]:+.2f}, {start[1]:+.2f}, {start[2]:.2f}) m")
+    session.sleep(SETTLE_S)
+
+
+def _start_tick(session: FlightSession, after_ms: int) -> int | None:
+    """The onboard ms the drone's planner took the start, from ``sim://``'s journal; None
+    elsewhere or before it is taken.  FlightError when the drone refused it."""
+    journal = session.drone.received_hl_commands()
+    for ms, cmd, err in journal or ():
+        if cmd in START_COMMANDS and ms >= after_ms:
+            if err:
+                raise FlightError(f"the drone refused the uploaded trajectory (errno {err})")
+            return int(ms)
+    return None
+
+
+def fly_uploaded(session: FlightSession, traj: Helix, pieces: list[Piece], label: str) -> TrajectoryFlight:
+    """Upload ``pieces`` (``traj`` fitted), take off to its start, start it with the high-level
+    commander and wait, on the drone's clock, for its end and :data:`HOLD_END_S` more; the
+    session lands.  Judged as :func:`cfrl.flight.trajectory.fly` judges a streamed flight."""
+    duration_s = float(sum(p.duration_s for p in pieces))
+    start = np.asarray(traj.sample(0.0)[0], dtype=float)
+    upload(session, pieces)  # on the ground: a failed upload flies nothing
+    _climb(session, start)
+    if session.recorder is not None:
+        session.record("reference_path", np.asarray(traj.sample(np.linspace(0.0, duration_s, 200))[0]))
+    here = session.streams.latest()
+    if here is None:
+        raise FlightError("no state telemetry to start the uploaded trajectory on")
+    sent_ms = int(here.onboard_ms)
+    session.event("trajectory_start", label)
+    session.record("hl_command", "start_trajectory", {"id": TRAJECTORY_ID, "time_scale": 1.0,
+                                                      "relative": False})
+    t0 = time.time()
+    session.cf.high_level_commander.start_trajectory(TRAJECTORY_ID, 1.0, relative_position=False)
+    start_ms = _wait(session, traj, duration_s, sent_ms, label)
+    session.event("trajectory_end", label)
+    clock = None
+    if start_ms is not None:
+        clock = (np.array([start_ms, start_ms + 1000.0 * duration_s]), np.array([0.0, duration_s]))
+    est = judge(session.streams, "state", traj, t0, duration_s, clock)
+    truth = (judge(session.streams, "truth", traj, t0, duration_s, clock)
+             if session.streams.has_truth else None)
+    if len(est) < 0.5 * duration_s * (1000.0 / session.streams.period_ms):
+        raise FlightError(f"only {len(est)} state samples during the {duration_s:g} s trajectory; "
+                          "telemetry too sparse to judge it")
+    return TrajectoryFlight(t0_host=t0, duration_s=duration_s, estimate=est, truth=truth,
+                            clock="drone" if clock is not None else "host", taken=clock)
+
+
+def _wait(session: FlightSession, traj: Helix, duration_s: float, sent_ms: int,
+          label: str) -> int | None:
+    """Watch the drone fly until its clock is :data:`HOLD_END_S` past the end, recording the
+    reference where it is; the start tick from the journal (None off ``sim://``)."""
+    end_s = duration_s + HOLD_END_S
+    limit_s = SLOW_CLOCK_FACTOR * end_s + 5.0
+    deadline = time.monotonic() + limit_s
+    start_ms: int | None = None
+    next_ask = next_rec = 0.0
+    sim = session.drone.received_hl_commands() is not None
+    while True:
+        session.check(True)
+        now = time.monotonic()
+        if sim and start_ms is None and now >= next_ask:
+            start_ms = _start_tick(session, sent_ms)
+            next_ask = now + 0.1
+        s = session.streams.latest()
+        at = float("nan") if s is None else (int(s.onboard_ms) - (start_ms or sent_ms)) / 1000.0
+        if math.isfinite(at) and at >= end_s and (start_ms is not None or not sim):
+            return start_ms
+        if now >= next_rec and math.isfinite(at):
+            tt = min(max(at, 0.0), duration_s)
+            pos, vel, _ = traj.sample(tt)
+            session.record("reference", tt, pos, vel, host_t=time.time())
+            session.say(f"{label} {tt:4.1f}/{duration_s:g} s (on board)", tt / duration_s)
+            next_rec = now + REFERENCE_PERIOD_S
+        if now > deadline:
+            raise FlightError(f"the drone's clock did not reach the end of the uploaded {label} "
+                              f"({end_s:.1f} s) within {limit_s:.0f} s")
+        time.sleep(0.01)
+
+
+__all__ = ["TRAJECTORY_ID", "fly_uploaded", "upload"]
