@@ -9,7 +9,9 @@
    trajectory time (the host's intent mapped through the setpoints the drone took, the way
    ``fly step`` timed it before: the baseline), with the drone's lateness; and a 4 s helix
    quiet and starved (RMSE: a starved drone takes the setpoints that came while its thread
-   was behind when it gets to them, so it holds stale ones and then jumps).
+   was behind when it gets to them, so it holds stale ones and then jumps), then the same
+   helix quiet and starved flown ``--uploaded`` (the drone's planner flies it from its
+   trajectory memory on its own clock: nothing to go stale).
 2. **The drone held between streamed phases.**  A short step flown through the flight job,
    whose body then keeps the host busy ``--pause-s`` s before the landing (as a flight judging
    its result does): the simulator's true altitude over the pause, with the session's
@@ -74,13 +76,15 @@ def flights(repeats: int, starve_s: float) -> list[dict]:
     FlightSession.event, Firmware.advance = starting, slow
     fly_service.step_metrics = keep_flight
     rows = []
-    plan = [("quiet", "step")] + [("starved", "step")] * repeats + [("quiet", "helix"), ("starved", "helix")]
+    plan = [("quiet", "step")] + [("starved", "step")] * repeats + [
+        (how, kind) for kind in ("helix", "uploaded helix") for how in ("quiet", "starved")]
     try:
         for how, kind in plan:
             state.update(start=None, starve=how == "starved")
             row = {"kind": kind, "starved": how == "starved"}
-            if kind == "helix":
-                s = fly_service.fly_helix(deck="lighthouse", duration=4.0).summary
+            if kind.endswith("helix"):
+                s = fly_service.fly_helix(deck="lighthouse", duration=4.0,
+                                          uploaded=kind == "uploaded helix").summary
                 row.update(rmse_m=s["rmse_m"], truth_rmse_m=s["truth_rmse_m"], clock=s["clock"],
                            rmse_max_m=max(s["rmse_m"].values()), sim_realtime=s["sim_realtime"])
             else:
@@ -153,6 +157,7 @@ def main() -> None:
         held = [paused_flight(Path(tmp), a.pause_s, keeper) for keeper in (True, False)]
     steps = [r for r in flown if r["kind"] == "step"]
     helices = [r for r in flown if r["kind"] == "helix"]
+    uploaded = [r for r in flown if r["kind"] == "uploaded helix"]
 
     def pick(key: str) -> list:
         return [r[key] for r in steps if r["starved"]]
@@ -167,6 +172,10 @@ def main() -> None:
         "helix": {"duration_s": 4.0, "flights": helices,
                   "quiet_rmse_max_m": helices[0]["rmse_max_m"],
                   "starved_rmse_max_m": helices[1]["rmse_max_m"]},
+        "uploaded_helix": {"duration_s": 4.0, "flights": uploaded,
+                           "quiet_rmse_max_m": uploaded[0]["rmse_max_m"],
+                           "starved_rmse_max_m": uploaded[1]["rmse_max_m"],
+                           "starved_late_ms_max": uploaded[1]["sim_realtime"]["late_ms_max"]},
         "hold": {"with_keeper": held[0], "without_keeper": held[1]},
     }
     print(write_result("flight_clock", out, load))

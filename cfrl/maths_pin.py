@@ -89,10 +89,13 @@ def effective() -> dict[str, Any]:
     if torch is not None:
         out["torch_cpu_capability"] = str(torch.backends.cpu.get_cpu_capability())
     try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__ as targets
         from numpy._core._multiarray_umath import __cpu_features__ as features
     except ImportError:  # numpy < 2
-        features = {}
-    out["numpy_avx512"] = bool(features.get("X86_V4") or features.get("AVX512F"))
+        features, targets = {}, []
+    # the dispatch targets numpy may pick, not the CPU's flags: AVX512F stays true on an
+    # AVX-512 CPU after X86_V4 and the AVX512_* targets are disabled, and nothing dispatches on it
+    out["numpy_avx512"] = any(features.get(t) for t in targets if t == "X86_V4" or "512" in t)
     return out
 
 

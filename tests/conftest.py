@@ -7,6 +7,12 @@ from pathlib import Path
 
 import pytest
 
+# cfrl pins numpy's and torch's maths dispatch when it is imported before them
+# (cfrl/maths_pin.py), as the cfrl command imports it; test modules import numpy first, so
+# without this an AVX-512 host tests kernels the tool never runs (the simulated firmware's
+# plain floats then part from the batched arrays in the last bit)
+import cfrl  # noqa: E402, F401, I001
+
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 

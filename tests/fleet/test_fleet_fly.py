@@ -313,13 +313,17 @@ def test_fleet_land_lands_the_flying_drones_and_names_the_unreachable(env: Path,
                                                                  "robot_types:"))
         # another program's links take off and keep the drones hovering at 0.5 m
         for d in server.drones:
-            drone = connect(d.uri)
-            links.append(drone)
-            drone.cf.high_level_commander.takeoff(0.5, 1.5)
+            links.append(connect(d.uri))
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and not all(
                 s.board.firmware.truth_pos[2] > 0.4 for s in server.servers):
-            time.sleep(0.1)
+            # resent each second to a drone still on the floor: one still booting on a busy
+            # host refuses a take-off (the supervisor blocks the high-level commander until it
+            # can fly), as a real Crazyflie does
+            for drone, s in zip(links, server.servers, strict=True):
+                if s.board.firmware.truth_pos[2] < 0.05:
+                    drone.cf.high_level_commander.takeoff(0.5, 1.5)
+            time.sleep(1.0)
         assert all(s.board.firmware.truth_pos[2] > 0.4 for s in server.servers)
         out = fleet_land(path)
         rows = {r["name"]: r for r in out["drones"]}
