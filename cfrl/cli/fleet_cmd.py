@@ -153,6 +153,9 @@ def fly_helix(
     max_rmse: float = typer.Option(HELIX_MAX_RMSE_M, "--max-rmse", help="Verdict per drone: it fails "
                                    "when its tracking RMSE on any axis is above this, m (exit 7; "
                                    "default: a third of the 0.3 m radius, as cfrl fly helix)."),
+    uploaded: bool = typer.Option(False, "--uploaded", help="Each drone flies its helix from its own "
+                                  "trajectory memory on its own clock, as cfrl fly helix --uploaded "
+                                  "(nothing streamed; --setpoints does not apply)."),
     live_port: int | None = typer.Option(None, "--live", help=FLEET_LIVE_HELP, metavar="[PORT]",
                                          show_default=False, min=1, max=65535),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -167,7 +170,10 @@ def fly_helix(
     Ctrl-C, every other drone lands (--on-abort). Before any drone takes off, plans closer than
     --min-separation are refused (exit 5). Exit 0 when every drone passed; otherwise, after the
     table, one line naming the drones that failed and the worst drone's exit code (6 for the
-    separation guard and Ctrl-C).
+    separation guard and Ctrl-C). With --uploaded each drone's helix is written to its trajectory
+    memory first; the drones wait at the start on their own planners and each is sent its start
+    command at the shared instant, then flies on its own clock (a fleet served on too few cores
+    runs every drone's clock late: streamed, that shows in the tracking; uploaded, it does not).
 
     Example: cfrl fleet fly helix --fleet crazyflies.yaml --duration 5 --log
     """
@@ -181,7 +187,7 @@ def fly_helix(
                             duration=duration, z0=z0, gains=gains,
                             log=spec,
                             min_separation=min_separation, on_abort=on_abort, setpoints=setpoints,
-                            max_rmse=max_rmse, progress=progress, live=live_port)
+                            max_rmse=max_rmse, progress=progress, live=live_port, uploaded=uploaded)
     if json_out:
         print_json(s)
     else:

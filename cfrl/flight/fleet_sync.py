@@ -102,15 +102,24 @@ class StartLine:
         """Wait, standing (nothing streamed: a drone on the floor needs no setpoint), until the
         shared start time, the safety monitor checked every 20 ms; FlightError after
         ``timeout_s``.  For flights that lift the drone themselves (a hover policy)."""
+        self._wait_unfed(name, session, timeout_s, "on the floor", "all drones ready: go")
+
+    def wait_in_hover(self, name: str, session: FlightSession, timeout_s: float) -> None:
+        """As :meth:`wait_on_floor`, hovering where the high-level commander put it (its
+        planner holds the drone itself, so nothing is streamed): for uploaded trajectories."""
+        self._wait_unfed(name, session, timeout_s, "at the start", "all drones at the start: go")
+
+    def _wait_unfed(self, name: str, session: FlightSession, timeout_s: float, where: str,
+                    go_text: str) -> None:
         self.arrive(name)
-        session.event("start_line", f"{name} on the floor, waiting for {', '.join(self.missing()) or 'none'}")
+        session.event("start_line", f"{name} {where}, waiting for {', '.join(self.missing()) or 'none'}")
         deadline = time.monotonic() + timeout_s
         while True:
             session.check(True)
             now = time.monotonic()
             go = self.go_mono
             if go is not None and now >= go:
-                session.event("start_line", "all drones ready: go")
+                session.event("start_line", go_text)
                 return
             if now > deadline:
                 raise FlightError(f"waited {timeout_s:g} s at the start for {', '.join(self.missing())}")

@@ -27,6 +27,7 @@ ATTITUDE_VARS = ("stateEstimate.roll", "stateEstimate.pitch", "stateEstimate.yaw
 BATTERY_VARS = ("pm.vbat", "pm.state")
 KALMAN_VARS = ("kalman.varPX", "kalman.varPY", "kalman.varPZ")
 TRUTH_VARS = ("simTruth.x", "simTruth.y", "simTruth.z")
+TARGET_VARS = ("ctrltarget.x", "ctrltarget.y", "ctrltarget.z")
 
 PM_LOW_POWER = 3
 PM_SHUTDOWN = 4
@@ -93,6 +94,8 @@ class DroneStreams:
         self.battery = Series()
         self.kalman = Series()
         self.truth = Series()
+        self.target = Series()
+        """The controller's position setpoint (``ctrltarget``, m), once :meth:`start_target` ran."""
         self._att: tuple[np.ndarray, np.ndarray] | None = None
         self._latest: StateSample | None = None
         self.last_rx = time.monotonic()
@@ -157,9 +160,20 @@ class DroneStreams:
         """An extra block (a cfclient log configuration) that is only recorded, raw, as
         ``/cf/log/<name>``; its names must not be one of cfrl's own blocks."""
         if any(c.name == name for c in self._configs) or name in ("state", "attitude", "battery",
-                                                                   "truth", "kalman"):
+                                                                   "truth", "kalman", "target"):
             raise ConfigError(f"log block name {name!r} is already used by cfrl; rename it")
         self._add(name, variables, period_ms, lambda host_t, ms, data: None)
+
+    def start_target(self) -> bool:
+        """Start logging the controller's position setpoint (``ctrltarget``) at the state's rate:
+        what the drone's own planner commands when it flies an uploaded trajectory.  False
+        when the drone does not log it."""
+        if any(c.name == "target" for c in self._configs):
+            return True
+        if not all(self._in_toc(v) for v in TARGET_VARS):
+            return False
+        self._add("target", TARGET_VARS, self.period_ms, self._on_target)
+        return True
 
     def start_kalman(self, period_ms: int = 50) -> None:
         """Start the estimator-variance block (preflight's convergence check)."""
@@ -227,6 +241,9 @@ class DroneStreams:
 
     def _on_truth(self, host_t: float, ms: int, d: dict) -> None:
         self.truth.append(host_t, ms, np.array([d[v] for v in TRUTH_VARS], float))
+
+    def _on_target(self, host_t: float, ms: int, d: dict) -> None:
+        self.target.append(host_t, ms, np.array([d[v] for v in TARGET_VARS], float))
 
     # -- queries -----------------------------------------------------------------------------
 

@@ -67,6 +67,9 @@ class TrajectoryFlight:
     truth: Judged | None
     clock: str = "host"
     taken: tuple[np.ndarray, np.ndarray] | None = None
+    planner_start: dict[str, int | None] | None = None
+    """An uploaded trajectory's start on the drone's clock, onboard ms, as the simulator's
+    journal (``journal_ms``) and the controller's logged setpoints (``targets_ms``) date it."""
 
     def onboard_at(self, t: float) -> float | None:
         """The onboard time (s) the drone took its first setpoint from trajectory time ``t``

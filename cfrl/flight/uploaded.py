@@ -8,7 +8,9 @@ poly_pieces`) are evaluated by the drone's planner on its own clock, as crazyswa
 Bitcraze's ``autonomous_sequence_high_level.py`` fly, and the host only watches: the safety
 rules run on every telemetry sample, and the reference is recorded at the trajectory time the
 drone is at.  The flight is judged on the drone's clock from the tick its planner took the
-start (``sim://`` journals it); elsewhere from the host's clock mapped onto the drone's.
+start: ``sim://`` journals it; on any drone that logs ``ctrltarget`` (the firmware does) it is
+read off the controller's setpoints (:func:`start_from_targets`); else the host's clock is
+mapped onto the drone's.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Callable
 
 import numpy as np
 from cflib.crazyflie.mem import MemoryElement
@@ -24,6 +27,7 @@ from cflib.crazyflie.mem.trajectory_memory import Poly4D
 from cfrl.control.poly_pieces import PIECE_BYTES, Piece
 from cfrl.control.trajectories import Helix
 from cfrl.errors import FlightError, LinkError, PreflightError
+from cfrl.flight import units
 from cfrl.flight.session import FlightSession
 from cfrl.flight.trajectory import (
     APPROACH_SPEED_M_S,
@@ -102,16 +106,60 @@ def _start_tick(session: FlightSession, after_ms: int) -> int | None:
     return None
 
 
-def fly_uploaded(session: FlightSession, traj: Helix, pieces: list[Piece], label: str) -> TrajectoryFlight:
+TARGET_FIT_M = 0.005
+"""The logged targets must follow the trajectory this closely (RMS, m) at the start found from
+them, or the start is not trusted: the drone's planner flew something else."""
+SEARCH_MS = 3000
+"""How long after the start command was sent the planner may have taken it, ms (a drone
+whose clock fell behind takes it later on its own clock than the telemetry suggests)."""
+
+
+def start_from_targets(onboard_ms: np.ndarray, targets: np.ndarray, traj: Helix, duration_s: float,
+                       sent_ms: int) -> int | None:
+    """The onboard ms at which the drone's planner started ``traj``, read off the controller's
+    logged position setpoints (``ctrltarget``: ``onboard_ms``, ``targets`` (N, 3) m): the start
+    (1 ms steps, from 50 ms before ``sent_ms`` to :data:`SEARCH_MS` after) at which they agree
+    best with the trajectory, held at its start before it and at its end after.  The planner's
+    output, not the drone's response, is aligned, so a drone that lags its reference is still
+    judged for it.  None when too few targets or none follows the trajectory within
+    :data:`TARGET_FIT_M`."""
+    ms = np.asarray(onboard_ms, dtype=float)
+    pos = np.asarray(targets, dtype=float).reshape(-1, 3)
+    k = (ms >= sent_ms - 100) & (ms <= sent_ms + SEARCH_MS + 1000.0 * duration_s + 1000.0)
+    ms, pos = ms[k], pos[k]
+    if len(ms) < 20:
+        return None
+    best, best_err = None, math.inf
+    candidates = np.arange(sent_ms - 50, sent_ms + SEARCH_MS + 1, 1.0)
+    for chunk in np.array_split(candidates, max(1, len(candidates) // 100)):
+        tt = np.clip((ms[None, :] - chunk[:, None]) / 1000.0, 0.0, duration_s)
+        pred = np.asarray(traj.sample(tt.ravel())[0]).reshape(len(chunk), len(ms), 3)
+        err = np.mean(np.sum((pred - pos[None]) ** 2, axis=2), axis=1)
+        i = int(np.argmin(err))
+        if err[i] < best_err:
+            best, best_err = int(chunk[i]), float(err[i])
+    return best if math.sqrt(best_err) <= TARGET_FIT_M else None
+
+
+def fly_uploaded(session: FlightSession, traj: Helix, pieces: list[Piece], label: str,
+                 ready: Callable[[FlightSession, np.ndarray], None] | None = None) -> TrajectoryFlight:
     """Upload ``pieces`` (``traj`` fitted), take off to its start, start it with the high-level
     commander and wait, on the drone's clock, for its end and :data:`HOLD_END_S` more; the
-    session lands.  Judged as :func:`cfrl.flight.trajectory.fly` judges a streamed flight."""
+    session lands.  Judged as :func:`cfrl.flight.trajectory.fly` judges a streamed flight.
+
+    ``ready(session, start)``: called at the start (m) after the climb, before the start
+    command; it returns when the trajectory may begin, streaming nothing (the planner holds
+    the drone: the fleet's shared start, :meth:`~cfrl.flight.fleet_sync.StartLine.wait_in_hover`)."""
     duration_s = float(sum(p.duration_s for p in pieces))
     start = np.asarray(traj.sample(0.0)[0], dtype=float)
     upload(session, pieces)  # on the ground: a failed upload flies nothing
     _climb(session, start)
+    if ready is not None:
+        ready(session, start)
     if session.recorder is not None:
         session.record("reference_path", np.asarray(traj.sample(np.linspace(0.0, duration_s, 200))[0]))
+    # the controller's setpoint dates the start on the drone's clock where no journal does
+    targets = session.streams.start_target()
     here = session.streams.latest()
     if here is None:
         raise FlightError("no state telemetry to start the uploaded trajectory on")
@@ -123,6 +171,15 @@ def fly_uploaded(session: FlightSession, traj: Helix, pieces: list[Piece], label
     session.cf.high_level_commander.start_trajectory(TRAJECTORY_ID, 1.0, relative_position=False)
     start_ms = _wait(session, traj, duration_s, sent_ms, label)
     session.event("trajectory_end", label)
+    from_targets = None
+    if targets:
+        _, t_ms, t_pos = session.streams.snapshot("target")
+        if len(t_ms):
+            from_targets = start_from_targets(units.unwrap_onboard_ms(t_ms), t_pos, traj, duration_s,
+                                              sent_ms)
+    starts = {"journal_ms": start_ms, "targets_ms": from_targets}
+    if start_ms is None:
+        start_ms = from_targets
     clock = None
     if start_ms is not None:
         clock = (np.array([start_ms, start_ms + 1000.0 * duration_s]), np.array([0.0, duration_s]))
@@ -132,8 +189,10 @@ def fly_uploaded(session: FlightSession, traj: Helix, pieces: list[Piece], label
     if len(est) < 0.5 * duration_s * (1000.0 / session.streams.period_ms):
         raise FlightError(f"only {len(est)} state samples during the {duration_s:g} s trajectory; "
                           "telemetry too sparse to judge it")
-    return TrajectoryFlight(t0_host=t0, duration_s=duration_s, estimate=est, truth=truth,
-                            clock="drone" if clock is not None else "host", taken=clock)
+    flight = TrajectoryFlight(t0_host=t0, duration_s=duration_s, estimate=est, truth=truth,
+                              clock="drone" if clock is not None else "host", taken=clock)
+    flight.planner_start = starts
+    return flight
 
 
 def _wait(session: FlightSession, traj: Helix, duration_s: float, sent_ms: int,

@@ -18,9 +18,12 @@ from typing import Any
 
 from cfrl.analysis.metrics import load_step_analysis, tracking
 from cfrl.config import FlightLimits
+from cfrl.control.poly_pieces import Piece, fit_pieces
 from cfrl.control.trajectories import Helix, Step
 from cfrl.fleet.fleetfile import load_fleet
+from cfrl.flight.fleet_sync import START_WAIT_S, StartLine
 from cfrl.flight.trajectory import TrajectoryFlight
+from cfrl.flight.uploaded import fly_uploaded
 from cfrl.services.fleet_engine import (
     DEFAULT_MIN_SEPARATION_M,
     ERRORS,
@@ -38,7 +41,14 @@ from cfrl.services.fleet_engine import (
     fly_fleet,
     raise_if_fleet_failed,
 )
-from cfrl.services.flight_run import LogSpec, check_log, command_line, flight_limits, gains_ref
+from cfrl.services.flight_run import (
+    FlightContext,
+    LogSpec,
+    check_log,
+    command_line,
+    flight_limits,
+    gains_ref,
+)
 from cfrl.services.fly import plan_step, step_final_error, step_metrics, tracking_summary
 from cfrl.services.inputs import plan_helix
 from cfrl.services.verdict import check_threshold, step_verdict
@@ -72,9 +82,13 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
                     log: LogSpec = None, min_separation: float | None = None,
                     on_abort: str = "land", setpoints: str = "shaped", rate_hz: float = 50.0,
                     max_rmse: float | None = None, limits: FlightLimits | None = None,
-                    progress: Progress | None = None, live: int | None = None) -> dict[str, Any]:
+                    progress: Progress | None = None, live: int | None = None,
+                    uploaded: bool = False) -> dict[str, Any]:
     """Every enabled drone flies the helix (see :mod:`cfrl.services.fleet_engine`), all started
     together; each judged as ``cfrl fly helix`` judges one (tracking RMSE per axis).
+    ``uploaded``: each drone's helix is written to its trajectory memory and flown by its own
+    planner on its own clock (:mod:`cfrl.flight.uploaded`), the drones waiting at the start
+    line unfed (their planners hold them) and started at one host instant.
 
     Refused before any link (ConfigError): a bad fleet file, deck, helix, threshold,
     ``min_separation`` (m, >= 0; 0 turns the guard and the pre-flight check off; default
@@ -92,19 +106,33 @@ def fleet_fly_helix(fleet_file: str | Path, *, deck: str = "lighthouse", height:
     helix = plan_helix(height=height, radius=radius, turns=turns, speed=speed, duration=duration, z0=z0,
                        limits=lim)
 
+    pieces: dict[str, tuple[list[Piece], float]] = {}
+
     def judge(ctx: Any, flight: TrajectoryFlight, plan: DronePlan) -> dict[str, Any]:
+        fit = pieces.get(plan.drone.name)
         return {**tracking_summary(flight), "duration_s": plan.traj.duration,
-                "speed_m_s": helix.speed}
+                "speed_m_s": helix.speed,
+                "uploaded": ({"pieces": len(fit[0]), "fit_error_m": fit[1], "start": flight.planner_start}
+                             if fit else None)}
+
+    def fly_own(ctx: FlightContext, plan: DronePlan, line_up: StartLine, name: str) -> TrajectoryFlight:
+        return fly_uploaded(ctx.session, plan.traj, pieces[name][0], "helix",  # type: ignore[arg-type]
+                            ready=lambda s, start: line_up.wait_in_hover(name, s, START_WAIT_S))
 
     spec = FleetSpec("fleet fly helix", "helix", "helix", judge,
                      lambda p: {"helix_center": list(p.traj.center)},  # type: ignore[union-attr]
-                     ("samples", "truth_rmse_m", "speed_m_s", "duration_s"))
+                     ("samples", "truth_rmse_m", "speed_m_s", "duration_s", "uploaded"),
+                     fly=fly_own if uploaded else None)
     run = _prepare(fleet_file, helix, "helix",
                    f"--radius {radius:g} m, --height {height:g} m, --z0 {z0:g} m",
                    ["fleet", "fly", "helix"],
                    {"height": height, "radius": radius, "turns": turns, "speed": speed,
-                    "duration": duration}, spec, deck=deck, gains=gains, log=log, sep=sep,
-                   on_abort=on_abort, setpoints=setpoints, rate_hz=rate_hz, lim=lim, max_rmse=max_rmse)
+                    "duration": duration, "uploaded": uploaded}, spec, deck=deck, gains=gains, log=log,
+                   sep=sep, on_abort=on_abort, setpoints=setpoints, rate_hz=rate_hz, lim=lim,
+                   max_rmse=max_rmse)
+    if uploaded:  # before any link: a helix that does not fit is refused for the whole fleet
+        for p in run.plans:
+            pieces[p.drone.name] = fit_pieces(p.traj.sample, p.traj.duration, f"the helix of {p.drone.name}")
     run.live = live
     return fly_fleet(run, progress)
 

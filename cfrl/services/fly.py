@@ -137,7 +137,8 @@ def fly_helix(*, deck: str = "flow", height: float = 0.5, radius: float = 0.3, t
             flight = fly(ctx.session, helix, helix.duration, "helix")
         holder["flight"] = flight
         out = {**tracking_summary(flight), "duration_s": helix.duration, "speed_m_s": helix.speed}
-        out["uploaded"] = {"pieces": len(pieces), "fit_error_m": fit_m} if uploaded else None
+        out["uploaded"] = ({"pieces": len(pieces), "fit_error_m": fit_m, "start": flight.planner_start}
+                           if uploaded else None)
         return out
 
     summary = run_flight(command="fly helix", command_line=line, uri=uri, deck=deck, gains=gains,

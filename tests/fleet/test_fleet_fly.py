@@ -137,6 +137,43 @@ def test_two_drones_a_metre_apart_fly_their_helices_and_both_pass(two_apart) -> 
         assert pos[2] < 0.05, pos  # both ended on the floor
 
 
+@pytest.fixture(scope="module")
+def two_uploaded(env: Path) -> tuple[dict[str, Any], str, Path]:
+    path, world = fleet_file(env, [Place("cf1", (0.0, 0.0)), Place("cf2", (1.0, 0.0))])
+    out = fleet_fly_helix(path, deck="lighthouse", **SHORT, log=env / "fleet-up.mcap",
+                          max_rmse=RMSE_BAR_M, uploaded=True)
+    yield out, world, path
+    worlds.forget(world)
+
+
+@pytest.mark.timeout(150)
+def test_two_drones_fly_their_uploaded_helices_on_their_own_clocks_and_both_pass(
+        two_uploaded, env: Path) -> None:  # noqa: ANN001
+    # The streamed flight above is out of make test: two simulated drones in one process fall
+    # behind the wall clock on 2 cores, and a drone behind takes its streamed setpoints late
+    # and in bursts.  Uploaded, each drone's planner flies the helix on the drone's own clock,
+    # so however late the drones ran, each tracks as one drone on an idle host: within the
+    # single drone's bar.
+    out, world, _ = two_uploaded
+    assert out["failure"] is None, out["failure"]
+    rows = {r["name"]: r for r in out["drones"]}
+    for name, r in rows.items():
+        assert r["ok"] and r["verdict"]["passed"], r
+        assert r["clock"] == "drone" and r["on_floor"], r
+        assert all(v < RMSE_BAR_M for v in r["rmse_m"].values()), (name, r["rmse_m"], r["sim_realtime"])
+        assert r["uploaded"]["pieces"] == 6 and r["uploaded"]["fit_error_m"] < 1e-4, r["uploaded"]
+    assert rows["cf1"]["helix_center"] == [0.0, 0.0] and rows["cf2"]["helix_center"] == [1.0, 0.0]
+    for name in ("cf1", "cf2"):
+        log = read_flight(env / "fleet-up.mcap", drone=name)
+        at = {e.phase: e.t for e in reversed(log.events)}  # each phase's first
+        assert {"start_line", "upload", "trajectory_start", "landed"} <= set(at)
+        # nothing streamed from the start line to the end: the drone's planner flew it
+        assert not [sp for sp in log.setpoints if at["start_line"] <= sp.t <= at["trajectory_end"]]
+        assert [c.kind for c in log.hl_commands].count("start_trajectory") == 1
+    for pos in truth(world).values():
+        assert pos[2] < 0.05, pos
+
+
 @pytest.mark.timeout(120)
 def test_the_fleet_logs_one_mcap_with_each_drone_under_its_prefix(two_apart, env: Path) -> None:  # noqa: ANN001
     out, _, path = two_apart

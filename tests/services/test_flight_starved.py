@@ -125,6 +125,12 @@ def test_an_uploaded_helix_flown_while_the_drone_is_starved_tracks_as_on_an_idle
     assert quiet["clock"] == starved["clock"] == "drone"
     assert _worst(starved) <= _worst(quiet) + 0.002, (quiet["rmse_m"], starved["rmse_m"], clock)
     assert starved["uploaded"]["pieces"] == 8 and starved["uploaded"]["fit_error_m"] < 1e-5
+    # off sim:// no journal dates the start: the controller's logged setpoints do.  The
+    # firmware's high-level commander evaluates its plan at 100 Hz and the controller holds
+    # each setpoint until the next, so they read up to 10 ms late, never early
+    for s in (quiet, starved):
+        start = s["uploaded"]["start"]
+        assert 0 <= start["targets_ms"] - start["journal_ms"] <= 10, start
     # nothing streamed while it flew; the reference recorded where the drone was on its clock
     log = read_flight(tmp_path / "up.mcap")
     at = {e.phase: e.t for e in log.events}
