@@ -1,6 +1,6 @@
 """A served fleet's helices, streamed against uploaded, side by side on this host.
 
-For each N (default 1, 2, 4) it starts ``cfrl sim serve --drones N --port 0 --fleet-file F
+For each N (default 1, 2, 4, 8) it starts ``cfrl sim serve --drones N --port 0 --fleet-file F
 --deck lighthouse`` as a subprocess, as a lab would (one process, every drone its own clock
 thread), and flies ``cfrl fleet fly helix`` on that fleet file through cflib over UDP twice:
 streamed (the default: setpoints at 50 Hz from one host thread per drone) and ``--uploaded``
@@ -16,7 +16,7 @@ clock and is judged from the start its controller's setpoints show.
 
 Results go to ``bench/results/fleet_helix.json``.
 
-    .venv/bin/python bench/fleet_helix.py [--drones 1 2 4] [--duration 10]
+    .venv/bin/python bench/fleet_helix.py [--drones 1 2 4 8] [--duration 10]
 """
 
 from __future__ import annotations
@@ -34,11 +34,17 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from results_io import write_result  # noqa: E402
 
+SPACING_M = 0.6
+"""The served drones' grid: a drone climbing to its helix's start (0.3 m along x) stays more
+than the default 0.251 m minimum separation from its neighbour standing 0.6 m away."""
+GEOFENCE_MAX_M = (2.0, 2.0, 2.0)
+"""8 drones in 3 columns fly out to x = 1.5 m: the box's far corner moved from 1.5 m to 2 m."""
 
-def serve(n: int, work: Path) -> tuple[subprocess.Popen, Path]:
-    fleet_file = work / f"crazyflies_{n}.yaml"
+
+def serve(n: int, work: Path, tag: str) -> tuple[subprocess.Popen, Path]:
+    fleet_file = work / f"crazyflies_{n}_{tag}.yaml"  # its own: the server writes it once it is up
     cmd = [sys.executable, "-m", "cfrl.cli.main", "sim", "serve", "--drones", str(n), "--port", "0",
-           "--spacing", "1.0", "--deck", "lighthouse", "--eeprom", str(work / f"e{n}.json"),
+           "--spacing", str(SPACING_M), "--deck", "lighthouse", "--eeprom", str(work / f"e{n}{tag}.json"),
            "--fleet-file", str(fleet_file), "--json"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 120
@@ -50,12 +56,15 @@ def serve(n: int, work: Path) -> tuple[subprocess.Popen, Path]:
 
 
 def one_fleet(n: int, uploaded: bool, duration: float, work: Path) -> dict[str, Any]:
+    from dataclasses import replace
+
+    from cfrl.config import FlightLimits
     from cfrl.services.fleet_flight import fleet_fly_helix
 
-    proc, fleet_file = serve(n, work)
+    proc, fleet_file = serve(n, work, "uploaded" if uploaded else "streamed")
     try:
         out = fleet_fly_helix(fleet_file, deck="lighthouse", duration=duration, uploaded=uploaded,
-                              max_rmse=0.10)
+                              max_rmse=0.10, limits=replace(FlightLimits(), geofence_max=GEOFENCE_MAX_M))
     finally:
         proc.terminate()
         stdout, _ = proc.communicate(timeout=60)
@@ -82,7 +91,7 @@ def one_fleet(n: int, uploaded: bool, duration: float, work: Path) -> dict[str, 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--drones", type=int, nargs="+", default=[1, 2, 4])
+    ap.add_argument("--drones", type=int, nargs="+", default=[1, 2, 4, 8])
     ap.add_argument("--duration", type=float, default=10.0)
     a = ap.parse_args()
     load = os.getloadavg()
@@ -99,7 +108,8 @@ def main() -> None:
     def worst(n: int, up: bool) -> float | None:
         return next(f["worst_rmse_m"] for f in fleets if f["drones"] == n and f["uploaded"] == up)
 
-    out = {"duration_s": a.duration, "fleets": fleets,
+    out = {"duration_s": a.duration, "spacing_m": SPACING_M, "geofence_max_m": list(GEOFENCE_MAX_M),
+           "fleets": fleets,
            "worst_rmse_m": {"streamed": {str(n): worst(n, False) for n in a.drones},
                             "uploaded": {str(n): worst(n, True) for n in a.drones}},
            "worst_late_ms_max": {str(n): max(f["worst_late_ms_max"] for f in fleets if f["drones"] == n)
