@@ -170,7 +170,6 @@ def fly_uploaded(session: FlightSession, traj: Helix, pieces: list[Piece], label
     t0 = time.time()
     session.cf.high_level_commander.start_trajectory(TRAJECTORY_ID, 1.0, relative_position=False)
     start_ms = _wait(session, traj, duration_s, sent_ms, label)
-    session.event("trajectory_end", label)
     from_targets = None
     if targets:
         _, t_ms, t_pos = session.streams.snapshot("target")
@@ -198,8 +197,11 @@ def fly_uploaded(session: FlightSession, traj: Helix, pieces: list[Piece], label
 def _wait(session: FlightSession, traj: Helix, duration_s: float, sent_ms: int,
           label: str) -> int | None:
     """Watch the drone fly until its clock is :data:`HOLD_END_S` past the end, recording the
-    reference where it is; the start tick from the journal (None off ``sim://``)."""
+    reference where it is, and mark ``trajectory_end`` when the drone's clock passes the end
+    (as a streamed flight marks it when its stream ends, before its hold); the start tick from
+    the journal (None off ``sim://``)."""
     end_s = duration_s + HOLD_END_S
+    ended = False
     limit_s = SLOW_CLOCK_FACTOR * end_s + 5.0
     deadline = time.monotonic() + limit_s
     start_ms: int | None = None
@@ -213,7 +215,11 @@ def _wait(session: FlightSession, traj: Helix, duration_s: float, sent_ms: int,
             next_ask = now + 0.1
         s = session.streams.latest()
         at = float("nan") if s is None else (int(s.onboard_ms) - (start_ms or sent_ms)) / 1000.0
-        if math.isfinite(at) and at >= end_s and (start_ms is not None or not sim):
+        known = start_ms is not None or not sim
+        if not ended and known and math.isfinite(at) and at >= duration_s:
+            session.event("trajectory_end", label)
+            ended = True
+        if ended and at >= end_s:
             return start_ms
         if now >= next_rec and math.isfinite(at):
             tt = min(max(at, 0.0), duration_s)
