@@ -24,6 +24,9 @@ step "cfrl params push v1 --persist: the TD3-tuned gain set, verified and stored
 step "cfrl fly helix --deck lighthouse --log: flies the stored v1 gains"
 "$CFRL" fly helix --deck lighthouse --overwrite --log "$OUT/helix_v1_lighthouse.mcap"
 
+step "cfrl fly helix --deck lighthouse --uploaded --log: the same v1 helix, flown by the drone from its trajectory memory"
+"$CFRL" fly helix --deck lighthouse --uploaded --overwrite --log "$OUT/helix_v1_uploaded.mcap"
+
 step "cfrl fly helix --deck lighthouse --gains firmware --log: the firmware defaults, for comparison"
 "$CFRL" fly helix --deck lighthouse --gains firmware --overwrite --log "$OUT/helix_firmware_lighthouse.mcap"
 
@@ -44,7 +47,7 @@ step "cfrl params reset: gains back to the firmware defaults, EEPROM cleared"
 "$CFRL" params reset --uri "sim://?deck=lighthouse"
 
 step "cfrl compare-logs: which flight tracked best?"
-"$CFRL" compare-logs "$OUT/helix_v1_lighthouse.mcap" "$OUT/helix_firmware_lighthouse.mcap" \
-  "$OUT/helix_firmware_flow.mcap" --plot "$OUT/compare.png"
+"$CFRL" compare-logs "$OUT/helix_v1_lighthouse.mcap" "$OUT/helix_v1_uploaded.mcap" \
+  "$OUT/helix_firmware_lighthouse.mcap" "$OUT/helix_firmware_flow.mcap" --plot "$OUT/compare.png"
 
 printf '\nlogs and plots in %s\n' "$OUT"
