@@ -172,7 +172,8 @@ def judge(streams: DroneStreams, which: str, traj, t0_host: float, duration_s: f
                   np.asarray(onboard_ms, dtype=float)[k] / 1000.0)
 
 
-def _climb(session: FlightSession, start: np.ndarray) -> None:
+def climb_to_start(session: FlightSession, start: np.ndarray) -> None:
+    """High-level take-off to the start's height, then (when over 3 cm away) go to ``start`` m."""
     z0 = float(start[2])
     session.takeoff(z0, max(1.5, z0 / TAKEOFF_SPEED_M_S))
     here = session.streams.latest()
@@ -180,6 +181,24 @@ def _climb(session: FlightSession, start: np.ndarray) -> None:
     if dist > 0.03:
         session.go_to(start, max(1.0, dist / APPROACH_SPEED_M_S))
     session.event("hover", f"at the start ({start[0]:+.2f}, {start[1]:+.2f}, {start[2]:.2f}) m")
+
+
+def judged_flight(session: FlightSession, traj, t0: float, duration_s: float,
+                  clock: tuple[np.ndarray, np.ndarray] | None) -> TrajectoryFlight:
+    """The estimate (and truth) judged inside the trajectory (:func:`judge`); FlightError when
+    fewer than half the expected state samples fell inside it."""
+    est = judge(session.streams, "state", traj, t0, duration_s, clock)
+    truth = (judge(session.streams, "truth", traj, t0, duration_s, clock)
+             if session.streams.has_truth else None)
+    if len(est) < 0.5 * duration_s * (1000.0 / session.streams.period_ms):
+        raise FlightError(f"only {len(est)} state samples during the {duration_s:g} s trajectory; "
+                          "telemetry too sparse to judge it")
+    return TrajectoryFlight(t0_host=t0, duration_s=duration_s, estimate=est, truth=truth,
+                            clock="drone" if clock is not None else "host", taken=clock)
+
+
+def _climb(session: FlightSession, start: np.ndarray) -> None:
+    climb_to_start(session, start)
     # Streamed setpoints take over from here: hold the start a moment so the first judged
     # sample is not the handover.
     end_pos = start.copy()
@@ -212,11 +231,4 @@ def fly(session: FlightSession, traj: Helix | Step, duration_s: float, label: st
     # the host was slow to start it) and the hold's own setpoints
     after = session.setpoints_sent() - mark
     clock = drone_clock(streamed, session.drone.received_setpoints(), after)
-    est = judge(session.streams, "state", traj, t0, duration_s, clock)
-    truth = (judge(session.streams, "truth", traj, t0, duration_s, clock)
-             if session.streams.has_truth else None)
-    if len(est) < 0.5 * duration_s * (1000.0 / session.streams.period_ms):
-        raise FlightError(f"only {len(est)} state samples during the {duration_s:g} s trajectory; "
-                          "telemetry too sparse to judge it")
-    return TrajectoryFlight(t0_host=t0, duration_s=duration_s, estimate=est, truth=truth,
-                            clock="drone" if clock is not None else "host", taken=clock)
+    return judged_flight(session, traj, t0, duration_s, clock)

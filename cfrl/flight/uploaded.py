@@ -30,12 +30,11 @@ from cfrl.errors import FlightError, LinkError, PreflightError
 from cfrl.flight import units
 from cfrl.flight.session import FlightSession
 from cfrl.flight.trajectory import (
-    APPROACH_SPEED_M_S,
     HOLD_END_S,
     SETTLE_S,
-    TAKEOFF_SPEED_M_S,
     TrajectoryFlight,
-    judge,
+    climb_to_start,
+    judged_flight,
 )
 
 TRAJECTORY_ID = 1
@@ -81,17 +80,6 @@ def upload(session: FlightSession, pieces: list[Piece]) -> None:
     session.record("hl_command", "define_trajectory", {"id": TRAJECTORY_ID, "offset": 0,
                                                        "pieces": len(pieces)})
     session.cf.high_level_commander.define_trajectory(TRAJECTORY_ID, 0, len(pieces))
-
-
-def _climb(session: FlightSession, start: np.ndarray) -> None:
-    z0 = float(start[2])
-    session.takeoff(z0, max(1.5, z0 / TAKEOFF_SPEED_M_S))
-    here = session.streams.latest()
-    dist = float(np.linalg.norm(start - here.pos)) if here is not None else 0.0
-    if dist > 0.03:
-        session.go_to(start, max(1.0, dist / APPROACH_SPEED_M_S))
-    session.event("hover", f"at the start ({start[0]:+.2f}, {start[1]:+.2f}, {start[2]:.2f}) m")
-    session.sleep(SETTLE_S)
 
 
 def _start_tick(session: FlightSession, after_ms: int) -> int | None:
@@ -153,7 +141,8 @@ def fly_uploaded(session: FlightSession, traj: Helix, pieces: list[Piece], label
     duration_s = float(sum(p.duration_s for p in pieces))
     start = np.asarray(traj.sample(0.0)[0], dtype=float)
     upload(session, pieces)  # on the ground: a failed upload flies nothing
-    _climb(session, start)
+    climb_to_start(session, start)
+    session.sleep(SETTLE_S)  # the planner holds the start: nothing to stream
     if ready is not None:
         ready(session, start)
     if session.recorder is not None:
@@ -182,14 +171,7 @@ def fly_uploaded(session: FlightSession, traj: Helix, pieces: list[Piece], label
     clock = None
     if start_ms is not None:
         clock = (np.array([start_ms, start_ms + 1000.0 * duration_s]), np.array([0.0, duration_s]))
-    est = judge(session.streams, "state", traj, t0, duration_s, clock)
-    truth = (judge(session.streams, "truth", traj, t0, duration_s, clock)
-             if session.streams.has_truth else None)
-    if len(est) < 0.5 * duration_s * (1000.0 / session.streams.period_ms):
-        raise FlightError(f"only {len(est)} state samples during the {duration_s:g} s trajectory; "
-                          "telemetry too sparse to judge it")
-    flight = TrajectoryFlight(t0_host=t0, duration_s=duration_s, estimate=est, truth=truth,
-                              clock="drone" if clock is not None else "host", taken=clock)
+    flight = judged_flight(session, traj, t0, duration_s, clock)
     flight.planner_start = starts
     return flight
 

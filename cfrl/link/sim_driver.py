@@ -107,24 +107,20 @@ class SimDriver(CRTPDriver):
         """The powered-on firmware's (tick ms, position m) of each streamed setpoint it
         accepted (:attr:`Firmware.setpoint_journal`); None when it is off or its lock stays
         held for ``timeout_s`` (a tick that does not end)."""
-        board = self.board
-        fw = board.firmware if board is not None else None
-        if fw is None or not fw.lock.acquire(timeout=timeout_s):
-            return None
-        try:
-            return list(fw.setpoint_journal)
-        finally:
-            fw.lock.release()
+        return self._journal("setpoint_journal", timeout_s)
 
     def hl_journal(self, timeout_s: float = 1.0) -> list[tuple[int, int, int]] | None:
         """The powered-on firmware's (tick ms, command, errno) of each high-level command it
         ran (:attr:`Firmware.hl_journal`); None as :meth:`setpoint_journal`."""
+        return self._journal("hl_journal", timeout_s)
+
+    def _journal(self, name: str, timeout_s: float) -> list | None:
         board = self.board
         fw = board.firmware if board is not None else None
         if fw is None or not fw.lock.acquire(timeout=timeout_s):
             return None
         try:
-            return list(fw.hl_journal)
+            return list(getattr(fw, name))
         finally:
             fw.lock.release()
 
